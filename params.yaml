@@ -1,0 +1,52 @@
+# params.yaml: every number a user may change, with its unit. Loaded and validated
+# once by quad.config (unknown keys, wrong types and out-of-range values are errors).
+
+robot:                              # the MPC's model of the robot: Table I of the paper
+  mass_kg: 15.098
+  com_B_m: [-0.01, 0.0, -0.021]     # COM in the trunk frame
+  inertia_B_kgm2: [0.19, 0.49, 0.53]
+  joint_damping_Nms_per_rad: 2.0    # fed forward at the planned joint velocity (the MJCF's damping)
+
+sim:
+  control_tick_s: 0.0018            # 13 ticks = one MPC step of 0.0234 s
+  physics_steps_per_tick: 1
+  settle_s: 0.0                     # standing time before t = 0, not recorded
+  fall_height_m: 0.15               # trunk origin below this: fall
+  fall_tilt_rad: 0.8                # |roll| or |pitch| above this: fall
+  initial_joint_noise_rad: 0.0      # std of seeded noise on the initial joint angles
+
+gait:
+  kind: trot                        # trot | pace | bound | stand
+  cycle_segments: 10                # MPC steps per gait cycle (0.234 s)
+  stance_segments: 5                # MPC steps of stance per foot and cycle
+
+swing:
+  apex_height_m: 0.07
+  raibert_gain_s: 0.03
+  foothold_max_offset_m: 0.15
+  kp_B_N_per_m: [700.0, 700.0, 150.0]
+  kd_B_Ns_per_m: [7.0, 7.0, 7.0]
+
+stance:
+  kind: jtf                         # tau = J^T R^T f (eq. 14)
+  kd_N_s_per_m: 2.0                 # light damping of stance-foot velocity
+
+mpc:
+  horizon_steps: 15                 # Table I
+  step_s: 0.0234                    # Table I
+  desired_height_m: 0.27            # COM height
+  friction_coefficient: 0.6
+  force_z_min_N: 0.0
+  force_z_max_N: 150.0
+  r_weight: 1.0e-5
+  position_error_clamp_m: 0.1
+  osqp:
+    eps_abs: 1.0e-3
+    eps_rel: 1.0e-3
+    max_iter: 200
+    adaptive_rho_interval: 25
+  q_sets:
+    manual:                         # Table II, read in eq. 6 order (see README)
+      {roll: 30, pitch: 30, yaw: 400, px: 70, py: 70, pz: 50, wx: 100, wy: 100, wz: 100, vx: 7, vy: 7, vz: 1}
+    reference:
+      {roll: 25, pitch: 25, yaw: 10, px: 10, py: 10, pz: 50, wx: 1, wy: 1, wz: 1, vx: 5, vy: 5, vz: 1}

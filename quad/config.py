@@ -1,0 +1,255 @@
+"""Typed configuration tree mirroring params.yaml, validated once at load.
+
+Every leaf is declared with :func:`param`, which records its unit and bounds.
+:func:`load_params` reads a YAML file and builds the tree; any problem (a
+malformed file, an unknown or missing key, a wrong type, a value out of range)
+raises :class:`ConfigError` with one message that names the field by its dotted
+path and shows the offending value.
+
+params.yaml is the single source of the values: the dataclasses hold no
+defaults, so a file that omits a field is rejected rather than silently
+completed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import typing
+from pathlib import Path
+from typing import Any, Literal, get_args, get_origin
+
+import yaml
+
+STATE_NAMES: tuple[str, ...] = (
+    "roll", "pitch", "yaw", "px", "py", "pz", "wx", "wy", "wz", "vx", "vy", "vz",
+)
+"""The 12 body-state elements in the order of eq. 6 of the paper."""
+
+LEG_NAMES: tuple[str, ...] = ("FL", "FR", "RL", "RR")
+
+
+class ConfigError(ValueError):
+    """A params file that cannot be used; the message names the field and value."""
+
+
+def param(unit: str, lo: float | None = None, hi: float | None = None,
+          doc: str = "", length: int | None = None) -> Any:
+    """Declare a config leaf with its unit, inclusive bounds and (for lists) length."""
+    return dataclasses.field(metadata={"unit": unit, "lo": lo, "hi": hi, "doc": doc, "length": length})
+
+
+# ----------------------------------------------------------------------------- sections
+
+
+@dataclasses.dataclass(frozen=True)
+class RobotConfig:
+    """The controller's model of the robot (Table I) and what it compensates."""
+
+    mass_kg: float = param("kg", 1.0, 200.0, "single-rigid-body mass of the MPC model")
+    com_B_m: tuple[float, ...] = param("m", -0.5, 0.5, "model COM in the trunk frame", length=3)
+    inertia_B_kgm2: tuple[float, ...] = param("kg m^2", 1e-4, 10.0, "principal inertia about the COM", length=3)
+    joint_damping_Nms_per_rad: float = param(
+        "N m s/rad", 0.0, 20.0, "joint damping fed forward at the planned joint velocity")
+
+
+@dataclasses.dataclass(frozen=True)
+class SimConfig:
+    control_tick_s: float = param("s", 1e-4, 0.01, "controller period; must divide mpc.step_s")
+    physics_steps_per_tick: int = param("-", 1, 20, "MuJoCo steps per control tick")
+    settle_s: float = param("s", 0.0, 5.0, "standing time before t = 0 (not recorded)")
+    fall_height_m: float = param("m", 0.0, 1.0, "a trunk below this height is a fall")
+    fall_tilt_rad: float = param("rad", 0.05, 3.14, "|roll| or |pitch| above this is a fall")
+    initial_joint_noise_rad: float = param("rad", 0.0, 0.2, "std of seeded noise on the initial joint angles")
+
+
+@dataclasses.dataclass(frozen=True)
+class GaitConfig:
+    kind: Literal["trot", "pace", "bound", "stand"] = param("-", doc="named phase-offset pattern")
+    cycle_segments: int = param("MPC steps", 2, 100, "length of one gait cycle")
+    stance_segments: int = param("MPC steps", 1, 100, "stance duration of each foot per cycle")
+
+
+@dataclasses.dataclass(frozen=True)
+class SwingConfig:
+    apex_height_m: float = param("m", 0.0, 0.3, "swing apex above the lift-off height")
+    raibert_gain_s: float = param("s", 0.0, 0.5, "foothold feedback on (v - v_des)")
+    foothold_max_offset_m: float = param("m", 0.0, 0.5, "clamp of the Raibert offset from the hip")
+    kp_B_N_per_m: tuple[float, ...] = param("N/m", 0.0, 1e4, "Cartesian swing stiffness (trunk axes)", length=3)
+    kd_B_Ns_per_m: tuple[float, ...] = param("N s/m", 0.0, 1e3, "Cartesian swing damping (trunk axes)", length=3)
+
+
+@dataclasses.dataclass(frozen=True)
+class StanceConfig:
+    kind: Literal["jtf"] = param("-", doc="ground-force controller: jtf = tau = J^T R^T f (eq. 14)")
+    kd_N_s_per_m: float = param("N s/m", 0.0, 1e3, "light Cartesian damping of stance-foot velocity")
+
+
+@dataclasses.dataclass(frozen=True)
+class OsqpConfig:
+    eps_abs: float = param("-", 1e-9, 1.0)
+    eps_rel: float = param("-", 1e-9, 1.0)
+    max_iter: int = param("-", 1, 100000)
+    adaptive_rho_interval: int = param("iterations", 1, 10000, "fixed (not time-based) so solves are deterministic")
+
+
+@dataclasses.dataclass(frozen=True)
+class MpcConfig:
+    horizon_steps: int = param("steps", 1, 100)
+    step_s: float = param("s", 1e-3, 0.2)
+    desired_height_m: float = param("m", 0.1, 0.6, "desired COM height (the MPC state p_z)")
+    friction_coefficient: float = param("-", 0.05, 2.0, "friction pyramid slope")
+    force_z_min_N: float = param("N", 0.0, 1000.0)
+    force_z_max_N: float = param("N", 1.0, 2000.0)
+    r_weight: float = param("1/N^2", 0.0, 1.0, "R = r_weight * I on the forces")
+    position_error_clamp_m: float = param("m", 0.0, 10.0, "reference xy kept within this of the actual xy")
+    osqp: OsqpConfig
+    q_sets: dict[str, dict[str, float]] = param("-", 0.0, 1e6, "named Q diagonals keyed by state element")
+
+
+@dataclasses.dataclass(frozen=True)
+class Params:
+    robot: RobotConfig
+    sim: SimConfig
+    gait: GaitConfig
+    swing: SwingConfig
+    stance: StanceConfig
+    mpc: MpcConfig
+
+    @property
+    def ticks_per_mpc(self) -> int:
+        return int(round(self.mpc.step_s / self.sim.control_tick_s))
+
+
+# ----------------------------------------------------------------------------- loading
+
+
+def load_params(path: str | Path) -> Params:
+    """Read and validate a params file. Raises ConfigError naming file, field and value."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read params file ({exc.strerror})") from None
+    try:
+        raw = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{path}: malformed YAML: {exc}") from None
+    try:
+        return params_from_dict(raw)
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: {exc}") from None
+
+
+def params_from_dict(raw: Any, *, sections: tuple[str, ...] | None = None) -> Params:
+    """Build Params from a plain mapping (extra top-level sections are allowed).
+
+    Top-level keys that are not controller sections (for example a pipeline
+    stage's own section) are ignored here; their owners validate them.
+    """
+    if not isinstance(raw, dict):
+        raise ConfigError(f"top level must be a mapping, got {type(raw).__name__}")
+    names = {f.name for f in dataclasses.fields(Params)}
+    picked = {k: v for k, v in raw.items() if k in names}
+    params = _build(Params, picked, "")
+    _check_cross_fields(params)
+    return params
+
+
+def q_from_set(params: Params, name: str) -> "list[float]":
+    """The Q diagonal (eq. 6 order) of a named Q set in mpc.q_sets."""
+    if name not in params.mpc.q_sets:
+        raise ConfigError(f"mpc.q_sets: no Q set named {name!r} (have {sorted(params.mpc.q_sets)})")
+    q = params.mpc.q_sets[name]
+    return [float(q[s]) for s in STATE_NAMES]
+
+
+def _build(cls: type, raw: Any, where: str) -> Any:
+    if not isinstance(raw, dict):
+        raise ConfigError(f"{where or 'top level'}: expected a mapping, got {raw!r}")
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(set(raw) - set(fields))
+    if unknown:
+        raise ConfigError(f"{_join(where, unknown[0])}: unknown key (allowed: {', '.join(fields)})")
+    values = {}
+    for name, field in fields.items():
+        key = _join(where, name)
+        if name not in raw:
+            raise ConfigError(f"{key}: missing")
+        values[name] = _leaf(hints[name], field.metadata, raw[name], key)
+    return cls(**values)
+
+
+def _join(where: str, name: str) -> str:
+    return f"{where}.{name}" if where else name
+
+
+def _leaf(tp: Any, meta: Any, value: Any, key: str) -> Any:
+    if dataclasses.is_dataclass(tp):
+        return _build(tp, value, key)
+    origin = get_origin(tp)
+    if origin is Literal:
+        allowed = get_args(tp)
+        if value not in allowed:
+            raise ConfigError(f"{key}: {value!r} is not one of {list(allowed)}")
+        return value
+    if tp is float:
+        return _number(value, meta, key, float)
+    if tp is int:
+        return _number(value, meta, key, int)
+    if origin is tuple:
+        if not isinstance(value, list):
+            raise ConfigError(f"{key}: expected a list, got {value!r}")
+        if meta.get("length") is not None and len(value) != meta["length"]:
+            raise ConfigError(f"{key}: expected {meta['length']} numbers, got {len(value)} ({value!r})")
+        return tuple(_number(v, meta, f"{key}[{i}]", float) for i, v in enumerate(value))
+    if origin is dict:
+        return _q_sets(value, meta, key)
+    raise TypeError(f"unsupported config type {tp} at {key}")  # a bug in this module, not user input
+
+
+def _number(value: Any, meta: Any, key: str, kind: type) -> float | int:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(f"{key}: expected a {kind.__name__}, got {value!r}")
+    if kind is int and not isinstance(value, int):
+        raise ConfigError(f"{key}: expected an integer, got {value!r}")
+    if not math.isfinite(value):
+        raise ConfigError(f"{key}: must be finite, got {value!r}")
+    lo, hi, unit = meta.get("lo"), meta.get("hi"), meta.get("unit", "")
+    if (lo is not None and value < lo) or (hi is not None and value > hi):
+        raise ConfigError(f"{key}: {value!r} is outside [{lo}, {hi}] {unit}".rstrip())
+    return kind(value)
+
+
+def _q_sets(value: Any, meta: Any, key: str) -> dict[str, dict[str, float]]:
+    if not isinstance(value, dict) or not value:
+        raise ConfigError(f"{key}: expected a mapping of named Q sets, got {value!r}")
+    out = {}
+    for set_name, q in value.items():
+        where = f"{key}.{set_name}"
+        if not isinstance(q, dict):
+            raise ConfigError(f"{where}: expected a mapping from state element to weight, got {q!r}")
+        unknown = sorted(set(q) - set(STATE_NAMES))
+        if unknown:
+            raise ConfigError(f"{where}.{unknown[0]}: unknown state element (allowed: {', '.join(STATE_NAMES)})")
+        missing = [s for s in STATE_NAMES if s not in q]
+        if missing:
+            raise ConfigError(f"{where}.{missing[0]}: missing")
+        out[str(set_name)] = {s: float(_number(q[s], meta, f"{where}.{s}", float)) for s in STATE_NAMES}
+    return out
+
+
+def _check_cross_fields(p: Params) -> None:
+    ratio = p.mpc.step_s / p.sim.control_tick_s
+    if abs(ratio - round(ratio)) > 1e-9 * ratio or round(ratio) < 1:
+        raise ConfigError(
+            f"sim.control_tick_s: {p.sim.control_tick_s!r} does not divide mpc.step_s = {p.mpc.step_s!r} "
+            f"into a whole number of ticks (ratio {ratio:.6f})")
+    if p.gait.stance_segments > p.gait.cycle_segments:
+        raise ConfigError(
+            f"gait.stance_segments: {p.gait.stance_segments} exceeds gait.cycle_segments = {p.gait.cycle_segments}")
+    if p.mpc.force_z_min_N >= p.mpc.force_z_max_N:
+        raise ConfigError(
+            f"mpc.force_z_min_N: {p.mpc.force_z_min_N!r} must be below mpc.force_z_max_N = {p.mpc.force_z_max_N!r}")
+

@@ -1,0 +1,81 @@
+"""Periodic gaits as closed-form functions of time.
+
+Time is counted in control ticks; an MPC segment is ``ticks_per_segment``
+ticks; a cycle is ``cycle_segments`` segments. Foot i is in stance during the
+``stance_segments`` segments that follow its offset. Everything is integer
+arithmetic, so the contact table over any horizon is computed, never predicted
+by stepping a state machine, and is exact at every tick.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from quad.config import GaitConfig
+
+OFFSETS_OF_CYCLE: dict[str, tuple[float, float, float, float]] = {
+    # Fraction of the cycle at which each leg (FL, FR, RL, RR) touches down.
+    "trot": (0.0, 0.5, 0.5, 0.0),   # diagonal pairs
+    "pace": (0.0, 0.5, 0.0, 0.5),   # lateral pairs
+    "bound": (0.0, 0.0, 0.5, 0.5),  # front pair, then rear pair
+    "stand": (0.0, 0.0, 0.0, 0.0),
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class Gait:
+    """A gait in MPC segments. offsets_seg (4,) int; for "stand" every foot is always in stance."""
+
+    cycle_segments: int
+    stance_segments: int
+    offsets_seg: tuple[int, int, int, int]
+    ticks_per_segment: int
+
+    @classmethod
+    def from_config(cls, cfg: GaitConfig, ticks_per_segment: int) -> "Gait":
+        stance = cfg.cycle_segments if cfg.kind == "stand" else cfg.stance_segments
+        offsets = tuple(int(round(f * cfg.cycle_segments)) % cfg.cycle_segments for f in OFFSETS_OF_CYCLE[cfg.kind])
+        return cls(cfg.cycle_segments, stance, offsets, ticks_per_segment)
+
+    @property
+    def cycle_ticks(self) -> int:
+        return self.cycle_segments * self.ticks_per_segment
+
+    @property
+    def stance_ticks(self) -> int:
+        return self.stance_segments * self.ticks_per_segment
+
+    @property
+    def swing_ticks(self) -> int:
+        return self.cycle_ticks - self.stance_ticks
+
+    def _phase_ticks(self, tick: np.ndarray) -> np.ndarray:
+        """Ticks since each foot's last touchdown, modulo the cycle: (..., 4) int."""
+        off = np.asarray(self.offsets_seg) * self.ticks_per_segment
+        return (np.asarray(tick)[..., None] - off) % self.cycle_ticks
+
+    def contact(self, tick: int | np.ndarray) -> np.ndarray:
+        """Planned stance flags at a tick (or ticks (k,)): (4,) or (k, 4) bool."""
+        return self._phase_ticks(tick) < self.stance_ticks
+
+    def horizon_contacts(self, tick: int, n_steps: int) -> np.ndarray:
+        """Contact table (n_steps, 4) bool for MPC steps starting at ``tick``."""
+        ticks = tick + self.ticks_per_segment * np.arange(n_steps)
+        return self.contact(ticks)
+
+    def swing_progress(self, tick: int) -> np.ndarray:
+        """Fraction of the swing done (4,) in [0, 1); 0 for stance feet."""
+        since_liftoff = self._phase_ticks(tick) - self.stance_ticks
+        if self.swing_ticks == 0:
+            return np.zeros(4)
+        return np.where(since_liftoff >= 0, since_liftoff / self.swing_ticks, 0.0)
+
+    def ticks_to_touchdown(self, tick: int | np.ndarray) -> np.ndarray:
+        """Ticks until each foot's next touchdown (..., 4); 0 for a foot touching down now."""
+        return (-self._phase_ticks(tick)) % self.cycle_ticks
+
+    def ticks_since_touchdown(self, tick: int | np.ndarray) -> np.ndarray:
+        """Ticks since each foot's latest touchdown at or before ``tick`` (..., 4)."""
+        return self._phase_ticks(tick)

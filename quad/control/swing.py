@@ -1,0 +1,54 @@
+"""Swing legs: Raibert-style footholds, a smooth swing trajectory and Cartesian PD.
+
+All functions are pure and vectorised over the four legs.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def footholds(*, p_hip_W: np.ndarray, v_W: np.ndarray, v_cmd_W: np.ndarray, time_ahead_s: np.ndarray,
+              stance_s: float, gain_s: float, max_offset_m: float, ground_z_m: np.ndarray) -> np.ndarray:
+    """Touchdown points (..., 4, 3).
+
+    The hip is carried forward at the commanded velocity for ``time_ahead_s`` (..., 4) and the
+    foot lands at  v_cmd T_stance / 2 + k (v - v_cmd)  from it, clamped to ``max_offset_m`` per
+    axis; z is ``ground_z_m`` (..., 4). p_hip_W (4, 3), v_W and v_cmd_W (3,).
+    """
+    offset = v_cmd_W[:2] * (stance_s / 2.0) + gain_s * (v_W[:2] - v_cmd_W[:2])
+    offset = np.clip(offset, -max_offset_m, max_offset_m)
+    xy = p_hip_W[..., :2] + v_cmd_W[:2] * np.asarray(time_ahead_s)[..., None] + offset
+    return np.concatenate([xy, np.asarray(ground_z_m)[..., None]], axis=-1)
+
+
+def trajectory(*, p_start_W: np.ndarray, p_end_W: np.ndarray, progress: np.ndarray, swing_s: float,
+               apex_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Position and velocity (4, 3) along the swing at ``progress`` s in [0, 1] (4,).
+
+    xy follows a cubic smoothstep from start to end (zero velocity at both ends); z rises by
+    ``apex_m`` over the first half and falls to the end height over the second, each a cubic
+    with zero vertical velocity at lift-off, apex and touchdown.
+    """
+    if swing_s <= 0.0:  # a gait without swing (stand)
+        return p_start_W.copy(), np.zeros_like(p_start_W)
+    s = np.clip(progress, 0.0, 1.0)[:, None]
+    blend, dblend = 3 * s**2 - 2 * s**3, (6 * s - 6 * s**2) / swing_s
+    p = p_start_W + (p_end_W - p_start_W) * blend
+    v = (p_end_W - p_start_W) * dblend
+    z0, z1 = p_start_W[:, 2:3], p_end_W[:, 2:3]
+    apex = np.maximum(z0, z1) + apex_m
+    rising = s < 0.5
+    u = np.where(rising, 2 * s, 2 * s - 1)
+    h, dh = 3 * u**2 - 2 * u**3, (6 * u - 6 * u**2) * (2.0 / swing_s)
+    p[:, 2:3] = np.where(rising, z0 + (apex - z0) * h, apex + (z1 - apex) * h)
+    v[:, 2:3] = np.where(rising, (apex - z0) * dh, (z1 - apex) * dh)
+    return p, v
+
+
+def pd_force(*, p_des_W: np.ndarray, v_des_W: np.ndarray, p_W: np.ndarray, v_W: np.ndarray, R_WB: np.ndarray,
+             kp_B: np.ndarray, kd_B: np.ndarray) -> np.ndarray:
+    """Cartesian PD force (4, 3) on each foot, gains diagonal in the trunk frame."""
+    e_p_B = (p_des_W - p_W) @ R_WB
+    e_v_B = (v_des_W - v_W) @ R_WB
+    return (kp_B * e_p_B + kd_B * e_v_B) @ R_WB.T

@@ -1,0 +1,73 @@
+"""The Go2 MJCF shipped with the package and a Robot view that resolves legs by name."""
+
+from __future__ import annotations
+
+import functools
+from importlib import resources
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from quad.config import LEG_NAMES
+
+JOINTS_PER_LEG = ("hip", "thigh", "calf")
+
+
+def mjcf_path() -> Path:
+    """Path of the packaged Go2 MJCF (floor scene included)."""
+    return Path(str(resources.files("quad.robot") / "go2.xml"))
+
+
+@functools.lru_cache(maxsize=1)
+def _mjcf_text() -> str:
+    return mjcf_path().read_text()
+
+
+def load_model(timestep_s: float) -> mujoco.MjModel:
+    """A new Go2 model (own memory) with the given physics timestep (s)."""
+    model = mujoco.MjModel.from_xml_string(_mjcf_text())
+    model.opt.timestep = timestep_s
+    return model
+
+
+class Robot:
+    """Name-resolved indices into a Go2 MjModel, legs in LEG_NAMES order.
+
+    qpos_idx, dof_idx, actuator_idx: (4, 3) int, joints hip/thigh/calf; foot_site (4,);
+    shoulder_body (4,) thigh bodies; torque_limit_Nm (12,) from the actuators' ctrlrange.
+    """
+
+    def __init__(self, model: mujoco.MjModel):
+        self.model = model
+        self.base_body = model.body("base").id
+        self.free_qpos = int(model.jnt_qposadr[model.joint("root").id])
+        self.free_dof = int(model.jnt_dofadr[model.joint("root").id])
+        joints = [[model.joint(f"{leg}_{j}_joint").id for j in JOINTS_PER_LEG] for leg in LEG_NAMES]
+        self.qpos_idx = np.array([[model.jnt_qposadr[j] for j in leg] for leg in joints])
+        self.dof_idx = np.array([[model.jnt_dofadr[j] for j in leg] for leg in joints])
+        self.actuator_idx = np.array([[model.actuator(f"{leg}_{j}").id for j in JOINTS_PER_LEG] for leg in LEG_NAMES])
+        self.foot_site = np.array([model.site(f"{leg}_foot").id for leg in LEG_NAMES])
+        self.foot_geom = np.array([model.geom(leg).id for leg in LEG_NAMES])
+        self.shoulder_body = np.array([model.body(f"{leg}_thigh").id for leg in LEG_NAMES])
+        self.torque_limit_Nm = model.actuator_ctrlrange[self.actuator_idx.ravel(), 1].copy()
+        self.foot_radius_m = float(model.geom_size[self.foot_geom[0], 0])
+
+    def foot_positions(self, data: mujoco.MjData) -> np.ndarray:
+        """Foot centres (4, 3), world frame (a copy)."""
+        return data.site_xpos[self.foot_site].copy()
+
+    def hip_positions(self, data: mujoco.MjData) -> np.ndarray:
+        """Hip points (4, 3), world frame (a copy): the thigh-joint centres, where a foot stands under.
+
+        This is the abduction joint offset sideways by the hip link (0.0955 m), so footholds
+        planned from it keep the stance width of the standing pose.
+        """
+        return data.xpos[self.shoulder_body].copy()
+
+    def foot_jacobians(self, data: mujoco.MjData) -> np.ndarray:
+        """Translational foot Jacobians (4, 3, nv), world frame, w.r.t. MuJoCo's qvel."""
+        out = np.empty((4, 3, self.model.nv))
+        for i, site in enumerate(self.foot_site):
+            mujoco.mj_jacSite(self.model, data, out[i], None, int(site))
+        return out

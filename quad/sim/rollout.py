@@ -1,0 +1,225 @@
+"""Closed-loop rollouts of the Go2 in MuJoCo under the locomotion controller.
+
+The simulator owns MjModel/MjData; the controller sees only the copies in an
+:class:`~quad.control.types.Observation`. A rollout starts standing at the
+desired height with zero velocity (feet placed on the floor by inverse
+kinematics), optionally settles standing for ``sim.settle_s``, then runs a
+whole number of gait cycles. Same inputs give bit-identical outputs.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from typing import Protocol
+
+import mujoco
+import numpy as np
+
+from quad.config import Params
+from quad.control.locomotion import LocomotionController
+from quad.control.types import ControlOutput, Observation
+from quad.robot.model import Robot, load_model
+
+
+class Recorder(Protocol):
+    """Receives every control tick of a rollout (the MCAP and Rerun writers implement this)."""
+
+    def record_tick(self, *, time_s: float, obs: Observation, out: ControlOutput, tau_applied_Nm: np.ndarray,
+                    mpc_status: str, mpc_solve_s: float) -> None: ...
+
+
+@dataclasses.dataclass(frozen=True)
+class RolloutResult:
+    """Arrays of one rollout; T ticks, M MPC steps (every ``ticks_per_mpc``-th tick, from tick 0).
+
+    time_s (T,); state, reference (T, 12) eq. 6 order; forces_W (T, 4, 3); contact (T, 4) bool;
+    tau_Nm (T, 12); q, qd (T, 12); p_foot_W (T, 4, 3);
+    mpc_time_s (M,); mpc_state, mpc_reference (M, 12); mpc_solve_s (M,) build + solve wall time;
+    mpc_ok (M,) bool. fell: the rollout ended early on a fall at ``fall_time_s``.
+    """
+
+    time_s: np.ndarray
+    state: np.ndarray
+    reference: np.ndarray
+    forces_W: np.ndarray
+    contact: np.ndarray
+    tau_Nm: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    p_foot_W: np.ndarray
+    mpc_time_s: np.ndarray
+    mpc_state: np.ndarray
+    mpc_reference: np.ndarray
+    mpc_solve_s: np.ndarray
+    mpc_ok: np.ndarray
+    mpc_failures: int
+    fell: bool
+    fall_time_s: float | None
+    planned_duration_s: float
+    wall_s: float
+
+
+def rollout_ticks(params: Params, duration_s: float) -> int:
+    """Ticks in a rollout of about ``duration_s``: rounded to whole gait cycles (at least one)."""
+    cycle_ticks = params.gait.cycle_segments * params.ticks_per_mpc
+    cycle_s = cycle_ticks * params.sim.control_tick_s
+    return max(1, round(duration_s / cycle_s)) * cycle_ticks
+
+
+def observe(robot: Robot, data: mujoco.MjData, tick: int) -> Observation:
+    """Copy what the controller needs out of MjData (call after mj_forward / mj_step)."""
+    qp, dv = robot.free_qpos, robot.free_dof
+    R_WB = data.xmat[robot.base_body].reshape(3, 3).copy()
+    w_B = data.qvel[dv + 3:dv + 6]
+    jac = robot.foot_jacobians(data)
+    dof = robot.dof_idx
+    J_leg = jac[np.arange(4)[:, None], :, dof].transpose(0, 2, 1)       # (4, 3, 3)
+    qvel = data.qvel
+    return Observation(
+        tick=tick, rpy=rpy_from_matrix(R_WB), R_WB=R_WB, p_base_W=data.qpos[qp:qp + 3].copy(),
+        v_base_W=data.qvel[dv:dv + 3].copy(), w_W=R_WB @ w_B, q=data.qpos[robot.qpos_idx.ravel()],
+        qd=qvel[dof.ravel()], p_foot_W=robot.foot_positions(data), v_foot_W=jac @ qvel,
+        J_leg_W=np.ascontiguousarray(J_leg), J_base_W=jac[:, :, dv:dv + 6].copy(), qvel_base=qvel[dv:dv + 6].copy(),
+        p_hip_W=robot.hip_positions(data), tau_bias=data.qfrc_bias[dof.ravel()])
+
+
+def rpy_from_matrix(R: np.ndarray) -> np.ndarray:
+    """ZYX Euler angles (roll, pitch, yaw) of a rotation matrix (3, 3)."""
+    return np.array([np.arctan2(R[2, 1], R[2, 2]), -np.arcsin(np.clip(R[2, 0], -1.0, 1.0)),
+                     np.arctan2(R[1, 0], R[0, 0])])
+
+
+def stand_pose(robot: Robot, data: mujoco.MjData, *, base_height_m: float, iterations: int = 60) -> None:
+    """Put the robot level at ``base_height_m`` with each foot under its thigh joint, on the floor.
+
+    Damped least squares on the foot sites, leg joints only; leaves ``data`` after mj_forward.
+    """
+    model = robot.model
+    qp = robot.free_qpos
+    data.qpos[:] = model.qpos0
+    data.qpos[qp:qp + 3] = [0.0, 0.0, base_height_m]
+    data.qpos[qp + 3:qp + 7] = [1.0, 0.0, 0.0, 0.0]
+    data.qpos[robot.qpos_idx.ravel()] = np.tile([0.0, 0.9, -1.8], 4)
+    data.qvel[:] = 0.0
+    mujoco.mj_kinematics(model, data)
+    target = robot.hip_positions(data)
+    target[:, 2] = robot.foot_radius_m
+    for _ in range(iterations):
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_comPos(model, data)
+        jac = robot.foot_jacobians(data)
+        err = target - robot.foot_positions(data)
+        for leg in range(4):
+            j = jac[leg][:, robot.dof_idx[leg]]
+            step = np.linalg.solve(j.T @ j + 1e-6 * np.eye(3), j.T @ err[leg])
+            data.qpos[robot.qpos_idx[leg]] += step
+    mujoco.mj_forward(model, data)
+
+
+def rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[float, float], duration_s: float,
+            seed: int = 0, recorder: Recorder | None = None) -> RolloutResult:
+    """Simulate one closed-loop rollout. See :class:`RolloutResult` for the arrays returned.
+
+    q_diag (12,) MPC state weights (eq. 6 order); command_xy (vx, vy) world-frame COM velocity,
+    m/s; duration_s is rounded to whole gait cycles; seed drives the only randomness
+    (sim.initial_joint_noise_rad, zero by default).
+    """
+    start = time.perf_counter()
+    sim = params.sim
+    model = load_model(sim.control_tick_s / sim.physics_steps_per_tick)
+    data = mujoco.MjData(model)
+    robot = Robot(model)
+    com_z_B = params.robot.com_B_m[2]
+    stand_pose(robot, data, base_height_m=params.mpc.desired_height_m - com_z_B)
+    if sim.initial_joint_noise_rad > 0:
+        rng = np.random.default_rng(seed)
+        data.qpos[robot.qpos_idx.ravel()] += rng.normal(0.0, sim.initial_joint_noise_rad, 12)
+        mujoco.mj_forward(model, data)
+    actuators = robot.actuator_idx.ravel()
+    command = np.asarray(command_xy, dtype=float)
+    if command.shape != (2,) or not np.all(np.isfinite(command)):
+        raise ValueError(f"command_xy: expected two finite numbers (vx, vy), got {command_xy!r}")
+
+    if sim.settle_s > 0:
+        _settle(params, robot, data, q_diag, actuators)
+
+    controller = LocomotionController(params, q_diag=q_diag, torque_limit_Nm=robot.torque_limit_Nm)
+    n_ticks = rollout_ticks(params, duration_s)
+    log = _Log(n_ticks)
+    fell_at = None
+    for tick in range(n_ticks):
+        obs = observe(robot, data, tick)
+        out = controller.step(obs, command)
+        data.ctrl[actuators] = out.tau_Nm
+        log.append(tick, obs, out, controller)
+        if recorder is not None:
+            st = controller.state
+            recorder.record_tick(time_s=tick * sim.control_tick_s, obs=obs, out=out, tau_applied_Nm=out.tau_Nm,
+                                 mpc_status=st.last_status, mpc_solve_s=st.last_solve_s)
+        if _fallen(sim, obs):
+            fell_at = tick * sim.control_tick_s
+            break
+        for _ in range(sim.physics_steps_per_tick):
+            mujoco.mj_step(model, data)
+    return log.result(params, controller, fell_at, n_ticks * sim.control_tick_s, time.perf_counter() - start)
+
+
+def _fallen(sim, obs: Observation) -> bool:
+    return bool(obs.p_base_W[2] < sim.fall_height_m or abs(obs.rpy[0]) > sim.fall_tilt_rad
+                or abs(obs.rpy[1]) > sim.fall_tilt_rad or not np.all(np.isfinite(obs.rpy)))
+
+
+def _settle(params: Params, robot: Robot, data: mujoco.MjData, q_diag: np.ndarray, actuators: np.ndarray) -> None:
+    """Stand on all four feet under the same MPC for sim.settle_s, then zero the clock."""
+    standing = dataclasses.replace(params, gait=dataclasses.replace(params.gait, kind="stand"))
+    controller = LocomotionController(standing, q_diag=q_diag, torque_limit_Nm=robot.torque_limit_Nm)
+    n = int(round(params.sim.settle_s / params.sim.control_tick_s))
+    for tick in range(n):
+        out = controller.step(observe(robot, data, tick), np.zeros(2))
+        data.ctrl[actuators] = out.tau_Nm
+        for _ in range(params.sim.physics_steps_per_tick):
+            mujoco.mj_step(robot.model, data)
+
+
+class _Log:
+    """Preallocated per-tick arrays, trimmed on a fall."""
+
+    def __init__(self, n: int):
+        self.n = 0
+        self.state = np.zeros((n, 12))
+        self.reference = np.zeros((n, 12))
+        self.forces = np.zeros((n, 4, 3))
+        self.contact = np.zeros((n, 4), dtype=bool)
+        self.tau = np.zeros((n, 12))
+        self.q = np.zeros((n, 12))
+        self.qd = np.zeros((n, 12))
+        self.p_foot = np.zeros((n, 4, 3))
+        self.mpc_tick: list[int] = []
+        self.mpc_solve_s: list[float] = []
+        self.mpc_ok: list[bool] = []
+
+    def append(self, tick: int, obs: Observation, out: ControlOutput, controller: LocomotionController) -> None:
+        i = self.n
+        self.state[i], self.reference[i] = out.state, out.reference
+        self.forces[i], self.contact[i], self.tau[i] = out.forces_W, out.contact, out.tau_Nm
+        self.q[i], self.qd[i], self.p_foot[i] = obs.q, obs.qd, obs.p_foot_W
+        if out.mpc_solved:
+            st = controller.state
+            self.mpc_tick.append(i)
+            self.mpc_solve_s.append(st.last_solve_s)
+            self.mpc_ok.append(st.last_status in ("solved", "solved inaccurate", "no stance"))
+        self.n += 1
+
+    def result(self, params: Params, controller: LocomotionController, fell_at: float | None,
+               planned_s: float, wall_s: float) -> RolloutResult:
+        n = self.n
+        idx = np.array(self.mpc_tick, dtype=int)
+        tick_s = params.sim.control_tick_s
+        return RolloutResult(
+            time_s=np.arange(n) * tick_s, state=self.state[:n], reference=self.reference[:n],
+            forces_W=self.forces[:n], contact=self.contact[:n], tau_Nm=self.tau[:n], q=self.q[:n],
+            qd=self.qd[:n], p_foot_W=self.p_foot[:n], mpc_time_s=idx * tick_s, mpc_state=self.state[idx],
+            mpc_reference=self.reference[idx], mpc_solve_s=np.array(self.mpc_solve_s),
+            mpc_ok=np.array(self.mpc_ok, dtype=bool), mpc_failures=controller.state.mpc_failures,
+            fell=fell_at is not None, fall_time_s=fell_at, planned_duration_s=planned_s, wall_s=wall_s)
