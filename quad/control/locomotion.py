@@ -122,8 +122,12 @@ class LocomotionController:
         f_stance = stance.jtf_foot_forces(forces_W=forces_W, v_foot_W=obs.v_foot_W,
                                           kd_N_s_per_m=p.stance.kd_N_s_per_m)
         tau = stance.joint_torques(obs.J_leg_W, np.where(c, f_stance, f_swing))
+        # Damping is fed forward at the joint velocity the plan expects: base moving at the
+        # commanded velocity without rotating, stance feet still, swing feet on their trajectory.
+        # (The measured base velocity would cancel the joints' physical damping of oscillations.)
+        qvel_base_plan = np.concatenate([v_cmd_W, np.zeros(3)])
         qd_plan = stance.planned_joint_velocity(J_leg_W=obs.J_leg_W, J_base_W=obs.J_base_W,
-                                                qvel_base=obs.qvel_base, v_foot_plan_W=v_plan, qd_measured=obs.qd)
+                                                qvel_base=qvel_base_plan, v_foot_plan_W=v_plan, qd_measured=obs.qd)
         tau = tau.ravel() + obs.tau_bias + p.robot.joint_damping_Nms_per_rad * qd_plan.ravel()
         tau = np.clip(tau, -self.torque_limit_Nm, self.torque_limit_Nm)
 
