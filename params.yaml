@@ -46,7 +46,9 @@ mpc:
     max_iter: 200
     adaptive_rho_interval: 25
   q_sets:
-    manual:                         # Table II, read in eq. 6 order (see README)
+    manual_eq6:                     # Table II's Q_1..Q_12 read in eq. 6 order
       {roll: 30, pitch: 30, yaw: 400, px: 70, py: 70, pz: 50, wx: 100, wy: 100, wz: 100, vx: 7, vy: 7, vz: 1}
+    manual_tables:                  # Table II read in the order of Tables III/V: p, v, rpy, w
+      {px: 30, py: 30, pz: 400, vx: 70, vy: 70, vz: 50, roll: 100, pitch: 100, yaw: 100, wx: 7, wy: 7, wz: 1}
     reference:
       {roll: 25, pitch: 25, yaw: 10, px: 10, py: 10, pz: 50, wx: 1, wy: 1, wz: 1, vx: 5, vy: 5, vz: 1}
