@@ -45,10 +45,12 @@ mpc:
     eps_rel: 1.0e-3
     max_iter: 200
     adaptive_rho_interval: 25
+    scaling: 0
+    check_termination: 5
   q_sets:
-    manual_eq6:                     # Table II's Q_1..Q_12 read in eq. 6 order
+    manual:                         # Table II's Q_1..Q_12 in eq. 6 order: the reading the evidence supports (README)
       {roll: 30, pitch: 30, yaw: 400, px: 70, py: 70, pz: 50, wx: 100, wy: 100, wz: 100, vx: 7, vy: 7, vz: 1}
-    manual_tables:                  # Table II read in the order of Tables III/V: p, v, rpy, w
+    manual_tables_order:            # the other reading: Table II in the order of Tables III/V (p, v, rpy, w)
       {px: 30, py: 30, pz: 400, vx: 70, vy: 70, vz: 50, roll: 100, pitch: 100, yaw: 100, wx: 7, wy: 7, wz: 1}
     reference:
       {roll: 25, pitch: 25, yaw: 10, px: 10, py: 10, pz: 50, wx: 1, wy: 1, wz: 1, vx: 5, vy: 5, vz: 1}

@@ -91,6 +91,8 @@ class OsqpConfig:
     eps_rel: float = param("-", 1e-9, 1.0)
     max_iter: int = param("-", 1, 100000)
     adaptive_rho_interval: int = param("iterations", 1, 10000, "fixed (not time-based) so solves are deterministic")
+    scaling: int = param("iterations", 0, 100, "OSQP's Ruiz scaling passes (0: the QP is pre-scaled here)")
+    check_termination: int = param("iterations", 1, 1000, "how often OSQP checks convergence")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -118,7 +120,7 @@ class Params:
 
     @property
     def ticks_per_mpc(self) -> int:
-        return int(round(self.mpc.step_s / self.sim.control_tick_s))
+        return round(self.mpc.step_s / self.sim.control_tick_s)
 
 
 # ----------------------------------------------------------------------------- loading
@@ -156,7 +158,7 @@ def params_from_dict(raw: Any, *, sections: tuple[str, ...] | None = None) -> Pa
     return params
 
 
-def q_from_set(params: Params, name: str) -> "list[float]":
+def q_from_set(params: Params, name: str) -> list[float]:
     """The Q diagonal (eq. 6 order) of a named Q set in mpc.q_sets."""
     if name not in params.mpc.q_sets:
         raise ConfigError(f"mpc.q_sets: no Q set named {name!r} (have {sorted(params.mpc.q_sets)})")

@@ -25,10 +25,12 @@ def test_defaults_are_table_i(params):
 
 
 def test_q_sets_are_named_mappings(params):
-    assert q_from_set(params, "manual_eq6") == [30, 30, 400, 70, 70, 50, 100, 100, 100, 7, 7, 1]
-    tables = dict(zip(STATE_NAMES, q_from_set(params, "manual_tables"), strict=True))
+    assert q_from_set(params, "manual") == [30, 30, 400, 70, 70, 50, 100, 100, 100, 7, 7, 1]
+    tables = dict(zip(STATE_NAMES, q_from_set(params, "manual_tables_order"), strict=True))
     assert (tables["pz"], tables["roll"], tables["wz"], tables["vx"]) == (400, 100, 1, 70)
-    assert "reference" in params.mpc.q_sets and "manual" in params.mpc.q_sets
+    assert "reference" in params.mpc.q_sets
+    with pytest.raises(ConfigError, match="no Q set named 'best'"):
+        q_from_set(params, "best")
 
 
 @pytest.mark.parametrize(

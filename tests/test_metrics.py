@@ -5,6 +5,7 @@ from quad.config import STATE_NAMES
 from quad.metrics import COMPOSITE_ELEMENTS, composite_from_table, composite_norm, error_norms
 
 # Tables III and V of the paper: e_1..e_10 = height, v (x, y, z), rpy, w (x, y, z); and the composite.
+# The printed norms are rounded to 0.01, so the recomputed composite agrees to about 0.01.
 PAPER = {
     "III manual": ([0.23, 1.94, 1.99, 1.06, 0.22, 1.08, 0.13, 1.76, 4.28, 1.07], 5.71),
     "III FCNN": ([0.14, 3.86, 0.51, 1.13, 0.11, 0.97, 0.12, 1.08, 2.15, 0.93], 4.91),
@@ -16,13 +17,13 @@ PAPER = {
 @pytest.mark.parametrize("name", PAPER)
 def test_paper_composites(name):
     norms, composite = PAPER[name]
-    assert composite_from_table(norms) == pytest.approx(composite, abs=0.006)
+    assert composite_from_table(norms) == pytest.approx(composite, abs=0.01)
     # The same through the 12-element path: place the table's values by name.
     full = np.zeros(12)
     for element, value in zip(COMPOSITE_ELEMENTS, norms, strict=True):
         full[STATE_NAMES.index(element)] = value
     full[STATE_NAMES.index("px")] = 99.0  # horizontal position is not in the composite
-    assert composite_norm(full) == pytest.approx(composite, abs=0.006)
+    assert composite_norm(full) == pytest.approx(composite, abs=0.01)
 
 
 def test_error_norms_per_element():

@@ -34,9 +34,9 @@ class Gait:
     ticks_per_segment: int
 
     @classmethod
-    def from_config(cls, cfg: GaitConfig, ticks_per_segment: int) -> "Gait":
+    def from_config(cls, cfg: GaitConfig, ticks_per_segment: int) -> Gait:
         stance = cfg.cycle_segments if cfg.kind == "stand" else cfg.stance_segments
-        offsets = tuple(int(round(f * cfg.cycle_segments)) % cfg.cycle_segments for f in OFFSETS_OF_CYCLE[cfg.kind])
+        offsets = tuple(round(f * cfg.cycle_segments) % cfg.cycle_segments for f in OFFSETS_OF_CYCLE[cfg.kind])
         return cls(cfg.cycle_segments, stance, offsets, ticks_per_segment)
 
     @property
@@ -51,10 +51,12 @@ class Gait:
     def swing_ticks(self) -> int:
         return self.cycle_ticks - self.stance_ticks
 
-    def _phase_ticks(self, tick: np.ndarray) -> np.ndarray:
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "_offset_ticks", np.asarray(self.offsets_seg) * self.ticks_per_segment)
+
+    def _phase_ticks(self, tick: int | np.ndarray) -> np.ndarray:
         """Ticks since each foot's last touchdown, modulo the cycle: (..., 4) int."""
-        off = np.asarray(self.offsets_seg) * self.ticks_per_segment
-        return (np.asarray(tick)[..., None] - off) % self.cycle_ticks
+        return (np.asarray(tick)[..., None] - self._offset_ticks) % self.cycle_ticks
 
     def contact(self, tick: int | np.ndarray) -> np.ndarray:
         """Planned stance flags at a tick (or ticks (k,)): (4,) or (k, 4) bool."""
@@ -67,10 +69,13 @@ class Gait:
 
     def swing_progress(self, tick: int) -> np.ndarray:
         """Fraction of the swing done (4,) in [0, 1); 0 for stance feet."""
-        since_liftoff = self._phase_ticks(tick) - self.stance_ticks
+        return self.swing_progress_from(self._phase_ticks(tick))
+
+    def swing_progress_from(self, since_touchdown: np.ndarray) -> np.ndarray:
+        """:meth:`swing_progress` from :meth:`ticks_since_touchdown` already computed this tick."""
         if self.swing_ticks == 0:
             return np.zeros(4)
-        return np.where(since_liftoff >= 0, since_liftoff / self.swing_ticks, 0.0)
+        return np.maximum(since_touchdown - self.stance_ticks, 0) / self.swing_ticks
 
     def ticks_to_touchdown(self, tick: int | np.ndarray) -> np.ndarray:
         """Ticks until each foot's next touchdown (..., 4); 0 for a foot touching down now."""

@@ -49,10 +49,10 @@ class ControllerState:
 
 def body_state(obs: Observation, com_B: np.ndarray) -> np.ndarray:
     """The 12-element body state of eq. 6 from an observation (COM position and velocity)."""
-    com_W = obs.R_WB @ com_B
-    p_com = obs.p_base_W + com_W
-    v_com = obs.v_base_W + np.cross(obs.w_W, com_W)
-    return np.concatenate([obs.rpy, p_com, obs.w_W, v_com])
+    c = obs.R_WB @ com_B
+    w = obs.w_W
+    w_cross_c = np.array([w[1] * c[2] - w[2] * c[1], w[2] * c[0] - w[0] * c[2], w[0] * c[1] - w[1] * c[0]])
+    return np.concatenate([obs.rpy, obs.p_base_W + c, w, obs.v_base_W + w_cross_c])
 
 
 class LocomotionController:
@@ -98,13 +98,15 @@ class LocomotionController:
         x = body_state(obs, self.com_B)
         ref = self.reference(v_cmd_W)
 
-        contact = gait.contact(tick)
+        since_touchdown = gait.ticks_since_touchdown(tick)
+        contact = since_touchdown < gait.stance_ticks
         lifted = st.was_contact & ~contact
         st.liftoff_W[lifted] = obs.p_foot_W[lifted]
         st.was_contact = contact
 
         ground_z = np.where(contact, obs.p_foot_W[:, 2], st.liftoff_W[:, 2])
-        foothold_W = self._footholds(obs, x, v_cmd_W, gait.ticks_to_touchdown(tick) * self.tick_s, ground_z)
+        to_touchdown_s = ((gait.cycle_ticks - since_touchdown) % gait.cycle_ticks) * self.tick_s
+        foothold_W = self._footholds(obs, x, v_cmd_W, to_touchdown_s, ground_z)
 
         solved = tick % self.ticks_per_mpc == 0
         if solved:
@@ -112,7 +114,7 @@ class LocomotionController:
         forces_W = st.forces_W * contact[:, None]
 
         p_swing, v_swing = swing.trajectory(
-            p_start_W=st.liftoff_W, p_end_W=foothold_W, progress=gait.swing_progress(tick),
+            p_start_W=st.liftoff_W, p_end_W=foothold_W, progress=gait.swing_progress_from(since_touchdown),
             swing_s=gait.swing_ticks * self.tick_s, apex_m=p.swing.apex_height_m)
         c = contact[:, None]
         p_des = np.where(c, obs.p_foot_W, p_swing)

@@ -142,17 +142,14 @@ def condense_reference(*, x0: np.ndarray, x_ref: np.ndarray, r_W: np.ndarray, co
     return CondensedQp(P=hessian, q=gradient, columns=columns)
 
 
-def friction_constraints(n_forces: int, mu: float, fz_min: float, fz_max: float):
-    """Friction pyramid and f_z bounds for n_forces stance forces: (A (5n, 3n) CSC, l, u)."""
-    block = np.array([[1.0, 0.0, -mu], [-1.0, 0.0, -mu], [0.0, 1.0, -mu], [0.0, -1.0, -mu], [0.0, 0.0, 1.0]])
-    a = sp.kron(sp.eye(n_forces), sp.csc_matrix(block), format="csc")
-    lower = np.tile([-np.inf, -np.inf, -np.inf, -np.inf, fz_min], n_forces)
-    upper = np.tile([0.0, 0.0, 0.0, 0.0, fz_max], n_forces)
-    return a, lower, upper
-
-
 class ConvexMpc:
-    """Stateful solver wrapper: OSQP workspaces and the warm start live here, named."""
+    """Stateful solver wrapper: OSQP workspaces and the warm start live here, named.
+
+    Before OSQP sees it, the QP is scaled per force: u = d z with one d per stance force
+    (1 / sqrt of the mean Hessian diagonal of its three components). Because every friction
+    row involves one force only, the pyramid rows are unchanged in z and only the f_z bounds
+    (divided by d) vary, so OSQP's own (costly, per-update) Ruiz scaling can stay off.
+    """
 
     def __init__(self, robot: RobotConfig, cfg: MpcConfig):
         self.cfg = cfg
@@ -162,50 +159,92 @@ class ConvexMpc:
         self.last_forces_W = np.zeros((cfg.horizon_steps, 4, 3))
         self.failures = 0
 
-    def _solver(self, qp: CondensedQp) -> osqp.OSQP:
-        n = qp.q.size
-        lower_idx = np.tril_indices(n)  # row-major lower triangle == CSC order of the upper triangle
+    def _solver(self, P: np.ndarray, q: np.ndarray, d_force: np.ndarray) -> osqp.OSQP:
+        n = q.size
+        cfg = self.cfg
+        lower, upper = _bounds(n // 3, cfg.force_z_min_N, cfg.force_z_max_N, d_force)
         if n not in self._solvers:
-            a, lower, upper = friction_constraints(
-                n // 3, self.cfg.friction_coefficient, self.cfg.force_z_min_N, self.cfg.force_z_max_N)
-            solver = osqp.OSQP()
+            lower_idx = np.tril_indices(n)  # row-major lower triangle == CSC order of the upper triangle
+            a = friction_matrix(n // 3, cfg.friction_coefficient)
             p_upper = sp.triu(sp.csc_matrix(np.ones((n, n))), format="csc")
-            p_upper.data[:] = qp.P[lower_idx]
-            o = self.cfg.osqp
-            solver.setup(P=p_upper, q=qp.q, A=a, l=lower, u=upper, verbose=False, eps_abs=o.eps_abs,
+            p_upper.data[:] = P[lower_idx]
+            o = cfg.osqp
+            solver = osqp.OSQP()
+            solver.setup(P=p_upper, q=q, A=a, l=lower, u=upper, verbose=False, eps_abs=o.eps_abs,
                          eps_rel=o.eps_rel, max_iter=o.max_iter, polishing=False, warm_starting=True,
-                         adaptive_rho=True, adaptive_rho_interval=o.adaptive_rho_interval)
+                         adaptive_rho=True, adaptive_rho_interval=o.adaptive_rho_interval, scaling=o.scaling,
+                         check_termination=o.check_termination)
             self._solvers[n] = (solver, lower_idx)
             return solver
         solver, lower_idx = self._solvers[n]
-        solver.update(Px=qp.P[lower_idx], q=qp.q)
+        solver.update(Px=P[lower_idx], q=q, l=lower, u=upper)
         return solver
 
     def solve(self, *, x0: np.ndarray, x_ref: np.ndarray, r_W: np.ndarray, contacts: np.ndarray, yaw: float,
               q_diag: np.ndarray) -> MpcSolution:
-        """Solve once. Shapes as in :func:`condense`. On failure the previous plan, shifted, is kept."""
+        """Solve once. Shapes as in :func:`condense`. On failure the previous plan, shifted, is kept.
+
+        ``solve_s`` in the result is the wall time of build + solve.
+        """
         start = time.perf_counter()
         contacts = np.asarray(contacts, dtype=bool)
         qp = condense(x0=x0, x_ref=x_ref, r_W=r_W, contacts=contacts, yaw=yaw, q_diag=q_diag,
                       r_weight=self.cfg.r_weight, mass_kg=self.mass_kg, inertia_B=self.inertia_B,
                       dt=self.cfg.step_s)
+        if self.last_forces_W.shape[0] != contacts.shape[0]:  # a horizon other than the configured one
+            self.last_forces_W = np.zeros((contacts.shape[0], 4, 3))
         shifted = np.concatenate([self.last_forces_W[1:], self.last_forces_W[-1:]], axis=0)
+        forces = np.zeros(shifted.size)
         if qp.q.size == 0:  # every foot in the air over the whole horizon
-            forces = np.zeros_like(shifted)
             status, iterations = "no stance", 0
         else:
-            solver = self._solver(qp)
-            solver.warm_start(x=shifted.reshape(-1)[qp.columns])
-            result = solver.solve()
+            d_force = 1.0 / np.sqrt(qp.P.diagonal().reshape(-1, 3).mean(axis=1))
+            d = np.repeat(d_force, 3)
+            solver = self._solver(qp.P * d[:, None] * d[None, :], qp.q * d, d_force)
+            solver.warm_start(x=shifted.reshape(-1)[qp.columns] / d)
+            result = solver.solve(raise_error=False)
             status, iterations = result.info.status, int(result.info.iter)
-            forces = np.zeros(shifted.size)
             if status in OK_STATUSES and np.all(np.isfinite(result.x)):
-                forces[qp.columns] = result.x
-                forces = forces.reshape(shifted.shape)
+                forces[qp.columns] = result.x * d
+                forces = project_to_cone(forces, self.cfg.friction_coefficient, self.cfg.force_z_min_N,
+                                         self.cfg.force_z_max_N, contacts)
             else:
-                forces = shifted * contacts[:, :, None]
+                forces = (shifted * contacts[:, :, None]).ravel()
                 self.failures += 1
-        ok = status in OK_STATUSES or status == "no stance"
+        forces = forces.reshape(shifted.shape)
         self.last_forces_W = forces
-        return MpcSolution(forces_W=forces.copy(), status=status, ok=ok, iterations=iterations,
-                           solve_s=time.perf_counter() - start)
+        return MpcSolution(forces_W=forces.copy(), status=status, ok=status in OK_STATUSES or status == "no stance",
+                           iterations=iterations, solve_s=time.perf_counter() - start)
+
+
+def project_to_cone(forces: np.ndarray, mu: float, fz_min: float, fz_max: float,
+                    contacts: np.ndarray) -> np.ndarray:
+    """Clip a (N * 12,) force plan into the bounds and the pyramid exactly.
+
+    OSQP meets constraints to its tolerance (about eps_abs in scaled units); clipping f_z,
+    then f_x, f_y to +-mu f_z, removes that residual so the forces sent to the robot satisfy
+    the friction cone to rounding. Swing feet stay exactly zero.
+    """
+    f = forces.reshape(-1, 3).copy()
+    on = np.asarray(contacts, dtype=bool).ravel()
+    fz = np.clip(f[:, 2], fz_min, fz_max) * on
+    limit = mu * fz
+    f[:, 0] = np.clip(f[:, 0], -limit, limit)
+    f[:, 1] = np.clip(f[:, 1], -limit, limit)
+    f[:, 2] = fz
+    return f.ravel()
+
+
+def friction_matrix(n_forces: int, mu: float) -> sp.csc_matrix:
+    """Rows (5n, 3n) per force: +-f_x - mu f_z <= 0, +-f_y - mu f_z <= 0, and f_z (bounded)."""
+    block = np.array([[1.0, 0.0, -mu], [-1.0, 0.0, -mu], [0.0, 1.0, -mu], [0.0, -1.0, -mu], [0.0, 0.0, 1.0]])
+    return sp.kron(sp.eye(n_forces), sp.csc_matrix(block), format="csc")
+
+
+def _bounds(n_forces: int, fz_min: float, fz_max: float, scale: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Lower and upper bounds (5n,) of :func:`friction_matrix` rows for forces f = scale * z."""
+    lower = np.full((n_forces, 5), -np.inf)
+    upper = np.zeros((n_forces, 5))
+    lower[:, 4] = fz_min / scale
+    upper[:, 4] = fz_max / scale
+    return lower.ravel(), upper.ravel()

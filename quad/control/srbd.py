@@ -36,7 +36,7 @@ def rot_z(yaw: float) -> np.ndarray:
 def skew(r: np.ndarray) -> np.ndarray:
     """[r]x for r (..., 3) -> (..., 3, 3)."""
     r = np.asarray(r, dtype=float)
-    out = np.zeros(r.shape[:-1] + (3, 3))
+    out = np.zeros((*r.shape[:-1], 3, 3))
     out[..., 0, 1], out[..., 0, 2] = -r[..., 2], r[..., 1]
     out[..., 1, 0], out[..., 1, 2] = r[..., 2], -r[..., 0]
     out[..., 2, 0], out[..., 2, 1] = -r[..., 1], r[..., 0]

@@ -9,6 +9,8 @@ takes the same observation, forces and contacts and returns the same (4, 3).
 
 from __future__ import annotations
 
+import contextlib
+
 import numpy as np
 
 
@@ -30,9 +32,11 @@ def planned_joint_velocity(*, J_leg_W: np.ndarray, J_base_W: np.ndarray, qvel_ba
     Jacobian is singular keeps its measured velocity.
     """
     rhs = v_foot_plan_W - J_base_W @ qvel_base                       # (4, 3)
-    out = qd_measured.reshape(4, 3).copy()
-    det = np.linalg.det(J_leg_W)
-    ok = np.abs(det) > 1e-6
-    if ok.any():
-        out[ok] = np.linalg.solve(J_leg_W[ok], rhs[ok][..., None])[..., 0]
-    return out
+    try:
+        return np.linalg.solve(J_leg_W, rhs[..., None])[..., 0]
+    except np.linalg.LinAlgError:
+        out = qd_measured.reshape(4, 3).copy()
+        for leg in range(4):
+            with contextlib.suppress(np.linalg.LinAlgError):
+                out[leg] = np.linalg.solve(J_leg_W[leg], rhs[leg])
+        return out

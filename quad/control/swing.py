@@ -32,17 +32,18 @@ def trajectory(*, p_start_W: np.ndarray, p_end_W: np.ndarray, progress: np.ndarr
     """
     if swing_s <= 0.0:  # a gait without swing (stand)
         return p_start_W.copy(), np.zeros_like(p_start_W)
-    s = np.clip(progress, 0.0, 1.0)[:, None]
-    blend, dblend = 3 * s**2 - 2 * s**3, (6 * s - 6 * s**2) / swing_s
-    p = p_start_W + (p_end_W - p_start_W) * blend
-    v = (p_end_W - p_start_W) * dblend
-    z0, z1 = p_start_W[:, 2:3], p_end_W[:, 2:3]
-    apex = np.maximum(z0, z1) + apex_m
+    s = np.minimum(progress, 1.0)[:, None]                          # (4, 1), progress >= 0
+    delta = p_end_W - p_start_W
+    p = p_start_W + delta * (s * s * (3.0 - 2.0 * s))
+    v = delta * (6.0 * s * (1.0 - s) / swing_s)
+    # Vertical: the first half rises from z0 to the apex, the second falls to z1.
     rising = s < 0.5
-    u = np.where(rising, 2 * s, 2 * s - 1)
-    h, dh = 3 * u**2 - 2 * u**3, (6 * u - 6 * u**2) * (2.0 / swing_s)
-    p[:, 2:3] = np.where(rising, z0 + (apex - z0) * h, apex + (z1 - apex) * h)
-    v[:, 2:3] = np.where(rising, (apex - z0) * dh, (z1 - apex) * dh)
+    u = 2.0 * s - (~rising)                                          # phase within the half, [0, 1)
+    apex = np.maximum(p_start_W[:, 2:3], p_end_W[:, 2:3]) + apex_m
+    z_from = np.where(rising, p_start_W[:, 2:3], apex)
+    z_to = np.where(rising, apex, p_end_W[:, 2:3])
+    p[:, 2:3] = z_from + (z_to - z_from) * (u * u * (3.0 - 2.0 * u))
+    v[:, 2:3] = (z_to - z_from) * (12.0 * u * (1.0 - u) / swing_s)
     return p, v
 
 

@@ -174,7 +174,7 @@ def _settle(params: Params, robot: Robot, data: mujoco.MjData, q_diag: np.ndarra
     """Stand on all four feet under the same MPC for sim.settle_s, then zero the clock."""
     standing = dataclasses.replace(params, gait=dataclasses.replace(params.gait, kind="stand"))
     controller = LocomotionController(standing, q_diag=q_diag, torque_limit_Nm=robot.torque_limit_Nm)
-    n = int(round(params.sim.settle_s / params.sim.control_tick_s))
+    n = round(params.sim.settle_s / params.sim.control_tick_s)
     for tick in range(n):
         out = controller.step(observe(robot, data, tick), np.zeros(2))
         data.ctrl[actuators] = out.tau_Nm

@@ -1,0 +1,72 @@
+"""Controller speed, measured in one run.
+
+    .venv/bin/python bench/bench_controller.py [--params params.yaml] [--repeats 5]
+
+Prints, from the same process and the same rollouts:
+  * median MPC build + solve time at the configured horizon (target <= 0.5 ms);
+  * wall time of a 2 s closed-loop rollout (median over repeats);
+  * wall time of replaying that rollout's recorded joint torques open loop through
+    MuJoCo for the same number of steps (mujoco.rollout: the cost of the physics alone);
+  * their ratio (target <= 4).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import mujoco
+import numpy as np
+from mujoco import rollout as mj_rollout
+
+from quad.config import load_params, q_from_set
+from quad.robot.model import Robot, load_model
+from quad.sim.rollout import rollout, stand_pose
+
+
+def replay_wall_s(params, tau_Nm: np.ndarray) -> float:
+    """Open-loop replay of per-tick torques (T, 12) from the same standing start; returns wall s."""
+    sim = params.sim
+    model = load_model(sim.control_tick_s / sim.physics_steps_per_tick)
+    data = mujoco.MjData(model)
+    robot = Robot(model)
+    stand_pose(robot, data, base_height_m=params.mpc.desired_height_m - params.robot.com_B_m[2])
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    state0 = np.empty(mujoco.mj_stateSize(model, spec))
+    mujoco.mj_getState(model, data, state0, spec)
+    ctrl = np.zeros((tau_Nm.shape[0], model.nu))
+    ctrl[:, robot.actuator_idx.ravel()] = tau_Nm
+    ctrl = np.repeat(ctrl, sim.physics_steps_per_tick, axis=0)
+    start = time.perf_counter()
+    mj_rollout.rollout(model, data, state0[None], ctrl[None])
+    return time.perf_counter() - start
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--params", default="params.yaml")
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--q", default="reference")
+    args = ap.parse_args()
+    params = load_params(args.params)
+    q = np.array(q_from_set(params, args.q))
+    rollout(params=params, q_diag=q, command_xy=(0.5, 0.3), duration_s=0.5)  # warm caches
+    walls, raws, solves = [], [], []
+    for i in range(args.repeats):
+        command = ((0.5, 0.3), (0.7, 0.0), (0.0, -0.6), (-0.35, 0.3), (0.0, 0.0))[i % 5]
+        result = rollout(params=params, q_diag=q, command_xy=command, duration_s=2.0)
+        walls.append(result.wall_s)
+        raws.append(replay_wall_s(params, result.tau_Nm))
+        solves.append(result.mpc_solve_s)
+    solve_ms = float(np.median(np.concatenate(solves)) * 1e3)
+    wall, raw = float(np.median(walls)), float(np.median(raws))
+    ticks = len(result.time_s)
+    print(f"horizon {params.mpc.horizon_steps}, {ticks} ticks per 2 s rollout, {args.repeats} rollouts, Q={args.q}")
+    print(f"MPC build+solve median      {solve_ms:8.3f} ms   (target <= 0.5)")
+    print(f"closed-loop 2 s rollout     {wall * 1e3:8.1f} ms   ({wall / ticks * 1e6:.0f} us per tick)")
+    print(f"open-loop physics replay    {raw * 1e3:8.1f} ms   ({raw / ticks * 1e6:.0f} us per tick)")
+    print(f"rollout / physics ratio     {wall / raw:8.2f}      (target <= 4)")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,142 @@
+import dataclasses
+
+import numpy as np
+import osqp
+import pytest
+import scipy.sparse as sp
+
+from quad.control import srbd
+from quad.control.gait import Gait
+from quad.control.mpc import ConvexMpc, condense, condense_reference
+
+INERTIA = np.diag([0.19, 0.49, 0.53])
+FEET = np.array([[0.19, 0.14, 0.0], [0.19, -0.14, 0.0], [-0.19, 0.14, 0.0], [-0.19, -0.14, 0.0]])
+
+
+def _problem(rng, n_steps, all_random_contacts=True):
+    x0 = np.concatenate([rng.normal(size=12) * 0.05, [9.81]])
+    x0[5] += 0.27
+    x_ref = np.zeros((n_steps, 12))
+    x_ref[:, 5] = 0.27
+    x_ref[:, 9] = rng.uniform(-0.7, 0.7)
+    x_ref[:, 10] = rng.uniform(-0.6, 0.6)
+    r = FEET[None] - x0[3:6] + rng.normal(size=(n_steps, 4, 3)) * 0.02
+    contacts = rng.random((n_steps, 4)) < 0.6 if all_random_contacts else None
+    return dict(x0=x0, x_ref=x_ref, r_W=r, contacts=contacts, yaw=rng.uniform(-np.pi, np.pi),
+                q_diag=rng.uniform(0.1, 100, 12))
+
+
+def _strict(params):
+    """MPC config solved to high accuracy (for comparisons with a reference)."""
+    o = dataclasses.replace(params.mpc.osqp, eps_abs=1e-9, eps_rel=1e-9, max_iter=200000)
+    return dataclasses.replace(params.mpc, osqp=o)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_condensed_fast_path_equals_plain_construction(seed):
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(2, 9))
+    prob = _problem(rng, n)
+    kw = dict(r_weight=1e-5, mass_kg=15.098, inertia_B=INERTIA, dt=0.0234)
+    fast, plain = condense(**prob, **kw), condense_reference(**prob, **kw)
+    np.testing.assert_array_equal(fast.columns, plain.columns)
+    np.testing.assert_allclose(fast.P, plain.P, rtol=1e-10, atol=1e-12 * np.abs(plain.P).max())
+    np.testing.assert_allclose(fast.q, plain.q, rtol=1e-10, atol=1e-12 * np.abs(plain.q).max())
+
+
+def _sparse_reference_forces(prob, mpc_cfg, mass, inertia):
+    """The same MPC in the sparse form: states and all forces as variables, dynamics as equalities,
+    swing forces pinned to zero by their bounds. Returns the (N, 4, 3) forces."""
+    n = prob["x_ref"].shape[0]
+    a_c = srbd.continuous_a(prob["yaw"])
+    a_d, b_d = srbd.discretise(a_c, srbd.continuous_b(prob["r_W"], prob["yaw"], mass, inertia), mpc_cfg.step_s)
+    nx, nu = 13, 12
+    n_var = n * nx + n * nu
+    q_state = np.append(prob["q_diag"], 0.0)
+    P = sp.diags(np.concatenate([np.tile(q_state, n), np.full(n * nu, mpc_cfg.r_weight)]))
+    x_ref = np.hstack([prob["x_ref"], np.zeros((n, 1))])
+    q = np.concatenate([-(np.tile(q_state, n) * x_ref.ravel()), np.zeros(n * nu)])
+    rows, lo, hi = [], [], []
+    for k in range(n):  # x(k+1) - A x(k) - B u(k) = 0, x(0) given
+        row = np.zeros((nx, n_var))
+        row[:, k * nx:(k + 1) * nx] = np.eye(nx)
+        if k > 0:
+            row[:, (k - 1) * nx:k * nx] = -a_d
+        row[:, n * nx + k * nu:n * nx + (k + 1) * nu] = -b_d[k]
+        rows.append(row)
+        rhs = a_d @ prob["x0"] if k == 0 else np.zeros(nx)
+        lo.append(rhs)
+        hi.append(rhs)
+    mu = mpc_cfg.friction_coefficient
+    for k in range(n):
+        for leg in range(4):
+            col = n * nx + k * nu + 3 * leg
+            on = prob["contacts"][k, leg]
+            for coeffs in ([1, 0, -mu], [-1, 0, -mu], [0, 1, -mu], [0, -1, -mu]):
+                row = np.zeros((1, n_var))
+                row[0, col:col + 3] = coeffs
+                rows.append(row)
+                lo.append([-np.inf])
+                hi.append([0.0])
+            row = np.zeros((3, n_var))
+            row[:, col:col + 3] = np.eye(3)
+            rows.append(row)
+            lo.append([-np.inf, -np.inf, mpc_cfg.force_z_min_N] if on else [0.0, 0.0, 0.0])
+            hi.append([np.inf, np.inf, mpc_cfg.force_z_max_N] if on else [0.0, 0.0, 0.0])
+    A = sp.csc_matrix(np.vstack(rows))
+    solver = osqp.OSQP()
+    solver.setup(P=sp.csc_matrix(P), q=q, A=A, l=np.concatenate(lo), u=np.concatenate(hi), verbose=False,
+                 eps_abs=1e-10, eps_rel=1e-10, max_iter=400000, polishing=True)
+    res = solver.solve()
+    assert res.info.status == "solved"
+    return res.x[n * nx:].reshape(n, 4, 3)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_condensed_solution_matches_sparse_formulation(params, seed):
+    rng = np.random.default_rng(100 + seed)
+    prob = _problem(rng, int(rng.integers(3, 8)))
+    cfg = _strict(params)
+    mpc = ConvexMpc(params.robot, cfg)
+    sol = mpc.solve(**prob)
+    assert sol.ok
+    ref = _sparse_reference_forces(prob, cfg, params.robot.mass_kg, np.diag(params.robot.inertia_B_kgm2))
+    np.testing.assert_allclose(sol.forces_W, ref, atol=1e-3 * max(1.0, np.abs(ref).max()))
+
+
+def test_solution_respects_cone_bounds_and_swing(params):
+    """Closed-loop-like problems at the default (loose) accuracy."""
+    rng = np.random.default_rng(7)
+    gait = Gait.from_config(params.gait, params.ticks_per_mpc)
+    mpc = ConvexMpc(params.robot, params.mpc)
+    mu, fz_max = params.mpc.friction_coefficient, params.mpc.force_z_max_N
+    for i in range(40):
+        prob = _problem(rng, params.mpc.horizon_steps, all_random_contacts=False)
+        prob["contacts"] = gait.horizon_contacts(13 * i, params.mpc.horizon_steps)
+        sol = mpc.solve(**prob)
+        assert sol.ok, sol.status
+        f = sol.forces_W
+        swing = ~prob["contacts"]
+        assert np.all(f[swing] == 0.0)
+        fz = f[..., 2]
+        assert np.all(fz >= params.mpc.force_z_min_N) and np.all(fz <= fz_max)
+        assert np.all(np.abs(f[..., 0]) <= mu * fz)
+        assert np.all(np.abs(f[..., 1]) <= mu * fz)
+        assert np.all(fz[prob["contacts"]].sum() > 0)
+
+
+def test_failed_solve_keeps_previous_forces_and_counts(params):
+    rng = np.random.default_rng(9)
+    prob = _problem(rng, params.mpc.horizon_steps, all_random_contacts=False)
+    prob["contacts"] = np.ones((params.mpc.horizon_steps, 4), dtype=bool)
+    mpc = ConvexMpc(params.robot, params.mpc)
+    good = mpc.solve(**prob)
+    assert good.ok and mpc.failures == 0
+    starved = dataclasses.replace(params.mpc, osqp=dataclasses.replace(params.mpc.osqp, max_iter=1,
+                                                                         check_termination=1))
+    mpc.cfg = starved
+    mpc._solvers.clear()
+    prob["x0"] = prob["x0"] + 0.05
+    bad = mpc.solve(**prob)
+    assert not bad.ok and mpc.failures == 1
+    np.testing.assert_array_equal(bad.forces_W[:-1], good.forces_W[1:])
