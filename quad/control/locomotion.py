@@ -18,7 +18,7 @@ import dataclasses
 import numpy as np
 
 from quad.config import Params
-from quad.control import stance, swing
+from quad.control import kernels, stance, swing
 from quad.control.gait import Gait
 from quad.control.mpc import ConvexMpc
 from quad.control.types import ControlOutput, Observation
@@ -104,34 +104,21 @@ class LocomotionController:
         st.liftoff_W[lifted] = obs.p_foot_W[lifted]
         st.was_contact = contact
 
-        ground_z = np.where(contact, obs.p_foot_W[:, 2], st.liftoff_W[:, 2])
-        to_touchdown_s = ((gait.cycle_ticks - since_touchdown) % gait.cycle_ticks) * self.tick_s
-        foothold_W = self._footholds(obs, x, v_cmd_W, to_touchdown_s, ground_z)
-
         solved = tick % self.ticks_per_mpc == 0
         if solved:
             self._solve_mpc(obs, x, v_cmd_W, ref)
         forces_W = st.forces_W * contact[:, None]
 
-        p_swing, v_swing = swing.trajectory(
-            p_start_W=st.liftoff_W, p_end_W=foothold_W, progress=gait.swing_progress_from(since_touchdown),
-            swing_s=gait.swing_ticks * self.tick_s, apex_m=p.swing.apex_height_m)
-        c = contact[:, None]
-        p_des = np.where(c, obs.p_foot_W, p_swing)
-        v_plan = np.where(c, 0.0, v_swing)
-        f_swing = swing.pd_force(p_des_W=p_swing, v_des_W=v_swing, p_W=obs.p_foot_W, v_W=obs.v_foot_W,
-                                 R_WB=obs.R_WB, kp_B=self.kp_B, kd_B=self.kd_B)
-        f_stance = stance.jtf_foot_forces(forces_W=forces_W, v_foot_W=obs.v_foot_W,
-                                          kd_N_s_per_m=p.stance.kd_N_s_per_m)
-        tau = stance.joint_torques(obs.J_leg_W, np.where(c, f_stance, f_swing))
-        # Damping is fed forward at the joint velocity the plan expects: base moving at the
-        # commanded velocity without rotating, stance feet still, swing feet on their trajectory.
-        # (The measured base velocity would cancel the joints' physical damping of oscillations.)
-        qvel_base_plan = np.concatenate([v_cmd_W, np.zeros(3)])
-        qd_plan = stance.planned_joint_velocity(J_leg_W=obs.J_leg_W, J_base_W=obs.J_base_W,
-                                                qvel_base=qvel_base_plan, v_foot_plan_W=v_plan, qd_measured=obs.qd)
-        tau = tau.ravel() + obs.tau_bias + p.robot.joint_damping_Nms_per_rad * qd_plan.ravel()
-        tau = np.clip(tau, -self.torque_limit_Nm, self.torque_limit_Nm)
+        tau = np.empty(12)
+        p_des = np.empty((4, 3))
+        foothold_W = np.empty((4, 3))
+        sw = p.swing
+        kernels.leg_control(
+            contact, obs.p_foot_W, obs.v_foot_W, obs.p_hip_W, st.liftoff_W, since_touchdown, x[9:12], v_cmd_W,
+            obs.R_WB, forces_W, obs.J_leg_W, obs.J_base_W, obs.qd, obs.tau_bias, gait.cycle_ticks,
+            gait.stance_ticks, self.tick_s, sw.raibert_gain_s, sw.foothold_max_offset_m, sw.apex_height_m,
+            self.kp_B, self.kd_B, p.stance.kd_N_s_per_m, p.robot.joint_damping_Nms_per_rad,
+            self.torque_limit_Nm, tau, p_des, foothold_W)
 
         st.p_xy_des_W = st.p_xy_des_W + v_cmd_W[:2] * self.tick_s
         return ControlOutput(tau_Nm=tau, forces_W=forces_W, contact=contact, p_foot_des_W=p_des,
@@ -172,3 +159,36 @@ class LocomotionController:
         st.mpc_failures = self.mpc.failures
         st.last_status = sol.status
         st.last_solve_s = sol.solve_s
+
+
+def reference_leg_control(controller: LocomotionController, obs: Observation, v_cmd_W: np.ndarray,
+                          x: np.ndarray, forces_W: np.ndarray, since_touchdown: np.ndarray):
+    """The per-tick leg control of :func:`quad.control.kernels.leg_control`, written with the
+    pure numpy functions of swing.py and stance.py; the plain reference the kernel is tested
+    against. Returns (tau (12,), p_des (4, 3), foothold (4, 3))."""
+    st, p, gait = controller.state, controller.params, controller.gait
+    tick_s = controller.tick_s
+    contact = since_touchdown < gait.stance_ticks
+    ground_z = np.where(contact, obs.p_foot_W[:, 2], st.liftoff_W[:, 2])
+    to_touchdown_s = ((gait.cycle_ticks - since_touchdown) % gait.cycle_ticks) * tick_s
+    sw = p.swing
+    foothold_W = swing.footholds(p_hip_W=obs.p_hip_W, v_W=x[9:12], v_cmd_W=v_cmd_W, time_ahead_s=to_touchdown_s,
+                                 stance_s=gait.stance_ticks * tick_s, gain_s=sw.raibert_gain_s,
+                                 max_offset_m=sw.foothold_max_offset_m, ground_z_m=ground_z)
+    p_swing, v_swing = swing.trajectory(p_start_W=st.liftoff_W, p_end_W=foothold_W,
+                                        progress=gait.swing_progress_from(since_touchdown),
+                                        swing_s=gait.swing_ticks * tick_s, apex_m=sw.apex_height_m)
+    c = contact[:, None]
+    f_swing = swing.pd_force(p_des_W=p_swing, v_des_W=v_swing, p_W=obs.p_foot_W, v_W=obs.v_foot_W, R_WB=obs.R_WB,
+                             kp_B=controller.kp_B, kd_B=controller.kd_B)
+    f_stance = stance.jtf_foot_forces(forces_W=forces_W, v_foot_W=obs.v_foot_W, kd_N_s_per_m=p.stance.kd_N_s_per_m)
+    tau = stance.joint_torques(obs.J_leg_W, np.where(c, f_stance, f_swing))
+    # Damping is fed forward at the joint velocity the plan expects: base moving at the commanded
+    # velocity without rotating, stance feet still, swing feet on their trajectory. (The measured
+    # base velocity would cancel the joints' physical damping of oscillations.)
+    qd_plan = stance.planned_joint_velocity(J_leg_W=obs.J_leg_W, J_base_W=obs.J_base_W,
+                                            qvel_base=np.concatenate([v_cmd_W, np.zeros(3)]),
+                                            v_foot_plan_W=np.where(c, 0.0, v_swing), qd_measured=obs.qd)
+    tau = tau.ravel() + obs.tau_bias + p.robot.joint_damping_Nms_per_rad * qd_plan.ravel()
+    return (np.clip(tau, -controller.torque_limit_Nm, controller.torque_limit_Nm), np.where(c, obs.p_foot_W, p_swing),
+            foothold_W)

@@ -6,7 +6,9 @@
            f = 0                                                on swing feet
 
 Condensing writes the stacked states as X = A_qp x0 + B_qp U, so U is the only
-decision variable. Swing-foot forces are fixed to zero, so their columns are
+decision variable. The structure of the SRBD (A_c^3 = 0, A_c^2 B_c = 0) gives every
+block of B_qp in closed form; :func:`condense` uses it (compiled with numba) and
+:func:`condense_reference` builds the same QP from explicit matrix powers. Swing-foot forces are fixed to zero, so their columns are
 removed from B_qp: in a trot the QP has half the variables (90 at N = 15).
 
 The friction pyramid is in the world frame (flat ground), so the constraint
@@ -23,12 +25,12 @@ positions minus the reference COM); A_d uses the reference yaw.
 from __future__ import annotations
 
 import dataclasses
-import functools
 import time
 
 import numpy as np
 import osqp
 import scipy.sparse as sp
+from numba import njit
 
 from quad.config import MpcConfig, RobotConfig
 from quad.control import srbd
@@ -62,61 +64,116 @@ class CondensedQp:
 
 def condense(*, x0: np.ndarray, x_ref: np.ndarray, r_W: np.ndarray, contacts: np.ndarray, yaw: float,
              q_diag: np.ndarray, r_weight: float, mass_kg: float, inertia_B: np.ndarray, dt: float) -> CondensedQp:
-    """Condensed QP of eq. 9-10 (fast path; :func:`condense_reference` is the plain one).
+    """Condensed QP of eq. 9-10 (compiled fast path; :func:`condense_reference` is the plain one).
 
     x0 (13,); x_ref (N, 12): references of x(1)..x(N); r_W (N, 4, 3); contacts (N, 4) bool;
-    q_diag (12,) the Q diagonal in eq. 6 order.
-
-    Block (k, j) of B_qp is A_d^(k-j) B_d(j) = B_d(j) + (k-j) dt A_c B_d(j) for k >= j, exactly,
-    since A_c^2 B_d = 0. With b = B_d's column of a variable and a = A_c B_d's, and the same Q at
-    every step, the Hessian is a sum of four (n, n) Gram matrices weighted by closed-form sums
-    over the horizon (S0, S1, S2 of :func:`_lag_sums`); no (12N, n) matrix is formed.
+    q_diag (12,) the Q diagonal in eq. 6 order; inertia_B (3, 3) diagonal.
     """
-    n_steps = x_ref.shape[0]
-    a_c = srbd.continuous_a(yaw)
-    b_c = srbd.continuous_b(r_W, yaw, mass_kg, inertia_B)                # (N, 13, 12)
-    _, b_d = srbd.discretise(a_c, b_c, dt)
-    x_free = srbd.free_response(a_c, dt, x0, n_steps)                    # (N, 13)
-    columns = np.flatnonzero(np.repeat(np.asarray(contacts, dtype=bool).ravel(), 3))
-    step_of_col, input_of_col = np.divmod(columns, 12)
-    b = b_d[step_of_col, :12, input_of_col]                              # (n, 12)
-    a = (a_c[:12] @ b_d)[step_of_col, :, input_of_col]                   # (n, 12)
-    q = np.asarray(q_diag, dtype=float)
-    bq, aq = b * q, a * q
-    s0, s1, s2 = _lag_sums(step_of_col.tobytes(), n_steps, dt)
-    cross = s1 * (bq @ a.T)
-    hessian = s0 * (bq @ b.T) + cross + cross.T + s2 * (aq @ a.T)
-    hessian.flat[:: columns.size + 1] += r_weight
-    # Gradient B_s' Q (X_free - X_ref), with the same split: E_M (n, 12) and E_T (n, 12).
-    error = x_free[:, :12] - np.asarray(x_ref, dtype=float)              # (N, 12)
-    lag = np.arange(n_steps)[:, None] - step_of_col[None, :]             # (N, n)
-    after = lag >= 0
-    e_m = after.T.astype(float) @ error
-    e_t = (np.where(after, lag, 0) * dt).T @ error
-    gradient = (bq * e_m).sum(axis=1) + (aq * e_t).sum(axis=1)
+    contacts = np.ascontiguousarray(contacts, dtype=np.bool_)
+    columns = np.flatnonzero(np.repeat(contacts.ravel(), 3))
+    hessian, gradient = _condense_kernel(
+        np.ascontiguousarray(x0, dtype=float), np.ascontiguousarray(x_ref, dtype=float),
+        np.ascontiguousarray(r_W, dtype=float), columns, float(yaw), np.ascontiguousarray(q_diag, dtype=float),
+        float(r_weight), float(mass_kg), np.linalg.inv(inertia_B), float(dt))
     return CondensedQp(P=hessian, q=gradient, columns=columns)
 
 
-@functools.lru_cache(maxsize=256)
-def _lag_sums(step_of_col_bytes: bytes, n_steps: int, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Sums over k = max(j_c, j_d) .. N-1 of 1, (k - j_d) dt and (k - j_c)(k - j_d) dt^2: each (n, n).
+@njit(cache=True)
+def _condense_kernel(x0, x_ref, r_W, columns, yaw, q, r_weight, mass, inv_inertia_B, dt):
+    """Hessian (n, n) and gradient (n,) of the condensed QP over the stance forces ``columns``.
 
-    Depends only on which step each variable belongs to, so it is cached by that pattern
-    (a periodic gait has a handful). The arrays are read-only.
+    For variable c (step j, leg l, axis i), with m = I_W^-1 (r_jl x e_i) and A_c B_c = [R_z^T m; e_i/m; 0; 0]:
+    B_d e_c = b_c = [R_z^T m dt^2/2, e_i dt^2/(2 mass), m dt, e_i dt/mass] and A_c B_d e_c = a_c =
+    [R_z^T m dt, e_i dt/mass, 0, 0]. Block (k, j) of B_qp is b + (k - j) dt a for k >= j (exact, A_c^2 B_d = 0),
+    so P = S0 o (b Q b') + S1 o (b Q a') + (S1 o (b Q a'))' + S2 o (a Q a') + r I with S0, S1, S2 sums over
+    k = max(j_c, j_d) .. N-1 of 1, (k - j_d) dt and (k - j_c)(k - j_d) dt^2.
     """
-    step_of_col = np.frombuffer(step_of_col_bytes, dtype=np.int64)
-    j_c = step_of_col[:, None].astype(float)
-    j_d = step_of_col[None, :].astype(float)
-    first = np.maximum(j_c, j_d)
-    count = n_steps - first
-    tri = count * (count - 1) / 2.0
-    lag_c, lag_d = first - j_c, first - j_d
-    s0 = count
-    s1 = (count * lag_d + tri) * dt
-    s2 = (count * lag_c * lag_d + (lag_c + lag_d) * tri + (count - 1) * count * (2 * count - 1) / 6.0) * dt * dt
-    for s in (s0, s1, s2):
-        s.flags.writeable = False
-    return s0, s1, s2
+    n_steps = x_ref.shape[0]
+    n = columns.size
+    c, s = np.cos(yaw), np.sin(yaw)
+    rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    inv_i_w = rz @ inv_inertia_B @ rz.T
+    b = np.zeros((n, 12))
+    a = np.zeros((n, 12))
+    step = np.empty(n, dtype=np.int64)
+    cr = np.empty(3)
+    for v in range(n):
+        col = columns[v]
+        j, rem = col // 12, col % 12
+        leg, axis = rem // 3, rem % 3
+        step[v] = j
+        rx, ry, rz_ = r_W[j, leg, 0], r_W[j, leg, 1], r_W[j, leg, 2]
+        if axis == 0:    # r x e_x
+            cr[0], cr[1], cr[2] = 0.0, rz_, -ry
+        elif axis == 1:  # r x e_y
+            cr[0], cr[1], cr[2] = -rz_, 0.0, rx
+        else:            # r x e_z
+            cr[0], cr[1], cr[2] = ry, -rx, 0.0
+        for i in range(3):
+            m_i = inv_i_w[i, 0] * cr[0] + inv_i_w[i, 1] * cr[1] + inv_i_w[i, 2] * cr[2]
+            b[v, 6 + i] = m_i * dt
+        for i in range(3):  # R_z^T m
+            rm_i = rz[0, i] * b[v, 6] + rz[1, i] * b[v, 7] + rz[2, i] * b[v, 8]   # = (R_z^T m)_i dt
+            a[v, i] = rm_i
+            b[v, i] = rm_i * dt / 2.0
+        b[v, 3 + axis] = dt * dt / (2.0 * mass)
+        b[v, 9 + axis] = dt / mass
+        a[v, 3 + axis] = dt / mass
+    bq = b * q
+    aq = a * q
+    b_t = np.ascontiguousarray(b.T)
+    a_t = np.ascontiguousarray(a.T)
+    g_bb = bq @ b_t
+    g_ba = bq @ a_t
+    g_aa = aq @ a_t
+    # Horizon sums per pair of steps (N, N): S0 = count, S1[ju, jw] = sum (k - jw) dt, S2.
+    s0 = np.empty((n_steps, n_steps))
+    s1 = np.empty((n_steps, n_steps))
+    s2 = np.empty((n_steps, n_steps))
+    for ju in range(n_steps):
+        for jw in range(n_steps):
+            first = max(ju, jw)
+            cnt = n_steps - first
+            tri = cnt * (cnt - 1) / 2.0
+            lu, lw = first - ju, first - jw
+            s0[ju, jw] = cnt
+            s1[ju, jw] = (cnt * lw + tri) * dt
+            s2[ju, jw] = (cnt * lu * lw + (lu + lw) * tri + (cnt - 1) * cnt * (2 * cnt - 1) / 6.0) * dt * dt
+    hessian = np.empty((n, n))
+    for u in range(n):
+        ju = step[u]
+        for w in range(u, n):
+            jw = step[w]
+            h = s0[ju, jw] * g_bb[u, w] + s1[ju, jw] * g_ba[u, w] + s1[jw, ju] * g_ba[w, u] + s2[ju, jw] * g_aa[u, w]
+            hessian[u, w] = h
+            hessian[w, u] = h
+        hessian[u, u] += r_weight
+    # Free response x(k) = x0 + t A x0 + t^2/2 A^2 x0 and its error against the reference.
+    ax0 = np.zeros(13)
+    ax0[0:3] = rz.T @ x0[6:9]
+    ax0[3:6] = x0[9:12]
+    ax0[11] = -x0[12]
+    a2x0 = np.zeros(13)
+    a2x0[5] = -x0[12]
+    error = np.empty((n_steps, 12))
+    for k in range(n_steps):
+        t = dt * (k + 1)
+        for i in range(12):
+            error[k, i] = x0[i] + t * ax0[i] + t * t / 2.0 * a2x0[i] - x_ref[k, i]
+    # Suffix sums over k >= j of e_k and (k - j) dt e_k, for each step j.
+    e_m = np.zeros((n_steps + 1, 12))
+    e_t = np.zeros((n_steps + 1, 12))
+    for j in range(n_steps - 1, -1, -1):
+        for i in range(12):
+            e_m[j, i] = e_m[j + 1, i] + error[j, i]
+            e_t[j, i] = e_t[j + 1, i] + e_m[j + 1, i] * dt
+    gradient = np.empty(n)
+    for v in range(n):
+        acc = 0.0
+        for i in range(12):
+            acc += bq[v, i] * e_m[step[v], i] + aq[v, i] * e_t[step[v], i]
+        gradient[v] = acc
+    return hessian, gradient
 
 
 def condense_reference(*, x0: np.ndarray, x_ref: np.ndarray, r_W: np.ndarray, contacts: np.ndarray, yaw: float,

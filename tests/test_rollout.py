@@ -1,0 +1,118 @@
+import dataclasses
+
+import mujoco
+import numpy as np
+import pytest
+
+from quad.config import q_from_set
+from quad.control.locomotion import LocomotionController
+from quad.robot.model import Robot, load_model
+from quad.sim.rollout import observe, rollout, rollout_ticks, stand_pose
+
+
+@pytest.fixture(scope="module")
+def walk(params):
+    q = np.array(q_from_set(params, "reference"))
+    return rollout(params=params, q_diag=q, command_xy=(0.5, -0.3), duration_s=1.0)
+
+
+def _standing(params):
+    model = load_model(params.sim.control_tick_s)
+    data = mujoco.MjData(model)
+    robot = Robot(model)
+    stand_pose(robot, data, base_height_m=params.mpc.desired_height_m - params.robot.com_B_m[2])
+    return robot, data
+
+
+def test_same_inputs_same_bytes(params, walk):
+    q = np.array(q_from_set(params, "reference"))
+    again = rollout(params=params, q_diag=q, command_xy=(0.5, -0.3), duration_s=1.0)
+    for field in dataclasses.fields(walk):
+        if field.name in ("wall_s", "mpc_solve_s"):  # timings
+            continue
+        a, b = getattr(walk, field.name), getattr(again, field.name)
+        if isinstance(a, np.ndarray):
+            assert a.tobytes() == b.tobytes(), field.name
+        else:
+            assert a == b, field.name
+
+
+def test_starts_standing_and_runs_whole_cycles(params, walk):
+    assert len(walk.time_s) == rollout_ticks(params, 1.0)
+    assert len(walk.time_s) % (params.gait.cycle_segments * params.ticks_per_mpc) == 0
+    x0 = walk.state[0]
+    assert x0[5] == pytest.approx(params.mpc.desired_height_m, abs=2e-3)
+    assert np.abs(x0[[0, 1, 2, 6, 7, 8, 9, 10, 11]]).max() < 1e-6
+    assert walk.mpc_state.shape == (len(walk.time_s) // params.ticks_per_mpc, 12)
+    np.testing.assert_array_equal(walk.mpc_state, walk.state[:: params.ticks_per_mpc])
+
+
+def test_swing_feet_carry_no_force_and_cone_holds(params, walk):
+    swing = ~walk.contact
+    assert swing.any()
+    assert np.all(walk.forces_W[swing] == 0.0)
+    f = walk.forces_W[walk.contact]
+    mu = params.mpc.friction_coefficient
+    assert np.all(np.abs(f[:, 0]) <= mu * f[:, 2]) and np.all(np.abs(f[:, 1]) <= mu * f[:, 2])
+    assert np.all(f[:, 2] <= params.mpc.force_z_max_N)
+
+
+def test_joint_torques_within_actuator_limits(params, walk):
+    robot, _ = _standing(params)
+    assert np.all(np.abs(walk.tau_Nm) <= robot.torque_limit_Nm + 1e-12)
+    np.testing.assert_allclose(robot.torque_limit_Nm, np.tile([23.7, 23.7, 45.43], 4))
+
+
+def test_fall_ends_rollout_early(params):
+    tight = dataclasses.replace(params, sim=dataclasses.replace(params.sim, fall_height_m=0.35))
+    r = rollout(params=tight, q_diag=np.array(q_from_set(params, "reference")), command_xy=(0, 0), duration_s=1.0)
+    assert r.fell and r.fall_time_s == 0.0 and len(r.time_s) == 1
+    assert r.planned_duration_s == pytest.approx(rollout_ticks(params, 1.0) * params.sim.control_tick_s)
+
+
+def test_bad_command_is_rejected(params):
+    with pytest.raises(ValueError, match="command_xy"):
+        rollout(params=params, q_diag=np.ones(12), command_xy=(float("nan"), 0.0), duration_s=0.5)
+
+
+def test_controller_step_is_deterministic_and_does_not_alias(params):
+    robot, data = _standing(params)
+    q = np.array(q_from_set(params, "reference"))
+    obs = observe(robot, data, 0)
+    outs = []
+    for _ in range(2):
+        ctrl = LocomotionController(params, q_diag=q, torque_limit_Nm=robot.torque_limit_Nm)
+        outs.append(ctrl.step(obs, np.array([0.3, 0.1])))
+    for field in dataclasses.fields(outs[0]):
+        a, b = getattr(outs[0], field.name), getattr(outs[1], field.name)
+        assert np.array_equal(a, b), field.name
+    # Observation arrays are copies, not views of MjData.
+    sim_buffers = [data.qpos, data.qvel, data.xmat, data.site_xpos, data.xpos, data.qfrc_bias]
+    for field in dataclasses.fields(obs):
+        value = getattr(obs, field.name)
+        if isinstance(value, np.ndarray):
+            assert not any(np.shares_memory(value, buf) for buf in sim_buffers), field.name
+    before = obs.p_foot_W.copy()
+    mujoco.mj_step(robot.model, data)
+    np.testing.assert_array_equal(obs.p_foot_W, before)
+    # Outputs do not alias the controller's own state.
+    st = ctrl.state
+    for field in dataclasses.fields(outs[1]):
+        value = getattr(outs[1], field.name)
+        if isinstance(value, np.ndarray):
+            for mem in (st.forces_W, st.liftoff_W, st.p_xy_des_W):
+                assert not np.shares_memory(value, mem), field.name
+
+
+def test_observation_frames(params):
+    robot, data = _standing(params)
+    data.qvel[3:6] = [0.0, 0.0, 0.5]  # body-frame yaw rate
+    data.qpos[3:7] = [np.cos(0.3), np.sin(0.3), 0.0, 0.0]  # rolled 0.6 rad about x
+    mujoco.mj_forward(robot.model, data)
+    obs = observe(robot, data, 0)
+    assert obs.rpy[0] == pytest.approx(0.6)
+    # world-frame angular velocity = R * body-frame
+    np.testing.assert_allclose(obs.w_W, obs.R_WB @ np.array([0.0, 0.0, 0.5]))
+    # foot Jacobian reproduces foot velocities
+    np.testing.assert_allclose(obs.v_foot_W, (obs.J_base_W @ obs.qvel_base) + (obs.J_leg_W @ obs.qd.reshape(4, 3, 1))[..., 0],
+                               atol=1e-12)
