@@ -28,8 +28,20 @@ swing:
   kd_B_Ns_per_m: [7.0, 7.0, 7.0]
 
 stance:
-  kind: jtf                         # tau = J^T R^T f (eq. 14)
-  kd_N_s_per_m: 2.0                 # light damping of stance-foot velocity
+  kind: jtf                         # jtf: tau = J^T R^T f (eq. 14) | wbic: whole-body impulse control
+  kd_N_s_per_m: 2.0                 # jtf: light damping of stance-foot velocity
+  wbic:
+    kp_orientation: 300.0           # 1/s^2
+    kd_orientation: 20.0            # 1/s
+    kp_position: 100.0              # 1/s^2
+    kd_position: 10.0               # 1/s
+    kp_swing: 500.0                 # 1/s^2
+    kd_swing: 20.0                  # 1/s
+    weight_floating_base: [1000.0, 1000.0, 1000.0, 1000.0, 1000.0, 1000.0]
+    weight_reaction_force: 1.0
+    kp_joint_Nm_per_rad: [3.0, 3.0, 3.0]
+    kd_joint_Nms_per_rad: [0.5, 0.5, 0.5]
+    pinv_damping: 1.0e-6
 
 mpc:
   horizon_steps: 15                 # Table I
@@ -43,6 +55,7 @@ mpc:
   osqp:
     eps_abs: 1.0e-3
     eps_rel: 1.0e-3
+    rho: 0.1
     max_iter: 200
     adaptive_rho_interval: 25
     scaling: 0

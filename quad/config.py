@@ -80,15 +80,37 @@ class SwingConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class WbicConfig:
+    """Whole-body impulse control (quad.control.wbic): task gains, QP weights, joint PD."""
+
+    kp_orientation: float = param("1/s^2", 0.0, 1e4, "body orientation task stiffness")
+    kd_orientation: float = param("1/s", 0.0, 1e3, "body orientation task damping")
+    kp_position: float = param("1/s^2", 0.0, 1e4, "body (COM) position task stiffness")
+    kd_position: float = param("1/s", 0.0, 1e3, "body (COM) position task damping")
+    kp_swing: float = param("1/s^2", 0.0, 1e5, "swing-foot task stiffness")
+    kd_swing: float = param("1/s", 0.0, 1e3, "swing-foot task damping")
+    weight_floating_base: tuple[float, ...] = param(
+        "-", 1e-6, 1e6, "relaxation QP weight on the floating-base acceleration change", length=6)
+    weight_reaction_force: float = param("-", 1e-6, 1e6, "relaxation QP weight on the reaction-force change")
+    kp_joint_Nm_per_rad: tuple[float, ...] = param("N m/rad", 0.0, 500.0, "joint PD (hip, thigh, calf)", length=3)
+    kd_joint_Nms_per_rad: tuple[float, ...] = param("N m s/rad", 0.0, 50.0, "joint PD (hip, thigh, calf)",
+                                                    length=3)
+    pinv_damping: float = param("-", 0.0, 1.0, "damping of the (weighted) pseudo-inverses")
+
+
+@dataclasses.dataclass(frozen=True)
 class StanceConfig:
-    kind: Literal["jtf"] = param("-", doc="ground-force controller: jtf = tau = J^T R^T f (eq. 14)")
-    kd_N_s_per_m: float = param("N s/m", 0.0, 1e3, "light Cartesian damping of stance-foot velocity")
+    kind: Literal["jtf", "wbic"] = param(
+        "-", doc="ground-force controller: jtf = tau = J^T R^T f (eq. 14), wbic = whole-body impulse control")
+    kd_N_s_per_m: float = param("N s/m", 0.0, 1e3, "light Cartesian damping of stance-foot velocity (jtf)")
+    wbic: WbicConfig
 
 
 @dataclasses.dataclass(frozen=True)
 class OsqpConfig:
     eps_abs: float = param("-", 1e-9, 1.0)
     eps_rel: float = param("-", 1e-9, 1.0)
+    rho: float = param("-", 1e-6, 1e6, "initial ADMM step size (the QP is scaled to a unit Hessian diagonal)")
     max_iter: int = param("-", 1, 100000)
     adaptive_rho_interval: int = param("iterations", 1, 10000, "fixed (not time-based) so solves are deterministic")
     scaling: int = param("iterations", 0, 100, "OSQP's Ruiz scaling passes (0: the QP is pre-scaled here)")

@@ -28,8 +28,9 @@ def _smoothstep(s: float) -> tuple[float, float]:
 def leg_control(contact, p_foot_W, v_foot_W, p_hip_W, liftoff_W, since_touchdown, v_W, v_cmd_W, R_WB,
                 forces_W, J_leg_W, J_base_W, qd_measured, tau_bias, cycle_ticks, stance_ticks, tick_s,
                 raibert_gain_s, foothold_max_offset_m, apex_m, kp_B, kd_B, kd_stance, damping, torque_limit,
-                out_tau, out_p_des_W, out_foothold_W):
-    """Joint torques (12,) into ``out_tau``; swing targets and footholds (4, 3) into the other outs.
+                out_tau, out_p_des_W, out_v_des_W, out_foothold_W, out_qd_plan):
+    """Joint torques (12,) into ``out_tau``; foot targets (position, velocity) and footholds (4, 3)
+    and the planned joint velocities (12,) into the other outs.
 
     Array shapes as in :class:`quad.control.types.Observation`; contact (4,) bool,
     since_touchdown (4,) int ticks, liftoff_W (4, 3), v_W and v_cmd_W (3,) COM velocity and command.
@@ -93,6 +94,9 @@ def leg_control(contact, p_foot_W, v_foot_W, p_hip_W, liftoff_W, since_touchdown
             rhs[a] = v_plan[a] - (J_base_W[leg, a, 0] * v_cmd_W[0] + J_base_W[leg, a, 1] * v_cmd_W[1]
                                   + J_base_W[leg, a, 2] * v_cmd_W[2])
         qd_plan = _solve3(J_leg_W[leg], rhs, qd_measured[3 * leg:3 * leg + 3])
+        for a in range(3):
+            out_v_des_W[leg, a] = v_plan[a]
+            out_qd_plan[3 * leg + a] = qd_plan[a]
         for j in range(3):
             t = J_leg_W[leg, 0, j] * f_cmd[0] + J_leg_W[leg, 1, j] * f_cmd[1] + J_leg_W[leg, 2, j] * f_cmd[2]
             t += tau_bias[3 * leg + j] + damping * qd_plan[j]

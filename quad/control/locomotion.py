@@ -22,6 +22,7 @@ from quad.control import kernels, stance, swing
 from quad.control.gait import Gait
 from quad.control.mpc import ConvexMpc
 from quad.control.types import ControlOutput, Observation
+from quad.control.wbic import Wbic, WbicInput
 
 STANDARD_GRAVITY_MPS2 = 9.81
 
@@ -72,7 +73,24 @@ class LocomotionController:
         self.com_B = np.asarray(params.robot.com_B_m)
         self.kp_B = np.asarray(params.swing.kp_B_N_per_m)
         self.kd_B = np.asarray(params.swing.kd_B_Ns_per_m)
+        self.wbic = (Wbic(params.stance.wbic, mu=params.mpc.friction_coefficient, fz_min=params.mpc.force_z_min_N,
+                          fz_max=params.mpc.force_z_max_N, torque_limit_Nm=self.torque_limit_Nm,
+                          damping_Nms_per_rad=params.robot.joint_damping_Nms_per_rad)
+                     if params.stance.kind == "wbic" else None)
         self.state: ControllerState | None = None
+
+    def _wbic_input(self, obs: Observation, x: np.ndarray, ref: np.ndarray, contact: np.ndarray,
+                    forces_W: np.ndarray, p_des: np.ndarray, v_des: np.ndarray, qd_plan: np.ndarray) -> WbicInput:
+        if obs.M is None:
+            raise ValueError("stance.kind = wbic needs observations with the mass matrix (observe(whole_body=True))")
+        clamp = self.params.mpc.position_error_clamp_m
+        p_des_com = ref[3:6].copy()
+        p_des_com[:2] = np.clip(p_des_com[:2], x[3:5] - clamp, x[3:5] + clamp)
+        return WbicInput(M=obs.M, h=obs.h, J_foot=obs.J_foot_W, qd=obs.qvel, R_WB=obs.R_WB, p_com_W=x[3:6],
+                         v_com_W=x[9:12], com_W=obs.R_WB @ self.com_B, w_W=obs.w_W, contact=contact,
+                         forces_W=forces_W, rpy_des=ref[0:3], p_com_des_W=p_des_com, v_com_des_W=ref[9:12],
+                         p_foot_W=obs.p_foot_W, v_foot_W=obs.v_foot_W, p_foot_des_W=p_des, v_foot_des_W=v_des,
+                         q_leg=obs.q, qd_plan=qd_plan)
 
     def reset(self, obs: Observation) -> None:
         """Start from the robot as observed: desired xy and yaw where it is, every foot planted."""
@@ -111,17 +129,23 @@ class LocomotionController:
 
         tau = np.empty(12)
         p_des = np.empty((4, 3))
+        v_des = np.empty((4, 3))
         foothold_W = np.empty((4, 3))
+        qd_plan = np.empty(12)
         sw = p.swing
         kernels.leg_control(
             contact, obs.p_foot_W, obs.v_foot_W, obs.p_hip_W, st.liftoff_W, since_touchdown, x[9:12], v_cmd_W,
             obs.R_WB, forces_W, obs.J_leg_W, obs.J_base_W, obs.qd, obs.tau_bias, gait.cycle_ticks,
             gait.stance_ticks, self.tick_s, sw.raibert_gain_s, sw.foothold_max_offset_m, sw.apex_height_m,
             self.kp_B, self.kd_B, p.stance.kd_N_s_per_m, p.robot.joint_damping_Nms_per_rad,
-            self.torque_limit_Nm, tau, p_des, foothold_W)
+            self.torque_limit_Nm, tau, p_des, v_des, foothold_W, qd_plan)
+        forces_mpc_W = forces_W
+        if self.wbic is not None:
+            result = self.wbic.solve(self._wbic_input(obs, x, ref, contact, forces_W, p_des, v_des, qd_plan))
+            tau, forces_W = result.tau_Nm, result.forces_W
 
         st.p_xy_des_W = st.p_xy_des_W + v_cmd_W[:2] * self.tick_s
-        return ControlOutput(tau_Nm=tau, forces_W=forces_W, contact=contact, p_foot_des_W=p_des,
+        return ControlOutput(tau_Nm=tau, forces_W=forces_W, forces_mpc_W=forces_mpc_W, contact=contact, p_foot_des_W=p_des,
                              foothold_W=foothold_W, state=x, reference=ref, mpc_solved=solved)
 
     def _footholds(self, obs: Observation, x: np.ndarray, v_cmd_W: np.ndarray, time_ahead_s: np.ndarray,

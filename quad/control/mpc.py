@@ -212,29 +212,27 @@ class ConvexMpc:
         self.cfg = cfg
         self.mass_kg = robot.mass_kg
         self.inertia_B = np.diag(robot.inertia_B_kgm2)
-        self._solvers: dict[int, tuple[osqp.OSQP, tuple[np.ndarray, np.ndarray]]] = {}
+        self._solvers: dict[int, osqp.OSQP] = {}
         self.last_forces_W = np.zeros((cfg.horizon_steps, 4, 3))
+        self.last_duals = np.zeros((cfg.horizon_steps, 4, 5))  # per force row, unscaled (force units)
         self.failures = 0
 
-    def _solver(self, P: np.ndarray, q: np.ndarray, d_force: np.ndarray) -> osqp.OSQP:
-        n = q.size
-        cfg = self.cfg
-        lower, upper = _bounds(n // 3, cfg.force_z_min_N, cfg.force_z_max_N, d_force)
-        if n not in self._solvers:
-            lower_idx = np.tril_indices(n)  # row-major lower triangle == CSC order of the upper triangle
-            a = friction_matrix(n // 3, cfg.friction_coefficient)
-            p_upper = sp.triu(sp.csc_matrix(np.ones((n, n))), format="csc")
-            p_upper.data[:] = P[lower_idx]
-            o = cfg.osqp
-            solver = osqp.OSQP()
-            solver.setup(P=p_upper, q=q, A=a, l=lower, u=upper, verbose=False, eps_abs=o.eps_abs,
-                         eps_rel=o.eps_rel, max_iter=o.max_iter, polishing=False, warm_starting=True,
-                         adaptive_rho=True, adaptive_rho_interval=o.adaptive_rho_interval, scaling=o.scaling,
-                         check_termination=o.check_termination)
-            self._solvers[n] = (solver, lower_idx)
+    def _solver(self, n: int, p_upper_csc: np.ndarray, q: np.ndarray, lower: np.ndarray,
+                upper: np.ndarray) -> osqp.OSQP:
+        """The workspace for n variables, set up on first use, else updated with this QP's data."""
+        if n in self._solvers:
+            solver = self._solvers[n]
+            solver.update(Px=p_upper_csc, q=q, l=lower, u=upper)
             return solver
-        solver, lower_idx = self._solvers[n]
-        solver.update(Px=P[lower_idx], q=q, l=lower, u=upper)
+        p_upper = sp.triu(sp.csc_matrix(np.ones((n, n))), format="csc")
+        p_upper.data[:] = p_upper_csc
+        o = self.cfg.osqp
+        solver = osqp.OSQP()
+        solver.setup(P=p_upper, q=q, A=friction_matrix(n // 3, self.cfg.friction_coefficient), l=lower, u=upper,
+                     verbose=False, eps_abs=o.eps_abs, eps_rel=o.eps_rel, rho=o.rho, max_iter=o.max_iter, polishing=False,
+                     warm_starting=True, adaptive_rho=True, adaptive_rho_interval=o.adaptive_rho_interval,
+                     scaling=o.scaling, check_termination=o.check_termination)
+        self._solvers[n] = solver
         return solver
 
     def solve(self, *, x0: np.ndarray, x_ref: np.ndarray, r_W: np.ndarray, contacts: np.ndarray, yaw: float,
@@ -250,19 +248,26 @@ class ConvexMpc:
                       dt=self.cfg.step_s)
         if self.last_forces_W.shape[0] != contacts.shape[0]:  # a horizon other than the configured one
             self.last_forces_W = np.zeros((contacts.shape[0], 4, 3))
+            self.last_duals = np.zeros((contacts.shape[0], 4, 5))
+        # Warm start: the previous plan (primal and dual) shifted by one step, last step repeated.
         shifted = np.concatenate([self.last_forces_W[1:], self.last_forces_W[-1:]], axis=0)
+        shifted_duals = np.concatenate([self.last_duals[1:], self.last_duals[-1:]], axis=0)[contacts]  # (n/3, 5)
         forces = np.zeros(shifted.size)
         if qp.q.size == 0:  # every foot in the air over the whole horizon
             status, iterations = "no stance", 0
         else:
-            d_force = 1.0 / np.sqrt(qp.P.diagonal().reshape(-1, 3).mean(axis=1))
-            d = np.repeat(d_force, 3)
-            solver = self._solver(qp.P * d[:, None] * d[None, :], qp.q * d, d_force)
-            solver.warm_start(x=shifted.reshape(-1)[qp.columns] / d)
+            cfg = self.cfg
+            d, p_upper_csc, q_scaled, lower, upper = _scaled_qp(qp.P, qp.q, cfg.force_z_min_N, cfg.force_z_max_N)
+            solver = self._solver(qp.q.size, p_upper_csc, q_scaled, lower, upper)
+            d_force = d[::3, None]
+            solver.warm_start(x=shifted.reshape(-1)[qp.columns] / d, y=(shifted_duals * d_force).ravel())
             result = solver.solve(raise_error=False)
             status, iterations = result.info.status, int(result.info.iter)
             if status in OK_STATUSES and np.all(np.isfinite(result.x)):
                 forces[qp.columns] = result.x * d
+                duals = np.zeros_like(self.last_duals)
+                duals[contacts] = result.y.reshape(-1, 5) / d_force
+                self.last_duals = duals
                 forces = project_to_cone(forces, self.cfg.friction_coefficient, self.cfg.force_z_min_N,
                                          self.cfg.force_z_max_N, contacts)
             else:
@@ -298,10 +303,29 @@ def friction_matrix(n_forces: int, mu: float) -> sp.csc_matrix:
     return sp.kron(sp.eye(n_forces), sp.csc_matrix(block), format="csc")
 
 
-def _bounds(n_forces: int, fz_min: float, fz_max: float, scale: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Lower and upper bounds (5n,) of :func:`friction_matrix` rows for forces f = scale * z."""
-    lower = np.full((n_forces, 5), -np.inf)
-    upper = np.zeros((n_forces, 5))
-    lower[:, 4] = fz_min / scale
-    upper[:, 4] = fz_max / scale
-    return lower.ravel(), upper.ravel()
+@njit(cache=True)
+def _scaled_qp(P, q, fz_min, fz_max):
+    """Per-force scaling u = d z of the QP, in OSQP's input form.
+
+    Returns d (n,), the upper triangle of D P D in CSC order (n (n + 1) / 2,), D q (n,), and the
+    lower and upper bounds (5n/3,) of :func:`friction_matrix`'s rows in z.
+    """
+    n = q.size
+    n_forces = n // 3
+    d = np.empty(n)
+    for f in range(n_forces):
+        mean_diag = (P[3 * f, 3 * f] + P[3 * f + 1, 3 * f + 1] + P[3 * f + 2, 3 * f + 2]) / 3.0
+        d[3 * f] = d[3 * f + 1] = d[3 * f + 2] = 1.0 / np.sqrt(mean_diag)
+    p_upper = np.empty(n * (n + 1) // 2)
+    k = 0
+    for col in range(n):
+        for row in range(col + 1):
+            p_upper[k] = P[row, col] * d[row] * d[col]
+            k += 1
+    q_scaled = q * d
+    lower = np.full(5 * n_forces, -np.inf)
+    upper = np.zeros(5 * n_forces)
+    for f in range(n_forces):
+        lower[5 * f + 4] = fz_min / d[3 * f]
+        upper[5 * f + 4] = fz_max / d[3 * f]
+    return d, p_upper, q_scaled, lower, upper

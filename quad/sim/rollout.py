@@ -67,8 +67,11 @@ def rollout_ticks(params: Params, duration_s: float) -> int:
     return max(1, round(duration_s / cycle_s)) * cycle_ticks
 
 
-def observe(robot: Robot, data: mujoco.MjData, tick: int) -> Observation:
-    """Copy what the controller needs out of MjData (call after mj_forward / mj_step)."""
+def observe(robot: Robot, data: mujoco.MjData, tick: int, *, whole_body: bool = False) -> Observation:
+    """Copy what the controller needs out of MjData (call after mj_forward / mj_step).
+
+    ``whole_body`` adds the mass matrix, bias forces and full foot Jacobians (for WBIC).
+    """
     qp, dv = robot.free_qpos, robot.free_dof
     R_WB = data.xmat[robot.base_body].reshape(3, 3).copy()
     w_B = data.qvel[dv + 3:dv + 6]
@@ -81,7 +84,14 @@ def observe(robot: Robot, data: mujoco.MjData, tick: int) -> Observation:
         v_base_W=data.qvel[dv:dv + 3].copy(), w_W=R_WB @ w_B, q=data.qpos[robot.qpos_idx.ravel()],
         qd=qvel[dof.ravel()], p_foot_W=robot.foot_positions(data), v_foot_W=jac @ qvel,
         J_leg_W=np.ascontiguousarray(J_leg), J_base_W=jac[:, :, dv:dv + 6].copy(), qvel_base=qvel[dv:dv + 6].copy(),
-        p_hip_W=robot.hip_positions(data), tau_bias=data.qfrc_bias[dof.ravel()])
+        p_hip_W=robot.hip_positions(data), tau_bias=data.qfrc_bias[dof.ravel()],
+        **(_whole_body(robot, data, jac) if whole_body else {}))
+
+
+def _whole_body(robot: Robot, data: mujoco.MjData, jac: np.ndarray) -> dict:
+    M = np.empty((robot.model.nv, robot.model.nv))
+    mujoco.mj_fullM(robot.model, data, M)
+    return {"M": M, "h": data.qfrc_bias.copy(), "J_foot_W": jac, "qvel": data.qvel.copy()}
 
 
 def rpy_from_matrix(R: np.ndarray) -> np.ndarray:
@@ -148,8 +158,9 @@ def rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[float, floa
     n_ticks = rollout_ticks(params, duration_s)
     log = _Log(n_ticks)
     fell_at = None
+    whole_body = params.stance.kind == "wbic"
     for tick in range(n_ticks):
-        obs = observe(robot, data, tick)
+        obs = observe(robot, data, tick, whole_body=whole_body)
         out = controller.step(obs, command)
         data.ctrl[actuators] = out.tau_Nm
         log.append(tick, obs, out, controller)
@@ -176,7 +187,7 @@ def _settle(params: Params, robot: Robot, data: mujoco.MjData, q_diag: np.ndarra
     controller = LocomotionController(standing, q_diag=q_diag, torque_limit_Nm=robot.torque_limit_Nm)
     n = round(params.sim.settle_s / params.sim.control_tick_s)
     for tick in range(n):
-        out = controller.step(observe(robot, data, tick), np.zeros(2))
+        out = controller.step(observe(robot, data, tick, whole_body=params.stance.kind == "wbic"), np.zeros(2))
         data.ctrl[actuators] = out.tau_Nm
         for _ in range(params.sim.physics_steps_per_tick):
             mujoco.mj_step(robot.model, data)
