@@ -28,19 +28,19 @@ swing:
   kd_B_Ns_per_m: [7.0, 7.0, 7.0]
 
 stance:
-  kind: jtf                         # jtf: tau = J^T R^T f (eq. 14) | wbic: whole-body impulse control
+  kind: wbic                        # wbic: whole-body impulse control (default, README) | jtf: tau = J^T R^T f (eq. 14)
   kd_N_s_per_m: 2.0                 # jtf: light damping of stance-foot velocity
-  wbic:
-    kp_orientation: 300.0           # 1/s^2
-    kd_orientation: 20.0            # 1/s
+  wbic:                             # gains after the MIT Cheetah software's defaults (README)
+    kp_orientation: 100.0           # 1/s^2
+    kd_orientation: 10.0            # 1/s
     kp_position: 100.0              # 1/s^2
     kd_position: 10.0               # 1/s
     kp_swing: 500.0                 # 1/s^2
-    kd_swing: 20.0                  # 1/s
-    weight_floating_base: [1000.0, 1000.0, 1000.0, 1000.0, 1000.0, 1000.0]
+    kd_swing: 10.0                  # 1/s
+    weight_floating_base: [0.1, 0.1, 0.1, 0.1, 0.1, 0.1]
     weight_reaction_force: 1.0
     kp_joint_Nm_per_rad: [3.0, 3.0, 3.0]
-    kd_joint_Nms_per_rad: [0.5, 0.5, 0.5]
+    kd_joint_Nms_per_rad: [1.0, 0.2, 0.2]
     pinv_damping: 1.0e-6
 
 mpc:
@@ -65,5 +65,5 @@ mpc:
       {roll: 30, pitch: 30, yaw: 400, px: 70, py: 70, pz: 50, wx: 100, wy: 100, wz: 100, vx: 7, vy: 7, vz: 1}
     manual_tables_order:            # the other reading: Table II in the order of Tables III/V (p, v, rpy, w)
       {px: 30, py: 30, pz: 400, vx: 70, vy: 70, vz: 50, roll: 100, pitch: 100, yaw: 100, wx: 7, wy: 7, wz: 1}
-    reference:
-      {roll: 25, pitch: 25, yaw: 10, px: 10, py: 10, pz: 50, wx: 1, wy: 1, wz: 1, vx: 5, vy: 5, vz: 1}
+    reference:                      # hand-tuned here: bench/tune_reference_q.py (README)
+      {roll: 25, pitch: 100, yaw: 30, px: 90, py: 30, pz: 16.67, wx: 3, wy: 3, wz: 9, vx: 5, vy: 5, vz: 0.3333}

@@ -37,6 +37,7 @@ import osqp
 import scipy.sparse as sp
 
 from quad.config import WbicConfig
+from quad.control import wbic_kernel
 from quad.control.mpc import friction_matrix
 
 N_BASE = 6
@@ -76,13 +77,13 @@ class WbicInput:
 @dataclasses.dataclass(frozen=True)
 class WbicOutput:
     """tau_Nm (12,); forces_W (4, 3) final reaction forces; qdd (nv,) final accelerations;
-    q_des, qd_des (12,) joint commands of the kinematic task stack; qp_status."""
+    q_des, qd_des (12,) joint commands of the kinematic task stack (reference path only); qp_status."""
 
     tau_Nm: np.ndarray
     forces_W: np.ndarray
     qdd: np.ndarray
-    q_des: np.ndarray
-    qd_des: np.ndarray
+    q_des: np.ndarray | None
+    qd_des: np.ndarray | None
     qp_status: str
 
 
@@ -128,6 +129,11 @@ class Wbic:
         self.torque_limit_Nm = np.asarray(torque_limit_Nm, dtype=float)
         self.damping = damping_Nms_per_rad
         self._qp: dict[int, osqp.OSQP] = {}
+        self._friction: dict[int, sp.csc_matrix] = {}
+        self._w_floating = np.asarray(cfg.weight_floating_base, dtype=float)
+        self._kp_joint = np.asarray(cfg.kp_joint_Nm_per_rad, dtype=float)
+        self._kd_joint = np.asarray(cfg.kd_joint_Nms_per_rad, dtype=float)
+        self.max_qp_iterations = 50
         self.qp_failures = 0
 
     def tasks(self, x: WbicInput) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
@@ -158,6 +164,23 @@ class Wbic:
         return out
 
     def solve(self, x: WbicInput) -> WbicOutput:
+        """One tick, compiled (quad.control.wbic_kernel); same result as :meth:`solve_reference`."""
+        cfg = self.cfg
+        tau, forces, qdd = np.empty(12), np.empty((4, 3)), np.empty(x.M.shape[0])
+        ok, _ = wbic_kernel.wbic(
+            x.M, x.h, x.J_foot, x.qd, x.R_WB, x.p_com_W, x.v_com_W, x.com_W, x.w_W, x.contact, x.forces_W,
+            x.rpy_des, x.p_com_des_W, x.v_com_des_W, x.p_foot_W, x.v_foot_W, x.p_foot_des_W, x.v_foot_des_W,
+            x.q_leg, x.qd_plan, cfg.kp_orientation, cfg.kd_orientation, cfg.kp_position, cfg.kd_position,
+            cfg.kp_swing, cfg.kd_swing, self._w_floating, cfg.weight_reaction_force, self._kp_joint, self._kd_joint,
+            cfg.pinv_damping, self.mu, self.fz_min, self.fz_max, self.damping, self.torque_limit_Nm,
+            self.max_qp_iterations, tau, forces, qdd)
+        if not ok:
+            self.qp_failures += 1
+        return WbicOutput(tau_Nm=tau, forces_W=forces, qdd=qdd, q_des=None, qd_des=None,
+                          qp_status="solved" if ok else "active set did not converge")
+
+    def solve_reference(self, x: WbicInput) -> WbicOutput:
+        """The plain numpy version, relaxation QP by OSQP: the reference the kernel is tested against."""
         cfg = self.cfg
         nv = x.M.shape[0]
         stance = np.flatnonzero(x.contact)
@@ -223,7 +246,9 @@ class Wbic:
         """min 1/2 d' (2H) d + (2g)' d  s.t. f_mpc + d in the pyramid and the f_z bounds."""
         n = g.size
         n_f = n // 3
-        A = friction_matrix(n_f, self.mu)
+        if n_f not in self._friction:
+            self._friction[n_f] = friction_matrix(n_f, self.mu)
+        A = self._friction[n_f]
         base = A @ f_mpc
         lower = np.tile([-np.inf, -np.inf, -np.inf, -np.inf, self.fz_min], n_f) - base
         upper = np.tile([0.0, 0.0, 0.0, 0.0, self.fz_max], n_f) - base

@@ -1,0 +1,146 @@
+import dataclasses
+
+import mujoco
+import numpy as np
+import pytest
+
+from quad.control.locomotion import body_state
+from quad.control.wbic import Wbic, WbicInput, orientation_error, rotation_from_rpy
+from quad.robot.model import Robot, load_model
+from quad.sim.rollout import observe, stand_pose
+
+
+@pytest.fixture
+def standing(params):
+    model = load_model(params.sim.control_tick_s)
+    data = mujoco.MjData(model)
+    robot = Robot(model)
+    stand_pose(robot, data, base_height_m=params.mpc.desired_height_m - params.robot.com_B_m[2])
+    return robot, data
+
+
+def _wbic(params, robot):
+    return Wbic(params.stance.wbic, mu=params.mpc.friction_coefficient, fz_min=params.mpc.force_z_min_N,
+                fz_max=params.mpc.force_z_max_N, torque_limit_Nm=robot.torque_limit_Nm,
+                damping_Nms_per_rad=params.robot.joint_damping_Nms_per_rad)
+
+
+def _input(params, robot, data, contact, forces, **over):
+    obs = observe(robot, data, 0, whole_body=True)
+    x = body_state(obs, np.asarray(params.robot.com_B_m))
+    base = dict(M=obs.M, h=obs.h, J_foot=obs.J_foot_W, qd=obs.qvel, R_WB=obs.R_WB, p_com_W=x[3:6], v_com_W=x[9:12],
+                com_W=obs.R_WB @ np.asarray(params.robot.com_B_m), w_W=obs.w_W, contact=contact, forces_W=forces,
+                rpy_des=obs.rpy.copy(), p_com_des_W=x[3:6].copy(), v_com_des_W=x[9:12].copy(),
+                p_foot_W=obs.p_foot_W, v_foot_W=obs.v_foot_W, p_foot_des_W=obs.p_foot_W.copy(),
+                v_foot_des_W=obs.v_foot_W.copy(), q_leg=obs.q, qd_plan=np.zeros(12))
+    base.update(over)
+    return WbicInput(**base), obs
+
+
+def _equilibrium_forces(obs, contact):
+    """Min-norm stance forces that balance the floating base at rest: J_cf^T f = h_f."""
+    stance = np.flatnonzero(contact)
+    J_cf = obs.J_foot_W[stance][:, :, :6].reshape(-1, 6)
+    f = np.linalg.lstsq(J_cf.T, obs.h[:6], rcond=None)[0]
+    forces = np.zeros((4, 3))
+    forces[stance] = f.reshape(-1, 3)
+    return forces
+
+
+@pytest.mark.parametrize("internal", [0.0, 3.0])
+def test_zero_errors_and_feasible_forces_are_reproduced(params, standing, internal):
+    robot, data = standing
+    contact = np.ones(4, dtype=bool)
+    x0, obs = _input(params, robot, data, contact, np.zeros((4, 3)))
+    forces = _equilibrium_forces(obs, contact)
+    # Add internal forces (the null space of the base equation): still balanced, another distribution.
+    J_cf = obs.J_foot_W[:, :, :6].reshape(-1, 6)
+    null = np.linalg.svd(J_cf.T)[2][6:]
+    forces = forces + internal * (null[0] + null[1]).reshape(4, 3)
+    mu = params.mpc.friction_coefficient
+    assert np.all(np.abs(forces[contact][:, :2]) <= mu * forces[contact][:, 2:3])  # inside the cone
+    np.testing.assert_allclose(J_cf.T @ forces.ravel(), obs.h[:6], atol=1e-9)  # balances the base
+    wbic = _wbic(params, robot)
+    for out in (wbic.solve(dataclasses.replace(x0, forces_W=forces)),
+                wbic.solve_reference(dataclasses.replace(x0, forces_W=forces))):
+        _check_reproduced(out, obs, forces)
+
+
+def _check_reproduced(out, obs, forces):
+    np.testing.assert_allclose(out.forces_W, forces, atol=1e-3)
+    # The joint torques produce exactly those forces at rest: tau = h_leg - J_leg^T f.
+    J_leg = obs.J_foot_W[:, :, 6:]
+    expected = obs.h[6:] - np.einsum("lan,la->n", J_leg, forces)
+    np.testing.assert_allclose(out.tau_Nm, expected, atol=2e-3)
+
+
+def test_cone_and_floating_base_equation_hold_under_large_errors(params, standing):
+    robot, data = standing
+    rng = np.random.default_rng(4)
+    wbic = _wbic(params, robot)
+    contact = np.array([True, False, False, True])
+    mu, fz_max = params.mpc.friction_coefficient, params.mpc.force_z_max_N
+    for _ in range(10):
+        x0, obs = _input(params, robot, data, contact, np.zeros((4, 3)))
+        forces = _equilibrium_forces(obs, contact) + rng.normal(size=(4, 3)) * 10 * contact[:, None]
+        forces[:, 2] = np.clip(forces[:, 2], 5.0, fz_max) * contact
+        forces[:, :2] = np.clip(forces[:, :2], -0.5 * mu * forces[:, 2:3], 0.5 * mu * forces[:, 2:3])
+        x = dataclasses.replace(x0, forces_W=forces, rpy_des=x0.rpy_des + rng.normal(size=3) * 0.2,
+                                p_com_des_W=x0.p_com_des_W + rng.normal(size=3) * 0.05)
+        for out in (wbic.solve(x), wbic.solve_reference(x)):
+            _check_cone_and_base(out, obs, contact, mu, fz_max)
+
+
+def _check_cone_and_base(out, obs, contact, mu, fz_max):
+    assert out.qp_status == "solved"
+    f = out.forces_W[contact]
+    tol = 1e-4 * fz_max
+    assert np.all(np.abs(f[:, 0]) <= mu * f[:, 2] + tol) and np.all(np.abs(f[:, 1]) <= mu * f[:, 2] + tol)
+    assert np.all(f[:, 2] >= -tol) and np.all(f[:, 2] <= fz_max + tol)
+    assert np.all(out.forces_W[~contact] == 0.0)
+    # Floating-base rows: M qdd + h - J_c^T f = 0 (the base is unactuated).
+    J_c = obs.J_foot_W[contact].reshape(-1, 18)
+    base_rows = (obs.M @ out.qdd + obs.h - J_c.T @ f.ravel())[:6]
+    np.testing.assert_allclose(base_rows, 0.0, atol=1e-6)
+
+
+def test_orientation_error_is_the_rotation_vector():
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        rpy = rng.normal(size=3) * 0.5
+        R = rotation_from_rpy(rpy)
+        axis = rng.normal(size=3)
+        axis /= np.linalg.norm(axis)
+        angle = 0.7
+        K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+        R_delta = np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
+        np.testing.assert_allclose(orientation_error(R_delta @ R, R), angle * axis, atol=1e-9)
+
+
+def test_compiled_wbic_matches_reference_on_closed_loop_inputs(params):
+    """Record WBIC inputs along a closed-loop walk and compare the kernel with the numpy + OSQP path."""
+    from quad.config import q_from_set
+    from quad.control import locomotion
+    from quad.sim.rollout import rollout
+
+    captured = []
+    original = Wbic.solve
+
+    def capture(self, x):
+        if len(captured) < 400:
+            captured.append((self, x))
+        return original(self, x)
+
+    wbic_params = dataclasses.replace(params, stance=dataclasses.replace(params.stance, kind="wbic"))
+    try:
+        Wbic.solve = capture
+        rollout(params=wbic_params, q_diag=np.array(q_from_set(params, "manual")), command_xy=(0.4, -0.3),
+                duration_s=0.8)
+    finally:
+        Wbic.solve = original
+    assert locomotion.Wbic is Wbic and len(captured) >= 300
+    for wbic, x in captured[::7]:
+        fast, ref = wbic.solve(x), wbic.solve_reference(x)
+        np.testing.assert_allclose(fast.forces_W, ref.forces_W, atol=2e-3 * params.mpc.force_z_max_N)
+        np.testing.assert_allclose(fast.tau_Nm, ref.tau_Nm, atol=0.05)
+        np.testing.assert_allclose(fast.qdd[:6], ref.qdd[:6], atol=0.05)
