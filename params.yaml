@@ -67,3 +67,11 @@ mpc:
       {px: 30, py: 30, pz: 400, vx: 70, vy: 70, vz: 50, roll: 100, pitch: 100, yaw: 100, wx: 7, wy: 7, wz: 1}
     reference:                      # hand-tuned here: bench/tune_reference_q.py (README)
       {roll: 25, pitch: 100, yaw: 30, px: 90, py: 30, pz: 16.67, wx: 3, wy: 3, wz: 9, vx: 5, vy: 5, vz: 0.3333}
+
+controller_report:                  # stage `controller_report`: the walking tables of the README
+  q_sets: [reference, manual]
+  stance_kinds: [wbic, jtf]
+  duration_s: 10.0
+  vx_mps: [-0.7, -0.35, 0.0, 0.35, 0.7]
+  vy_mps: [-0.6, -0.3, 0.0, 0.3, 0.6]
+  workers: 0                        # 0: one process per core

@@ -1,9 +1,10 @@
-"""Controller speed, measured in one run.
+"""Controller speed, measured in one run, for both ground-force controllers.
 
     .venv/bin/python bench/bench_controller.py [--params params.yaml] [--repeats 5]
 
-Prints, from the same process and the same rollouts:
+For stance.kind = jtf and wbic it prints, from the same process and the same rollouts:
   * median MPC build + solve time at the configured horizon (target <= 0.5 ms);
+  * median controller cost of a tick without an MPC solve (gait, swing, stance or WBIC);
   * wall time of a 2 s closed-loop rollout (median over repeats);
   * wall time of replaying that rollout's recorded joint torques open loop through
     MuJoCo for the same number of steps (mujoco.rollout: the cost of the physics alone);
@@ -13,6 +14,7 @@ Prints, from the same process and the same rollouts:
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 
 import mujoco
@@ -20,8 +22,11 @@ import numpy as np
 from mujoco import rollout as mj_rollout
 
 from quad.config import load_params, q_from_set
+from quad.control.locomotion import LocomotionController
 from quad.robot.model import Robot, load_model
 from quad.sim.rollout import rollout, stand_pose
+
+COMMANDS = ((0.5, 0.3), (0.7, 0.0), (0.0, -0.6), (-0.35, 0.3), (0.0, 0.0))
 
 
 def replay_wall_s(params, tau_Nm: np.ndarray) -> float:
@@ -42,30 +47,51 @@ def replay_wall_s(params, tau_Nm: np.ndarray) -> float:
     return time.perf_counter() - start
 
 
+def timed_step_costs() -> list[float]:
+    """Wrap LocomotionController.step to collect the wall time of ticks without an MPC solve."""
+    costs: list[float] = []
+    original = LocomotionController.step
+
+    def step(self, obs, v_cmd_xy):
+        start = time.perf_counter()
+        out = original(self, obs, v_cmd_xy)
+        if not out.mpc_solved:
+            costs.append(time.perf_counter() - start)
+        return out
+
+    LocomotionController.step = step
+    return costs
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--params", default="params.yaml")
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--q", default="reference")
     args = ap.parse_args()
-    params = load_params(args.params)
-    q = np.array(q_from_set(params, args.q))
-    rollout(params=params, q_diag=q, command_xy=(0.5, 0.3), duration_s=0.5)  # warm caches
-    walls, raws, solves = [], [], []
-    for i in range(args.repeats):
-        command = ((0.5, 0.3), (0.7, 0.0), (0.0, -0.6), (-0.35, 0.3), (0.0, 0.0))[i % 5]
-        result = rollout(params=params, q_diag=q, command_xy=command, duration_s=2.0)
-        walls.append(result.wall_s)
-        raws.append(replay_wall_s(params, result.tau_Nm))
-        solves.append(result.mpc_solve_s)
-    solve_ms = float(np.median(np.concatenate(solves)) * 1e3)
-    wall, raw = float(np.median(walls)), float(np.median(raws))
-    ticks = len(result.time_s)
-    print(f"horizon {params.mpc.horizon_steps}, {ticks} ticks per 2 s rollout, {args.repeats} rollouts, Q={args.q}")
-    print(f"MPC build+solve median      {solve_ms:8.3f} ms   (target <= 0.5)")
-    print(f"closed-loop 2 s rollout     {wall * 1e3:8.1f} ms   ({wall / ticks * 1e6:.0f} us per tick)")
-    print(f"open-loop physics replay    {raw * 1e3:8.1f} ms   ({raw / ticks * 1e6:.0f} us per tick)")
-    print(f"rollout / physics ratio     {wall / raw:8.2f}      (target <= 4)")
+    base = load_params(args.params)
+    q = np.array(q_from_set(base, args.q))
+    step_costs = timed_step_costs()
+    print(f"horizon {base.mpc.horizon_steps}, Q={args.q}, {args.repeats} rollouts of 2 s per controller "
+          f"(default stance.kind = {base.stance.kind})")
+    for kind in ("jtf", "wbic"):
+        params = dataclasses.replace(base, stance=dataclasses.replace(base.stance, kind=kind))
+        rollout(params=params, q_diag=q, command_xy=(0.5, 0.3), duration_s=0.5)  # compile and warm caches
+        step_costs.clear()
+        walls, raws, solves = [], [], []
+        for i in range(args.repeats):
+            result = rollout(params=params, q_diag=q, command_xy=COMMANDS[i % len(COMMANDS)], duration_s=2.0)
+            walls.append(result.wall_s)
+            raws.append(replay_wall_s(params, result.tau_Nm))
+            solves.append(result.mpc_solve_s)
+        ticks = len(result.time_s)
+        wall, raw = float(np.median(walls)), float(np.median(raws))
+        print(f"\n[{kind}] {ticks} ticks per rollout")
+        print(f"  MPC build+solve median      {np.median(np.concatenate(solves)) * 1e3:8.3f} ms   (target <= 0.5)")
+        print(f"  controller tick (no MPC)    {np.median(step_costs) * 1e6:8.1f} us   median")
+        print(f"  closed-loop 2 s rollout     {wall * 1e3:8.1f} ms   ({wall / ticks * 1e6:.0f} us per tick)")
+        print(f"  open-loop physics replay    {raw * 1e3:8.1f} ms   ({raw / ticks * 1e6:.0f} us per tick)")
+        print(f"  rollout / physics ratio     {wall / raw:8.2f}      (target <= 4)")
 
 
 if __name__ == "__main__":

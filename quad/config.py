@@ -132,6 +132,18 @@ class MpcConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class ControllerReportConfig:
+    """The `controller_report` stage: walk a command grid with named Q sets and both controllers."""
+
+    q_sets: tuple[str, ...] = param("-", doc="names in mpc.q_sets")
+    stance_kinds: tuple[str, ...] = param("-", doc="ground-force controllers to compare (jtf, wbic)")
+    duration_s: float = param("s", 0.5, 120.0, "rollout length (rounded to whole gait cycles)")
+    vx_mps: tuple[float, ...] = param("m/s", -2.0, 2.0, "grid of commanded vx")
+    vy_mps: tuple[float, ...] = param("m/s", -2.0, 2.0, "grid of commanded vy")
+    workers: int = param("processes", 0, 256, "0: one per core")
+
+
+@dataclasses.dataclass(frozen=True)
 class Params:
     robot: RobotConfig
     sim: SimConfig
@@ -139,6 +151,7 @@ class Params:
     swing: SwingConfig
     stance: StanceConfig
     mpc: MpcConfig
+    controller_report: ControllerReportConfig
 
     @property
     def ticks_per_mpc(self) -> int:
@@ -165,17 +178,11 @@ def load_params(path: str | Path) -> Params:
         raise ConfigError(f"{path}: {exc}") from None
 
 
-def params_from_dict(raw: Any, *, sections: tuple[str, ...] | None = None) -> Params:
-    """Build Params from a plain mapping (extra top-level sections are allowed).
-
-    Top-level keys that are not controller sections (for example a pipeline
-    stage's own section) are ignored here; their owners validate them.
-    """
+def params_from_dict(raw: Any) -> Params:
+    """Build and validate Params from a plain mapping (the parsed params.yaml)."""
     if not isinstance(raw, dict):
         raise ConfigError(f"top level must be a mapping, got {type(raw).__name__}")
-    names = {f.name for f in dataclasses.fields(Params)}
-    picked = {k: v for k, v in raw.items() if k in names}
-    params = _build(Params, picked, "")
+    params = _build(Params, raw, "")
     _check_cross_fields(params)
     return params
 
@@ -223,10 +230,15 @@ def _leaf(tp: Any, meta: Any, value: Any, key: str) -> Any:
     if tp is int:
         return _number(value, meta, key, int)
     if origin is tuple:
-        if not isinstance(value, list):
-            raise ConfigError(f"{key}: expected a list, got {value!r}")
+        if not isinstance(value, list) or not value:
+            raise ConfigError(f"{key}: expected a non-empty list, got {value!r}")
         if meta.get("length") is not None and len(value) != meta["length"]:
             raise ConfigError(f"{key}: expected {meta['length']} numbers, got {len(value)} ({value!r})")
+        if get_args(tp)[0] is str:
+            bad = [v for v in value if not isinstance(v, str)]
+            if bad:
+                raise ConfigError(f"{key}: expected names, got {bad[0]!r}")
+            return tuple(value)
         return tuple(_number(v, meta, f"{key}[{i}]", float) for i, v in enumerate(value))
     if origin is dict:
         return _q_sets(value, meta, key)
@@ -273,6 +285,12 @@ def _check_cross_fields(p: Params) -> None:
     if p.gait.stance_segments > p.gait.cycle_segments:
         raise ConfigError(
             f"gait.stance_segments: {p.gait.stance_segments} exceeds gait.cycle_segments = {p.gait.cycle_segments}")
+    for name in p.controller_report.q_sets:
+        if name not in p.mpc.q_sets:
+            raise ConfigError(f"controller_report.q_sets: {name!r} is not in mpc.q_sets ({sorted(p.mpc.q_sets)})")
+    for kind in p.controller_report.stance_kinds:
+        if kind not in ("jtf", "wbic"):
+            raise ConfigError(f"controller_report.stance_kinds: {kind!r} is not one of ['jtf', 'wbic']")
     if p.mpc.force_z_min_N >= p.mpc.force_z_max_N:
         raise ConfigError(
             f"mpc.force_z_min_N: {p.mpc.force_z_min_N!r} must be below mpc.force_z_max_N = {p.mpc.force_z_max_N!r}")

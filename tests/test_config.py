@@ -89,3 +89,26 @@ def test_cli_rejects_bad_q(params_path):
                                "--params", str(params_path)], capture_output=True, text=True)
         assert proc.returncode == 2, q
         assert "--q:" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_unknown_section_and_report_names(tmp_path, params_path):
+    bad = _write(tmp_path, params_path, lambda r: r.update(colect={"n": 1}))
+    with pytest.raises(ConfigError, match="colect: unknown key"):
+        load_params(bad)
+    bad = _write(tmp_path, params_path, lambda r: r["controller_report"].update(q_sets=["best"]))
+    with pytest.raises(ConfigError, match=r"controller_report\.q_sets: 'best' is not in mpc\.q_sets"):
+        load_params(bad)
+
+
+def test_cli_json_prints_one_object(params_path):
+    import json
+
+    proc = subprocess.run([sys.executable, "-m", "quad.cli", "sim", "--vx", "0.3", "--vy", "-0.2", "--duration", "0.5",
+                           "--q", "manual", "--params", str(params_path), "--json"], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout)
+    for key in ("fell", "duration_s", "mean_velocity", "mean_height", "max_tilt", "desired_height", "error_norms",
+                "composite", "mpc_solve_ms_median", "mpc_failures", "wall_s"):
+        assert key in out, key
+    assert set(out["error_norms"]) == set(STATE_NAMES)
+    assert isinstance(out["fell"], bool) and len(out["mean_velocity"]) == 2

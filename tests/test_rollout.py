@@ -78,7 +78,7 @@ def test_bad_command_is_rejected(params):
 def test_controller_step_is_deterministic_and_does_not_alias(params):
     robot, data = _standing(params)
     q = np.array(q_from_set(params, "reference"))
-    obs = observe(robot, data, 0)
+    obs = observe(robot, data, 0, whole_body=params.stance.kind == "wbic")
     outs = []
     for _ in range(2):
         ctrl = LocomotionController(params, q_diag=q, torque_limit_Nm=robot.torque_limit_Nm)
@@ -87,7 +87,7 @@ def test_controller_step_is_deterministic_and_does_not_alias(params):
         a, b = getattr(outs[0], field.name), getattr(outs[1], field.name)
         assert np.array_equal(a, b), field.name
     # Observation arrays are copies, not views of MjData.
-    sim_buffers = [data.qpos, data.qvel, data.xmat, data.site_xpos, data.xpos, data.qfrc_bias]
+    sim_buffers = [data.qpos, data.qvel, data.xmat, data.site_xpos, data.xpos, data.qfrc_bias, data.M]
     for field in dataclasses.fields(obs):
         value = getattr(obs, field.name)
         if isinstance(value, np.ndarray):
@@ -114,5 +114,5 @@ def test_observation_frames(params):
     # world-frame angular velocity = R * body-frame
     np.testing.assert_allclose(obs.w_W, obs.R_WB @ np.array([0.0, 0.0, 0.5]))
     # foot Jacobian reproduces foot velocities
-    np.testing.assert_allclose(obs.v_foot_W, (obs.J_base_W @ obs.qvel_base) + (obs.J_leg_W @ obs.qd.reshape(4, 3, 1))[..., 0],
-                               atol=1e-12)
+    v_from_jacobians = obs.J_base_W @ obs.qvel_base + (obs.J_leg_W @ obs.qd.reshape(4, 3, 1))[..., 0]
+    np.testing.assert_allclose(obs.v_foot_W, v_from_jacobians, atol=1e-12)

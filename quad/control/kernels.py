@@ -57,10 +57,7 @@ def leg_control(contact, p_foot_W, v_foot_W, p_hip_W, liftoff_W, since_touchdown
                 f_cmd[a] = -forces_W[leg, a] - kd_stance * v_foot_W[leg, a]
                 v_plan[a] = 0.0
         else:
-            if swing_s > 0.0:
-                s = min(max(since_touchdown[leg] - stance_ticks, 0) / swing_ticks, 1.0)
-            else:
-                s = 0.0
+            s = min(max(since_touchdown[leg] - stance_ticks, 0) / swing_ticks, 1.0) if swing_s > 0.0 else 0.0
             b, db = _smoothstep(s)
             p_des = np.empty(3)
             for a in range(3):
@@ -78,7 +75,6 @@ def leg_control(contact, p_foot_W, v_foot_W, p_hip_W, liftoff_W, since_touchdown
             v_plan[2] = (z_to - z_from) * 2.0 * dh / swing_s if swing_s > 0.0 else 0.0
             # Cartesian PD with gains diagonal in the trunk frame: F = R K R^T e.
             e_p_B = np.empty(3)
-            e_v_B = np.empty(3)
             for i in range(3):
                 ep, ev = 0.0, 0.0
                 for a in range(3):

@@ -145,8 +145,8 @@ class LocomotionController:
             tau, forces_W = result.tau_Nm, result.forces_W
 
         st.p_xy_des_W = st.p_xy_des_W + v_cmd_W[:2] * self.tick_s
-        return ControlOutput(tau_Nm=tau, forces_W=forces_W, forces_mpc_W=forces_mpc_W, contact=contact, p_foot_des_W=p_des,
-                             foothold_W=foothold_W, state=x, reference=ref, mpc_solved=solved)
+        return ControlOutput(tau_Nm=tau, forces_W=forces_W, forces_mpc_W=forces_mpc_W, contact=contact,
+                             p_foot_des_W=p_des, foothold_W=foothold_W, state=x, reference=ref, mpc_solved=solved)
 
     def _footholds(self, obs: Observation, x: np.ndarray, v_cmd_W: np.ndarray, time_ahead_s: np.ndarray,
                    ground_z: np.ndarray) -> np.ndarray:

@@ -8,8 +8,9 @@
 Condensing writes the stacked states as X = A_qp x0 + B_qp U, so U is the only
 decision variable. The structure of the SRBD (A_c^3 = 0, A_c^2 B_c = 0) gives every
 block of B_qp in closed form; :func:`condense` uses it (compiled with numba) and
-:func:`condense_reference` builds the same QP from explicit matrix powers. Swing-foot forces are fixed to zero, so their columns are
-removed from B_qp: in a trot the QP has half the variables (90 at N = 15).
+:func:`condense_reference` builds the same QP from explicit matrix powers. Swing-foot
+forces are fixed to zero, so their columns are removed from B_qp: in a trot the QP has
+half the variables (90 at N = 15).
 
 The friction pyramid is in the world frame (flat ground), so the constraint
 matrix depends only on the number of stance forces in the horizon. One OSQP
@@ -229,9 +230,10 @@ class ConvexMpc:
         o = self.cfg.osqp
         solver = osqp.OSQP()
         solver.setup(P=p_upper, q=q, A=friction_matrix(n // 3, self.cfg.friction_coefficient), l=lower, u=upper,
-                     verbose=False, eps_abs=o.eps_abs, eps_rel=o.eps_rel, rho=o.rho, max_iter=o.max_iter, polishing=False,
-                     warm_starting=True, adaptive_rho=True, adaptive_rho_interval=o.adaptive_rho_interval,
-                     scaling=o.scaling, check_termination=o.check_termination)
+                     verbose=False, eps_abs=o.eps_abs, eps_rel=o.eps_rel, rho=o.rho, max_iter=o.max_iter,
+                     polishing=False, warm_starting=True, adaptive_rho=True,
+                     adaptive_rho_interval=o.adaptive_rho_interval, scaling=o.scaling,
+                     check_termination=o.check_termination)
         self._solvers[n] = solver
         return solver
 

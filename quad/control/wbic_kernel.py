@@ -197,6 +197,13 @@ def wbic(M, h, J_foot, qd, R_WB, p_com_W, v_com_W, com_W, w_W, contact, forces_W
         if not ok:
             d_r = np.zeros(3 * n_c)
         f_r = f_mpc + d_r
+        # Remove the active-set solver's rounding from the cone (exact), then the base equation is exact too.
+        for f in range(n_c):
+            fz = min(max(f_r[3 * f + 2], fz_min), fz_max)
+            lim = mu * fz
+            f_r[3 * f] = min(max(f_r[3 * f], -lim), lim)
+            f_r[3 * f + 1] = min(max(f_r[3 * f + 1], -lim), lim)
+            f_r[3 * f + 2] = fz
         d_f = A @ f_r - b
     qdd_final = qdd.copy()
     qdd_final[:N_BASE] += d_f
