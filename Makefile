@@ -7,6 +7,7 @@ STAMP  := $(VENV)/.installed
 export DVC_NO_ANALYTICS := 1
 export OPENBLAS_NUM_THREADS := 1
 export OMP_NUM_THREADS := 1
+# Stages run `python`: the venv's (dvc.yaml stays free of machine paths).
 
 .PHONY: test repro lint bench install
 
@@ -23,7 +24,7 @@ test: $(STAMP)
 	$(BIN)/python -m pytest -q
 
 repro: $(STAMP)
-	$(BIN)/dvc repro
+	PATH=$(CURDIR)/$(BIN):$$PATH $(BIN)/dvc repro
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

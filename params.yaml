@@ -63,13 +63,15 @@ mpc:
   q_sets:
     manual:                         # Table II's Q_1..Q_12 in eq. 6 order: the reading the evidence supports (README)
       {roll: 30, pitch: 30, yaw: 400, px: 70, py: 70, pz: 50, wx: 100, wy: 100, wz: 100, vx: 7, vy: 7, vz: 1}
+    reference_jtf:                  # the same search under stance.kind = jtf (README)
+      {roll: 25, pitch: 100, yaw: 30, px: 90, py: 30, pz: 16.67, wx: 3, wy: 3, wz: 9, vx: 5, vy: 5, vz: 0.3333}
     manual_tables_order:            # the other reading: Table II in the order of Tables III/V (p, v, rpy, w)
       {px: 30, py: 30, pz: 400, vx: 70, vy: 70, vz: 50, roll: 100, pitch: 100, yaw: 100, wx: 7, wy: 7, wz: 1}
     reference:                      # hand-tuned here: bench/tune_reference_q.py (README)
       {roll: 25, pitch: 33.33, yaw: 3.333, px: 30, py: 10, pz: 5.557, wx: 9, wy: 3, wz: 9, vx: 1.667, vy: 5, vz: 1.0}
 
 controller_report:                  # stage `controller_report`: the walking tables of the README
-  q_sets: [reference, manual]
+  q_sets: [reference, manual, reference_jtf]
   stance_kinds: [wbic, jtf]
   duration_s: 10.0
   vx_mps: [-0.7, -0.35, 0.0, 0.35, 0.7]
