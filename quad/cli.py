@@ -1,6 +1,8 @@
 """The `quad` command.
 
     quad sim --vx VX --vy VY [--duration S] [--q manual|reference|Q1,...,Q12] [--params FILE] [--json]
+             [--mcap OUT.mcap] [--rrd OUT.rrd]
+    quad view LOG.mcap [--rollout ID] [--rrd OUT.rrd]
 
 Bad input (a params file that does not validate, a malformed --q) is reported in
 one line on stderr, naming the field and value, with exit status 2.
@@ -9,9 +11,11 @@ one line on stderr, naming the field and value, with exit status 2.
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import math
 import sys
+from pathlib import Path
 
 import numpy as np
 
@@ -49,13 +53,71 @@ def _sim(args: argparse.Namespace) -> int:
             raise ConfigError(f"--{name}: must be finite, got {value!r}")
     if args.duration <= 0:
         raise ConfigError(f"--duration: must be positive, got {args.duration!r}")
+    for name in ("mcap", "rrd"):
+        out = getattr(args, name)
+        if out and Path(out).exists():
+            raise ConfigError(f"--{name}: {out} exists; choose a new file (logs are never overwritten)")
     result = rollout(params=params, q_diag=q, command_xy=(args.vx, args.vy), duration_s=args.duration,
                      seed=args.seed)
     summary = summarize(result, params)
+    if args.mcap or args.rrd:
+        from quad.recording.mcap_log import ShardWriter, from_result
+
+        meta = {"q": [float(v) for v in q], "command": [args.vx, args.vy], "seed": args.seed,
+                "status": "fell" if result.fell else "ok", "fell": bool(result.fell),
+                "stance": params.stance.kind, "every_ticks": 1, "params_hash": params_hash(args.params)}
+        log = from_result(result, every_ticks=1, meta=meta)
+        if args.mcap:
+            with ShardWriter(args.mcap) as writer:
+                writer.add(0, log)
+        if args.rrd:
+            from quad.recording.rerun_log import write_rrd
+
+            write_rrd(log, args.rrd, recording_id=f"quad-sim-{params_hash(args.params)[:8]}-{args.vx:+.2f}-{args.vy:+.2f}",
+                      tick_s=params.sim.control_tick_s)
     if args.json:
         print(json.dumps(summary))
     else:
         _print_human(summary, (args.vx, args.vy))
+    return 0
+
+
+def params_hash(path: str) -> str:
+    """sha256 of the params file's bytes (recorded with every log)."""
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def _view(args: argparse.Namespace) -> int:
+    from quad.recording.mcap_log import RecordingError, list_rollouts, read_rollout
+    from quad.recording.rerun_log import write_rrd
+
+    try:
+        metas = list_rollouts(args.log)
+        rollout_id = args.rollout if args.rollout is not None else min(metas, default=None)
+        if rollout_id is None:
+            raise RecordingError(f"{args.log}: holds no rollout")
+        log = read_rollout(args.log, rollout_id)
+    except RecordingError as exc:
+        raise ConfigError(str(exc)) from None
+    recording_id = f"quad-{Path(args.log).stem}-rollout-{rollout_id}"
+    if args.rrd:
+        if Path(args.rrd).exists():
+            raise ConfigError(f"--rrd: {args.rrd} exists; choose a new file")
+        write_rrd(log, args.rrd, recording_id=recording_id)
+        print(f"wrote {args.rrd} (rollout {rollout_id} of {args.log}); open it with: rerun {args.rrd}")
+        return 0
+    import rerun as rr
+
+    from quad.recording.rerun_log import blueprint, log_to
+
+    rec = rr.RecordingStream("quad", recording_id=recording_id)
+    try:
+        rec.spawn()
+    except Exception as exc:  # no viewer on this machine
+        raise ConfigError(f"cannot open a Rerun viewer here ({exc}); use --rrd OUT.rrd") from None
+    rec.send_blueprint(blueprint())
+    log_to(rec, log)
+    rec.flush()
     return 0
 
 
@@ -82,7 +144,14 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--params", default="params.yaml", help="params file (default ./params.yaml)")
     sim.add_argument("--seed", type=int, default=0)
     sim.add_argument("--json", action="store_true", help="print exactly one JSON object")
+    sim.add_argument("--mcap", default=None, help="also log the rollout (every tick) to this MCAP file")
+    sim.add_argument("--rrd", default=None, help="also write a Rerun recording of the rollout")
     sim.set_defaults(func=_sim)
+    view = sub.add_parser("view", help="open a logged rollout in Rerun (or write it as .rrd)")
+    view.add_argument("log", help="an MCAP log or shard written by quad")
+    view.add_argument("--rollout", type=int, default=None, help="rollout id (default: the first)")
+    view.add_argument("--rrd", default=None, help="write this .rrd instead of opening the viewer")
+    view.set_defaults(func=_view)
     return ap
 
 

@@ -28,7 +28,7 @@ def test_same_inputs_same_bytes(params, walk):
     q = np.array(q_from_set(params, "reference"))
     again = rollout(params=params, q_diag=q, command_xy=(0.5, -0.3), duration_s=1.0)
     for field in dataclasses.fields(walk):
-        if field.name in ("wall_s", "mpc_solve_s"):  # timings
+        if field.name in ("wall_s", "mpc_solve_s", "mpc_solve_s_tick"):  # timings
             continue
         a, b = getattr(walk, field.name), getattr(again, field.name)
         if isinstance(a, np.ndarray):

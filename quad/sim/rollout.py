@@ -33,8 +33,10 @@ class Recorder(Protocol):
 class RolloutResult:
     """Arrays of one rollout; T ticks, M MPC steps (every ``ticks_per_mpc``-th tick, from tick 0).
 
-    time_s (T,); state, reference (T, 12) eq. 6 order; forces_W (T, 4, 3); contact (T, 4) bool;
-    tau_Nm (T, 12); q, qd (T, 12); p_foot_W (T, 4, 3);
+    time_s (T,); state, reference (T, 12) eq. 6 order; forces_W (T, 4, 3) in use; forces_mpc_W
+    (T, 4, 3) the MPC's; contact (T, 4) bool; tau_Nm (T, 12); q, qd (T, 12); p_foot_W, foothold_W
+    (T, 4, 3); base_pos_W (T, 3); base_quat_WB (T, 4) (w, x, y, z); mpc_solve_s_tick (T,) and
+    mpc_status_tick (T,) of the latest solve at each tick; command (2,).
     mpc_time_s (M,); mpc_state, mpc_reference (M, 12); mpc_solve_s (M,) build + solve wall time;
     mpc_ok (M,) bool. fell: the rollout ended early on a fall at ``fall_time_s``.
     """
@@ -43,11 +45,18 @@ class RolloutResult:
     state: np.ndarray
     reference: np.ndarray
     forces_W: np.ndarray
+    forces_mpc_W: np.ndarray
     contact: np.ndarray
     tau_Nm: np.ndarray
     q: np.ndarray
     qd: np.ndarray
     p_foot_W: np.ndarray
+    foothold_W: np.ndarray
+    base_pos_W: np.ndarray
+    base_quat_WB: np.ndarray
+    mpc_solve_s_tick: np.ndarray
+    mpc_status_tick: np.ndarray
+    command: np.ndarray
     mpc_time_s: np.ndarray
     mpc_state: np.ndarray
     mpc_reference: np.ndarray
@@ -163,7 +172,7 @@ def rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[float, floa
         obs = observe(robot, data, tick, whole_body=whole_body)
         out = controller.step(obs, command)
         data.ctrl[actuators] = out.tau_Nm
-        log.append(tick, obs, out, controller)
+        log.append(tick, obs, out, controller, data.qpos[robot.free_qpos + 3:robot.free_qpos + 7])
         if recorder is not None:
             st = controller.state
             recorder.record_tick(time_s=tick * sim.control_tick_s, obs=obs, out=out, tau_applied_Nm=out.tau_Nm,
@@ -173,7 +182,8 @@ def rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[float, floa
             break
         for _ in range(sim.physics_steps_per_tick):
             mujoco.mj_step(model, data)
-    return log.result(params, controller, fell_at, n_ticks * sim.control_tick_s, time.perf_counter() - start)
+    return log.result(params, controller, fell_at, n_ticks * sim.control_tick_s, time.perf_counter() - start,
+                      command)
 
 
 def _fallen(sim, obs: Observation) -> bool:
@@ -201,6 +211,12 @@ class _Log:
         self.state = np.zeros((n, 12))
         self.reference = np.zeros((n, 12))
         self.forces = np.zeros((n, 4, 3))
+        self.forces_mpc = np.zeros((n, 4, 3))
+        self.foothold = np.zeros((n, 4, 3))
+        self.base_pos = np.zeros((n, 3))
+        self.base_quat = np.zeros((n, 4))
+        self.solve_s_tick = np.zeros(n)
+        self.status_tick: list[str] = []
         self.contact = np.zeros((n, 4), dtype=bool)
         self.tau = np.zeros((n, 12))
         self.q = np.zeros((n, 12))
@@ -210,26 +226,34 @@ class _Log:
         self.mpc_solve_s: list[float] = []
         self.mpc_ok: list[bool] = []
 
-    def append(self, tick: int, obs: Observation, out: ControlOutput, controller: LocomotionController) -> None:
+    def append(self, tick: int, obs: Observation, out: ControlOutput, controller: LocomotionController,
+               base_quat_WB: np.ndarray) -> None:
         i = self.n
+        st = controller.state
         self.state[i], self.reference[i] = out.state, out.reference
         self.forces[i], self.contact[i], self.tau[i] = out.forces_W, out.contact, out.tau_Nm
+        self.forces_mpc[i], self.foothold[i] = out.forces_mpc_W, out.foothold_W
+        self.base_pos[i], self.base_quat[i] = obs.p_base_W, base_quat_WB
+        self.solve_s_tick[i] = st.last_solve_s
+        self.status_tick.append(st.last_status)
         self.q[i], self.qd[i], self.p_foot[i] = obs.q, obs.qd, obs.p_foot_W
         if out.mpc_solved:
-            st = controller.state
             self.mpc_tick.append(i)
             self.mpc_solve_s.append(st.last_solve_s)
             self.mpc_ok.append(st.last_status in ("solved", "solved inaccurate", "no stance"))
         self.n += 1
 
     def result(self, params: Params, controller: LocomotionController, fell_at: float | None,
-               planned_s: float, wall_s: float) -> RolloutResult:
+               planned_s: float, wall_s: float, command: np.ndarray) -> RolloutResult:
         n = self.n
         idx = np.array(self.mpc_tick, dtype=int)
         tick_s = params.sim.control_tick_s
         return RolloutResult(
             time_s=np.arange(n) * tick_s, state=self.state[:n], reference=self.reference[:n],
-            forces_W=self.forces[:n], contact=self.contact[:n], tau_Nm=self.tau[:n], q=self.q[:n],
+            forces_W=self.forces[:n], forces_mpc_W=self.forces_mpc[:n], contact=self.contact[:n],
+            tau_Nm=self.tau[:n], q=self.q[:n], foothold_W=self.foothold[:n], base_pos_W=self.base_pos[:n],
+            base_quat_WB=self.base_quat[:n], mpc_solve_s_tick=self.solve_s_tick[:n],
+            mpc_status_tick=np.array(self.status_tick), command=command.copy(),
             qd=self.qd[:n], p_foot_W=self.p_foot[:n], mpc_time_s=idx * tick_s, mpc_state=self.state[idx],
             mpc_reference=self.reference[idx], mpc_solve_s=np.array(self.mpc_solve_s),
             mpc_ok=np.array(self.mpc_ok, dtype=bool), mpc_failures=controller.state.mpc_failures,

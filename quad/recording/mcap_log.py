@@ -1,0 +1,293 @@
+"""Rollouts as MCAP: protobuf messages with their schemas embedded, many rollouts per file (a shard).
+
+Per rollout ``ID`` (an integer) the shard holds, at the logging rate:
+
+- ``/rollout/ID/step``: ``quad.RolloutStep`` (quad.recording.schema), the full per-step record;
+- ``/rollout/ID/tf``: ``foxglove.FrameTransforms``: world -> ``rID/base``, ``rID/base`` -> ``rID/FL`` ... feet;
+- ``/rollout/ID/forces``: ``foxglove.SceneUpdate``: one arrow per stance foot, ground force on the robot
+  (1 m per ``ARROW_M_PER_N`` N), in the world frame;
+
+and an MCAP metadata record ``rollout/ID`` with its parameters (id, Q by name, command, seed,
+status, fell, params hash, stance controller, logging rate, ...). Log times are nanoseconds
+since the rollout's start. Channels are per rollout, so reading one rollout touches only the
+chunks that hold its messages.
+
+Crash safety: a shard is written to ``NAME.partial`` and renamed to ``NAME`` by ``close()``;
+a file that is truncated or has a corrupted byte raises :class:`RecordingError` naming it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+from foxglove_schemas_protobuf.ArrowPrimitive_pb2 import ArrowPrimitive
+from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
+from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
+from mcap.exceptions import McapError
+from mcap.reader import make_reader
+from mcap.writer import CompressionType, Writer
+
+from quad.config import LEG_NAMES
+from quad.recording.schema import file_descriptor_set as _fds
+from quad.recording.schema import rollout_step_class
+
+ARROW_M_PER_N = 0.004
+PARTIAL_SUFFIX = ".partial"
+
+
+class RecordingError(RuntimeError):
+    """A log that cannot be read as a whole (truncated, corrupt, or missing what was asked)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class LoggedRollout:
+    """One rollout at its logging rate: K steps. Arrays as in :class:`quad.sim.rollout.RolloutResult`
+    at the logged ticks; meta: the metadata record (strings decoded from JSON)."""
+
+    time_s: np.ndarray
+    state: np.ndarray
+    reference: np.ndarray
+    forces_W: np.ndarray
+    forces_mpc_W: np.ndarray
+    contact: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    tau_Nm: np.ndarray
+    p_foot_W: np.ndarray
+    foothold_W: np.ndarray
+    command: np.ndarray
+    mpc_solve_s: np.ndarray
+    mpc_status: np.ndarray
+    base_pos_W: np.ndarray
+    base_quat_WB: np.ndarray
+    meta: dict
+
+
+ARRAY_FIELDS = tuple(f.name for f in dataclasses.fields(LoggedRollout) if f.name != "meta")
+STEP_VECTORS = ("state", "reference", "forces_W", "forces_mpc_W", "contact", "q", "qd", "tau_Nm", "p_foot_W",
+                "foothold_W", "command", "base_pos_W", "base_quat_WB")
+
+
+def from_result(result, *, every_ticks: int, meta: dict) -> LoggedRollout:
+    """Subsample a RolloutResult at every ``every_ticks``-th tick (from tick 0)."""
+    idx = np.arange(0, len(result.time_s), every_ticks)
+    k = idx.size
+    return LoggedRollout(
+        time_s=result.time_s[idx], state=result.state[idx], reference=result.reference[idx],
+        forces_W=result.forces_W[idx], forces_mpc_W=result.forces_mpc_W[idx], contact=result.contact[idx],
+        q=result.q[idx], qd=result.qd[idx], tau_Nm=result.tau_Nm[idx], p_foot_W=result.p_foot_W[idx],
+        foothold_W=result.foothold_W[idx], command=np.tile(result.command, (k, 1)),
+        mpc_solve_s=result.mpc_solve_s_tick[idx], mpc_status=result.mpc_status_tick[idx],
+        base_pos_W=result.base_pos_W[idx], base_quat_WB=result.base_quat_WB[idx], meta=dict(meta))
+
+
+class ShardWriter:
+    """Writes rollouts into one MCAP file; the final name appears only after :meth:`close`.
+
+    Use as a context manager: on an exception the partial file is removed, and a file that
+    already exists under the final name is never touched.
+    """
+
+    def __init__(self, path: str | Path, *, chunk_size: int = 1 << 20):
+        self.path = Path(path)
+        if self.path.exists():
+            raise FileExistsError(f"{self.path}: exists; a shard is never overwritten")
+        self.partial = self.path.with_name(self.path.name + PARTIAL_SUFFIX)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._file = open(self.partial, "wb")  # noqa: SIM115 (closed in close/abort)
+        self._writer = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD,
+                              enable_crcs=True, enable_data_crcs=True)
+        self._writer.start(profile="", library="quad")
+        self._schemas = {}
+        self._ids: set[int] = set()
+
+    def _schema(self, cls: type) -> int:
+        name = cls.DESCRIPTOR.full_name
+        if name not in self._schemas:
+            self._schemas[name] = self._writer.register_schema(name=name, encoding="protobuf", data=_fds(cls))
+        return self._schemas[name]
+
+    def add(self, rollout_id: int, log: LoggedRollout) -> None:
+        """Append one rollout (its messages and metadata)."""
+        if rollout_id in self._ids:
+            raise ValueError(f"{self.path}: rollout {rollout_id} written twice")
+        self._ids.add(rollout_id)
+        step_cls = rollout_step_class()
+        channels = {
+            kind: self._writer.register_channel(topic=f"/rollout/{rollout_id}/{kind}", message_encoding="protobuf",
+                                                schema_id=self._schema(cls))
+            for kind, cls in (("step", step_cls), ("tf", FrameTransforms), ("forces", SceneUpdate))}
+        frame = f"r{rollout_id}"
+        k_steps = log.time_s.size
+        vectors = {name: getattr(log, name).reshape(k_steps, -1).tolist() for name in STEP_VECTORS}
+        for k in range(k_steps):
+            t_ns = int(round(log.time_s[k] * 1e9))
+            step = step_cls(time_s=float(log.time_s[k]), mpc_solve_s=float(log.mpc_solve_s[k]),
+                            mpc_status=str(log.mpc_status[k]), **{name: vectors[name][k] for name in STEP_VECTORS})
+            self._writer.add_message(channels["step"], log_time=t_ns, publish_time=t_ns,
+                                     data=step.SerializeToString())
+            self._writer.add_message(channels["tf"], log_time=t_ns, publish_time=t_ns,
+                                     data=_transforms(log, k, frame, t_ns).SerializeToString())
+            self._writer.add_message(channels["forces"], log_time=t_ns, publish_time=t_ns,
+                                     data=_arrows(log, k, frame, t_ns).SerializeToString())
+        meta = {key: json.dumps(value) for key, value in log.meta.items()}
+        meta["id"] = json.dumps(int(rollout_id))
+        self._writer.add_metadata(name=f"rollout/{rollout_id}", data=meta)
+
+    def close(self) -> Path:
+        """Finish the file and give it its final name."""
+        self._writer.finish()
+        self._file.flush()
+        os.fsync(self._file.fileno())
+        self._file.close()
+        os.replace(self.partial, self.path)
+        return self.path
+
+    def abort(self) -> None:
+        """Drop the partial file."""
+        if not self._file.closed:
+            self._file.close()
+        self.partial.unlink(missing_ok=True)
+
+    def __enter__(self) -> ShardWriter:
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is None:
+            self.close()
+        else:
+            self.abort()
+
+
+def _transforms(log: LoggedRollout, k: int, frame: str, t_ns: int) -> FrameTransforms:
+    msg = FrameTransforms()
+    base = msg.transforms.add(parent_frame_id="world", child_frame_id=f"{frame}/base")
+    base.timestamp.FromNanoseconds(t_ns)
+    base.translation.x, base.translation.y, base.translation.z = (float(v) for v in log.base_pos_W[k])
+    w, x, y, z = (float(v) for v in log.base_quat_WB[k])
+    base.rotation.w, base.rotation.x, base.rotation.y, base.rotation.z = w, x, y, z
+    R = _rotation(log.base_quat_WB[k])
+    for leg, name in enumerate(LEG_NAMES):
+        foot = msg.transforms.add(parent_frame_id=f"{frame}/base", child_frame_id=f"{frame}/{name}")
+        foot.timestamp.FromNanoseconds(t_ns)
+        p_B = R.T @ (log.p_foot_W[k, leg] - log.base_pos_W[k])
+        foot.translation.x, foot.translation.y, foot.translation.z = (float(v) for v in p_B)
+        foot.rotation.w = 1.0
+    return msg
+
+
+def _arrows(log: LoggedRollout, k: int, frame: str, t_ns: int) -> SceneUpdate:
+    msg = SceneUpdate()
+    entity = msg.entities.add(frame_id="world", id=f"{frame}/ground_forces")
+    entity.timestamp.FromNanoseconds(t_ns)
+    for leg in range(4):
+        f = log.forces_W[k, leg]
+        norm = float(np.linalg.norm(f))
+        if not log.contact[k, leg] or norm < 1e-9:
+            continue
+        arrow: ArrowPrimitive = entity.arrows.add(shaft_diameter=0.01, head_diameter=0.025, head_length=0.03)
+        arrow.shaft_length = max(norm * ARROW_M_PER_N - 0.03, 0.0)
+        arrow.pose.position.x, arrow.pose.position.y, arrow.pose.position.z = (float(v) for v in log.p_foot_W[k, leg])
+        qw, qx, qy, qz = _quat_x_to(f / norm)
+        arrow.pose.orientation.w, arrow.pose.orientation.x = qw, qx
+        arrow.pose.orientation.y, arrow.pose.orientation.z = qy, qz
+        arrow.color.r, arrow.color.g, arrow.color.b, arrow.color.a = 0.9, 0.3, 0.1, 1.0
+    return msg
+
+
+def _rotation(q: np.ndarray) -> np.ndarray:
+    w, x, y, z = q
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
+def _quat_x_to(d: np.ndarray) -> tuple[float, float, float, float]:
+    """Quaternion (w, x, y, z) rotating +x onto the unit vector d."""
+    axis = np.cross([1.0, 0.0, 0.0], d)
+    s = np.linalg.norm(axis)
+    c = float(d[0])
+    if s < 1e-12:
+        return (1.0, 0.0, 0.0, 0.0) if c > 0 else (0.0, 0.0, 0.0, 1.0)
+    angle = np.arctan2(s, c)
+    axis = axis / s * np.sin(angle / 2)
+    return float(np.cos(angle / 2)), float(axis[0]), float(axis[1]), float(axis[2])
+
+
+# ----------------------------------------------------------------------------- reading
+
+
+def _open(path: Path):
+    if not path.exists():
+        partial = path.with_name(path.name + PARTIAL_SUFFIX)
+        hint = f" (an unfinished {partial.name} exists: the writer did not finish)" if partial.exists() else ""
+        raise RecordingError(f"{path}: no such log{hint}")
+    f = open(path, "rb")  # noqa: SIM115 (closed by the callers' context)
+    try:
+        reader = make_reader(f, validate_crcs=True)
+        summary = reader.get_summary()
+    except (McapError, EOFError, ValueError, OSError) as exc:
+        f.close()
+        raise RecordingError(f"{path}: not a complete MCAP file ({type(exc).__name__}: {exc})") from None
+    if summary is None:
+        f.close()
+        raise RecordingError(f"{path}: not a complete MCAP file (no summary section: truncated?)")
+    return f, reader
+
+
+def list_rollouts(path: str | Path) -> dict[int, dict]:
+    """Metadata of every rollout in a shard, by id."""
+    path = Path(path)
+    f, reader = _open(path)
+    with f:
+        try:
+            out = {}
+            for record in reader.iter_metadata():
+                if record.name.startswith("rollout/"):
+                    meta = {k: json.loads(v) for k, v in record.metadata.items()}
+                    out[int(meta["id"])] = meta
+            return out
+        except (McapError, EOFError, ValueError, OSError) as exc:
+            raise RecordingError(f"{path}: corrupt metadata ({type(exc).__name__}: {exc})") from None
+
+
+def read_rollout(path: str | Path, rollout_id: int) -> LoggedRollout:
+    """One rollout's steps, decoding only its own channel's chunks."""
+    path = Path(path)
+    metas = list_rollouts(path)
+    if rollout_id not in metas:
+        raise RecordingError(f"{path}: no rollout {rollout_id} (has {sorted(metas)[:10]}...)")
+    step_cls = rollout_step_class()
+    rows: dict[str, list] = {name: [] for name in ARRAY_FIELDS}
+    f, reader = _open(path)
+    with f:
+        try:
+            for _schema, _channel, message in reader.iter_messages(topics=[f"/rollout/{rollout_id}/step"]):
+                step = step_cls.FromString(message.data)
+                for name in ARRAY_FIELDS:
+                    rows[name].append(getattr(step, name))
+        except (McapError, EOFError, ValueError, OSError) as exc:
+            raise RecordingError(f"{path}: corrupt data in rollout {rollout_id} ({type(exc).__name__}: {exc})") from None
+        except Exception as exc:  # protobuf's DecodeError
+            raise RecordingError(f"{path}: undecodable message in rollout {rollout_id} ({exc})") from None
+    k = len(rows["time_s"])
+    if k == 0:
+        raise RecordingError(f"{path}: rollout {rollout_id} has no steps")
+    shapes = {"state": (12,), "reference": (12,), "forces_W": (4, 3), "forces_mpc_W": (4, 3), "contact": (4,),
+              "q": (12,), "qd": (12,), "tau_Nm": (12,), "p_foot_W": (4, 3), "foothold_W": (4, 3), "command": (2,),
+              "base_pos_W": (3,), "base_quat_WB": (4,)}
+    arrays = {}
+    for name in ARRAY_FIELDS:
+        if name in shapes:
+            dtype = bool if name == "contact" else float
+            arrays[name] = np.array([list(v) for v in rows[name]], dtype=dtype).reshape((k, *shapes[name]))
+        elif name == "mpc_status":
+            arrays[name] = np.array(rows[name], dtype=str)
+        else:
+            arrays[name] = np.array(rows[name], dtype=float)
+    return LoggedRollout(**arrays, meta=metas[rollout_id])
+

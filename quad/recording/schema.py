@@ -1,0 +1,80 @@
+"""The project's protobuf schema for one logged control step, built in code (no protoc step).
+
+``quad.RolloutStep`` (package ``quad``, file ``quad/rollout_step.proto``); vectors are flat,
+legs in LEG_NAMES order, states in the eq. 6 order:
+
+    double time_s = 1;                 seconds since the rollout started
+    repeated double state = 2;         (12,) body state
+    repeated double reference = 3;     (12,) its reference
+    repeated double forces_W = 4;      (12,) ground forces on the robot in use, world frame, N
+    repeated double forces_mpc_W = 5;  (12,) the MPC's forces
+    repeated bool contact = 6;         (4,) planned stance
+    repeated double q = 7;             (12,) joint positions, rad
+    repeated double qd = 8;            (12,) joint velocities, rad/s
+    repeated double tau_Nm = 9;        (12,) joint torques
+    repeated double p_foot_W = 10;     (12,) foot centres
+    repeated double foothold_W = 11;   (12,) planned touchdown points
+    repeated double command = 12;      (2,) commanded (vx, vy), m/s
+    double mpc_solve_s = 13;           wall time of the latest MPC build + solve
+    string mpc_status = 14;            OSQP status of the latest solve
+    repeated double base_pos_W = 15;   (3,) trunk origin
+    repeated double base_quat_WB = 16; (4,) trunk orientation (w, x, y, z)
+"""
+
+from __future__ import annotations
+
+import functools
+
+from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+
+FIELDS: tuple[tuple[str, int, bool], ...] = (
+    # name, protobuf type, repeated
+    ("time_s", descriptor_pb2.FieldDescriptorProto.TYPE_DOUBLE, False),
+    ("state", descriptor_pb2.FieldDescriptorProto.TYPE_DOUBLE, True),
+    ("reference", descriptor_pb2.FieldDescriptorProto.TYPE_DOUBLE, True),
+    ("forces_W", descriptor_pb2.FieldDescriptorProto.TYPE_DOUBLE, True),
+    ("forces_mpc_W", descriptor_pb2.FieldDescriptorProto.TYPE_DOUBLE, True),
+    ("contact", descriptor_pb2.FieldDescriptorProto.TYPE_BOOL, True),
+    ("q", descriptor_pb2.FieldDescriptorProto.TYPE_DOUBLE, True),
+    ("qd", descriptor_pb2.FieldDescriptorProto.TYPE_DOUBLE, True),
+    ("tau_Nm", descriptor_pb2.FieldDescriptorProto.TYPE_DOUBLE, True),
+    ("p_foot_W", descriptor_pb2.FieldDescriptorProto.TYPE_DOUBLE, True),
+    ("foothold_W", descriptor_pb2.FieldDescriptorProto.TYPE_DOUBLE, True),
+    ("command", descriptor_pb2.FieldDescriptorProto.TYPE_DOUBLE, True),
+    ("mpc_solve_s", descriptor_pb2.FieldDescriptorProto.TYPE_DOUBLE, False),
+    ("mpc_status", descriptor_pb2.FieldDescriptorProto.TYPE_STRING, False),
+    ("base_pos_W", descriptor_pb2.FieldDescriptorProto.TYPE_DOUBLE, True),
+    ("base_quat_WB", descriptor_pb2.FieldDescriptorProto.TYPE_DOUBLE, True),
+)
+MESSAGE_NAME = "quad.RolloutStep"
+
+
+@functools.lru_cache(maxsize=1)
+def rollout_step_class() -> type:
+    """The generated message class for quad.RolloutStep."""
+    file = descriptor_pb2.FileDescriptorProto(name="quad/rollout_step.proto", package="quad", syntax="proto3")
+    msg = file.message_type.add(name="RolloutStep")
+    for number, (name, kind, repeated) in enumerate(FIELDS, start=1):
+        label = (descriptor_pb2.FieldDescriptorProto.LABEL_REPEATED if repeated
+                 else descriptor_pb2.FieldDescriptorProto.LABEL_OPTIONAL)
+        msg.field.add(name=name, number=number, type=kind, label=label)
+    pool = descriptor_pool.DescriptorPool()
+    pool.Add(file)
+    return message_factory.GetMessageClass(pool.FindMessageTypeByName(MESSAGE_NAME))
+
+
+def file_descriptor_set(message_class: type) -> bytes:
+    """Serialized FileDescriptorSet of a message's file and everything it imports (MCAP's schema data)."""
+    files: dict[str, descriptor_pb2.FileDescriptorProto] = {}
+
+    def add(file_descriptor) -> None:
+        if file_descriptor.name in files:
+            return
+        for dep in file_descriptor.dependencies:
+            add(dep)
+        proto = descriptor_pb2.FileDescriptorProto()
+        file_descriptor.CopyToProto(proto)
+        files[file_descriptor.name] = proto
+
+    add(message_class.DESCRIPTOR.file)
+    return descriptor_pb2.FileDescriptorSet(file=list(files.values())).SerializeToString()
