@@ -73,8 +73,8 @@ def _sim(args: argparse.Namespace) -> int:
         if args.rrd:
             from quad.recording.rerun_log import write_rrd
 
-            write_rrd(log, args.rrd, recording_id=f"quad-sim-{params_hash(args.params)[:8]}-{args.vx:+.2f}-{args.vy:+.2f}",
-                      tick_s=params.sim.control_tick_s)
+            recording_id = f"quad-sim-{params_hash(args.params)[:8]}-{args.vx:+.2f}-{args.vy:+.2f}"
+            write_rrd(log, args.rrd, recording_id=recording_id, tick_s=params.sim.control_tick_s)
     if args.json:
         print(json.dumps(summary))
     else:

@@ -80,7 +80,7 @@ def test_truncated_and_flipped_files_are_reported(tmp_path, params, result):
     data = path.read_bytes()
     truncated = tmp_path / "truncated.mcap"
     truncated.write_bytes(data[: len(data) * 2 // 3])
-    with pytest.raises(RecordingError, match="truncated.mcap"):
+    with pytest.raises(RecordingError, match=r"truncated\.mcap"):
         read_rollout(truncated, 10)
     # A flipped byte inside the data of rollout 12 (the last one written): the others still read.
     flipped = tmp_path / "flipped.mcap"
@@ -131,7 +131,7 @@ def test_killed_writer_leaves_no_file_under_the_final_name(tmp_path):
     assert not target.exists()
     partial = target.with_name(target.name + PARTIAL_SUFFIX)
     assert partial.exists()
-    with pytest.raises(RecordingError, match="unfinished"):
+    with pytest.raises(RecordingError, match=r"unfinished .*\.partial"):
         read_rollout(target, 0)
 
 

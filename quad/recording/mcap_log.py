@@ -124,8 +124,9 @@ class ShardWriter:
         frame = f"r{rollout_id}"
         k_steps = log.time_s.size
         vectors = {name: getattr(log, name).reshape(k_steps, -1).tolist() for name in STEP_VECTORS}
+        times_ns = np.round(log.time_s * 1e9).astype(np.int64).tolist()
         for k in range(k_steps):
-            t_ns = int(round(log.time_s[k] * 1e9))
+            t_ns = times_ns[k]
             step = step_cls(time_s=float(log.time_s[k]), mpc_solve_s=float(log.mpc_solve_s[k]),
                             mpc_status=str(log.mpc_status[k]), **{name: vectors[name][k] for name in STEP_VECTORS})
             self._writer.add_message(channels["step"], log_time=t_ns, publish_time=t_ns,
@@ -191,7 +192,8 @@ def _arrows(log: LoggedRollout, k: int, frame: str, t_ns: int) -> SceneUpdate:
             continue
         arrow: ArrowPrimitive = entity.arrows.add(shaft_diameter=0.01, head_diameter=0.025, head_length=0.03)
         arrow.shaft_length = max(norm * ARROW_M_PER_N - 0.03, 0.0)
-        arrow.pose.position.x, arrow.pose.position.y, arrow.pose.position.z = (float(v) for v in log.p_foot_W[k, leg])
+        position = arrow.pose.position
+        position.x, position.y, position.z = (float(v) for v in log.p_foot_W[k, leg])
         qw, qx, qy, qz = _quat_x_to(f / norm)
         arrow.pose.orientation.w, arrow.pose.orientation.x = qw, qx
         arrow.pose.orientation.y, arrow.pose.orientation.z = qy, qz
@@ -271,7 +273,8 @@ def read_rollout(path: str | Path, rollout_id: int) -> LoggedRollout:
                 for name in ARRAY_FIELDS:
                     rows[name].append(getattr(step, name))
         except (McapError, EOFError, ValueError, OSError) as exc:
-            raise RecordingError(f"{path}: corrupt data in rollout {rollout_id} ({type(exc).__name__}: {exc})") from None
+            raise RecordingError(
+                f"{path}: corrupt data in rollout {rollout_id} ({type(exc).__name__}: {exc})") from None
         except Exception as exc:  # protobuf's DecodeError
             raise RecordingError(f"{path}: undecodable message in rollout {rollout_id} ({exc})") from None
     k = len(rows["time_s"])
