@@ -15,19 +15,70 @@ N_BASE = 6
 
 
 @njit(cache=True)
-def _weighted_pinv(J, M_inv, damping):
-    lam = J @ M_inv @ J.T
+def _mm(a, b):
+    """a @ b by loops: for these small matrices faster than a BLAS call."""
+    n, k = a.shape
+    m = b.shape[1]
+    out = np.zeros((n, m))
+    for i in range(n):
+        for p in range(k):
+            aip = a[i, p]
+            if aip != 0.0:
+                for j in range(m):
+                    out[i, j] += aip * b[p, j]
+    return out
+
+
+@njit(cache=True)
+def _mv(a, x):
+    """a @ x by loops."""
+    n, k = a.shape
+    out = np.zeros(n)
+    for i in range(n):
+        acc = 0.0
+        for p in range(k):
+            acc += a[i, p] * x[p]
+        out[i] = acc
+    return out
+
+
+@njit(cache=True)
+def _inv3(a):
+    """Inverse of a (3, 3) matrix by its adjugate."""
+    c00 = a[1, 1] * a[2, 2] - a[1, 2] * a[2, 1]
+    c01 = a[0, 2] * a[2, 1] - a[0, 1] * a[2, 2]
+    c02 = a[0, 1] * a[1, 2] - a[0, 2] * a[1, 1]
+    det = a[0, 0] * c00 + a[1, 0] * c01 + a[2, 0] * c02
+    inv = np.empty((3, 3))
+    inv[0, 0], inv[0, 1], inv[0, 2] = c00 / det, c01 / det, c02 / det
+    inv[1, 0] = (a[1, 2] * a[2, 0] - a[1, 0] * a[2, 2]) / det
+    inv[1, 1] = (a[0, 0] * a[2, 2] - a[0, 2] * a[2, 0]) / det
+    inv[1, 2] = (a[0, 2] * a[1, 0] - a[0, 0] * a[1, 2]) / det
+    inv[2, 0] = (a[1, 0] * a[2, 1] - a[1, 1] * a[2, 0]) / det
+    inv[2, 1] = (a[0, 1] * a[2, 0] - a[0, 0] * a[2, 1]) / det
+    inv[2, 2] = (a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0]) / det
+    return inv
+
+
+@njit(cache=True)
+def _inv_damped(lam, damping):
     for i in range(lam.shape[0]):
         lam[i, i] += damping
-    return M_inv @ J.T @ np.linalg.inv(lam)
+    return _inv3(lam) if lam.shape[0] == 3 else np.linalg.inv(lam)
+
+
+@njit(cache=True)
+def _weighted_pinv(J, M_inv, damping):
+    """M^-1 J^T (J M^-1 J^T + damping I)^-1."""
+    mjt = _mm(M_inv, np.ascontiguousarray(J.T))
+    return _mm(mjt, _inv_damped(_mm(J, mjt), damping))
 
 
 @njit(cache=True)
 def _kinematic_pinv(J, damping):
-    lam = J @ J.T
-    for i in range(lam.shape[0]):
-        lam[i, i] += damping
-    return J.T @ np.linalg.inv(lam)
+    """J^T (J J^T + damping I)^-1."""
+    jt = np.ascontiguousarray(J.T)
+    return _mm(jt, _inv_damped(_mm(J, jt), damping))
 
 
 @njit(cache=True)
@@ -70,7 +121,7 @@ def active_set_qp(H, g, C, b, max_iter):
         for a in range(k):
             kkt[:n, n + a] = C[idx[a]]
             kkt[n + a, :n] = C[idx[a]]
-        sol = np.linalg.lstsq(kkt, rhs)[0]
+        sol = _solve_kkt(kkt, rhs)
         step = sol[:n]
         if np.max(np.abs(step)) < 1e-10:
             lam = sol[n:]
@@ -90,6 +141,15 @@ def active_set_qp(H, g, C, b, max_iter):
         if blocking >= 0:
             active[blocking] = True
     return d, max_iter, False
+
+
+@njit(cache=True)
+def _solve_kkt(kkt, rhs):
+    """Solve the KKT system; least squares if the active rows are dependent (degenerate corner)."""
+    try:
+        return np.linalg.solve(kkt, rhs)
+    except Exception:  # numba raises on a singular matrix
+        return np.linalg.lstsq(kkt, rhs)[0]
 
 
 @njit(cache=True)
@@ -131,8 +191,8 @@ def wbic(M, h, J_foot, qd, R_WB, p_com_W, v_com_W, com_W, w_W, contact, forces_W
             f_mpc[row:row + 3] = forces_W[leg]
             row += 3
     if n_c > 0:
-        N_pre = eye - _weighted_pinv(J_c, M_inv, pinv_damping) @ J_c
-        N_kin = eye - _kinematic_pinv(J_c, pinv_damping) @ J_c
+        N_pre = eye - _mm(_weighted_pinv(J_c, M_inv, pinv_damping), J_c)
+        N_kin = eye - _mm(_kinematic_pinv(J_c, pinv_damping), J_c)
     else:
         N_pre = eye.copy()
         N_kin = eye.copy()
@@ -167,16 +227,16 @@ def wbic(M, h, J_foot, qd, R_WB, p_com_W, v_com_W, com_W, w_W, contact, forces_W
             err = p_foot_des_W[leg] - p_foot_W[leg]
             xdd = kp_swing * err + kd_swing * (v_foot_des_W[leg] - v_foot_W[leg])
             xd_des = v_foot_des_W[leg].copy()
-        J_pre = J @ N_pre
+        J_pre = _mm(J, N_pre)
         Jbar = _weighted_pinv(J_pre, M_inv, pinv_damping)
-        qdd = qdd + Jbar @ (xdd - J @ qdd)
-        N_pre = N_pre @ (eye - Jbar @ J_pre)
-        J_kin = J @ N_kin
+        qdd = qdd + _mv(Jbar, xdd - _mv(J, qdd))
+        N_pre = N_pre - _mm(_mm(N_pre, Jbar), J_pre)    # = N_pre (I - Jbar J_pre)
+        J_kin = _mm(J, N_kin)
         J_kin_pinv = _kinematic_pinv(J_kin, pinv_damping)
-        dq = dq + J_kin_pinv @ (err - J @ dq)
-        qd_cmd = qd_cmd + J_kin_pinv @ (xd_des - J @ qd_cmd)
-        N_kin = N_kin @ (eye - J_kin_pinv @ J_kin)
-    residual = M @ qdd + h
+        dq = dq + _mv(J_kin_pinv, err - _mv(J, dq))
+        qd_cmd = qd_cmd + _mv(J_kin_pinv, xd_des - _mv(J, qd_cmd))
+        N_kin = N_kin - _mm(_mm(N_kin, J_kin_pinv), J_kin)  # = N_kin (I - J_kin^+ J_kin)
+    residual = _mv(M, qdd) + h
     d_f = np.zeros(N_BASE)
     f_r = f_mpc.copy()
     ok, iters = True, 0
@@ -207,7 +267,7 @@ def wbic(M, h, J_foot, qd, R_WB, p_com_W, v_com_W, com_W, w_W, contact, forces_W
         d_f = A @ f_r - b
     qdd_final = qdd.copy()
     qdd_final[:N_BASE] += d_f
-    tau_full = M @ qdd_final + h - J_c.T @ f_r
+    tau_full = _mv(M, qdd_final) + h - _mv(np.ascontiguousarray(J_c.T), f_r)
     for j in range(12):
         kp, kd = kp_joint[j % 3], kd_joint[j % 3]
         t = (tau_full[N_BASE + j] + damping * qd_plan[j] + kp * dq[N_BASE + j]
