@@ -70,6 +70,11 @@ mpc:
     reference:                      # hand-tuned here: bench/tune_reference_q.py (README)
       {roll: 25, pitch: 33.33, yaw: 3.333, px: 30, py: 10, pz: 5.557, wx: 9, wy: 3, wz: 9, vx: 1.667, vy: 5, vz: 1.0}
 
+recording:                          # MCAP logging rate, in control ticks between logged steps
+  collection_every_ticks: 13        # one MPC step: 45,000 x 2 s rollouts stay under 2 GB
+  single_run_every_ticks: 1         # quad sim --mcap / --rrd
+  foxglove_in_collections: false    # Foxglove transform and arrow channels in collection shards (x2 size)
+
 controller_report:                  # stage `controller_report`: the walking tables of the README
   q_sets: [reference, manual, reference_jtf]
   stance_kinds: [wbic, jtf]

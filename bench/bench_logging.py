@@ -26,15 +26,15 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--params", default="params.yaml")
     ap.add_argument("--n", type=int, default=10)
-    ap.add_argument("--every-ticks", type=int, default=None, help="default: one MPC step")
+    ap.add_argument("--every-ticks", type=int, default=None, help="default: recording.collection_every_ticks")
     args = ap.parse_args()
     params = load_params(args.params)
-    every = args.every_ticks or params.ticks_per_mpc
+    every = args.every_ticks or params.recording.collection_every_ticks
     rollout(params=params, q_diag=np.full(12, 10.0), command_xy=(0.3, 0.0), duration_s=0.3)  # warm up
     sim_s, log_s = [], []
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "bench.mcap"
-        with ShardWriter(path) as writer:
+        with ShardWriter(path, foxglove=params.recording.foxglove_in_collections) as writer:
             for i in range(args.n):
                 q, command = draw_q_and_command(seed=0, index=i, q_range=(0.1, 100.0), vx_range=(-0.7, 0.7),
                                                 vy_range=(-0.6, 0.6))
@@ -45,7 +45,8 @@ def main() -> None:
                 sim_s.append(result.wall_s)
         size = path.stat().st_size
     sim, log = float(np.median(sim_s)), float(np.median(log_s))
-    print(f"{args.n} rollouts of 2 s, logged every {every} ticks")
+    print(f"{args.n} rollouts of 2 s, logged every {every} ticks, Foxglove channels: "
+          f"{params.recording.foxglove_in_collections}")
     print(f"rollout wall (median)        {sim * 1e3:8.1f} ms")
     print(f"logging (median)             {log * 1e3:8.1f} ms")
     print(f"logging / rollout            {100 * log / sim:8.1f} %   (target <= 15 %)")

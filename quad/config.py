@@ -132,6 +132,15 @@ class MpcConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class RecordingConfig:
+    """MCAP logging rates (in control ticks between logged steps)."""
+
+    collection_every_ticks: int = param("ticks", 1, 10000, "collections: default one MPC step (13)")
+    single_run_every_ticks: int = param("ticks", 1, 10000, "quad sim --mcap/--rrd: default every tick")
+    foxglove_in_collections: bool = param("-", doc="write Foxglove transform/arrow channels in collection shards")
+
+
+@dataclasses.dataclass(frozen=True)
 class ControllerReportConfig:
     """The `controller_report` stage: walk a command grid with named Q sets and both controllers."""
 
@@ -151,6 +160,7 @@ class Params:
     swing: SwingConfig
     stance: StanceConfig
     mpc: MpcConfig
+    recording: RecordingConfig
     controller_report: ControllerReportConfig
 
     @property
@@ -224,6 +234,10 @@ def _leaf(tp: Any, meta: Any, value: Any, key: str) -> Any:
         allowed = get_args(tp)
         if value not in allowed:
             raise ConfigError(f"{key}: {value!r} is not one of {list(allowed)}")
+        return value
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{key}: expected true or false, got {value!r}")
         return value
     if tp is float:
         return _number(value, meta, key, float)

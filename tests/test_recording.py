@@ -21,6 +21,7 @@ from quad.recording.mcap_log import (
     list_rollouts,
     read_rollout,
 )
+from quad.recording.schema import SINGLE_PRECISION
 from quad.sim.rollout import rollout
 
 
@@ -34,9 +35,9 @@ def _meta(params):
     return {"q": q_from_set(params, "reference"), "command": [0.4, -0.2], "seed": 3, "status": "ok"}
 
 
-def _shard(tmp_path, params, result, n=3, every=13, chunk_size=1 << 20):
+def _shard(tmp_path, params, result, n=3, every=13, chunk_size=1 << 20, foxglove=True):
     path = tmp_path / "shard.mcap"
-    with ShardWriter(path, chunk_size=chunk_size) as writer:
+    with ShardWriter(path, chunk_size=chunk_size, foxglove=foxglove) as writer:
         for i in range(n):
             writer.add(10 + i, from_result(result, every_ticks=every, meta=_meta(params)))
     return path
@@ -49,9 +50,10 @@ def test_round_trip_is_exact_and_norms_agree(tmp_path, params, result):
     np.testing.assert_array_equal(log.state, result.mpc_state)
     np.testing.assert_array_equal(log.reference, result.mpc_reference)
     idx = np.arange(0, len(result.time_s), 13)
-    for name in ("forces_W", "forces_mpc_W", "contact", "q", "qd", "tau_Nm", "p_foot_W", "foothold_W", "base_pos_W",
-                 "base_quat_WB"):
-        np.testing.assert_array_equal(getattr(log, name), getattr(result, name)[idx], err_msg=name)
+    np.testing.assert_array_equal(log.contact, result.contact[idx])
+    for name in SINGLE_PRECISION:  # stored as float32 (documented in the schema): exact after that rounding
+        expected = getattr(result, name)[idx].astype(np.float32).astype(float)
+        np.testing.assert_array_equal(getattr(log, name), expected, err_msg=name)
     np.testing.assert_array_equal(log.time_s, result.time_s[idx])
     assert list(log.mpc_status) == list(result.mpc_status_tick[idx])
     np.testing.assert_array_equal(error_norms(log.state, log.reference),
@@ -96,6 +98,14 @@ def test_truncated_and_flipped_files_are_reported(tmp_path, params, result):
             errors += 1
     assert errors >= 1
     read_rollout(flipped, 10)
+
+
+def test_collection_shards_can_omit_the_foxglove_channels(tmp_path, params, result):
+    path = _shard(tmp_path, params, result, n=2, foxglove=False)
+    with open(path, "rb") as f:
+        topics = {c.topic for c in make_reader(f).get_summary().channels.values()}
+    assert topics == {"/rollout/10/step", "/rollout/11/step"}
+    np.testing.assert_array_equal(read_rollout(path, 11).state, result.mpc_state)
 
 
 def test_missing_and_unknown(tmp_path, params, result):

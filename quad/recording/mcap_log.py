@@ -3,9 +3,11 @@
 Per rollout ``ID`` (an integer) the shard holds, at the logging rate:
 
 - ``/rollout/ID/step``: ``quad.RolloutStep`` (quad.recording.schema), the full per-step record;
-- ``/rollout/ID/tf``: ``foxglove.FrameTransforms``: world -> ``rID/base``, ``rID/base`` -> ``rID/FL`` ... feet;
-- ``/rollout/ID/forces``: ``foxglove.SceneUpdate``: one arrow per stance foot, ground force on the robot
-  (1 m per ``ARROW_M_PER_N`` N), in the world frame;
+- with ``foxglove=True`` (single runs; for collections a parameter, off by default because it
+  doubles the size):
+  ``/rollout/ID/tf``: ``foxglove.FrameTransforms``: world -> ``rID/base``, ``rID/base`` -> ``rID/FL`` ... feet;
+  ``/rollout/ID/forces``: ``foxglove.SceneUpdate``: one arrow per stance foot, ground force on the robot
+  (``ARROW_M_PER_N`` m per N), in the world frame;
 
 and an MCAP metadata record ``rollout/ID`` with its parameters (id, Q by name, command, seed,
 status, fell, params hash, stance controller, logging rate, ...). Log times are nanoseconds
@@ -92,8 +94,9 @@ class ShardWriter:
     already exists under the final name is never touched.
     """
 
-    def __init__(self, path: str | Path, *, chunk_size: int = 1 << 20):
+    def __init__(self, path: str | Path, *, foxglove: bool = True, chunk_size: int = 1 << 20):
         self.path = Path(path)
+        self.foxglove = foxglove
         if self.path.exists():
             raise FileExistsError(f"{self.path}: exists; a shard is never overwritten")
         self.partial = self.path.with_name(self.path.name + PARTIAL_SUFFIX)
@@ -117,10 +120,11 @@ class ShardWriter:
             raise ValueError(f"{self.path}: rollout {rollout_id} written twice")
         self._ids.add(rollout_id)
         step_cls = rollout_step_class()
+        kinds = (("step", step_cls), ("tf", FrameTransforms), ("forces", SceneUpdate))
         channels = {
             kind: self._writer.register_channel(topic=f"/rollout/{rollout_id}/{kind}", message_encoding="protobuf",
                                                 schema_id=self._schema(cls))
-            for kind, cls in (("step", step_cls), ("tf", FrameTransforms), ("forces", SceneUpdate))}
+            for kind, cls in kinds[:3 if self.foxglove else 1]}
         frame = f"r{rollout_id}"
         k_steps = log.time_s.size
         vectors = {name: getattr(log, name).reshape(k_steps, -1).tolist() for name in STEP_VECTORS}
@@ -131,6 +135,8 @@ class ShardWriter:
                             mpc_status=str(log.mpc_status[k]), **{name: vectors[name][k] for name in STEP_VECTORS})
             self._writer.add_message(channels["step"], log_time=t_ns, publish_time=t_ns,
                                      data=step.SerializeToString())
+            if not self.foxglove:
+                continue
             self._writer.add_message(channels["tf"], log_time=t_ns, publish_time=t_ns,
                                      data=_transforms(log, k, frame, t_ns).SerializeToString())
             self._writer.add_message(channels["forces"], log_time=t_ns, publish_time=t_ns,

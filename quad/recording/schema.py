@@ -1,24 +1,27 @@
 """The project's protobuf schema for one logged control step, built in code (no protoc step).
 
 ``quad.RolloutStep`` (package ``quad``, file ``quad/rollout_step.proto``); vectors are flat,
-legs in LEG_NAMES order, states in the eq. 6 order:
+legs in LEG_NAMES order, states in the eq. 6 order. What the error norms are computed from
+(time, state, reference, command) is stored in double precision, so norms recomputed from a
+log equal those computed in memory; the rest in single precision (7 significant digits),
+which halves a 45,000-rollout collection:
 
     double time_s = 1;                 seconds since the rollout started
     repeated double state = 2;         (12,) body state
     repeated double reference = 3;     (12,) its reference
-    repeated double forces_W = 4;      (12,) ground forces on the robot in use, world frame, N
-    repeated double forces_mpc_W = 5;  (12,) the MPC's forces
+    repeated float forces_W = 4;       (12,) ground forces on the robot in use, world frame, N
+    repeated float forces_mpc_W = 5;   (12,) the MPC's forces
     repeated bool contact = 6;         (4,) planned stance
-    repeated double q = 7;             (12,) joint positions, rad
-    repeated double qd = 8;            (12,) joint velocities, rad/s
-    repeated double tau_Nm = 9;        (12,) joint torques
-    repeated double p_foot_W = 10;     (12,) foot centres
-    repeated double foothold_W = 11;   (12,) planned touchdown points
+    repeated float q = 7;              (12,) joint positions, rad
+    repeated float qd = 8;             (12,) joint velocities, rad/s
+    repeated float tau_Nm = 9;         (12,) joint torques
+    repeated float p_foot_W = 10;      (12,) foot centres
+    repeated float foothold_W = 11;    (12,) planned touchdown points
     repeated double command = 12;      (2,) commanded (vx, vy), m/s
     double mpc_solve_s = 13;           wall time of the latest MPC build + solve
     string mpc_status = 14;            OSQP status of the latest solve
-    repeated double base_pos_W = 15;   (3,) trunk origin
-    repeated double base_quat_WB = 16; (4,) trunk orientation (w, x, y, z)
+    repeated float base_pos_W = 15;    (3,) trunk origin
+    repeated float base_quat_WB = 16;  (4,) trunk orientation (w, x, y, z)
 """
 
 from __future__ import annotations
@@ -27,25 +30,27 @@ import functools
 
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 
+_D, _F = descriptor_pb2.FieldDescriptorProto.TYPE_DOUBLE, descriptor_pb2.FieldDescriptorProto.TYPE_FLOAT
 FIELDS: tuple[tuple[str, int, bool], ...] = (
     # name, protobuf type, repeated
-    ("time_s", descriptor_pb2.FieldDescriptorProto.TYPE_DOUBLE, False),
-    ("state", descriptor_pb2.FieldDescriptorProto.TYPE_DOUBLE, True),
-    ("reference", descriptor_pb2.FieldDescriptorProto.TYPE_DOUBLE, True),
-    ("forces_W", descriptor_pb2.FieldDescriptorProto.TYPE_DOUBLE, True),
-    ("forces_mpc_W", descriptor_pb2.FieldDescriptorProto.TYPE_DOUBLE, True),
+    ("time_s", _D, False),
+    ("state", _D, True),
+    ("reference", _D, True),
+    ("forces_W", _F, True),
+    ("forces_mpc_W", _F, True),
     ("contact", descriptor_pb2.FieldDescriptorProto.TYPE_BOOL, True),
-    ("q", descriptor_pb2.FieldDescriptorProto.TYPE_DOUBLE, True),
-    ("qd", descriptor_pb2.FieldDescriptorProto.TYPE_DOUBLE, True),
-    ("tau_Nm", descriptor_pb2.FieldDescriptorProto.TYPE_DOUBLE, True),
-    ("p_foot_W", descriptor_pb2.FieldDescriptorProto.TYPE_DOUBLE, True),
-    ("foothold_W", descriptor_pb2.FieldDescriptorProto.TYPE_DOUBLE, True),
-    ("command", descriptor_pb2.FieldDescriptorProto.TYPE_DOUBLE, True),
-    ("mpc_solve_s", descriptor_pb2.FieldDescriptorProto.TYPE_DOUBLE, False),
+    ("q", _F, True),
+    ("qd", _F, True),
+    ("tau_Nm", _F, True),
+    ("p_foot_W", _F, True),
+    ("foothold_W", _F, True),
+    ("command", _D, True),
+    ("mpc_solve_s", _D, False),
     ("mpc_status", descriptor_pb2.FieldDescriptorProto.TYPE_STRING, False),
-    ("base_pos_W", descriptor_pb2.FieldDescriptorProto.TYPE_DOUBLE, True),
-    ("base_quat_WB", descriptor_pb2.FieldDescriptorProto.TYPE_DOUBLE, True),
+    ("base_pos_W", _F, True),
+    ("base_quat_WB", _F, True),
 )
+SINGLE_PRECISION = tuple(name for name, kind, _ in FIELDS if kind == _F)
 MESSAGE_NAME = "quad.RolloutStep"
 
 
