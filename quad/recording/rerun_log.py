@@ -63,7 +63,9 @@ def _geometry(model: mujoco.MjModel, g: int):
 def blueprint() -> rrb.Blueprint:
     return rrb.Blueprint(
         rrb.Horizontal(
-            rrb.Spatial3DView(name="robot", origin="world"),
+            rrb.Spatial3DView(name="robot", origin="world", eye_controls=rrb.EyeControls3D(
+                position=[-0.9, -1.3, 0.75], look_target=[0.0, 0.0, 0.2], eye_up=[0.0, 0.0, 1.0],
+                tracking_entity="world/robot/base")),
             rrb.Vertical(
                 rrb.TimeSeriesView(name="state: actual vs desired", origin="plots/state"),
                 rrb.TimeSeriesView(name="state error", origin="plots/error"),
@@ -121,8 +123,7 @@ def log_to(rec: rr.RecordingStream, log: LoggedRollout, *, tick_s: float = 0.001
     contact_colors = np.where(log.contact[..., None], [40, 200, 80], [200, 60, 60]).astype(np.uint8)
     for i in range(log.time_s.size):
         rec.set_time(TIMELINE, duration=float(log.time_s[i]))
-        rec.log("world/feet", rr.Points3D(log.p_foot_W[i], radii=0.025, colors=contact_colors[i],
-                                          labels=list(LEG_NAMES)))
+        rec.log("world/feet", rr.Points3D(log.p_foot_W[i], radii=0.025, colors=contact_colors[i]))
         on = log.contact[i]
         rec.log("world/ground_forces", rr.Arrows3D(origins=log.p_foot_W[i][on],
                                                    vectors=log.forces_W[i][on] * ARROW_M_PER_N,
