@@ -68,7 +68,7 @@ mpc:
     manual_tables_order:            # the other reading: Table II in the order of Tables III/V (p, v, rpy, w)
       {px: 30, py: 30, pz: 400, vx: 70, vy: 70, vz: 50, roll: 100, pitch: 100, yaw: 100, wx: 7, wy: 7, wz: 1}
     reference:                      # hand-tuned here: bench/tune_reference_q.py (README)
-      {roll: 25, pitch: 33.33, yaw: 3.333, px: 30, py: 10, pz: 5.557, wx: 9, wy: 3, wz: 9, vx: 1.667, vy: 5, vz: 1.0}
+      {roll: 25, pitch: 33.33, yaw: 3.333, px: 30, py: 10, pz: 20, wx: 9, wy: 3, wz: 9, vx: 1.667, vy: 5, vz: 1.0}
 
 recording:                          # MCAP logging rate, in control ticks between logged steps
   collection_every_ticks: 13        # one MPC step: 45,000 x 2 s rollouts stay under 2 GB
