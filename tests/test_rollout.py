@@ -116,3 +116,48 @@ def test_observation_frames(params):
     # foot Jacobian reproduces foot velocities
     v_from_jacobians = obs.J_base_W @ obs.qvel_base + (obs.J_leg_W @ obs.qd.reshape(4, 3, 1))[..., 0]
     np.testing.assert_allclose(obs.v_foot_W, v_from_jacobians, atol=1e-12)
+
+
+def test_compiled_tick_matches_the_numpy_reference(params):
+    """kernels.leg_control against swing.py + stance.py composed in numpy, along a J^T f walk."""
+    from quad.control import kernels, locomotion
+
+    jtf = dataclasses.replace(params, stance=dataclasses.replace(params.stance, kind="jtf"))
+    captured = []
+    original = kernels.leg_control
+
+    def capture(*args):
+        original(*args)
+        captured.append([a.copy() if isinstance(a, np.ndarray) else a for a in args])
+
+    controllers = []
+    original_init = LocomotionController.__init__
+
+    def init(self, *a, **k):
+        original_init(self, *a, **k)
+        controllers.append(self)
+
+    try:
+        kernels.leg_control = capture
+        LocomotionController.__init__ = init
+        rollout(params=jtf, q_diag=np.array(q_from_set(params, "reference_jtf")), command_xy=(0.5, 0.3),
+                duration_s=0.5)
+    finally:
+        kernels.leg_control = original
+        LocomotionController.__init__ = original_init
+    ctrl = controllers[-1]
+    assert len(captured) > 200
+    for args in captured[::5]:
+        (contact, p_foot, v_foot, p_hip, liftoff, since_td, v_W, v_cmd, R_WB, forces, J_leg, J_base, qd, tau_bias,
+         *_rest) = args
+        tau_fast, p_des_fast, foothold_fast = args[-5], args[-4], args[-2]
+        assert np.array_equal(contact, since_td < ctrl.gait.stance_ticks)
+        obs = dataclasses.replace(observe(*_standing(params), 0), p_foot_W=p_foot, v_foot_W=v_foot, p_hip_W=p_hip,
+                                  R_WB=R_WB, J_leg_W=J_leg, J_base_W=J_base, qd=qd, tau_bias=tau_bias)
+        ctrl.state.liftoff_W = liftoff
+        x = np.zeros(12)
+        x[9:12] = v_W
+        tau, p_des, foothold = locomotion.reference_leg_control(ctrl, obs, v_cmd, x, forces, since_td)
+        np.testing.assert_allclose(tau_fast, tau, rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(p_des_fast, p_des, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(foothold_fast, foothold, rtol=1e-9, atol=1e-12)
