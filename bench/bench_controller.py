@@ -23,8 +23,7 @@ from mujoco import rollout as mj_rollout
 
 from quad.config import load_params, q_from_set
 from quad.control.locomotion import LocomotionController
-from quad.robot.model import Robot, load_model
-from quad.sim.rollout import rollout, stand_pose
+from quad.sim.rollout import rollout, standing_robot
 
 COMMANDS = ((0.5, 0.3), (0.7, 0.0), (0.0, -0.6), (-0.35, 0.3), (0.0, 0.0))
 
@@ -32,10 +31,8 @@ COMMANDS = ((0.5, 0.3), (0.7, 0.0), (0.0, -0.6), (-0.35, 0.3), (0.0, 0.0))
 def replay_wall_s(params, tau_Nm: np.ndarray) -> float:
     """Open-loop replay of per-tick torques (T, 12) from the same standing start; returns wall s."""
     sim = params.sim
-    model = load_model(sim.control_tick_s / sim.physics_steps_per_tick)
-    data = mujoco.MjData(model)
-    robot = Robot(model)
-    stand_pose(robot, data, base_height_m=params.mpc.desired_height_m - params.robot.com_B_m[2])
+    robot, data = standing_robot(params)
+    model = robot.model
     spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
     state0 = np.empty(mujoco.mj_stateSize(model, spec))
     mujoco.mj_getState(model, data, state0, spec)

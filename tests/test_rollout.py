@@ -6,22 +6,13 @@ import pytest
 
 from quad.config import q_from_set
 from quad.control.locomotion import LocomotionController
-from quad.robot.model import Robot, load_model
-from quad.sim.rollout import observe, rollout, rollout_ticks, stand_pose
+from quad.sim.rollout import observe, rollout, rollout_ticks, standing_robot
 
 
 @pytest.fixture(scope="module")
 def walk(params):
     q = np.array(q_from_set(params, "reference"))
     return rollout(params=params, q_diag=q, command_xy=(0.5, -0.3), duration_s=1.0)
-
-
-def _standing(params):
-    model = load_model(params.sim.control_tick_s)
-    data = mujoco.MjData(model)
-    robot = Robot(model)
-    stand_pose(robot, data, base_height_m=params.mpc.desired_height_m - params.robot.com_B_m[2])
-    return robot, data
 
 
 def test_same_inputs_same_bytes(params, walk):
@@ -58,7 +49,7 @@ def test_swing_feet_carry_no_force_and_cone_holds(params, walk):
 
 
 def test_joint_torques_within_actuator_limits(params, walk):
-    robot, _ = _standing(params)
+    robot, _ = standing_robot(params)
     assert np.all(np.abs(walk.tau_Nm) <= robot.torque_limit_Nm + 1e-12)
     np.testing.assert_allclose(robot.torque_limit_Nm, np.tile([23.7, 23.7, 45.43], 4))
 
@@ -76,7 +67,7 @@ def test_bad_command_is_rejected(params):
 
 
 def test_controller_step_is_deterministic_and_does_not_alias(params):
-    robot, data = _standing(params)
+    robot, data = standing_robot(params)
     q = np.array(q_from_set(params, "reference"))
     obs = observe(robot, data, 0, whole_body=params.stance.kind == "wbic")
     outs = []
@@ -105,7 +96,7 @@ def test_controller_step_is_deterministic_and_does_not_alias(params):
 
 
 def test_observation_frames(params):
-    robot, data = _standing(params)
+    robot, data = standing_robot(params)
     data.qvel[3:6] = [0.0, 0.0, 0.5]  # body-frame yaw rate
     data.qpos[3:7] = [np.cos(0.3), np.sin(0.3), 0.0, 0.0]  # rolled 0.6 rad about x
     mujoco.mj_forward(robot.model, data)
@@ -152,7 +143,7 @@ def test_compiled_tick_matches_the_numpy_reference(params):
          *_rest) = args
         tau_fast, p_des_fast, foothold_fast = args[-5], args[-4], args[-2]
         assert np.array_equal(contact, since_td < ctrl.gait.stance_ticks)
-        obs = dataclasses.replace(observe(*_standing(params), 0), p_foot_W=p_foot, v_foot_W=v_foot, p_hip_W=p_hip,
+        obs = dataclasses.replace(observe(*standing_robot(params), 0), p_foot_W=p_foot, v_foot_W=v_foot, p_hip_W=p_hip,
                                   R_WB=R_WB, J_leg_W=J_leg, J_base_W=J_base, qd=qd, tau_bias=tau_bias)
         ctrl.state.liftoff_W = liftoff
         x = np.zeros(12)

@@ -1,22 +1,16 @@
 import dataclasses
 
-import mujoco
 import numpy as np
 import pytest
 
 from quad.control.locomotion import body_state
 from quad.control.wbic import Wbic, WbicInput, orientation_error, rotation_from_rpy
-from quad.robot.model import Robot, load_model
-from quad.sim.rollout import observe, stand_pose
+from quad.sim.rollout import observe, standing_robot
 
 
 @pytest.fixture
 def standing(params):
-    model = load_model(params.sim.control_tick_s)
-    data = mujoco.MjData(model)
-    robot = Robot(model)
-    stand_pose(robot, data, base_height_m=params.mpc.desired_height_m - params.robot.com_B_m[2])
-    return robot, data
+    return standing_robot(params)
 
 
 def _wbic(params, robot):

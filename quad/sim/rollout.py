@@ -136,6 +136,16 @@ def stand_pose(robot: Robot, data: mujoco.MjData, *, base_height_m: float, itera
     mujoco.mj_forward(model, data)
 
 
+def standing_robot(params: Params) -> tuple[Robot, mujoco.MjData]:
+    """A fresh Go2 (model and data) standing level with its COM at the desired height, at rest."""
+    sim = params.sim
+    model = load_model(sim.control_tick_s / sim.physics_steps_per_tick)
+    data = mujoco.MjData(model)
+    robot = Robot(model)
+    stand_pose(robot, data, base_height_m=params.mpc.desired_height_m - params.robot.com_B_m[2])
+    return robot, data
+
+
 def rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[float, float], duration_s: float,
             seed: int = 0, recorder: Recorder | None = None) -> RolloutResult:
     """Simulate one closed-loop rollout. See :class:`RolloutResult` for the arrays returned.
@@ -146,11 +156,8 @@ def rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[float, floa
     """
     start = time.perf_counter()
     sim = params.sim
-    model = load_model(sim.control_tick_s / sim.physics_steps_per_tick)
-    data = mujoco.MjData(model)
-    robot = Robot(model)
-    com_z_B = params.robot.com_B_m[2]
-    stand_pose(robot, data, base_height_m=params.mpc.desired_height_m - com_z_B)
+    robot, data = standing_robot(params)
+    model = robot.model
     if sim.initial_joint_noise_rad > 0:
         rng = np.random.default_rng(seed)
         data.qpos[robot.qpos_idx.ravel()] += rng.normal(0.0, sim.initial_joint_noise_rad, 12)
