@@ -47,6 +47,7 @@ class Robot:
         self.qpos_idx = np.array([[model.jnt_qposadr[j] for j in leg] for leg in joints])
         self.dof_idx = np.array([[model.jnt_dofadr[j] for j in leg] for leg in joints])
         self.actuator_idx = np.array([[model.actuator(f"{leg}_{j}").id for j in JOINTS_PER_LEG] for leg in LEG_NAMES])
+        self.leg_rows = np.arange(len(LEG_NAMES))[:, None]  # for gathering per-leg Jacobian columns
         self.foot_site = np.array([model.site(f"{leg}_foot").id for leg in LEG_NAMES])
         self.foot_geom = np.array([model.geom(leg).id for leg in LEG_NAMES])
         self.shoulder_body = np.array([model.body(f"{leg}_thigh").id for leg in LEG_NAMES])

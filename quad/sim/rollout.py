@@ -10,6 +10,7 @@ whole number of gait cycles. Same inputs give bit-identical outputs.
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from typing import Protocol
 
@@ -82,31 +83,30 @@ def observe(robot: Robot, data: mujoco.MjData, tick: int, *, whole_body: bool = 
     ``whole_body`` adds the mass matrix, bias forces and full foot Jacobians (for WBIC).
     """
     qp, dv = robot.free_qpos, robot.free_dof
+    qpos, qvel = data.qpos.copy(), data.qvel.copy()      # fields below are views of these private copies
     R_WB = data.xmat[robot.base_body].reshape(3, 3).copy()
-    w_B = data.qvel[dv + 3:dv + 6]
     jac = robot.foot_jacobians(data)
     dof = robot.dof_idx
-    J_leg = jac[np.arange(4)[:, None], :, dof].transpose(0, 2, 1)       # (4, 3, 3)
-    qvel = data.qvel
     return Observation(
-        tick=tick, rpy=rpy_from_matrix(R_WB), R_WB=R_WB, p_base_W=data.qpos[qp:qp + 3].copy(),
-        v_base_W=data.qvel[dv:dv + 3].copy(), w_W=R_WB @ w_B, q=data.qpos[robot.qpos_idx.ravel()],
-        qd=qvel[dof.ravel()], p_foot_W=robot.foot_positions(data), v_foot_W=jac @ qvel,
-        J_leg_W=np.ascontiguousarray(J_leg), J_base_W=jac[:, :, dv:dv + 6].copy(), qvel_base=qvel[dv:dv + 6].copy(),
-        p_hip_W=robot.hip_positions(data), tau_bias=data.qfrc_bias[dof.ravel()],
-        **(_whole_body(robot, data, jac) if whole_body else {}))
+        tick=tick, rpy=rpy_from_matrix(R_WB), R_WB=R_WB, p_base_W=qpos[qp:qp + 3], v_base_W=qvel[dv:dv + 3],
+        w_W=R_WB @ qvel[dv + 3:dv + 6], q=qpos[robot.qpos_idx.ravel()], qd=qvel[dof.ravel()],
+        p_foot_W=robot.foot_positions(data), v_foot_W=jac @ qvel,
+        J_leg_W=np.ascontiguousarray(jac[robot.leg_rows, :, dof].transpose(0, 2, 1)),
+        J_base_W=jac[:, :, dv:dv + 6].copy(),
+        qvel_base=qvel[dv:dv + 6], p_hip_W=robot.hip_positions(data), tau_bias=data.qfrc_bias[dof.ravel()],
+        **(_whole_body(robot, data, jac, qvel) if whole_body else {}))
 
 
-def _whole_body(robot: Robot, data: mujoco.MjData, jac: np.ndarray) -> dict:
+def _whole_body(robot: Robot, data: mujoco.MjData, jac: np.ndarray, qvel: np.ndarray) -> dict:
     M = np.empty((robot.model.nv, robot.model.nv))
     mujoco.mj_fullM(robot.model, data, M)
-    return {"M": M, "h": data.qfrc_bias.copy(), "J_foot_W": jac, "qvel": data.qvel.copy()}
+    return {"M": M, "h": data.qfrc_bias.copy(), "J_foot_W": jac, "qvel": qvel}
 
 
 def rpy_from_matrix(R: np.ndarray) -> np.ndarray:
     """ZYX Euler angles (roll, pitch, yaw) of a rotation matrix (3, 3)."""
-    return np.array([np.arctan2(R[2, 1], R[2, 2]), -np.arcsin(np.clip(R[2, 0], -1.0, 1.0)),
-                     np.arctan2(R[1, 0], R[0, 0])])
+    r = R.ravel().tolist()
+    return np.array([math.atan2(r[7], r[8]), -math.asin(min(max(r[6], -1.0), 1.0)), math.atan2(r[3], r[0])])
 
 
 def stand_pose(robot: Robot, data: mujoco.MjData, *, base_height_m: float, iterations: int = 60) -> None:
