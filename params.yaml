@@ -30,7 +30,7 @@ swing:
 stance:
   kind: wbic                        # wbic: whole-body impulse control (default, README) | jtf: tau = J^T R^T f (eq. 14)
   kd_N_s_per_m: 2.0                 # jtf: light damping of stance-foot velocity
-  wbic:                             # gains after the MIT Cheetah software's defaults (README)
+  wbic:                             # gains of the order of the MIT Cheetah software's (README)
     kp_orientation: 100.0           # 1/s^2
     kd_orientation: 10.0            # 1/s
     kp_position: 100.0              # 1/s^2

@@ -1,6 +1,6 @@
 """Which order are Table II's unnamed columns in? Compare both readings with Tables III/V.
 
-    .venv/bin/python bench/table2_reading.py [--params params.yaml] [--duration 2]
+    .venv/bin/python bench/table2_reading.py [--params params.yaml] [--duration 2] [--stance jtf|wbic]
 
 For each reading of Table II's manual Q (eq. 6 state order, or the order in
 which Tables III/V list the errors) it simulates the paper's two validation
@@ -16,6 +16,7 @@ import numpy as np
 
 from quad.config import STATE_NAMES, load_params
 from quad.metrics import COMPOSITE_ELEMENTS, composite_norm, error_norms
+from quad.pipeline.controller_report import with_stance
 from quad.sim.rollout import rollout
 
 TABLE_II = [30, 30, 400, 70, 70, 50, 100, 100, 100, 7, 7, 1]
@@ -39,8 +40,11 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--params", default="params.yaml")
     ap.add_argument("--duration", type=float, default=2.0)
+    ap.add_argument("--stance", default=None, help="jtf or wbic (default: params)")
     args = ap.parse_args()
     params = load_params(args.params)
+    if args.stance:
+        params = with_stance(params, args.stance)
     idx = [STATE_NAMES.index(n) for n in COMPOSITE_ELEMENTS]
     header = " | ".join(COMPOSITE_ELEMENTS)
     print(f"| reading | command | fell | {header} | composite | log-corr with paper |")
