@@ -12,6 +12,7 @@ stages:
     params:
       - robot
       - sim
+      - control
       - gait
       - swing
       - stance

@@ -15,6 +15,9 @@ sim:
   fall_tilt_rad: 0.8                # |roll| or |pitch| above this: fall
   initial_joint_noise_rad: 0.0      # std of seeded noise on the initial joint angles
 
+control:
+  stance: wbic                      # wbic: whole-body impulse control (default, README) | jtf: tau = J^T R^T f (eq. 14)
+
 gait:
   kind: trot                        # trot | pace | bound | stand
   cycle_segments: 10                # MPC steps per gait cycle (0.234 s)
@@ -27,8 +30,7 @@ swing:
   kp_B_N_per_m: [700.0, 700.0, 150.0]
   kd_B_Ns_per_m: [7.0, 7.0, 7.0]
 
-stance:
-  kind: wbic                        # wbic: whole-body impulse control (default, README) | jtf: tau = J^T R^T f (eq. 14)
+stance:                             # gains of the ground-force controllers (the one in use: control.stance)
   kd_N_s_per_m: 2.0                 # jtf: light damping of stance-foot velocity
   wbic:                             # gains of the order of the MIT Cheetah software's (README)
     kp_orientation: 100.0           # 1/s^2
@@ -63,7 +65,7 @@ mpc:
   q_sets:
     manual:                         # Table II's Q_1..Q_12 in eq. 6 order: the reading the evidence supports (README)
       {roll: 30, pitch: 30, yaw: 400, px: 70, py: 70, pz: 50, wx: 100, wy: 100, wz: 100, vx: 7, vy: 7, vz: 1}
-    reference_jtf:                  # the same search under stance.kind = jtf (README)
+    reference_jtf:                  # the same search under control.stance = jtf (README)
       {roll: 25, pitch: 100, yaw: 30, px: 90, py: 30, pz: 16.67, wx: 3, wy: 3, wz: 9, vx: 5, vy: 5, vz: 0.3333}
     manual_tables_order:            # the other reading: Table II in the order of Tables III/V (p, v, rpy, w)
       {px: 30, py: 30, pz: 400, vx: 70, vy: 70, vz: 50, roll: 100, pitch: 100, yaw: 100, wx: 7, wy: 7, wz: 1}

@@ -2,7 +2,7 @@
 
     .venv/bin/python bench/bench_controller.py [--params params.yaml] [--repeats 5]
 
-For stance.kind = jtf and wbic it prints, from the same process and the same rollouts:
+For control.stance = jtf and wbic it prints, from the same process and the same rollouts:
   * median MPC build + solve time at the configured horizon (target <= 0.5 ms);
   * median controller cost of a tick without an MPC solve (gait, swing, stance or WBIC);
   * wall time of a 2 s closed-loop rollout (median over repeats);
@@ -14,7 +14,6 @@ For stance.kind = jtf and wbic it prints, from the same process and the same rol
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import time
 
 import mujoco
@@ -70,9 +69,9 @@ def main() -> None:
     q = np.array(q_from_set(base, args.q))
     step_costs = timed_step_costs()
     print(f"horizon {base.mpc.horizon_steps}, Q={args.q}, {args.repeats} rollouts of 2 s per controller "
-          f"(default stance.kind = {base.stance.kind})")
+          f"(default control.stance = {base.control.stance})")
     for kind in ("jtf", "wbic"):
-        params = dataclasses.replace(base, stance=dataclasses.replace(base.stance, kind=kind))
+        params = base.with_stance(kind)
         rollout(params=params, q_diag=q, command_xy=(0.5, 0.3), duration_s=0.5)  # compile and warm caches
         step_costs.clear()
         walls, raws, solves = [], [], []

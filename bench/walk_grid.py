@@ -23,7 +23,7 @@ def main() -> None:
     ap.add_argument("--vx", type=float, nargs="+", default=[-0.7, -0.35, 0.0, 0.35, 0.7])
     ap.add_argument("--vy", type=float, nargs="+", default=[-0.6, -0.3, 0.0, 0.3, 0.6])
     args = ap.parse_args()
-    stance = args.stance or load_params(args.params).stance.kind
+    stance = args.stance or load_params(args.params).control.stance
     rows = walk_grid(args.params, [(args.q, stance, (vx, vy)) for vx in args.vx for vy in args.vy],
                      args.duration, args.workers)
     print(f"Q = {args.q}, stance = {stance}, {args.duration:g} s\n\n{grid_table(rows)}\n")

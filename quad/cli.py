@@ -65,7 +65,6 @@ def _sim(args: argparse.Namespace) -> int:
 
         meta = {"q": [float(v) for v in q], "command": [args.vx, args.vy], "seed": args.seed,
                 "status": "fell" if result.fell else "ok", "fell": bool(result.fell),
-                "stance": params.stance.kind, "every_ticks": params.recording.single_run_every_ticks,
                 "params_hash": params_hash(args.params)}
         log = from_result(result, every_ticks=params.recording.single_run_every_ticks, meta=meta)
         if args.mcap:

@@ -99,9 +99,15 @@ class WbicConfig:
 
 
 @dataclasses.dataclass(frozen=True)
-class StanceConfig:
-    kind: Literal["jtf", "wbic"] = param(
+class ControlConfig:
+    stance: Literal["jtf", "wbic"] = param(
         "-", doc="ground-force controller: jtf = tau = J^T R^T f (eq. 14), wbic = whole-body impulse control")
+
+
+@dataclasses.dataclass(frozen=True)
+class StanceConfig:
+    """Gains of the ground-force controllers (the one in use is control.stance)."""
+
     kd_N_s_per_m: float = param("N s/m", 0.0, 1e3, "light Cartesian damping of stance-foot velocity (jtf)")
     wbic: WbicConfig
 
@@ -156,6 +162,7 @@ class ControllerReportConfig:
 class Params:
     robot: RobotConfig
     sim: SimConfig
+    control: ControlConfig
     gait: GaitConfig
     swing: SwingConfig
     stance: StanceConfig
@@ -166,6 +173,10 @@ class Params:
     @property
     def ticks_per_mpc(self) -> int:
         return round(self.mpc.step_s / self.sim.control_tick_s)
+
+    def with_stance(self, kind: str) -> Params:
+        """The same params with another ground-force controller (jtf or wbic)."""
+        return dataclasses.replace(self, control=dataclasses.replace(self.control, stance=kind))
 
 
 # ----------------------------------------------------------------------------- loading

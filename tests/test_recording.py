@@ -59,6 +59,7 @@ def test_round_trip_is_exact_and_norms_agree(tmp_path, params, result):
     np.testing.assert_array_equal(error_norms(log.state, log.reference),
                                   error_norms(result.mpc_state, result.mpc_reference))
     assert log.meta["seed"] == 3 and log.meta["id"] == 11 and log.meta["q"] == q_from_set(params, "reference")
+    assert log.meta["stance"] == params.control.stance and log.meta["every_ticks"] == 13
 
 
 def test_schemas_are_embedded_and_self_describing(tmp_path, params, result):

@@ -69,7 +69,7 @@ def test_bad_command_is_rejected(params):
 def test_controller_step_is_deterministic_and_does_not_alias(params):
     robot, data = standing_robot(params)
     q = np.array(q_from_set(params, "reference"))
-    obs = observe(robot, data, 0, whole_body=params.stance.kind == "wbic")
+    obs = observe(robot, data, 0, whole_body=params.control.stance == "wbic")
     outs = []
     for _ in range(2):
         ctrl = LocomotionController(params, q_diag=q, torque_limit_Nm=robot.torque_limit_Nm)
@@ -113,7 +113,7 @@ def test_compiled_tick_matches_the_numpy_reference(params):
     """kernels.leg_control against swing.py + stance.py composed in numpy, along a J^T f walk."""
     from quad.control import kernels, locomotion
 
-    jtf = dataclasses.replace(params, stance=dataclasses.replace(params.stance, kind="jtf"))
+    jtf = params.with_stance("jtf")
     captured = []
     original = kernels.leg_control
 

@@ -125,7 +125,7 @@ def test_compiled_wbic_matches_reference_on_closed_loop_inputs(params):
             captured.append((self, x))
         return original(self, x)
 
-    wbic_params = dataclasses.replace(params, stance=dataclasses.replace(params.stance, kind="wbic"))
+    wbic_params = params.with_stance("wbic")
     try:
         Wbic.solve = capture
         rollout(params=wbic_params, q_diag=np.array(q_from_set(params, "manual")), command_xy=(0.4, -0.3),

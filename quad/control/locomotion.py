@@ -76,13 +76,13 @@ class LocomotionController:
         self.wbic = (Wbic(params.stance.wbic, mu=params.mpc.friction_coefficient, fz_min=params.mpc.force_z_min_N,
                           fz_max=params.mpc.force_z_max_N, torque_limit_Nm=self.torque_limit_Nm,
                           damping_Nms_per_rad=params.robot.joint_damping_Nms_per_rad)
-                     if params.stance.kind == "wbic" else None)
+                     if params.control.stance == "wbic" else None)
         self.state: ControllerState | None = None
 
     def _wbic_input(self, obs: Observation, x: np.ndarray, ref: np.ndarray, contact: np.ndarray,
                     forces_W: np.ndarray, p_des: np.ndarray, v_des: np.ndarray, qd_plan: np.ndarray) -> WbicInput:
         if obs.M is None:
-            raise ValueError("stance.kind = wbic needs observations with the mass matrix (observe(whole_body=True))")
+            raise ValueError("control.stance = wbic needs observations with the mass matrix (observe(whole_body=True))")
         clamp = self.params.mpc.position_error_clamp_m
         p_des_com = ref[3:6].copy()
         p_des_com[:2] = np.clip(p_des_com[:2], x[3:5] - clamp, x[3:5] + clamp)

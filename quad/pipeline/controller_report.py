@@ -38,7 +38,7 @@ def _walk_one(job: tuple[str, str, str, tuple[float, float], float]) -> WalkRow:
 
 def with_stance(params: Params, kind: str) -> Params:
     """The same params with another ground-force controller."""
-    return dataclasses.replace(params, stance=dataclasses.replace(params.stance, kind=kind))
+    return params.with_stance(kind)
 
 
 def walk_grid(params_path: str, jobs: Iterable[tuple[str, str, tuple[float, float]]], duration_s: float,

@@ -75,7 +75,11 @@ STEP_VECTORS = ("state", "reference", "forces_W", "forces_mpc_W", "contact", "q"
 
 
 def from_result(result, *, every_ticks: int, meta: dict) -> LoggedRollout:
-    """Subsample a RolloutResult at every ``every_ticks``-th tick (from tick 0)."""
+    """Subsample a RolloutResult at every ``every_ticks``-th tick (from tick 0).
+
+    The metadata always records the ground-force controller and the logging rate.
+    """
+    meta = {"stance": result.stance, "every_ticks": every_ticks, **meta}
     idx = np.arange(0, len(result.time_s), every_ticks)
     k = idx.size
     return LoggedRollout(
@@ -84,7 +88,7 @@ def from_result(result, *, every_ticks: int, meta: dict) -> LoggedRollout:
         q=result.q[idx], qd=result.qd[idx], tau_Nm=result.tau_Nm[idx], p_foot_W=result.p_foot_W[idx],
         foothold_W=result.foothold_W[idx], command=np.tile(result.command, (k, 1)),
         mpc_solve_s=result.mpc_solve_s_tick[idx], mpc_status=result.mpc_status_tick[idx],
-        base_pos_W=result.base_pos_W[idx], base_quat_WB=result.base_quat_WB[idx], meta=dict(meta))
+        base_pos_W=result.base_pos_W[idx], base_quat_WB=result.base_quat_WB[idx], meta=meta)
 
 
 class ShardWriter:

@@ -39,7 +39,8 @@ class RolloutResult:
     (T, 4, 3); base_pos_W (T, 3); base_quat_WB (T, 4) (w, x, y, z); mpc_solve_s_tick (T,) and
     mpc_status_tick (T,) of the latest solve at each tick; command (2,).
     mpc_time_s (M,); mpc_state, mpc_reference (M, 12); mpc_solve_s (M,) build + solve wall time;
-    mpc_ok (M,) bool. fell: the rollout ended early on a fall at ``fall_time_s``.
+    mpc_ok (M,) bool. fell: the rollout ended early on a fall at ``fall_time_s``. stance: the
+    ground-force controller that ran (control.stance).
     """
 
     time_s: np.ndarray
@@ -68,6 +69,7 @@ class RolloutResult:
     fall_time_s: float | None
     planned_duration_s: float
     wall_s: float
+    stance: str
 
 
 def rollout_ticks(params: Params, duration_s: float) -> int:
@@ -174,7 +176,7 @@ def rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[float, floa
     n_ticks = rollout_ticks(params, duration_s)
     log = _Log(n_ticks)
     fell_at = None
-    whole_body = params.stance.kind == "wbic"
+    whole_body = params.control.stance == "wbic"
     for tick in range(n_ticks):
         obs = observe(robot, data, tick, whole_body=whole_body)
         out = controller.step(obs, command)
@@ -204,7 +206,7 @@ def _settle(params: Params, robot: Robot, data: mujoco.MjData, q_diag: np.ndarra
     controller = LocomotionController(standing, q_diag=q_diag, torque_limit_Nm=robot.torque_limit_Nm)
     n = round(params.sim.settle_s / params.sim.control_tick_s)
     for tick in range(n):
-        out = controller.step(observe(robot, data, tick, whole_body=params.stance.kind == "wbic"), np.zeros(2))
+        out = controller.step(observe(robot, data, tick, whole_body=params.control.stance == "wbic"), np.zeros(2))
         data.ctrl[actuators] = out.tau_Nm
         for _ in range(params.sim.physics_steps_per_tick):
             mujoco.mj_step(robot.model, data)
@@ -264,4 +266,5 @@ class _Log:
             qd=self.qd[:n], p_foot_W=self.p_foot[:n], mpc_time_s=idx * tick_s, mpc_state=self.state[idx],
             mpc_reference=self.reference[idx], mpc_solve_s=np.array(self.mpc_solve_s),
             mpc_ok=np.array(self.mpc_ok, dtype=bool), mpc_failures=controller.state.mpc_failures,
-            fell=fell_at is not None, fall_time_s=fell_at, planned_duration_s=planned_s, wall_s=wall_s)
+            fell=fell_at is not None, fall_time_s=fell_at, planned_duration_s=planned_s, wall_s=wall_s,
+            stance=params.control.stance)

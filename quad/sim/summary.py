@@ -26,7 +26,7 @@ def summarize(result: RolloutResult, params: Params) -> dict:
     late = result.state[half:]
     norms = error_norms(result.mpc_state, result.mpc_reference)
     return {
-        "stance": params.stance.kind,
+        "stance": params.control.stance,
         "fell": bool(result.fell),
         "fall_time_s": result.fall_time_s,
         "duration_s": float(len(result.time_s) * params.sim.control_tick_s),
