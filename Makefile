@@ -7,7 +7,6 @@ STAMP  := $(VENV)/.installed
 export DVC_NO_ANALYTICS := 1
 export OPENBLAS_NUM_THREADS := 1
 export OMP_NUM_THREADS := 1
-# Stages run `python`: the venv's (dvc.yaml stays free of machine paths).
 
 .PHONY: test repro lint bench install
 
@@ -17,12 +16,14 @@ $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	$(BIN)/rerun analytics disable > /dev/null  # no usage data from the Rerun CLI
 	touch $(STAMP)
 
 test: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/python -m pytest -q
 
+# dvc stages run `python`: put the venv's first on PATH (dvc.yaml stays free of machine paths).
 repro: $(STAMP)
 	PATH=$(CURDIR)/$(BIN):$$PATH $(BIN)/dvc repro
 
