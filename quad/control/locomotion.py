@@ -50,10 +50,10 @@ class ControllerState:
 
 def body_state(obs: Observation, com_B: np.ndarray) -> np.ndarray:
     """The 12-element body state of eq. 6 from an observation (COM position and velocity)."""
-    c = obs.R_WB @ com_B
-    w = obs.w_W
-    w_cross_c = np.array([w[1] * c[2] - w[2] * c[1], w[2] * c[0] - w[0] * c[2], w[0] * c[1] - w[1] * c[0]])
-    return np.concatenate([obs.rpy, obs.p_base_W + c, w, obs.v_base_W + w_cross_c])
+    c_arr = obs.R_WB @ com_B
+    c, w = c_arr.tolist(), obs.w_W.tolist()
+    w_cross_c = [w[1] * c[2] - w[2] * c[1], w[2] * c[0] - w[0] * c[2], w[0] * c[1] - w[1] * c[0]]
+    return np.concatenate([obs.rpy, obs.p_base_W + c_arr, obs.w_W, obs.v_base_W + w_cross_c])
 
 
 class LocomotionController:

@@ -196,8 +196,10 @@ def rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[float, floa
 
 
 def _fallen(sim, obs: Observation) -> bool:
-    return bool(obs.p_base_W[2] < sim.fall_height_m or abs(obs.rpy[0]) > sim.fall_tilt_rad
-                or abs(obs.rpy[1]) > sim.fall_tilt_rad or not np.all(np.isfinite(obs.rpy)))
+    roll, pitch, yaw = obs.rpy.tolist()
+    height = float(obs.p_base_W[2])
+    return (height < sim.fall_height_m or abs(roll) > sim.fall_tilt_rad or abs(pitch) > sim.fall_tilt_rad
+            or not math.isfinite(roll + pitch + yaw + height))
 
 
 def _settle(params: Params, robot: Robot, data: mujoco.MjData, q_diag: np.ndarray, actuators: np.ndarray) -> None:
