@@ -174,3 +174,27 @@ def test_rerun_mcap_import_decodes_transforms(tmp_path, params, result):
     printed = subprocess.run([rerun, "rrd", "print", str(out)], capture_output=True, text=True, env=env).stdout
     tf_lines = [line for line in printed.splitlines() if "/rollout/10/tf" in line and "Transform3D" in line]
     assert tf_lines and "Transform3D:translation" in tf_lines[0] and "Transform3D:quaternion" in tf_lines[0]
+
+
+def _quad(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "quad.cli", *args], capture_output=True, text=True)
+
+
+def test_cli_logs_views_and_refuses_to_overwrite(tmp_path):
+    repo_params = os.path.join(os.path.dirname(__file__), "..", "params.yaml")
+    mcap, rrd, rrd2 = tmp_path / "run.mcap", tmp_path / "run.rrd", tmp_path / "view.rrd"
+    sim_args = ("sim", "--vx", "0.3", "--vy", "0", "--duration", "0.3", "--params", repo_params)
+    sim = _quad(*sim_args, "--mcap", str(mcap), "--rrd", str(rrd))
+    assert sim.returncode == 0, sim.stderr
+    assert mcap.exists() and rrd.exists()
+    meta = list_rollouts(mcap)[0]
+    assert meta["stance"] == "wbic" and meta["every_ticks"] == 1 and len(meta["params_hash"]) == 64
+    again = _quad(*sim_args, "--mcap", str(mcap))
+    assert again.returncode == 2 and "exists" in again.stderr and "Traceback" not in again.stderr
+    view = _quad("view", str(mcap), "--rrd", str(rrd2))
+    assert view.returncode == 0 and rrd2.exists(), view.stderr
+    broken = tmp_path / "broken.mcap"
+    broken.write_bytes(mcap.read_bytes()[:1000])
+    bad = _quad("view", str(broken), "--rrd", str(tmp_path / "x.rrd"))
+    assert bad.returncode == 2 and "broken.mcap" in bad.stderr and "Traceback" not in bad.stderr
+    assert not (tmp_path / "x.rrd").exists()
