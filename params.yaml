@@ -44,6 +44,7 @@ stance:                             # gains of the ground-force controllers (the
     kp_joint_Nm_per_rad: [3.0, 3.0, 3.0]
     kd_joint_Nms_per_rad: [1.0, 0.2, 0.2]
     pinv_damping: 1.0e-6
+    max_qp_iterations: 50           # active-set iterations of the relaxation QP
 
 mpc:
   horizon_steps: 15                 # Table I

@@ -96,6 +96,7 @@ class WbicConfig:
     kd_joint_Nms_per_rad: tuple[float, ...] = param("N m s/rad", 0.0, 50.0, "joint PD (hip, thigh, calf)",
                                                     length=3)
     pinv_damping: float = param("-", 0.0, 1.0, "damping of the (weighted) pseudo-inverses")
+    max_qp_iterations: int = param("iterations", 1, 1000, "active-set iterations of the relaxation QP")
 
 
 @dataclasses.dataclass(frozen=True)

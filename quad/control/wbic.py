@@ -133,7 +133,6 @@ class Wbic:
         self._w_floating = np.asarray(cfg.weight_floating_base, dtype=float)
         self._kp_joint = np.asarray(cfg.kp_joint_Nm_per_rad, dtype=float)
         self._kd_joint = np.asarray(cfg.kd_joint_Nms_per_rad, dtype=float)
-        self.max_qp_iterations = 50
         self.qp_failures = 0
 
     def tasks(self, x: WbicInput) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
@@ -173,7 +172,7 @@ class Wbic:
             x.q_leg, x.qd_plan, cfg.kp_orientation, cfg.kd_orientation, cfg.kp_position, cfg.kd_position,
             cfg.kp_swing, cfg.kd_swing, self._w_floating, cfg.weight_reaction_force, self._kp_joint, self._kd_joint,
             cfg.pinv_damping, self.mu, self.fz_min, self.fz_max, self.damping, self.torque_limit_Nm,
-            self.max_qp_iterations, tau, forces, qdd)
+            cfg.max_qp_iterations, tau, forces, qdd)
         if not ok:
             self.qp_failures += 1
         return WbicOutput(tau_Nm=tau, forces_W=forces, qdd=qdd, q_des=None, qd_des=None,
