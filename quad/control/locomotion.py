@@ -33,7 +33,8 @@ class ControllerState:
 
     p_xy_des_W (2,): desired COM xy, integrated from the command; yaw_des_rad; forces_W (4, 3):
     forces of the latest plan's first step; liftoff_W (4, 3): each foot at its last lift-off;
-    was_contact (4,) bool; mpc_solves, mpc_failures: counters; last_status: OSQP's last status;
+    was_contact (4,) bool; mpc_failures: failed solves so far; last_status: OSQP's last status and
+    last_ok whether that solve was usable;
     last_solve_s: wall time of the last MPC build + solve.
     """
 
@@ -42,18 +43,22 @@ class ControllerState:
     forces_W: np.ndarray
     liftoff_W: np.ndarray
     was_contact: np.ndarray
-    mpc_solves: int = 0
     mpc_failures: int = 0
     last_status: str = ""
+    last_ok: bool = True
     last_solve_s: float = 0.0
 
 
 def body_state(obs: Observation, com_B: np.ndarray) -> np.ndarray:
     """The 12-element body state of eq. 6 from an observation (COM position and velocity)."""
-    c_arr = obs.R_WB @ com_B
-    c, w = c_arr.tolist(), obs.w_W.tolist()
+    return _body_state(obs, obs.R_WB @ com_B)
+
+
+def _body_state(obs: Observation, com_W: np.ndarray) -> np.ndarray:
+    """:func:`body_state` given the COM offset from the trunk origin in the world frame (3,)."""
+    c, w = com_W.tolist(), obs.w_W.tolist()
     w_cross_c = [w[1] * c[2] - w[2] * c[1], w[2] * c[0] - w[0] * c[2], w[0] * c[1] - w[1] * c[0]]
-    return np.concatenate([obs.rpy, obs.p_base_W + c_arr, obs.w_W, obs.v_base_W + w_cross_c])
+    return np.concatenate([obs.rpy, obs.p_base_W + com_W, obs.w_W, obs.v_base_W + w_cross_c])
 
 
 class LocomotionController:
@@ -79,7 +84,7 @@ class LocomotionController:
                      if params.control.stance == "wbic" else None)
         self.state: ControllerState | None = None
 
-    def _wbic_input(self, obs: Observation, x: np.ndarray, ref: np.ndarray, contact: np.ndarray,
+    def _wbic_input(self, obs: Observation, x: np.ndarray, com_W: np.ndarray, ref: np.ndarray, contact: np.ndarray,
                     forces_W: np.ndarray, p_des: np.ndarray, v_des: np.ndarray, qd_plan: np.ndarray) -> WbicInput:
         if obs.M is None:
             raise ValueError("control.stance = wbic needs observations with the mass matrix (observe(whole_body=True))")
@@ -87,7 +92,7 @@ class LocomotionController:
         p_des_com = ref[3:6].copy()
         p_des_com[:2] = np.clip(p_des_com[:2], x[3:5] - clamp, x[3:5] + clamp)
         return WbicInput(M=obs.M, h=obs.h, J_foot=obs.J_foot_W, qd=obs.qvel, R_WB=obs.R_WB, p_com_W=x[3:6],
-                         v_com_W=x[9:12], com_W=obs.R_WB @ self.com_B, w_W=obs.w_W, contact=contact,
+                         v_com_W=x[9:12], com_W=com_W, w_W=obs.w_W, contact=contact,
                          forces_W=forces_W, rpy_des=ref[0:3], p_com_des_W=p_des_com, v_com_des_W=ref[9:12],
                          p_foot_W=obs.p_foot_W, v_foot_W=obs.v_foot_W, p_foot_des_W=p_des, v_foot_des_W=v_des,
                          q_leg=obs.q, qd_plan=qd_plan)
@@ -113,7 +118,8 @@ class LocomotionController:
         st, p, gait = self.state, self.params, self.gait
         tick = obs.tick
         v_cmd_W = np.array([v_cmd_xy[0], v_cmd_xy[1], 0.0])
-        x = body_state(obs, self.com_B)
+        com_W = obs.R_WB @ self.com_B
+        x = _body_state(obs, com_W)
         ref = self.reference(v_cmd_W)
 
         since_touchdown = gait.ticks_since_touchdown(tick)
@@ -141,7 +147,7 @@ class LocomotionController:
             self.torque_limit_Nm, tau, p_des, v_des, foothold_W, qd_plan)
         forces_mpc_W = forces_W
         if self.wbic is not None:
-            result = self.wbic.solve(self._wbic_input(obs, x, ref, contact, forces_W, p_des, v_des, qd_plan))
+            result = self.wbic.solve(self._wbic_input(obs, x, com_W, ref, contact, forces_W, p_des, v_des, qd_plan))
             tau, forces_W = result.tau_Nm, result.forces_W
 
         st.p_xy_des_W = st.p_xy_des_W + v_cmd_W[:2] * self.tick_s
@@ -179,9 +185,9 @@ class LocomotionController:
         sol = self.mpc.solve(x0=x0, x_ref=x_ref, r_W=p_feet - p_com_plan[:n, None, :], contacts=contacts,
                              yaw=st.yaw_des_rad, q_diag=self.q_diag)
         st.forces_W = sol.forces_W[0].copy()
-        st.mpc_solves += 1
         st.mpc_failures = self.mpc.failures
         st.last_status = sol.status
+        st.last_ok = sol.ok
         st.last_solve_s = sol.solve_s
 
 

@@ -38,7 +38,7 @@ import scipy.sparse as sp
 
 from quad.config import WbicConfig
 from quad.control import wbic_kernel
-from quad.control.mpc import friction_matrix
+from quad.control.mpc import OK_STATUSES, friction_matrix
 
 N_BASE = 6
 
@@ -262,7 +262,7 @@ class Wbic:
             solver = self._qp[n]
             solver.update(Px=(2.0 * H)[np.tril_indices(n)], q=2.0 * g, l=lower, u=upper)
         result = solver.solve(raise_error=False)
-        if result.info.status not in ("solved", "solved inaccurate") or not np.all(np.isfinite(result.x)):
+        if result.info.status not in OK_STATUSES or not np.all(np.isfinite(result.x)):
             self.qp_failures += 1
             return np.zeros(n), result.info.status
         return result.x, result.info.status

@@ -251,7 +251,7 @@ class _Log:
         if out.mpc_solved:
             self.mpc_tick.append(i)
             self.mpc_solve_s.append(st.last_solve_s)
-            self.mpc_ok.append(st.last_status in ("solved", "solved inaccurate", "no stance"))
+            self.mpc_ok.append(st.last_ok)
         self.n += 1
 
     def result(self, params: Params, controller: LocomotionController, fell_at: float | None,
