@@ -85,3 +85,54 @@ controller_report:                  # stage `controller_report`: the walking tab
   vx_mps: [-0.7, -0.35, 0.0, 0.35, 0.7]
   vy_mps: [-0.6, -0.3, 0.0, 0.3, 0.6]
   workers: 0                        # 0: one process per core
+
+collect:                            # stage `collect`: §IV-A of the paper
+  rollouts: 45000
+  duration_s: 2.0                   # rounded to whole gait cycles: 9 x 0.234 s = 2.106 s
+  seed: 0
+  q_range: [0.1, 100.0]
+  vx_range_mps: [-0.7, 0.7]
+  vy_range_mps: [-0.6, 0.6]
+  shard_size: 250                   # rollouts per MCAP shard: the unit of work and of resume
+  executor: local                   # local | ray
+  workers: 0                        # 0: one per core (local) / all CPUs of the cluster (ray)
+  ray_address: ""                   # "": start a local Ray; "auto" or "ray://HOST:10001": join a cluster
+  max_in_flight_per_worker: 2
+  max_retries: 2                    # a shard whose worker died is run again at most this often
+
+dataset:                            # stage `dataset`: §IV-B
+  seed: 0
+  val_fraction: 0.1
+  test_fraction: 0.1
+
+train:                              # stage `train`: §III-A, §IV-C (24 -> 4 x 256 ReLU -> 13 sigmoid)
+  hidden_layers: 4
+  hidden_units: 256
+  learning_rate: 1.0e-3
+  weight_decay: 0.0
+  batch_size: 256
+  max_epochs: 300
+  patience: 20
+  seed: 0
+  threads: 2
+  include_fallen: true
+
+grid:                               # stage `grid`: §IV-D
+  step_mps: 0.1
+  vx_range_mps: [-0.7, 0.7]
+  vy_range_mps: [-0.6, 0.6]
+
+optimise:                           # stage `optimise`: §IV-E
+  objective: match_best             # match_best (the paper) | composite
+  initial_q_set: manual
+  iterations: 1000
+  learning_rate: 0.02
+  smoothness_weight: 0.01
+  q_range: [0.1, 100.0]
+
+validate:                           # stage `validate`: §IV-F
+  duration_s: 2.0
+  baselines: [manual, reference]
+  paper_nodes_vx_mps: [0.7, 0.0]
+  paper_nodes_vy_mps: [0.0, 0.2]
+  workers: 0

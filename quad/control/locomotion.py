@@ -65,11 +65,8 @@ class LocomotionController:
     """Composes the pieces; ``step`` maps (observation, command) to joint torques."""
 
     def __init__(self, params: Params, *, q_diag: np.ndarray, torque_limit_Nm: np.ndarray):
-        q_diag = np.asarray(q_diag, dtype=float)
-        if q_diag.shape != (12,) or not np.all(np.isfinite(q_diag)) or np.any(q_diag < 0):
-            raise ValueError(f"q_diag: expected 12 finite non-negative weights, got {q_diag!r}")
         self.params = params
-        self.q_diag = q_diag
+        self.set_q(q_diag)
         self.torque_limit_Nm = np.asarray(torque_limit_Nm, dtype=float)
         self.ticks_per_mpc = params.ticks_per_mpc
         self.tick_s = params.sim.control_tick_s
@@ -83,6 +80,13 @@ class LocomotionController:
                           damping_Nms_per_rad=params.robot.joint_damping_Nms_per_rad)
                      if params.control.stance == "wbic" else None)
         self.state: ControllerState | None = None
+
+    def set_q(self, q_diag: np.ndarray) -> None:
+        """Use another Q diagonal (12,) from the next MPC solve on (a Q schedule follows the command)."""
+        q_diag = np.asarray(q_diag, dtype=float)
+        if q_diag.shape != (12,) or not np.all(np.isfinite(q_diag)) or np.any(q_diag < 0):
+            raise ValueError(f"q_diag: expected 12 finite non-negative weights, got {q_diag!r}")
+        self.q_diag = q_diag.copy()
 
     def _wbic_input(self, obs: Observation, x: np.ndarray, com_W: np.ndarray, ref: np.ndarray, contact: np.ndarray,
                     forces_W: np.ndarray, p_des: np.ndarray, v_des: np.ndarray, qd_plan: np.ndarray) -> WbicInput:

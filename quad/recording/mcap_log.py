@@ -149,6 +149,15 @@ class ShardWriter:
         meta["id"] = json.dumps(int(rollout_id))
         self._writer.add_metadata(name=f"rollout/{rollout_id}", data=meta)
 
+    def add_failed(self, rollout_id: int, meta: dict) -> None:
+        """Record a rollout that produced no usable steps (status ``error``): its metadata only."""
+        if rollout_id in self._ids:
+            raise ValueError(f"{self.path}: rollout {rollout_id} written twice")
+        self._ids.add(rollout_id)
+        record = {key: json.dumps(value) for key, value in meta.items()}
+        record["id"] = json.dumps(int(rollout_id))
+        self._writer.add_metadata(name=f"rollout/{rollout_id}", data=record)
+
     def close(self) -> Path:
         """Finish the file and give it its final name."""
         self._writer.finish()
@@ -304,3 +313,40 @@ def read_rollout(path: str | Path, rollout_id: int) -> LoggedRollout:
             arrays[name] = np.array(rows[name], dtype=float)
     return LoggedRollout(**arrays, meta=metas[rollout_id])
 
+
+
+def read_shard(path: str | Path, fields: tuple[str, ...] = ("time_s", "state", "reference")
+               ) -> tuple[dict[int, dict], dict[int, dict[str, np.ndarray]]]:
+    """Every rollout of a shard in one pass: (metadata by id, {id: {field: array}}).
+
+    fields: names of per-step fields (``time_s``, ``mpc_solve_s`` scalars (K,); vectors as in
+    :class:`LoggedRollout`, e.g. ``state`` (K, 12)). Rollouts without steps (status ``error``)
+    appear only in the metadata.
+    """
+    path = Path(path)
+    metas = list_rollouts(path)
+    step_cls = rollout_step_class()
+    rows: dict[int, dict[str, list]] = {}
+    f, reader = _open(path)
+    with f:
+        try:
+            for _schema, channel, message in reader.iter_messages():
+                parts = channel.topic.split("/")
+                if len(parts) != 4 or parts[3] != "step":
+                    continue
+                step = step_cls.FromString(message.data)
+                per = rows.setdefault(int(parts[2]), {name: [] for name in fields})
+                for name in fields:
+                    per[name].append(getattr(step, name))
+        except (McapError, EOFError, ValueError, OSError) as exc:
+            raise RecordingError(f"{path}: corrupt data ({type(exc).__name__}: {exc})") from None
+        except Exception as exc:  # protobuf's DecodeError
+            raise RecordingError(f"{path}: undecodable message ({exc})") from None
+    unknown = sorted(set(rows) - set(metas))
+    if unknown:
+        raise RecordingError(f"{path}: steps of rollout {unknown[0]} without its metadata record")
+    arrays = {}
+    for rid, per in rows.items():
+        arrays[rid] = {name: np.array([list(v) for v in values] if values and not np.isscalar(values[0])
+                                      else values, dtype=float) for name, values in per.items()}
+    return metas, arrays

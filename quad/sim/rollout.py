@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+from collections.abc import Callable
 from typing import Protocol
 
 import mujoco
@@ -149,12 +150,14 @@ def standing_robot(params: Params) -> tuple[Robot, mujoco.MjData]:
 
 
 def rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[float, float], duration_s: float,
-            seed: int = 0, recorder: Recorder | None = None) -> RolloutResult:
+            seed: int = 0, recorder: Recorder | None = None,
+            q_schedule: Callable[[np.ndarray], np.ndarray] | None = None) -> RolloutResult:
     """Simulate one closed-loop rollout. See :class:`RolloutResult` for the arrays returned.
 
     q_diag (12,) MPC state weights (eq. 6 order); command_xy (vx, vy) world-frame COM velocity,
     m/s; duration_s is rounded to whole gait cycles; seed drives the only randomness
-    (sim.initial_joint_noise_rad, zero by default).
+    (sim.initial_joint_noise_rad, zero by default). q_schedule, if given, maps the command (2,)
+    to Q (12,) before every MPC solve (then q_diag is only the settling Q).
     """
     start = time.perf_counter()
     sim = params.sim
@@ -179,6 +182,8 @@ def rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[float, floa
     whole_body = params.control.stance == "wbic"
     for tick in range(n_ticks):
         obs = observe(robot, data, tick, whole_body=whole_body)
+        if q_schedule is not None and tick % params.ticks_per_mpc == 0:
+            controller.set_q(q_schedule(command))
         out = controller.step(obs, command)
         data.ctrl[actuators] = out.tau_Nm
         log.append(tick, obs, out, controller, data.qpos[robot.free_qpos + 3:robot.free_qpos + 7])
