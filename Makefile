@@ -7,6 +7,7 @@ STAMP  := $(VENV)/.installed
 export DVC_NO_ANALYTICS := 1
 export OPENBLAS_NUM_THREADS := 1
 export OMP_NUM_THREADS := 1
+export RAY_USAGE_STATS_ENABLED := 0
 
 .PHONY: test repro lint bench install
 

@@ -1,0 +1,106 @@
+"""Stage `train` (§IV-C): fit the surrogate on the train split, early-stop on the val split.
+
+Adam on the mean squared error of the scaled outputs, minibatches in an order drawn from a
+generator seeded by train.seed, a fixed number of torch threads and deterministic kernels:
+the same dataset and params give the same weights, byte for byte (on one machine type).
+The weights kept are those of the epoch with the lowest validation loss.
+
+Metrics (DVC): validation and test MSE (scaled outputs), R^2 per output on the test split
+(in the outputs' units); the loss curves per epoch are a DVC plot.
+"""
+
+from __future__ import annotations
+
+import copy
+import time
+from collections.abc import Callable
+
+import numpy as np
+import polars as pl
+import torch
+
+from quad.config import TrainConfig
+from quad.pipeline.dataset import INPUT_COLUMNS, NORM_COLUMNS
+from quad.pipeline.surrogate import N_LOG_INPUTS, Normalisation, Surrogate, build_network, transform_inputs
+
+
+def _arrays(frame: pl.DataFrame, split: str) -> tuple[np.ndarray, np.ndarray]:
+    part = frame.filter(pl.col("split") == split)
+    return part.select(INPUT_COLUMNS).to_numpy().astype(float), part.select(NORM_COLUMNS).to_numpy().astype(float)
+
+
+def r2_scores(predicted: np.ndarray, actual: np.ndarray) -> np.ndarray:
+    """Coefficient of determination per column (N, C) -> (C,)."""
+    ss_res = ((actual - predicted) ** 2).sum(axis=0)
+    ss_tot = ((actual - actual.mean(axis=0)) ** 2).sum(axis=0)
+    return 1.0 - ss_res / np.where(ss_tot > 0, ss_tot, np.nan)
+
+
+def train(frame: pl.DataFrame, cfg: TrainConfig, *, log: Callable[[str], None] = print
+          ) -> tuple[Surrogate, list[dict], dict]:
+    """Returns (model, history rows {epoch, train_loss, val_loss}, metrics)."""
+    if not cfg.include_fallen:
+        frame = frame.filter(~pl.col("fell"))
+    x_train, y_train = _arrays(frame, "train")
+    x_val, y_val = _arrays(frame, "val")
+    x_test, y_test = _arrays(frame, "test")
+    if len(x_train) == 0 or len(x_val) == 0:
+        raise ValueError(f"train: {len(x_train)} training and {len(x_val)} validation rollouts; both must be > 0 "
+                         "(dataset.val_fraction, collect.rollouts)")
+    torch.manual_seed(cfg.seed)
+    torch.set_num_threads(cfg.threads)
+    torch.use_deterministic_algorithms(True)
+    norm = Normalisation.fit(x_train, y_train)
+    network = build_network(len(INPUT_COLUMNS), len(NORM_COLUMNS), cfg.hidden_layers, cfg.hidden_units)
+    model = Surrogate(network, norm, hidden_layers=cfg.hidden_layers, hidden_units=cfg.hidden_units)
+
+    def tensors(x: np.ndarray, y: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
+        t = torch.as_tensor(transform_inputs(x), dtype=torch.float32) if len(x) else torch.zeros((0, 24))
+        return t, torch.as_tensor(model.scale(y), dtype=torch.float32)
+
+    (xt, yt), (xv, yv), (xs, ys) = tensors(x_train, y_train), tensors(x_val, y_val), tensors(x_test, y_test)
+    optimiser = torch.optim.Adam(network.parameters(), lr=cfg.learning_rate, weight_decay=cfg.weight_decay)
+    generator = torch.Generator().manual_seed(cfg.seed)
+    loss_fn = torch.nn.MSELoss()
+
+    def evaluate(x: torch.Tensor, y: torch.Tensor) -> float:
+        if len(x) == 0:
+            return float("nan")
+        network.eval()
+        with torch.no_grad():
+            return float(loss_fn(model.scaled_from_log_q(x[:, :N_LOG_INPUTS], x[:, N_LOG_INPUTS:]), y))
+
+    history: list[dict] = []
+    best = (float("inf"), -1, copy.deepcopy(network.state_dict()))
+    start = time.perf_counter()
+    for epoch in range(1, cfg.max_epochs + 1):
+        network.train()
+        order = torch.randperm(len(xt), generator=generator)
+        total = 0.0
+        for i in range(0, len(xt), cfg.batch_size):
+            batch = order[i:i + cfg.batch_size]
+            xb, yb = xt[batch], yt[batch]
+            optimiser.zero_grad()
+            loss = loss_fn(model.scaled_from_log_q(xb[:, :N_LOG_INPUTS], xb[:, N_LOG_INPUTS:]), yb)
+            loss.backward()
+            optimiser.step()
+            total += float(loss.detach()) * len(batch)
+        train_loss, val_loss = total / len(xt), evaluate(xv, yv)
+        history.append({"epoch": epoch, "train_loss": train_loss, "val_loss": val_loss})
+        if val_loss < best[0]:
+            best = (val_loss, epoch, copy.deepcopy(network.state_dict()))
+        if epoch % 10 == 0 or epoch == 1:
+            log(f"train: epoch {epoch}: train {train_loss:.5f}, val {val_loss:.5f} (best {best[0]:.5f} at {best[1]}), "
+                f"{time.perf_counter() - start:.0f} s")
+        if epoch - best[1] >= cfg.patience:
+            log(f"train: early stop at epoch {epoch} (no better validation loss for {cfg.patience} epochs)")
+            break
+    network.load_state_dict(best[2])
+    network.eval()
+    metrics = {"val_mse": evaluate(xv, yv), "test_mse": evaluate(xs, ys), "best_epoch": best[1],
+               "epochs": len(history), "train_rollouts": len(xt), "val_rollouts": len(xv), "test_rollouts": len(xs)}
+    if len(x_test):
+        r2 = r2_scores(model.predict(x_test), y_test)
+        metrics["test_r2"] = {name: (None if np.isnan(v) else float(v)) for name, v in zip(NORM_COLUMNS, r2,
+                                                                                         strict=True)}
+    return model, history, metrics

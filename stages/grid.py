@@ -1,0 +1,25 @@
+"""DVC stage `grid`: best rollout per velocity node, and the analogue of Fig. 1.
+
+    python stages/grid.py PARAMS DATASET_PARQUET GRID_PARQUET FIGURE_PNG
+"""
+
+import sys
+
+import polars as pl
+
+from quad.config import load_params
+from quad.pipeline.grid import best_per_node, plot_heatmap
+from quad.pipeline.io import write_parquet_atomic
+
+
+def main(params_path: str, dataset_parquet: str, grid_parquet: str, figure_png: str) -> None:
+    grid = best_per_node(pl.read_parquet(dataset_parquet), load_params(params_path).grid)
+    write_parquet_atomic(grid, grid_parquet)
+    plot_heatmap(grid, "best_e_composite", figure_png, title="Best observed composite error per node (Fig. 1)",
+                 label="composite error norm")
+    empty = grid.filter(pl.col("n_rollouts") == 0).height
+    print(f"grid: {grid.height} nodes ({empty} without a standing rollout) -> {grid_parquet}", file=sys.stderr)
+
+
+if __name__ == "__main__":
+    main(*sys.argv[1:])

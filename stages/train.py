@@ -1,0 +1,26 @@
+"""DVC stage `train`: the surrogate network, its metrics and loss curves.
+
+    python stages/train.py PARAMS DATASET_PARQUET MODEL_NPZ METRICS_JSON LOSS_CSV
+"""
+
+import json
+import sys
+
+import polars as pl
+
+from quad.config import load_params
+from quad.pipeline.io import write_text_atomic
+from quad.pipeline.train import train
+
+
+def main(params_path: str, dataset_parquet: str, model_npz: str, metrics_json: str, loss_csv: str) -> None:
+    cfg = load_params(params_path).train
+    model, history, metrics = train(pl.read_parquet(dataset_parquet), cfg,
+                                    log=lambda line: print(line, file=sys.stderr, flush=True))
+    model.save(model_npz)
+    write_text_atomic(metrics_json, json.dumps(metrics, indent=2) + "\n")
+    write_text_atomic(loss_csv, pl.DataFrame(history).write_csv())
+
+
+if __name__ == "__main__":
+    main(*sys.argv[1:])
