@@ -408,6 +408,11 @@ def _check_cross_fields(p: Params) -> None:
                           ("grid.vy_range_mps", p.grid.vy_range_mps), ("optimise.q_range", p.optimise.q_range)):
         if lo >= hi:
             raise ConfigError(f"{key}: [{lo!r}, {hi!r}] is empty (lo must be below hi)")
+    for key, (lo, hi) in (("grid.vx_range_mps", p.grid.vx_range_mps), ("grid.vy_range_mps", p.grid.vy_range_mps)):
+        steps = (hi - lo) / p.grid.step_mps
+        if abs(steps - round(steps)) > 1e-6:
+            raise ConfigError(f"{key}: [{lo!r}, {hi!r}] is not a whole number of grid.step_mps = {p.grid.step_mps!r} "
+                              f"({steps:.4f} steps)")
     if p.dataset.val_fraction + p.dataset.test_fraction >= 1.0:
         raise ConfigError(f"dataset.val_fraction + dataset.test_fraction: {p.dataset.val_fraction!r} + "
                           f"{p.dataset.test_fraction!r} leaves no training rollouts")

@@ -8,6 +8,7 @@ import sys
 from quad.config import load_params
 from quad.pipeline.dataset import build_dataset
 from quad.pipeline.io import write_parquet_atomic
+from quad.pipeline.stage import run_stage
 
 
 def main(params_path: str, rollouts_dir: str, dataset_parquet: str) -> None:
@@ -19,4 +20,4 @@ def main(params_path: str, rollouts_dir: str, dataset_parquet: str) -> None:
 
 
 if __name__ == "__main__":
-    main(*sys.argv[1:])
+    sys.exit(run_stage("dataset", main, __doc__))

@@ -10,6 +10,7 @@ import polars as pl
 from quad.config import load_params
 from quad.pipeline.grid import best_per_node, plot_heatmap
 from quad.pipeline.io import write_parquet_atomic
+from quad.pipeline.stage import run_stage
 
 
 def main(params_path: str, dataset_parquet: str, grid_parquet: str, figure_png: str) -> None:
@@ -22,4 +23,4 @@ def main(params_path: str, dataset_parquet: str, grid_parquet: str, figure_png: 
 
 
 if __name__ == "__main__":
-    main(*sys.argv[1:])
+    sys.exit(run_stage("grid", main, __doc__))

@@ -11,6 +11,7 @@ import polars as pl
 from quad.config import load_params
 from quad.pipeline.io import write_parquet_atomic, write_text_atomic
 from quad.pipeline.optimise import optimise
+from quad.pipeline.stage import run_stage
 from quad.pipeline.surrogate import Surrogate
 
 
@@ -23,4 +24,4 @@ def main(params_path: str, grid_parquet: str, model_npz: str, optimised_parquet:
 
 
 if __name__ == "__main__":
-    main(*sys.argv[1:])
+    sys.exit(run_stage("optimise", main, __doc__))

@@ -10,6 +10,7 @@ import polars as pl
 
 from quad.config import load_params
 from quad.pipeline.io import write_text_atomic
+from quad.pipeline.stage import run_stage
 from quad.pipeline.train import train
 
 
@@ -23,4 +24,4 @@ def main(params_path: str, dataset_parquet: str, model_npz: str, metrics_json: s
 
 
 if __name__ == "__main__":
-    main(*sys.argv[1:])
+    sys.exit(run_stage("train", main, __doc__))

@@ -9,6 +9,8 @@ reached has n_rollouts = 0 and null best values (the optimise stage then leans o
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import polars as pl
 
@@ -86,5 +88,6 @@ def plot_heatmap(grid: pl.DataFrame, column: str, path: str, *, title: str, labe
     ax.set_ylabel("commanded vy (m/s)")
     ax.set_title(title)
     fig.tight_layout()
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, metadata={"Software": None})
     plt.close(fig)

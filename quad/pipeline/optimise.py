@@ -79,7 +79,8 @@ def optimise(params: Params, grid: pl.DataFrame, model: Surrogate, cfg: Optimise
     with torch.no_grad():
         fit, smooth = losses()
         predicted = model.unscale(model.scaled_from_log_q(log_q, d)).numpy().astype(float)
-    q = np.exp(log_q.detach().numpy().astype(float))
+    # float32 log Q: exp() can land a hair outside the range; the table holds Q inside it.
+    q = np.clip(np.exp(log_q.detach().numpy().astype(float)), cfg.q_range[0], cfg.q_range[1])
     out = grid.select("node_vx", "node_vy", "ix", "iy").with_columns(
         *(pl.Series(c, q[:, j]) for j, c in enumerate(Q_COLUMNS)),
         *(pl.Series(f"pred_{c}", predicted[:, j]) for j, c in enumerate(NORM_COLUMNS)),

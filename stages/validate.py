@@ -1,0 +1,69 @@
+"""DVC stage `validate`: optimised Q against the baselines in simulation; report, figures, metrics, recordings.
+
+    python stages/validate.py PARAMS OPTIMISED_Q_PARQUET MODEL_NPZ OUT_DIR REPORT_MD METRICS_JSON FIGURE_DIR
+"""
+
+import json
+import os
+import sys
+from pathlib import Path
+
+import polars as pl
+
+from quad.config import load_params
+from quad.pipeline.grid import plot_heatmap
+from quad.pipeline.io import write_parquet_atomic, write_text_atomic
+from quad.pipeline.stage import run_stage
+from quad.pipeline.surrogate import Surrogate
+from quad.pipeline.validate import (
+    FIGURE_GROUPS,
+    OPTIMISED,
+    improvement_frame,
+    metrics,
+    paper_node_commands,
+    plot_errors,
+    report,
+    run_validation,
+)
+from quad.recording.mcap_log import from_result
+from quad.recording.rerun_log import write_rrd
+
+
+def main(params_path: str, optimised_parquet: str, model_npz: str, out_dir: str, report_md: str,
+         metrics_json: str, figure_dir: str) -> None:
+    params = load_params(params_path)
+    optimised = pl.read_parquet(optimised_parquet)
+    table, kept = run_validation(params, optimised, Surrogate.load(model_npz),
+                                 log=lambda line: print(line, file=sys.stderr, flush=True))
+    out, figs = Path(out_dir), Path(figure_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    figs.mkdir(parents=True, exist_ok=True)
+    write_parquet_atomic(table, out / "nodes.parquet")
+    m = metrics(params, table)
+    figures: dict[str, str] = {}
+    rel = Path(os.path.relpath(figs, Path(report_md).parent))
+    methods = (OPTIMISED, *params.validate.baselines)
+    for command in paper_node_commands(params):
+        key = f"vx{command[0]:+.2f}_vy{command[1]:+.2f}"
+        for title, names, unit in FIGURE_GROUPS:
+            name = f"{key}_{title.lower().replace(' ', '_')}.png"
+            plot_errors(kept, command, methods, (title, names, unit), figs / name)
+            figures[f"{key}/{title}"] = str(rel / name)
+        for o in kept:
+            if o.job.command == command:
+                meta = {"method": o.job.method, "q": list(o.job.q), "command": list(command), "fell": o.fell}
+                log = from_result(o.result, every_ticks=params.recording.single_run_every_ticks, meta=meta)
+                write_rrd(log, out / f"{key}_{o.job.method}.rrd", recording_id=f"quad-validate-{key}-{o.job.method}",
+                          tick_s=params.sim.control_tick_s)
+    for name in params.validate.baselines:
+        png = f"improvement_vs_{name}.png"
+        plot_heatmap(improvement_frame(table, name, optimised), "reduction_pct", str(figs / png),
+                     title=f"Composite reduction of optimised Q against {name} (%)", label="reduction (%)",
+                     cmap="RdBu", symmetric=True)
+        figures[f"improvement/{name}"] = str(rel / png)
+    write_text_atomic(report_md, report(params, table, m, figures) + "\n")
+    write_text_atomic(metrics_json, json.dumps(m, indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    sys.exit(run_stage("validate", main, __doc__))

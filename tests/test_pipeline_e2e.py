@@ -1,0 +1,96 @@
+"""The real `dvc repro` of the whole pipeline on a tiny configuration, in a temporary copy of the repo."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import polars as pl
+import pytest
+import yaml
+from tiny_config import REPO, write_tiny
+
+from quad.pipeline.collect import INDEX_SCHEMA
+from quad.pipeline.dataset import INPUT_COLUMNS, NORM_COLUMNS
+from quad.pipeline.surrogate import Surrogate
+
+STAGES = ["controller_report", "collect", "dataset", "train", "grid", "optimise", "validate"]
+
+
+def _dvc(repo: Path, *args: str) -> subprocess.CompletedProcess:
+    env = {**os.environ, "DVC_NO_ANALYTICS": "1", "RAY_USAGE_STATS_ENABLED": "0",
+           "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}"}
+    env.pop("PYTHONPATH", None)
+    done = subprocess.run([sys.executable, "-m", "dvc", *args], cwd=repo, env=env, capture_output=True, text=True,
+                          timeout=900)
+    assert done.returncode == 0, f"dvc {' '.join(args)} failed:\n{done.stdout}\n{done.stderr}"
+    return done
+
+
+def _ran(output: str) -> list[str]:
+    return [s for s in STAGES if f"Running stage '{s}'" in output]
+
+
+@pytest.fixture(scope="module")
+def repo(tmp_path_factory) -> Path:
+    """A copy of the tracked files (no data, no lock), tiny params, its own git repo."""
+    dst = tmp_path_factory.mktemp("repo")
+    files = subprocess.run(["git", "ls-files", "-co", "--exclude-standard"], cwd=REPO, capture_output=True,
+                           text=True, check=True).stdout.split()
+    for name in files:
+        if name == "dvc.lock" or name.startswith("reports/") or not (REPO / name).is_file():
+            continue
+        (dst / name).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(REPO / name, dst / name)
+    write_tiny(dst / "params.yaml")
+    for cmd in (["git", "init", "-q"], ["git", "add", "-A"],
+                ["git", "-c", "user.email=t@t", "-c", "user.name=t", "commit", "-qm", "tiny"]):
+        subprocess.run(cmd, cwd=dst, check=True, capture_output=True)
+    return dst
+
+
+@pytest.mark.slow
+def test_dvc_repro_end_to_end(repo: Path):
+    first = _dvc(repo, "repro")
+    assert _ran(first.stdout) == STAGES
+
+    index = pl.read_parquet(repo / "data/rollouts/index.parquet")
+    assert dict(index.schema) == INDEX_SCHEMA and index.height == 12
+    assert sorted(index["rollout_id"].to_list()) == list(range(12))
+    dataset = pl.read_parquet(repo / "data/dataset.parquet")
+    assert set(INPUT_COLUMNS) | set(NORM_COLUMNS) | {"rollout_id", "split", "fell"} <= set(dataset.columns)
+    assert set(dataset["split"].unique().to_list()) <= {"train", "val", "test"}
+    model = Surrogate.load(repo / "data/model.npz")
+    assert model.hidden_layers == 2 and model.hidden_units == 16
+    train = json.loads((repo / "reports/train.json").read_text())
+    assert {"val_mse", "test_mse"} <= set(train) and len(train["test_r2"]) == 13
+    assert pl.read_csv(repo / "reports/train_loss.csv").columns[:3] == ["epoch", "train_loss", "val_loss"]
+    grid = pl.read_parquet(repo / "data/grid.parquet")
+    assert grid.height == 9 and {"node_vx", "node_vy", "n_rollouts", "best_e_composite"} <= set(grid.columns)
+    optimised = pl.read_parquet(repo / "data/optimised_q.parquet")
+    q = optimised.select([c for c in optimised.columns if c.startswith("q_")]).to_numpy()
+    assert optimised.height == 9 and q.shape[1] == 12 and (q >= 0.1 - 1e-9).all() and (q <= 100 + 1e-9).all()
+    nodes = pl.read_parquet(repo / "data/validation/nodes.parquet")
+    assert set(nodes["method"].unique().to_list()) == {"optimised", "manual", "reference", "paper_fcnn"}
+    assert nodes.filter(~pl.col("paper_node")).height == 9 * 3
+    metrics = json.loads((repo / "reports/validation.json").read_text())
+    assert {"vx+0.70_vy+0.00", "vx+0.00_vy+0.20"} == set(metrics["paper_nodes"])
+    assert "reduction_vs_manual_pct_mean" in metrics["grid"]
+    report = (repo / "reports/validation.md").read_text()
+    assert "Table III" in report and "Table V" in report and "5.71" in report
+    assert len(list((repo / "reports/figures/validation").glob("*.png"))) == 2 * 4 + 2
+    assert len(list((repo / "data/validation").glob("*.rrd"))) == 2 * 3
+    assert (repo / "reports/figures/fig1_best_composite.png").stat().st_size > 0
+
+    second = _dvc(repo, "repro")
+    assert _ran(second.stdout) == [], second.stdout
+
+    raw = yaml.safe_load((repo / "params.yaml").read_text())
+    raw["train"]["learning_rate"] = 2e-3
+    (repo / "params.yaml").write_text(yaml.safe_dump(raw, sort_keys=False))
+    third = _dvc(repo, "repro")
+    assert _ran(third.stdout) == ["train", "optimise", "validate"], third.stdout
