@@ -46,7 +46,17 @@ def _sim(args: argparse.Namespace) -> int:
     from quad.sim.summary import summarize
 
     params = load_params(args.params)
-    q = parse_q(args.q, params)
+    schedule = None
+    if args.q_schedule is not None:
+        from quad.pipeline.optimise import QSchedule
+
+        if args.q is not None:
+            raise ConfigError("--q and --q-schedule: give one of them, not both")
+        try:
+            schedule = QSchedule.load(args.q_schedule)
+        except ValueError as exc:
+            raise ConfigError(f"--q-schedule: {exc}") from None
+    q = parse_q(args.q or "reference", params) if schedule is None else None
     for name in ("vx", "vy", "duration"):
         value = getattr(args, name)
         if not math.isfinite(value):
@@ -57,15 +67,17 @@ def _sim(args: argparse.Namespace) -> int:
         out = getattr(args, name)
         if out and Path(out).exists():
             raise ConfigError(f"--{name}: {out} exists; choose a new file (logs are never overwritten)")
+    if schedule is not None:
+        q = schedule(np.array([args.vx, args.vy]))  # settling Q; the schedule then sets Q at every MPC step
     result = rollout(params=params, q_diag=q, command_xy=(args.vx, args.vy), duration_s=args.duration,
-                     seed=args.seed)
+                     seed=args.seed, q_schedule=schedule)
     summary = summarize(result, params)
     if args.mcap or args.rrd:
         from quad.recording.mcap_log import ShardWriter, from_result
 
         meta = {"q": [float(v) for v in q], "command": [args.vx, args.vy], "seed": args.seed,
                 "status": "fell" if result.fell else "ok", "fell": bool(result.fell),
-                "params_hash": params_hash(args.params)}
+                "params_hash": params_hash(args.params), "q_schedule": args.q_schedule}
         log = from_result(result, every_ticks=params.recording.single_run_every_ticks, meta=meta)
         if args.mcap:
             with ShardWriter(args.mcap) as writer:
@@ -140,7 +152,9 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--vx", type=float, required=True, help="commanded COM velocity x, m/s (world)")
     sim.add_argument("--vy", type=float, required=True, help="commanded COM velocity y, m/s (world)")
     sim.add_argument("--duration", type=float, default=10.0, help="seconds, rounded to whole gait cycles")
-    sim.add_argument("--q", default="reference", help="Q set name, or 12 weights in eq. 6 order")
+    sim.add_argument("--q", default=None, help="Q set name, or 12 weights in eq. 6 order (default: reference)")
+    sim.add_argument("--q-schedule", default=None, metavar="FILE",
+                     help="Q from the optimise stage's table (data/optimised_q.parquet), interpolated at the command")
     sim.add_argument("--params", default="params.yaml", help="params file (default ./params.yaml)")
     sim.add_argument("--seed", type=int, default=0)
     sim.add_argument("--json", action="store_true", help="print exactly one JSON object")
