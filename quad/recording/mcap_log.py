@@ -287,7 +287,8 @@ def read_rollout(path: str | Path, rollout_id: int) -> LoggedRollout:
     f, reader = _open(path)
     with f:
         try:
-            for _schema, _channel, message in reader.iter_messages(topics=[f"/rollout/{rollout_id}/step"]):
+            for _schema, _channel, message in reader.iter_messages(topics=[f"/rollout/{rollout_id}/step"],
+                                                                   log_time_order=False):
                 step = step_cls.FromString(message.data)
                 for name in ARRAY_FIELDS:
                     rows[name].append(getattr(step, name))
@@ -330,7 +331,8 @@ def read_shard(path: str | Path, fields: tuple[str, ...] = ("time_s", "state", "
     f, reader = _open(path)
     with f:
         try:
-            for _schema, channel, message in reader.iter_messages():
+            # file order (each rollout's steps as they were written): no global time sort, 5x faster
+            for _schema, channel, message in reader.iter_messages(log_time_order=False):
                 parts = channel.topic.split("/")
                 if len(parts) != 4 or parts[3] != "step":
                     continue
