@@ -15,14 +15,60 @@ stages:
       - quad/metrics.py
       - quad/pipeline/controller_report.py
     params:
-      - robot
-      - sim
-      - control
-      - gait
-      - swing
-      - stance
-      - mpc
-      - controller_report
+      - robot.mass_kg
+      - robot.com_B_m
+      - robot.inertia_B_kgm2
+      - robot.joint_damping_Nms_per_rad
+      - sim.control_tick_s
+      - sim.physics_steps_per_tick
+      - sim.settle_s
+      - sim.fall_height_m
+      - sim.fall_tilt_rad
+      - sim.initial_joint_noise_rad
+      - control.stance
+      - gait.kind
+      - gait.cycle_segments
+      - gait.stance_segments
+      - swing.apex_height_m
+      - swing.raibert_gain_s
+      - swing.foothold_max_offset_m
+      - swing.kp_B_N_per_m
+      - swing.kd_B_Ns_per_m
+      - stance.kd_N_s_per_m
+      - stance.wbic.kp_orientation
+      - stance.wbic.kd_orientation
+      - stance.wbic.kp_position
+      - stance.wbic.kd_position
+      - stance.wbic.kp_swing
+      - stance.wbic.kd_swing
+      - stance.wbic.weight_floating_base
+      - stance.wbic.weight_reaction_force
+      - stance.wbic.kp_joint_Nm_per_rad
+      - stance.wbic.kd_joint_Nms_per_rad
+      - stance.wbic.pinv_damping
+      - stance.wbic.max_qp_iterations
+      - mpc.horizon_steps
+      - mpc.step_s
+      - mpc.desired_height_m
+      - mpc.friction_coefficient
+      - mpc.force_z_min_N
+      - mpc.force_z_max_N
+      - mpc.r_weight
+      - mpc.position_error_clamp_m
+      - mpc.osqp.eps_abs
+      - mpc.osqp.eps_rel
+      - mpc.osqp.rho
+      - mpc.osqp.max_iter
+      - mpc.osqp.adaptive_rho_interval
+      - mpc.osqp.scaling
+      - mpc.osqp.check_termination
+      - mpc.q_sets
+      - controller_report.q_sets
+      - controller_report.stance_kinds
+      - controller_report.duration_s
+      - controller_report.vx_mps
+      - controller_report.vy_mps
+      - controller_report.workers
     outs:
       - reports/controller.md:
           cache: false
@@ -45,12 +91,38 @@ stages:
       - quad/pipeline/collect.py
       - quad/pipeline/io.py
     params:
-      - robot
-      - sim
-      - control
-      - gait
-      - swing
-      - stance
+      - robot.mass_kg
+      - robot.com_B_m
+      - robot.inertia_B_kgm2
+      - robot.joint_damping_Nms_per_rad
+      - sim.control_tick_s
+      - sim.physics_steps_per_tick
+      - sim.settle_s
+      - sim.fall_height_m
+      - sim.fall_tilt_rad
+      - sim.initial_joint_noise_rad
+      - control.stance
+      - gait.kind
+      - gait.cycle_segments
+      - gait.stance_segments
+      - swing.apex_height_m
+      - swing.raibert_gain_s
+      - swing.foothold_max_offset_m
+      - swing.kp_B_N_per_m
+      - swing.kd_B_Ns_per_m
+      - stance.kd_N_s_per_m
+      - stance.wbic.kp_orientation
+      - stance.wbic.kd_orientation
+      - stance.wbic.kp_position
+      - stance.wbic.kd_position
+      - stance.wbic.kp_swing
+      - stance.wbic.kd_swing
+      - stance.wbic.weight_floating_base
+      - stance.wbic.weight_reaction_force
+      - stance.wbic.kp_joint_Nm_per_rad
+      - stance.wbic.kd_joint_Nms_per_rad
+      - stance.wbic.pinv_damping
+      - stance.wbic.max_qp_iterations
       - mpc.horizon_steps
       - mpc.step_s
       - mpc.desired_height_m
@@ -59,7 +131,13 @@ stages:
       - mpc.force_z_max_N
       - mpc.r_weight
       - mpc.position_error_clamp_m
-      - mpc.osqp
+      - mpc.osqp.eps_abs
+      - mpc.osqp.eps_rel
+      - mpc.osqp.rho
+      - mpc.osqp.max_iter
+      - mpc.osqp.adaptive_rho_interval
+      - mpc.osqp.scaling
+      - mpc.osqp.check_termination
       - recording.collection_every_ticks
       - recording.foxglove_in_collections
       - collect.rollouts
@@ -197,13 +275,54 @@ stages:
       - data/optimised_q.parquet
       - data/model.npz
     params:
-      - robot
-      - sim
-      - control
-      - gait
-      - swing
-      - stance
-      - mpc
+      - robot.mass_kg
+      - robot.com_B_m
+      - robot.inertia_B_kgm2
+      - robot.joint_damping_Nms_per_rad
+      - sim.control_tick_s
+      - sim.physics_steps_per_tick
+      - sim.settle_s
+      - sim.fall_height_m
+      - sim.fall_tilt_rad
+      - sim.initial_joint_noise_rad
+      - control.stance
+      - gait.kind
+      - gait.cycle_segments
+      - gait.stance_segments
+      - swing.apex_height_m
+      - swing.raibert_gain_s
+      - swing.foothold_max_offset_m
+      - swing.kp_B_N_per_m
+      - swing.kd_B_Ns_per_m
+      - stance.kd_N_s_per_m
+      - stance.wbic.kp_orientation
+      - stance.wbic.kd_orientation
+      - stance.wbic.kp_position
+      - stance.wbic.kd_position
+      - stance.wbic.kp_swing
+      - stance.wbic.kd_swing
+      - stance.wbic.weight_floating_base
+      - stance.wbic.weight_reaction_force
+      - stance.wbic.kp_joint_Nm_per_rad
+      - stance.wbic.kd_joint_Nms_per_rad
+      - stance.wbic.pinv_damping
+      - stance.wbic.max_qp_iterations
+      - mpc.horizon_steps
+      - mpc.step_s
+      - mpc.desired_height_m
+      - mpc.friction_coefficient
+      - mpc.force_z_min_N
+      - mpc.force_z_max_N
+      - mpc.r_weight
+      - mpc.position_error_clamp_m
+      - mpc.osqp.eps_abs
+      - mpc.osqp.eps_rel
+      - mpc.osqp.rho
+      - mpc.osqp.max_iter
+      - mpc.osqp.adaptive_rho_interval
+      - mpc.osqp.scaling
+      - mpc.osqp.check_termination
+      - mpc.q_sets
       - collect.seed
       - recording.single_run_every_ticks
       - validate.duration_s
