@@ -43,15 +43,18 @@ from quad.sim.rollout import RolloutResult, rollout
 OPTIMISED = "optimised"
 PAPER_FCNN = "paper_fcnn"
 
+PAPER_MANUAL_Q = (30, 30, 400, 70, 70, 50, 100, 100, 100, 7, 7, 1)
+"""Table II's (and IV's) manual Q, printed beside ours (params.yaml's `manual` is the same, eq. 6 order)."""
+
 PAPER: dict[tuple[float, float], dict] = {
     (0.7, 0.0): {"tables": ("II", "III"), "figures": (2, 3, 4, 5),
-                 "manual_q": (30, 30, 400, 70, 70, 50, 100, 100, 100, 7, 7, 1),
+                 "manual_q": PAPER_MANUAL_Q,
                  "fcnn_q": (59.7, 52.1, 62.6, 25.2, 97.6, 53.4, 60.6, 95.0, 66.9, 28.9, 11.2, 55.6),
                  "manual_norms": (0.23, 1.94, 1.99, 1.06, 0.22, 1.08, 0.13, 1.76, 4.28, 1.07),
                  "fcnn_norms": (0.14, 3.86, 0.51, 1.13, 0.11, 0.97, 0.12, 1.08, 2.15, 0.93),
                  "manual_composite": 5.71, "fcnn_composite": 4.91, "reduction_pct": 14.0},
     (0.0, 0.2): {"tables": ("IV", "V"), "figures": (6, 7, 8, 9),
-                 "manual_q": (30, 30, 400, 70, 70, 50, 100, 100, 100, 7, 7, 1),
+                 "manual_q": PAPER_MANUAL_Q,
                  "fcnn_q": (40.0, 37.9, 65.5, 16.6, 70.9, 51.9, 103.9, 27.7, 51.7, 6.6, 49.7, 50.7),
                  "manual_norms": (0.06, 1.02, 2.27, 0.43, 0.72, 0.17, 0.16, 1.79, 1.80, 1.67),
                  "fcnn_norms": (0.10, 0.52, 0.84, 0.27, 0.70, 0.19, 0.27, 1.66, 0.47, 0.54),
