@@ -44,18 +44,18 @@ def replay_wall_s(params, tau_Nm: np.ndarray) -> float:
 
 
 def timed_step_costs() -> list[float]:
-    """Wrap LocomotionController.step to collect the wall time of ticks without an MPC solve."""
+    """Wrap LocomotionController.step_into to collect the wall time of ticks without an MPC solve."""
     costs: list[float] = []
-    original = LocomotionController.step
+    original = LocomotionController.step_into
 
-    def step(self, obs, v_cmd_xy):
+    def step_into(self, obs, tick, v_cmd_W, buf):
         start = time.perf_counter()
-        out = original(self, obs, v_cmd_xy)
-        if not out.mpc_solved:
+        solved = original(self, obs, tick, v_cmd_W, buf)
+        if not solved:
             costs.append(time.perf_counter() - start)
-        return out
+        return solved
 
-    LocomotionController.step = step
+    LocomotionController.step_into = step_into
     return costs
 
 

@@ -110,45 +110,72 @@ def test_observation_frames(params):
 
 
 def test_compiled_tick_matches_the_numpy_reference(params):
-    """kernels.leg_control against swing.py + stance.py composed in numpy, along a J^T f walk."""
-    from quad.control import kernels, locomotion
+    """The leg control inside tick_kernel.end_tick against swing.py + stance.py composed in numpy,
+    along a J^T f walk."""
+    from tick_capture import capture_end_tick
+
+    from quad.control import locomotion
 
     jtf = params.with_stance("jtf")
-    captured = []
-    original = kernels.leg_control
+    ctrl, calls = capture_end_tick(jtf, q_diag=np.array(q_from_set(params, "reference_jtf")), command_xy=(0.5, 0.3),
+                                   duration_s=0.5, every=5)
+    assert len(calls) > 40
+    template = observe(*standing_robot(params), 0)
+    for c in calls:
+        assert np.array_equal(c["contact"], c["since_touchdown"] < ctrl.gait.stance_ticks)
+        np.testing.assert_array_equal(c["out_forces_mpc_W"], c["plan_forces_W"] * c["contact"][:, None])
+        np.testing.assert_array_equal(c["out_forces_W"], c["out_forces_mpc_W"])  # jtf: the MPC's forces in use
+        obs = dataclasses.replace(template, p_foot_W=c["p_foot_W"], v_foot_W=c["v_foot_W"], p_hip_W=c["p_hip_W"],
+                                  R_WB=c["R_WB"], J_leg_W=c["J_leg_W"], J_base_W=c["J_base_W"], qd=c["qd"],
+                                  tau_bias=c["tau_bias"])
+        ctrl.state.liftoff_W = c["liftoff_W"]
+        tau, p_des, foothold = locomotion.reference_leg_control(ctrl, obs, c["v_cmd_W"], c["x"],
+                                                                c["out_forces_mpc_W"], c["since_touchdown"])
+        np.testing.assert_allclose(c["out_tau"], tau, rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(c["out_p_des_W"], p_des, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(c["out_foothold_W"], foothold, rtol=1e-9, atol=1e-12)
 
-    def capture(*args):
-        original(*args)
-        captured.append([a.copy() if isinstance(a, np.ndarray) else a for a in args])
 
-    controllers = []
-    original_init = LocomotionController.__init__
+def test_compiled_observation_matches_mujoco_functions(params):
+    """observe (one compiled call on MjData's arrays) equals observe_reference (mj_jacSite,
+    mj_fullM, numpy) on random states, right after mj_forward and after an mj_step."""
+    from quad.sim.rollout import observe_reference
 
-    def init(self, *a, **k):
-        original_init(self, *a, **k)
-        controllers.append(self)
+    robot, data = standing_robot(params)
+    rng = np.random.default_rng(3)
+    qpos0 = data.qpos.copy()
+    for trial in range(6):
+        data.qpos[:] = qpos0
+        data.qpos[:3] += rng.normal(0.0, 0.05, 3)
+        quat = rng.normal(size=4)
+        data.qpos[3:7] = quat / np.linalg.norm(quat)
+        data.qpos[7:] += rng.normal(0.0, 0.3, 12)
+        data.qvel[:] = rng.normal(0.0, 1.0, robot.model.nv)
+        mujoco.mj_forward(robot.model, data)
+        if trial % 2:
+            data.ctrl[:] = rng.normal(0.0, 5.0, robot.model.nu)
+            mujoco.mj_step(robot.model, data)
+        fast, ref = observe(robot, data, 7, whole_body=True), observe_reference(robot, data, 7, whole_body=True)
+        for field in dataclasses.fields(ref):
+            a, b = getattr(fast, field.name), getattr(ref, field.name)
+            np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12, err_msg=field.name)
+    slim = observe(robot, data, 0)
+    assert slim.M is None and slim.J_foot_W is None
 
-    try:
-        kernels.leg_control = capture
-        LocomotionController.__init__ = init
-        rollout(params=jtf, q_diag=np.array(q_from_set(params, "reference_jtf")), command_xy=(0.5, 0.3),
-                duration_s=0.5)
-    finally:
-        kernels.leg_control = original
-        LocomotionController.__init__ = original_init
-    ctrl = controllers[-1]
-    assert len(captured) > 200
-    for args in captured[::5]:
-        (contact, p_foot, v_foot, p_hip, liftoff, since_td, v_W, v_cmd, R_WB, forces, J_leg, J_base, qd, tau_bias,
-         *_rest) = args
-        tau_fast, p_des_fast, foothold_fast = args[-5], args[-4], args[-2]
-        assert np.array_equal(contact, since_td < ctrl.gait.stance_ticks)
-        obs = dataclasses.replace(observe(*standing_robot(params), 0), p_foot_W=p_foot, v_foot_W=v_foot, p_hip_W=p_hip,
-                                  R_WB=R_WB, J_leg_W=J_leg, J_base_W=J_base, qd=qd, tau_bias=tau_bias)
-        ctrl.state.liftoff_W = liftoff
-        x = np.zeros(12)
-        x[9:12] = v_W
-        tau, p_des, foothold = locomotion.reference_leg_control(ctrl, obs, v_cmd, x, forces, since_td)
-        np.testing.assert_allclose(tau_fast, tau, rtol=1e-9, atol=1e-9)
-        np.testing.assert_allclose(p_des_fast, p_des, rtol=1e-9, atol=1e-12)
-        np.testing.assert_allclose(foothold_fast, foothold, rtol=1e-9, atol=1e-12)
+
+def test_rollout_loop_equals_the_step_api(params):
+    """rollout's in-place loop (one observation and one output buffer refilled each tick) gives the
+    same bytes as a plain loop over observe + LocomotionController.step (fresh objects each tick)."""
+    q = np.array(q_from_set(params, "reference"))
+    fast = rollout(params=params, q_diag=q, command_xy=(0.3, 0.2), duration_s=0.5)
+    robot, data = standing_robot(params)
+    ctrl = LocomotionController(params, q_diag=q, torque_limit_Nm=robot.torque_limit_Nm)
+    states, taus = [], []
+    for tick in range(len(fast.time_s)):
+        out = ctrl.step(observe(robot, data, tick, whole_body=True), np.array([0.3, 0.2]))
+        data.ctrl[robot.actuator_idx.ravel()] = out.tau_Nm
+        states.append(out.state)
+        taus.append(out.tau_Nm)
+        mujoco.mj_step(robot.model, data)
+    np.testing.assert_array_equal(np.array(states), fast.state)
+    np.testing.assert_array_equal(np.array(taus), fast.tau_Nm)

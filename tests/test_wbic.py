@@ -112,29 +112,30 @@ def test_orientation_error_is_the_rotation_vector():
 
 
 def test_compiled_wbic_matches_reference_on_closed_loop_inputs(params):
-    """Record WBIC inputs along a closed-loop walk and compare the kernel with the numpy + OSQP path."""
+    """Record the compiled tick's WBIC inputs along a closed-loop walk; the kernel inside it gives what
+    Wbic.solve gives and matches the numpy + OSQP reference."""
+    from tick_capture import capture_end_tick
+
     from quad.config import q_from_set
-    from quad.control import locomotion
-    from quad.sim.rollout import rollout
-
-    captured = []
-    original = Wbic.solve
-
-    def capture(self, x):
-        if len(captured) < 400:
-            captured.append((self, x))
-        return original(self, x)
 
     wbic_params = params.with_stance("wbic")
-    try:
-        Wbic.solve = capture
-        rollout(params=wbic_params, q_diag=np.array(q_from_set(params, "manual")), command_xy=(0.4, -0.3),
-                duration_s=0.8)
-    finally:
-        Wbic.solve = original
-    assert locomotion.Wbic is Wbic and len(captured) >= 300
-    for wbic, x in captured[::7]:
+    ctrl, calls = capture_end_tick(wbic_params, q_diag=np.array(q_from_set(params, "manual")), command_xy=(0.4, -0.3),
+                                   duration_s=0.8, every=7)
+    assert len(calls) >= 50 and all(c["ok"] for c in calls)
+    wbic = ctrl.wbic
+    for c in calls:
+        clamp = params.mpc.position_error_clamp_m
+        p_com_des = c["ref"][3:6].copy()
+        p_com_des[:2] = np.clip(p_com_des[:2], c["x"][3:5] - clamp, c["x"][3:5] + clamp)
+        x = WbicInput(M=c["M"], h=c["h"], J_foot=c["J_foot_W"], qd=c["qvel"], R_WB=c["R_WB"], p_com_W=c["x"][3:6],
+                      v_com_W=c["x"][9:12], com_W=c["com_W"], w_W=c["w_W"], contact=c["contact"],
+                      forces_W=c["out_forces_mpc_W"], rpy_des=c["ref"][0:3], p_com_des_W=p_com_des,
+                      v_com_des_W=c["ref"][9:12], p_foot_W=c["p_foot_W"], v_foot_W=c["v_foot_W"],
+                      p_foot_des_W=c["out_p_des_W"], v_foot_des_W=c["out_v_des_W"], q_leg=c["q"],
+                      qd_plan=c["out_qd_plan"])
         fast, ref = wbic.solve(x), wbic.solve_reference(x)
+        np.testing.assert_array_equal(fast.tau_Nm, c["out_tau"])
+        np.testing.assert_array_equal(fast.forces_W, c["out_forces_W"])
         np.testing.assert_allclose(fast.forces_W, ref.forces_W, atol=2e-3 * params.mpc.force_z_max_N)
         np.testing.assert_allclose(fast.tau_Nm, ref.tau_Nm, atol=0.05)
         np.testing.assert_allclose(fast.qdd[:6], ref.qdd[:6], atol=0.05)

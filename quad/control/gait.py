@@ -52,7 +52,13 @@ class Gait:
         return self.cycle_ticks - self.stance_ticks
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "_offset_ticks", np.asarray(self.offsets_seg) * self.ticks_per_segment)
+        object.__setattr__(self, "_offset_ticks",
+                           np.asarray(self.offsets_seg, dtype=np.int64) * self.ticks_per_segment)
+
+    @property
+    def offset_ticks(self) -> np.ndarray:
+        """Tick of each foot's touchdown within the cycle (4,) int64 (a copy)."""
+        return self._offset_ticks.copy()
 
     def _phase_ticks(self, tick: int | np.ndarray) -> np.ndarray:
         """Ticks since each foot's last touchdown, modulo the cycle: (..., 4) int."""

@@ -18,11 +18,11 @@ import dataclasses
 import numpy as np
 
 from quad.config import Params
-from quad.control import kernels, stance, swing
+from quad.control import stance, swing, tick_kernel
 from quad.control.gait import Gait
 from quad.control.mpc import ConvexMpc
 from quad.control.types import ControlOutput, Observation
-from quad.control.wbic import Wbic, WbicInput
+from quad.control.wbic import Wbic
 
 STANDARD_GRAVITY_MPS2 = 9.81
 
@@ -50,15 +50,43 @@ class ControllerState:
 
 
 def body_state(obs: Observation, com_B: np.ndarray) -> np.ndarray:
-    """The 12-element body state of eq. 6 from an observation (COM position and velocity)."""
-    return _body_state(obs, obs.R_WB @ com_B)
-
-
-def _body_state(obs: Observation, com_W: np.ndarray) -> np.ndarray:
-    """:func:`body_state` given the COM offset from the trunk origin in the world frame (3,)."""
+    """The 12-element body state of eq. 6 from an observation (COM position and velocity); the
+    reference of tick_kernel.begin_tick."""
+    com_W = obs.R_WB @ com_B
     c, w = com_W.tolist(), obs.w_W.tolist()
     w_cross_c = [w[1] * c[2] - w[2] * c[1], w[2] * c[0] - w[0] * c[2], w[0] * c[1] - w[1] * c[0]]
     return np.concatenate([obs.rpy, obs.p_base_W + com_W, obs.w_W, obs.v_base_W + w_cross_c])
+
+
+@dataclasses.dataclass(frozen=True)
+class TickBuffers:
+    """Outputs of one :meth:`LocomotionController.step_into` (overwritten every tick).
+
+    state, reference (12,) eq. 6 order; com_W (3,) COM offset from the trunk origin; contact (4,)
+    bool; since_touchdown (4,) ticks; tau_Nm (12,); forces_W (4, 3) in use, forces_mpc_W (4, 3) the
+    MPC's; p_foot_des_W, v_foot_des_W, foothold_W (4, 3); qd_plan (12,); qdd (nv,) WBIC's.
+    """
+
+    state: np.ndarray
+    reference: np.ndarray
+    com_W: np.ndarray
+    contact: np.ndarray
+    since_touchdown: np.ndarray
+    tau_Nm: np.ndarray
+    forces_W: np.ndarray
+    forces_mpc_W: np.ndarray
+    p_foot_des_W: np.ndarray
+    v_foot_des_W: np.ndarray
+    foothold_W: np.ndarray
+    qd_plan: np.ndarray
+    qdd: np.ndarray
+
+    @classmethod
+    def empty(cls, nv: int) -> TickBuffers:
+        return cls(state=np.zeros(12), reference=np.zeros(12), com_W=np.zeros(3), contact=np.zeros(4, dtype=bool),
+                   since_touchdown=np.zeros(4, dtype=np.int64), tau_Nm=np.zeros(12), forces_W=np.zeros((4, 3)),
+                   forces_mpc_W=np.zeros((4, 3)), p_foot_des_W=np.zeros((4, 3)), v_foot_des_W=np.zeros((4, 3)),
+                   foothold_W=np.zeros((4, 3)), qd_plan=np.zeros(12), qdd=np.zeros(nv))
 
 
 class LocomotionController:
@@ -71,6 +99,7 @@ class LocomotionController:
         self.ticks_per_mpc = params.ticks_per_mpc
         self.tick_s = params.sim.control_tick_s
         self.gait = Gait.from_config(params.gait, self.ticks_per_mpc)
+        self._gait_offset_ticks = self.gait.offset_ticks
         self.mpc = ConvexMpc(params.robot, params.mpc)
         self.com_B = np.asarray(params.robot.com_B_m)
         self.kp_B = np.asarray(params.swing.kp_B_N_per_m)
@@ -79,6 +108,11 @@ class LocomotionController:
                           fz_max=params.mpc.force_z_max_N, torque_limit_Nm=self.torque_limit_Nm,
                           damping_Nms_per_rad=params.robot.joint_damping_Nms_per_rad)
                      if params.control.stance == "wbic" else None)
+        wb = params.stance.wbic
+        self._w_floating = np.asarray(wb.weight_floating_base, dtype=float)
+        self._kp_joint = np.asarray(wb.kp_joint_Nm_per_rad, dtype=float)
+        self._kd_joint = np.asarray(wb.kd_joint_Nms_per_rad, dtype=float)
+        self._no_whole_body = (np.zeros((18, 18)), np.zeros(18), np.zeros((4, 3, 18)), np.zeros(18))  # jtf: unused
         self.state: ControllerState | None = None
 
     def set_q(self, q_diag: np.ndarray) -> None:
@@ -87,19 +121,6 @@ class LocomotionController:
         if q_diag.shape != (12,) or not np.all(np.isfinite(q_diag)) or np.any(q_diag < 0):
             raise ValueError(f"q_diag: expected 12 finite non-negative weights, got {q_diag!r}")
         self.q_diag = q_diag.copy()
-
-    def _wbic_input(self, obs: Observation, x: np.ndarray, com_W: np.ndarray, ref: np.ndarray, contact: np.ndarray,
-                    forces_W: np.ndarray, p_des: np.ndarray, v_des: np.ndarray, qd_plan: np.ndarray) -> WbicInput:
-        if obs.M is None:
-            raise ValueError("control.stance = wbic needs observations with the mass matrix (observe(whole_body=True))")
-        clamp = self.params.mpc.position_error_clamp_m
-        p_des_com = ref[3:6].copy()
-        p_des_com[:2] = np.clip(p_des_com[:2], x[3:5] - clamp, x[3:5] + clamp)
-        return WbicInput(M=obs.M, h=obs.h, J_foot=obs.J_foot_W, qd=obs.qvel, R_WB=obs.R_WB, p_com_W=x[3:6],
-                         v_com_W=x[9:12], com_W=com_W, w_W=obs.w_W, contact=contact,
-                         forces_W=forces_W, rpy_des=ref[0:3], p_com_des_W=p_des_com, v_com_des_W=ref[9:12],
-                         p_foot_W=obs.p_foot_W, v_foot_W=obs.v_foot_W, p_foot_des_W=p_des, v_foot_des_W=v_des,
-                         q_leg=obs.q, qd_plan=qd_plan)
 
     def reset(self, obs: Observation) -> None:
         """Start from the robot as observed: desired xy and yaw where it is, every foot planted."""
@@ -116,47 +137,51 @@ class LocomotionController:
                          self.params.mpc.desired_height_m, 0.0, 0.0, 0.0, v_cmd_W[0], v_cmd_W[1], 0.0])
 
     def step(self, obs: Observation, v_cmd_xy: np.ndarray) -> ControlOutput:
-        """One control tick. v_cmd_xy (2,) commanded COM velocity in the world frame, m/s."""
+        """One control tick. v_cmd_xy (2,) commanded COM velocity in the world frame, m/s.
+
+        Allocates its outputs (nothing returned aliases the observation or the controller's
+        state); a simulator that owns its buffers calls :meth:`step_into`."""
+        buf = TickBuffers.empty(obs.qvel.size if obs.qvel is not None else 18)
+        solved = self.step_into(obs, obs.tick, np.array([v_cmd_xy[0], v_cmd_xy[1], 0.0]), buf)
+        return ControlOutput(tau_Nm=buf.tau_Nm, forces_W=buf.forces_W, forces_mpc_W=buf.forces_mpc_W,
+                             contact=buf.contact, p_foot_des_W=buf.p_foot_des_W, foothold_W=buf.foothold_W,
+                             state=buf.state, reference=buf.reference, mpc_solved=solved)
+
+    def step_into(self, obs: Observation, tick: int, v_cmd_W: np.ndarray, buf: TickBuffers) -> bool:
+        """One control tick into preallocated outputs; returns whether the MPC was solved at it.
+
+        tick: the control tick (obs.tick is not read, so a simulator may refill one observation);
+        v_cmd_W (3,) commanded COM velocity (z ignored). Two compiled calls
+        (quad.control.tick_kernel) around the MPC solve of every ticks_per_mpc-th tick."""
         if self.state is None:
             self.reset(obs)
         st, p, gait = self.state, self.params, self.gait
-        tick = obs.tick
-        v_cmd_W = np.array([v_cmd_xy[0], v_cmd_xy[1], 0.0])
-        com_W = obs.R_WB @ self.com_B
-        x = _body_state(obs, com_W)
-        ref = self.reference(v_cmd_W)
-
-        since_touchdown = gait.ticks_since_touchdown(tick)
-        contact = since_touchdown < gait.stance_ticks
-        lifted = st.was_contact & ~contact
-        st.liftoff_W[lifted] = obs.p_foot_W[lifted]
-        st.was_contact = contact
-
+        tick_kernel.begin_tick(
+            tick, obs.rpy, obs.R_WB, obs.p_base_W, obs.v_base_W, obs.w_W, obs.p_foot_W, self.com_B, v_cmd_W,
+            st.p_xy_des_W, st.yaw_des_rad, p.mpc.desired_height_m, self._gait_offset_ticks, gait.cycle_ticks,
+            gait.stance_ticks, st.liftoff_W, st.was_contact, buf.state, buf.reference, buf.com_W, buf.contact,
+            buf.since_touchdown)
         solved = tick % self.ticks_per_mpc == 0
         if solved:
-            self._solve_mpc(obs, x, v_cmd_W, ref)
-        forces_W = st.forces_W * contact[:, None]
-
-        tau = np.empty(12)
-        p_des = np.empty((4, 3))
-        v_des = np.empty((4, 3))
-        foothold_W = np.empty((4, 3))
-        qd_plan = np.empty(12)
-        sw = p.swing
-        kernels.leg_control(
-            contact, obs.p_foot_W, obs.v_foot_W, obs.p_hip_W, st.liftoff_W, since_touchdown, x[9:12], v_cmd_W,
-            obs.R_WB, forces_W, obs.J_leg_W, obs.J_base_W, obs.qd, obs.tau_bias, gait.cycle_ticks,
+            self._solve_mpc(obs, tick, buf.state, v_cmd_W, buf.reference)
+        if self.wbic is not None and obs.M is None:
+            raise ValueError("control.stance = wbic needs observations with the mass matrix (observe(whole_body=True))")
+        whole = (obs.M, obs.h, obs.J_foot_W, obs.qvel) if obs.M is not None else self._no_whole_body
+        sw, wb = p.swing, p.stance.wbic
+        ok = tick_kernel.end_tick(
+            self.wbic is not None, buf.state, buf.reference, buf.com_W, buf.contact, buf.since_touchdown,
+            st.forces_W, v_cmd_W, st.p_xy_des_W, obs.R_WB, obs.w_W, obs.q, obs.qd, obs.p_foot_W, obs.v_foot_W,
+            obs.p_hip_W, obs.J_leg_W, obs.J_base_W, obs.tau_bias, *whole, st.liftoff_W, gait.cycle_ticks,
             gait.stance_ticks, self.tick_s, sw.raibert_gain_s, sw.foothold_max_offset_m, sw.apex_height_m,
-            self.kp_B, self.kd_B, p.stance.kd_N_s_per_m, p.robot.joint_damping_Nms_per_rad,
-            self.torque_limit_Nm, tau, p_des, v_des, foothold_W, qd_plan)
-        forces_mpc_W = forces_W
-        if self.wbic is not None:
-            result = self.wbic.solve(self._wbic_input(obs, x, com_W, ref, contact, forces_W, p_des, v_des, qd_plan))
-            tau, forces_W = result.tau_Nm, result.forces_W
-
-        st.p_xy_des_W = st.p_xy_des_W + v_cmd_W[:2] * self.tick_s
-        return ControlOutput(tau_Nm=tau, forces_W=forces_W, forces_mpc_W=forces_mpc_W, contact=contact,
-                             p_foot_des_W=p_des, foothold_W=foothold_W, state=x, reference=ref, mpc_solved=solved)
+            self.kp_B, self.kd_B, p.stance.kd_N_s_per_m, p.robot.joint_damping_Nms_per_rad, self.torque_limit_Nm,
+            p.mpc.position_error_clamp_m, wb.kp_orientation, wb.kd_orientation, wb.kp_position, wb.kd_position,
+            wb.kp_swing, wb.kd_swing, self._w_floating, wb.weight_reaction_force, self._kp_joint, self._kd_joint,
+            wb.pinv_damping, p.mpc.friction_coefficient, p.mpc.force_z_min_N, p.mpc.force_z_max_N,
+            wb.max_qp_iterations, buf.tau_Nm, buf.forces_W, buf.forces_mpc_W, buf.p_foot_des_W, buf.v_foot_des_W,
+            buf.foothold_W, buf.qd_plan, buf.qdd)
+        if not ok:
+            self.wbic.qp_failures += 1
+        return solved
 
     def _footholds(self, obs: Observation, x: np.ndarray, v_cmd_W: np.ndarray, time_ahead_s: np.ndarray,
                    ground_z: np.ndarray) -> np.ndarray:
@@ -165,10 +190,9 @@ class LocomotionController:
                                stance_s=self.gait.stance_ticks * self.tick_s, gain_s=sw.raibert_gain_s,
                                max_offset_m=sw.foothold_max_offset_m, ground_z_m=ground_z)
 
-    def _solve_mpc(self, obs: Observation, x: np.ndarray, v_cmd_W: np.ndarray, ref: np.ndarray) -> None:
+    def _solve_mpc(self, obs: Observation, tick: int, x: np.ndarray, v_cmd_W: np.ndarray, ref: np.ndarray) -> None:
         st, cfg, gait = self.state, self.params.mpc, self.gait
         n = cfg.horizon_steps
-        tick = obs.tick
         ticks = tick + self.ticks_per_mpc * np.arange(n)                 # (N,) start of each MPC step
         contacts = gait.contact(ticks)                                   # (N, 4)
         touchdown = ticks[:, None] - gait.ticks_since_touchdown(ticks)   # (N, 4)
@@ -188,7 +212,7 @@ class LocomotionController:
         x0 = np.append(x, STANDARD_GRAVITY_MPS2)
         sol = self.mpc.solve(x0=x0, x_ref=x_ref, r_W=p_feet - p_com_plan[:n, None, :], contacts=contacts,
                              yaw=st.yaw_des_rad, q_diag=self.q_diag)
-        st.forces_W = sol.forces_W[0].copy()
+        st.forces_W[:] = sol.forces_W[0]
         st.mpc_failures = self.mpc.failures
         st.last_status = sol.status
         st.last_ok = sol.ok

@@ -61,24 +61,138 @@ def _inv3(a):
 
 
 @njit(cache=True)
+def _cholesky(a):
+    """Lower Cholesky factor of a symmetric positive definite (n, n); (L, ok), ok False if a pivot <= 0."""
+    n = a.shape[0]
+    L = np.zeros((n, n))
+    for j in range(n):
+        d = a[j, j]
+        for p in range(j):
+            d -= L[j, p] * L[j, p]
+        if not d > 0.0:
+            return L, False
+        d = np.sqrt(d)
+        L[j, j] = d
+        for i in range(j + 1, n):
+            s = a[i, j]
+            for p in range(j):
+                s -= L[i, p] * L[j, p]
+            L[i, j] = s / d
+    return L, True
+
+
+@njit(cache=True)
+def _cholesky_solve(L, B):
+    """X with L L' X = B for B (n, m)."""
+    n, m = B.shape
+    X = B.copy()
+    for c in range(m):
+        for i in range(n):                  # forward: L y = b
+            s = X[i, c]
+            for p in range(i):
+                s -= L[i, p] * X[p, c]
+            X[i, c] = s / L[i, i]
+        for i in range(n - 1, -1, -1):      # backward: L' x = y
+            s = X[i, c]
+            for p in range(i + 1, n):
+                s -= L[p, i] * X[p, c]
+            X[i, c] = s / L[i, i]
+    return X
+
+
+@njit(cache=True)
+def _spd_solve(a, B):
+    """a^-1 B for symmetric positive definite a (n, n), B (n, m); LAPACK if a is not numerically PD."""
+    L, ok = _cholesky(a)
+    if ok:
+        return _cholesky_solve(L, B)
+    return np.linalg.solve(a, B)
+
+
+@njit(cache=True)
+def _spd_inverse(a):
+    """Inverse of a symmetric positive definite (n, n), by Cholesky (small sizes: no LAPACK call)."""
+    if a.shape[0] == 3:
+        return _inv3(a)
+    return _spd_solve(a, np.eye(a.shape[0]))
+
+
+@njit(cache=True)
 def _inv_damped(lam, damping):
     for i in range(lam.shape[0]):
         lam[i, i] += damping
-    return _inv3(lam) if lam.shape[0] == 3 else np.linalg.inv(lam)
+    return _spd_inverse(lam)
 
 
 @njit(cache=True)
-def _weighted_pinv(J, M_inv, damping):
-    """M^-1 J^T (J M^-1 J^T + damping I)^-1."""
-    mjt = _mm(M_inv, np.ascontiguousarray(J.T))
-    return _mm(mjt, _inv_damped(_mm(J, mjt), damping))
+def _mm_nt(a, b):
+    """a @ b.T for a (n, k), b (m, k): inner products of rows (contiguous, vectorisable)."""
+    n, k = a.shape
+    m = b.shape[0]
+    out = np.empty((n, m))
+    for i in range(n):
+        for j in range(m):
+            acc = 0.0
+            for p in range(k):
+                acc += a[i, p] * b[j, p]
+            out[i, j] = acc
+    return out
 
 
 @njit(cache=True)
-def _kinematic_pinv(J, damping):
-    """J^T (J J^T + damping I)^-1."""
-    jt = np.ascontiguousarray(J.T)
-    return _mm(jt, _inv_damped(_mm(J, jt), damping))
+def _solve_rows(L, L_T, B):
+    """X (m, n) whose rows are a^-1 b_r for the rows b_r of B (m, n), given the Cholesky factor
+    L (n, n) of a and its transpose L_T (both row-major, so every loop runs along a row)."""
+    m, n = B.shape
+    X = np.empty((m, n))
+    y = np.empty(n)
+    for r in range(m):
+        for i in range(n):                  # L y = b
+            acc = B[r, i]
+            for p in range(i):
+                acc -= L[i, p] * y[p]
+            y[i] = acc / L[i, i]
+        for i in range(n - 1, -1, -1):      # L' x = y
+            acc = y[i]
+            for p in range(i + 1, n):
+                acc -= L_T[i, p] * X[r, p]
+            X[r, i] = acc / L[i, i]
+    return X
+
+
+@njit(cache=True)
+def _pinv_T(J, L, L_T, weighted, damping):
+    """Transpose (m, nv) of the damped inverse of J (m, nv): of the dynamically consistent
+    M^-1 J^T (J M^-1 J^T + damping I)^-1 if ``weighted`` (L, L_T: the Cholesky factor of M and
+    its transpose), else of J^T (J J^T + damping I)^-1. The transpose is inv(lam) G with
+    G = J M^-1 (or J)."""
+    G = _solve_rows(L, L_T, J) if weighted else J.copy()
+    return _mm(_inv_damped(_mm_nt(J, G), damping), G)
+
+
+@njit(cache=True)
+def _project_out(N, J, pinv_T):
+    """N <- N (I - J^+ J) in place, for N (nv, nv), J (m, nv) and pinv_T = (J^+)^T (m, nv)."""
+    K = _mm_nt(N, pinv_T)                     # (nv, m) = N J^+
+    nv, m = K.shape
+    for i in range(nv):
+        for r in range(m):
+            k = K[i, r]
+            if k != 0.0:
+                for j in range(nv):
+                    N[i, j] -= k * J[r, j]
+
+
+@njit(cache=True)
+def _step_towards(x, J, pinv_T, target):
+    """x <- x + J^+ (target - J x) in place, for x (nv,), J (m, nv), pinv_T = (J^+)^T (m, nv)."""
+    m, nv = J.shape
+    for r in range(m):
+        e = target[r]
+        for j in range(nv):
+            e -= J[r, j] * x[j]
+        for j in range(nv):
+            x[j] += pinv_T[r, j] * e
 
 
 @njit(cache=True)
@@ -93,7 +207,7 @@ def _rotation_from_rpy(r, p, y):
 
 @njit(cache=True)
 def _orientation_error(R_des, R):
-    E = R_des @ R.T
+    E = _mm_nt(R_des, R)
     cos = min(max((E[0, 0] + E[1, 1] + E[2, 2] - 1.0) / 2.0, -1.0), 1.0)
     angle = np.arccos(cos)
     axis = np.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]])
@@ -117,7 +231,7 @@ def active_set_qp(H, g, C, b, max_iter):
         kkt = np.zeros((n + k, n + k))
         kkt[:n, :n] = H
         rhs = np.zeros(n + k)
-        rhs[:n] = -(H @ d + g)
+        rhs[:n] = -(_mv(H, d) + g)
         for a in range(k):
             kkt[:n, n + a] = C[idx[a]]
             kkt[n + a, :n] = C[idx[a]]
@@ -130,8 +244,8 @@ def active_set_qp(H, g, C, b, max_iter):
             active[idx[np.argmin(lam)]] = False
             continue
         alpha, blocking = 1.0, -1
-        cs = C @ step
-        slack = b - C @ d
+        cs = _mv(C, step)
+        slack = b - _mv(C, d)
         for i in range(m):
             if not active[i] and cs[i] > 1e-12:
                 t = max(slack[i], 0.0) / cs[i]
@@ -146,10 +260,43 @@ def active_set_qp(H, g, C, b, max_iter):
 @njit(cache=True)
 def _solve_kkt(kkt, rhs):
     """Solve the KKT system; least squares if the active rows are dependent (degenerate corner)."""
-    try:
-        return np.linalg.solve(kkt, rhs)
-    except Exception:  # numba raises on a singular matrix
-        return np.linalg.lstsq(kkt, rhs)[0]
+    x, ok = _lu_solve(kkt, rhs)
+    if ok:
+        return x
+    return np.linalg.lstsq(kkt, rhs)[0]
+
+
+@njit(cache=True)
+def _lu_solve(a, b):
+    """x with a x = b by Gaussian elimination with partial pivoting; (x, ok), ok False if a pivot is
+    below 1e-12 of the largest entry (then the caller falls back to least squares)."""
+    n = b.size
+    A = a.copy()
+    x = b.copy()
+    tol = 1e-12 * max(np.max(np.abs(A)), 1e-300)
+    for k in range(n):
+        piv = k
+        for i in range(k + 1, n):
+            if abs(A[i, k]) > abs(A[piv, k]):
+                piv = i
+        if abs(A[piv, k]) <= tol:
+            return x, False
+        if piv != k:
+            for j in range(n):
+                A[k, j], A[piv, j] = A[piv, j], A[k, j]
+            x[k], x[piv] = x[piv], x[k]
+        for i in range(k + 1, n):
+            f = A[i, k] / A[k, k]
+            if f != 0.0:
+                for j in range(k + 1, n):
+                    A[i, j] -= f * A[k, j]
+                x[i] -= f * x[k]
+    for i in range(n - 1, -1, -1):
+        s = x[i]
+        for j in range(i + 1, n):
+            s -= A[i, j] * x[j]
+        x[i] = s / A[i, i]
+    return x, True
 
 
 @njit(cache=True)
@@ -177,8 +324,10 @@ def wbic(M, h, J_foot, qd, R_WB, p_com_W, v_com_W, com_W, w_W, contact, forces_W
          out_tau, out_forces_W, out_qdd):
     """Fills out_tau (12,), out_forces_W (4, 3), out_qdd (nv,); returns (qp_ok, qp_iterations)."""
     nv = M.shape[0]
-    M_inv = np.linalg.inv(M)
-    eye = np.eye(nv)
+    L_M, pd = _cholesky(M)
+    if not pd:
+        raise ValueError("wbic: the mass matrix is not positive definite")
+    L_M_T = np.ascontiguousarray(L_M.T)
     n_c = 0
     for leg in range(4):
         n_c += contact[leg]
@@ -190,12 +339,11 @@ def wbic(M, h, J_foot, qd, R_WB, p_com_W, v_com_W, com_W, w_W, contact, forces_W
             J_c[row:row + 3] = J_foot[leg]
             f_mpc[row:row + 3] = forces_W[leg]
             row += 3
+    N_pre = np.eye(nv)
+    N_kin = np.eye(nv)
     if n_c > 0:
-        N_pre = eye - _mm(_weighted_pinv(J_c, M_inv, pinv_damping), J_c)
-        N_kin = eye - _mm(_kinematic_pinv(J_c, pinv_damping), J_c)
-    else:
-        N_pre = eye.copy()
-        N_kin = eye.copy()
+        _project_out(N_pre, J_c, _pinv_T(J_c, L_M, L_M_T, True, pinv_damping))
+        _project_out(N_kin, J_c, _pinv_T(J_c, L_M, L_M_T, False, pinv_damping))
     qdd = np.zeros(nv)
     dq = np.zeros(nv)
     qd_cmd = np.zeros(nv)
@@ -212,7 +360,7 @@ def wbic(M, h, J_foot, qd, R_WB, p_com_W, v_com_W, com_W, w_W, contact, forces_W
             for i in range(3):
                 J[i, i] = 1.0
             sk = np.array([[0.0, -c[2], c[1]], [c[2], 0.0, -c[0]], [-c[1], c[0], 0.0]])
-            J[:, 3:6] = -(sk @ R_WB)
+            J[:, 3:6] = -_mm(sk, R_WB)
             err = p_com_des_W - p_com_W
             xdd = kp_pos * err + kd_pos * (v_com_des_W - v_com_W)
             xd_des = v_com_des_W.copy()
@@ -227,31 +375,39 @@ def wbic(M, h, J_foot, qd, R_WB, p_com_W, v_com_W, com_W, w_W, contact, forces_W
             err = p_foot_des_W[leg] - p_foot_W[leg]
             xdd = kp_swing * err + kd_swing * (v_foot_des_W[leg] - v_foot_W[leg])
             xd_des = v_foot_des_W[leg].copy()
+        # qdd += Jbar_pre (xdd - J qdd), N_pre <- N_pre (I - Jbar_pre J_pre); the same at the
+        # kinematic level for the joint position and velocity commands.
         J_pre = _mm(J, N_pre)
-        Jbar = _weighted_pinv(J_pre, M_inv, pinv_damping)
-        qdd = qdd + _mv(Jbar, xdd - _mv(J, qdd))
-        N_pre = N_pre - _mm(_mm(N_pre, Jbar), J_pre)    # = N_pre (I - Jbar J_pre)
+        Jbar_T = _pinv_T(J_pre, L_M, L_M_T, True, pinv_damping)
+        _step_towards(qdd, J, Jbar_T, xdd)
         J_kin = _mm(J, N_kin)
-        J_kin_pinv = _kinematic_pinv(J_kin, pinv_damping)
-        dq = dq + _mv(J_kin_pinv, err - _mv(J, dq))
-        qd_cmd = qd_cmd + _mv(J_kin_pinv, xd_des - _mv(J, qd_cmd))
-        N_kin = N_kin - _mm(_mm(N_kin, J_kin_pinv), J_kin)  # = N_kin (I - J_kin^+ J_kin)
+        J_kin_pinv_T = _pinv_T(J_kin, L_M, L_M_T, False, pinv_damping)
+        _step_towards(dq, J, J_kin_pinv_T, err)
+        _step_towards(qd_cmd, J, J_kin_pinv_T, xd_des)
+        if t < n_tasks - 1:  # the last task's projectors are not used
+            _project_out(N_pre, J_pre, Jbar_T)
+            _project_out(N_kin, J_kin, J_kin_pinv_T)
     residual = _mv(M, qdd) + h
     d_f = np.zeros(N_BASE)
     f_r = f_mpc.copy()
     ok, iters = True, 0
     if n_c > 0:
         M_ff = np.ascontiguousarray(M[:N_BASE, :N_BASE])
-        A = np.linalg.solve(M_ff, np.ascontiguousarray(J_c[:, :N_BASE].T))
-        b = np.linalg.solve(M_ff, np.ascontiguousarray(residual[:N_BASE]))
-        bias = A @ f_mpc - b
+        rhs_ff = np.empty((N_BASE, 3 * n_c + 1))     # [J_cf^T | residual_f]
+        rhs_ff[:, :3 * n_c] = J_c[:, :N_BASE].T
+        rhs_ff[:, 3 * n_c] = residual[:N_BASE]
+        sol_ff = _spd_solve(M_ff, rhs_ff)
+        A = np.ascontiguousarray(sol_ff[:, :3 * n_c])
+        b = sol_ff[:, 3 * n_c].copy()
+        bias = _mv(A, f_mpc) - b
         WA = A.copy()
         for i in range(N_BASE):
             WA[i] *= w_floating[i]
-        H = A.T @ WA
+        A_T = np.ascontiguousarray(A.T)
+        H = _mm_nt(A_T, np.ascontiguousarray(WA.T))
         for i in range(3 * n_c):
             H[i, i] += w_reaction
-        g = WA.T @ bias
+        g = _mv(np.ascontiguousarray(WA.T), bias)
         C, rhs = friction_rows(n_c, mu, f_mpc, fz_min, fz_max)
         d_r, iters, ok = active_set_qp(H, g, C, np.maximum(rhs, 0.0), max_qp_iter)
         if not ok:
@@ -264,7 +420,7 @@ def wbic(M, h, J_foot, qd, R_WB, p_com_W, v_com_W, com_W, w_W, contact, forces_W
             f_r[3 * f] = min(max(f_r[3 * f], -lim), lim)
             f_r[3 * f + 1] = min(max(f_r[3 * f + 1], -lim), lim)
             f_r[3 * f + 2] = fz
-        d_f = A @ f_r - b
+        d_f = _mv(A, f_r) - b
     qdd_final = qdd.copy()
     qdd_final[:N_BASE] += d_f
     tau_full = _mv(M, qdd_final) + h - _mv(np.ascontiguousarray(J_c.T), f_r)

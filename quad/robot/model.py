@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from importlib import resources
 from pathlib import Path
@@ -31,6 +32,29 @@ def load_model(timestep_s: float) -> mujoco.MjModel:
     return model
 
 
+@dataclasses.dataclass(frozen=True)
+class ObserveIndex:
+    """Integer indices of a Go2 MjModel that the kernel needs (legs in LEG_NAMES order).
+
+    base_body, free_qpos, free_dof, root_body: ints; qpos_idx, dof_idx (12,) leg joints;
+    foot_site, shoulder_body (4,); foot_chain_dofs (4, k) the dofs of each foot's kinematic
+    chain (mj_jac's order, -1 padded); M_rownnz, M_rowadr, M_colind: the CSR layout of data.M.
+    """
+
+    base_body: int
+    free_qpos: int
+    free_dof: int
+    root_body: int
+    qpos_idx: np.ndarray
+    dof_idx: np.ndarray
+    foot_site: np.ndarray
+    shoulder_body: np.ndarray
+    foot_chain_dofs: np.ndarray
+    M_rownnz: np.ndarray
+    M_rowadr: np.ndarray
+    M_colind: np.ndarray
+
+
 class Robot:
     """Name-resolved indices into a Go2 MjModel, legs in LEG_NAMES order.
 
@@ -53,6 +77,33 @@ class Robot:
         self.shoulder_body = np.array([model.body(f"{leg}_thigh").id for leg in LEG_NAMES])
         self.torque_limit_Nm = model.actuator_ctrlrange[self.actuator_idx.ravel(), 1].copy()
         self.foot_radius_m = float(model.geom_size[self.foot_geom[0], 0])
+
+    @functools.cached_property
+    def observe_index(self) -> ObserveIndex:
+        """The indices the compiled observation (quad.sim.observe_kernel) needs (foot dof chains as in mj_jac)."""
+        model = self.model
+        chains = []
+        for site in self.foot_site:
+            body = int(model.site_bodyid[site])
+            while body > 0 and model.body_dofnum[body] == 0:
+                body = int(model.body_parentid[body])
+            dof = int(model.body_dofadr[body] + model.body_dofnum[body] - 1)
+            chain = []
+            while dof >= 0:
+                chain.append(dof)
+                dof = int(model.dof_parentid[dof])
+            chains.append(chain)
+        width = max(len(c) for c in chains)
+        chain_dofs = np.full((4, width), -1, dtype=np.int64)
+        for leg, chain in enumerate(chains):
+            chain_dofs[leg, :len(chain)] = chain
+        return ObserveIndex(
+            base_body=self.base_body, free_qpos=self.free_qpos, free_dof=self.free_dof,
+            root_body=int(model.body_rootid[model.site_bodyid[self.foot_site[0]]]),
+            qpos_idx=self.qpos_idx.ravel().astype(np.int64), dof_idx=self.dof_idx.ravel().astype(np.int64),
+            foot_site=self.foot_site.astype(np.int64), shoulder_body=self.shoulder_body.astype(np.int64),
+            foot_chain_dofs=chain_dofs, M_rownnz=model.M_rownnz.astype(np.int64),
+            M_rowadr=model.M_rowadr.astype(np.int64), M_colind=model.M_colind.astype(np.int64))
 
     def foot_positions(self, data: mujoco.MjData) -> np.ndarray:
         """Foot centres (4, 3), world frame (a copy)."""

@@ -19,9 +19,10 @@ import mujoco
 import numpy as np
 
 from quad.config import Params
-from quad.control.locomotion import LocomotionController
+from quad.control.locomotion import ControllerState, LocomotionController, TickBuffers
 from quad.control.types import ControlOutput, Observation
 from quad.robot.model import Robot, load_model
+from quad.sim import observe_kernel
 
 
 class Recorder(Protocol):
@@ -80,11 +81,45 @@ def rollout_ticks(params: Params, duration_s: float) -> int:
     return max(1, round(duration_s / cycle_s)) * cycle_ticks
 
 
-def observe(robot: Robot, data: mujoco.MjData, tick: int, *, whole_body: bool = False) -> Observation:
-    """Copy what the controller needs out of MjData (call after mj_forward / mj_step).
+def mj_views(data: mujoco.MjData) -> tuple[np.ndarray, ...]:
+    """The MjData arrays the compiled observation reads (views, valid while ``data`` lives):
+    qpos, qvel, xmat, xpos, site_xpos, cdof, subtree_com, M (CSR), qfrc_bias."""
+    return (data.qpos, data.qvel, data.xmat, data.xpos, data.site_xpos, data.cdof, data.subtree_com, data.M,
+            data.qfrc_bias)
 
-    ``whole_body`` adds the mass matrix, bias forces and full foot Jacobians (for WBIC).
+
+def empty_observation(nv: int, tick: int = 0) -> Observation:
+    """An Observation of zeros with every field allocated (whole-body ones included)."""
+    return Observation(
+        tick=tick, rpy=np.zeros(3), R_WB=np.zeros((3, 3)), p_base_W=np.zeros(3), v_base_W=np.zeros(3),
+        w_W=np.zeros(3), q=np.zeros(12), qd=np.zeros(12), p_foot_W=np.zeros((4, 3)), v_foot_W=np.zeros((4, 3)),
+        J_leg_W=np.zeros((4, 3, 3)), J_base_W=np.zeros((4, 3, 6)), qvel_base=np.zeros(6), p_hip_W=np.zeros((4, 3)),
+        tau_bias=np.zeros(12), M=np.zeros((nv, nv)), h=np.zeros(nv), J_foot_W=np.zeros((4, 3, nv)),
+        qvel=np.zeros(nv))
+
+
+def observation_args(robot: Robot, views: tuple[np.ndarray, ...], obs: Observation) -> tuple:
+    """Arguments of observe_kernel.observe_into that refill ``obs`` from MjData ``views``."""
+    ix = robot.observe_index
+    return (*views, ix.base_body, ix.free_qpos, ix.free_dof, ix.root_body, ix.qpos_idx, ix.dof_idx, ix.foot_site,
+            ix.shoulder_body, ix.foot_chain_dofs, ix.M_rownnz, ix.M_rowadr, ix.M_colind, obs.rpy, obs.R_WB,
+            obs.p_base_W, obs.v_base_W, obs.w_W, obs.q, obs.qd, obs.p_foot_W, obs.v_foot_W, obs.J_leg_W,
+            obs.J_base_W, obs.qvel_base, obs.p_hip_W, obs.tau_bias, obs.M, obs.h, obs.J_foot_W, obs.qvel)
+
+
+def observe(robot: Robot, data: mujoco.MjData, tick: int, *, whole_body: bool = False) -> Observation:
+    """Copy what the controller needs out of MjData (call after mj_forward / mj_step), compiled
+    (quad.sim.observe_kernel); :func:`observe_reference` is the same with MuJoCo's functions.
+
+    ``whole_body`` keeps the mass matrix, bias forces and full foot Jacobians (for WBIC).
     """
+    obs = empty_observation(robot.model.nv, tick)
+    observe_kernel.observe_into(*observation_args(robot, mj_views(data), obs))
+    return obs if whole_body else dataclasses.replace(obs, M=None, h=None, J_foot_W=None, qvel=None)
+
+
+def observe_reference(robot: Robot, data: mujoco.MjData, tick: int, *, whole_body: bool = False) -> Observation:
+    """:func:`observe` written with mj_jacSite, mj_fullM and numpy: the reference it is tested against."""
     qp, dv = robot.free_qpos, robot.free_dof
     qpos, qvel = data.qpos.copy(), data.qvel.copy()      # fields below are views of these private copies
     R_WB = data.xmat[robot.base_body].reshape(3, 3).copy()
@@ -179,17 +214,24 @@ def rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[float, floa
     n_ticks = rollout_ticks(params, duration_s)
     log = _Log(n_ticks)
     fell_at = None
-    whole_body = params.control.stance == "wbic"
+    # One observation and one set of outputs, refilled in place every tick (the log copies them).
+    obs = empty_observation(model.nv)
+    obs_args = observation_args(robot, mj_views(data), obs)
+    buf = TickBuffers.empty(model.nv)
+    v_cmd_W = np.array([command[0], command[1], 0.0])
+    ctrl, base_quat = data.ctrl, data.qpos[robot.free_qpos + 3:robot.free_qpos + 7]
+    ticks_per_mpc = params.ticks_per_mpc
     for tick in range(n_ticks):
-        obs = observe(robot, data, tick, whole_body=whole_body)
-        if q_schedule is not None and tick % params.ticks_per_mpc == 0:
+        observe_kernel.observe_into(*obs_args)
+        if q_schedule is not None and tick % ticks_per_mpc == 0:
             controller.set_q(q_schedule(command))
-        out = controller.step(obs, command)
-        data.ctrl[actuators] = out.tau_Nm
-        log.append(tick, obs, out, controller, data.qpos[robot.free_qpos + 3:robot.free_qpos + 7])
+        solved = controller.step_into(obs, tick, v_cmd_W, buf)
+        ctrl[actuators] = buf.tau_Nm
+        log.append(obs, buf, solved, controller.state, base_quat)
         if recorder is not None:
             st = controller.state
-            recorder.record_tick(time_s=tick * sim.control_tick_s, obs=obs, out=out, tau_applied_Nm=out.tau_Nm,
+            recorder.record_tick(time_s=tick * sim.control_tick_s, obs=dataclasses.replace(obs, tick=tick),
+                                 out=_output_copy(buf, solved), tau_applied_Nm=buf.tau_Nm.copy(),
                                  mpc_status=st.last_status, mpc_solve_s=st.last_solve_s)
         if _fallen(sim, obs):
             fell_at = tick * sim.control_tick_s
@@ -198,6 +240,13 @@ def rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[float, floa
             mujoco.mj_step(model, data)
     return log.result(params, controller, fell_at, n_ticks * sim.control_tick_s, time.perf_counter() - start,
                       command)
+
+
+def _output_copy(buf: TickBuffers, solved: bool) -> ControlOutput:
+    return ControlOutput(tau_Nm=buf.tau_Nm.copy(), forces_W=buf.forces_W.copy(), forces_mpc_W=buf.forces_mpc_W.copy(),
+                         contact=buf.contact.copy(), p_foot_des_W=buf.p_foot_des_W.copy(),
+                         foothold_W=buf.foothold_W.copy(), state=buf.state.copy(), reference=buf.reference.copy(),
+                         mpc_solved=solved)
 
 
 def _fallen(sim, obs: Observation) -> bool:
@@ -242,18 +291,17 @@ class _Log:
         self.mpc_solve_s: list[float] = []
         self.mpc_ok: list[bool] = []
 
-    def append(self, tick: int, obs: Observation, out: ControlOutput, controller: LocomotionController,
+    def append(self, obs: Observation, buf: TickBuffers, solved: bool, st: ControllerState,
                base_quat_WB: np.ndarray) -> None:
         i = self.n
-        st = controller.state
-        self.state[i], self.reference[i] = out.state, out.reference
-        self.forces[i], self.contact[i], self.tau[i] = out.forces_W, out.contact, out.tau_Nm
-        self.forces_mpc[i], self.foothold[i] = out.forces_mpc_W, out.foothold_W
+        self.state[i], self.reference[i] = buf.state, buf.reference
+        self.forces[i], self.contact[i], self.tau[i] = buf.forces_W, buf.contact, buf.tau_Nm
+        self.forces_mpc[i], self.foothold[i] = buf.forces_mpc_W, buf.foothold_W
         self.base_pos[i], self.base_quat[i] = obs.p_base_W, base_quat_WB
         self.solve_s_tick[i] = st.last_solve_s
         self.status_tick.append(st.last_status)
         self.q[i], self.qd[i], self.p_foot[i] = obs.q, obs.qd, obs.p_foot_W
-        if out.mpc_solved:
+        if solved:
             self.mpc_tick.append(i)
             self.mpc_solve_s.append(st.last_solve_s)
             self.mpc_ok.append(st.last_ok)

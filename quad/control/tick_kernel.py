@@ -1,0 +1,85 @@
+"""Compiled control tick: the per-tick work of :class:`quad.control.locomotion.LocomotionController`
+in two calls, one before and one after the (every ``ticks_per_mpc``-th) MPC solve.
+
+:func:`begin_tick` gives the body state, its reference and the gait's contacts and updates the
+lift-off points; :func:`end_tick` runs the leg control of :func:`quad.control.kernels.leg_control`
+and, for control.stance = wbic, :func:`quad.control.wbic_kernel.wbic`, then advances the
+desired xy position. Inside one compiled call these cost no Python dispatch; the pure numpy
+functions of body_state, swing.py, stance.py and wbic.py stay the references they are tested
+against.
+"""
+
+from __future__ import annotations
+
+from numba import njit
+
+from quad.control.kernels import leg_control
+from quad.control.wbic_kernel import wbic
+
+
+@njit(cache=True)
+def begin_tick(tick, rpy, R_WB, p_base_W, v_base_W, w_W, p_foot_W, com_B, v_cmd_W, p_xy_des_W, yaw_des_rad,
+               desired_height_m, offset_ticks, cycle_ticks, stance_ticks, liftoff_W, was_contact,
+               out_x, out_ref, out_com_W, out_contact, out_since_touchdown):
+    """Body state x (12,) eq. 6 order (COM position and velocity), reference (12,), com_W (3,) the
+    COM offset from the trunk origin; contact (4,) bool and since_touchdown (4,) ticks of the gait;
+    liftoff_W (4, 3) takes the feet that lift off now, was_contact (4,) becomes contact."""
+    for i in range(3):
+        out_com_W[i] = R_WB[i, 0] * com_B[0] + R_WB[i, 1] * com_B[1] + R_WB[i, 2] * com_B[2]
+    c, w = out_com_W, w_W
+    w_cross_c = (w[1] * c[2] - w[2] * c[1], w[2] * c[0] - w[0] * c[2], w[0] * c[1] - w[1] * c[0])
+    for i in range(3):
+        out_x[i] = rpy[i]
+        out_x[3 + i] = p_base_W[i] + c[i]
+        out_x[6 + i] = w[i]
+        out_x[9 + i] = v_base_W[i] + w_cross_c[i]
+    out_ref[:] = 0.0
+    out_ref[2] = yaw_des_rad
+    out_ref[3], out_ref[4], out_ref[5] = p_xy_des_W[0], p_xy_des_W[1], desired_height_m
+    out_ref[9], out_ref[10] = v_cmd_W[0], v_cmd_W[1]
+    for leg in range(4):
+        since = (tick - offset_ticks[leg]) % cycle_ticks
+        out_since_touchdown[leg] = since
+        out_contact[leg] = since < stance_ticks
+        if was_contact[leg] and not out_contact[leg]:
+            for a in range(3):
+                liftoff_W[leg, a] = p_foot_W[leg, a]
+        was_contact[leg] = out_contact[leg]
+
+
+@njit(cache=True)
+def end_tick(use_wbic, x, ref, com_W, contact, since_touchdown, plan_forces_W, v_cmd_W, p_xy_des_W,
+             R_WB, w_W, q, qd, p_foot_W, v_foot_W, p_hip_W, J_leg_W, J_base_W, tau_bias, M, h, J_foot_W, qvel,
+             liftoff_W, cycle_ticks, stance_ticks, tick_s, raibert_gain_s, foothold_max_offset_m, apex_m, kp_B, kd_B,
+             kd_stance, damping, torque_limit, position_error_clamp_m,
+             kp_ori, kd_ori, kp_pos, kd_pos, kp_swing, kd_swing, w_floating, w_reaction, kp_joint, kd_joint,
+             pinv_damping, mu, fz_min, fz_max, max_qp_iter,
+             out_tau, out_forces_W, out_forces_mpc_W, out_p_des_W, out_v_des_W, out_foothold_W, out_qd_plan, out_qdd):
+    """Joint torques (12,) and the ground forces in use (4, 3) for one tick; the MPC's forces masked
+    by the contacts (4, 3), swing targets, footholds, planned joint velocities and (wbic) the
+    accelerations (nv,) into the outs. Advances p_xy_des_W by the command. Returns whether the
+    WBIC relaxation QP converged (True without WBIC)."""
+    for leg in range(4):
+        for a in range(3):
+            out_forces_mpc_W[leg, a] = plan_forces_W[leg, a] * contact[leg]
+    leg_control(contact, p_foot_W, v_foot_W, p_hip_W, liftoff_W, since_touchdown, x[9:12], v_cmd_W, R_WB,
+                out_forces_mpc_W, J_leg_W, J_base_W, qd, tau_bias, cycle_ticks, stance_ticks, tick_s,
+                raibert_gain_s, foothold_max_offset_m, apex_m, kp_B, kd_B, kd_stance, damping, torque_limit,
+                out_tau, out_p_des_W, out_v_des_W, out_foothold_W, out_qd_plan)
+    ok = True
+    if use_wbic:
+        p_com_des_W = ref[3:6].copy()
+        for a in range(2):
+            p_com_des_W[a] = min(max(p_com_des_W[a], x[3 + a] - position_error_clamp_m),
+                                 x[3 + a] + position_error_clamp_m)
+        ok, _ = wbic(M, h, J_foot_W, qvel, R_WB, x[3:6], x[9:12], com_W, w_W, contact, out_forces_mpc_W, ref[0:3],
+                     p_com_des_W, ref[9:12], p_foot_W, v_foot_W, out_p_des_W, out_v_des_W, q, out_qd_plan,
+                     kp_ori, kd_ori, kp_pos, kd_pos, kp_swing, kd_swing, w_floating, w_reaction, kp_joint, kd_joint,
+                     pinv_damping, mu, fz_min, fz_max, damping, torque_limit, max_qp_iter,
+                     out_tau, out_forces_W, out_qdd)
+    else:
+        out_forces_W[:] = out_forces_mpc_W
+        out_qdd[:] = 0.0
+    for a in range(2):
+        p_xy_des_W[a] = p_xy_des_W[a] + v_cmd_W[a] * tick_s
+    return ok
