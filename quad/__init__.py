@@ -3,11 +3,38 @@
 Importing the package pins BLAS to one thread per process unless the caller has
 set the variables already: the controller's matrices are small, and threaded
 BLAS made them 5-10x slower with a long tail (measured; see DESIGN.md).
+
+It also points numba's on-disk cache of the compiled kernels at a folder named by a
+hash of the sources that hold them (quad/control, quad/sim). numba checks only the
+timestamp of a kernel's own file, so a kernel that calls one from another module
+(tick_kernel.end_tick calls wbic_kernel.wbic) would otherwise keep stale machine code
+after an edit of the callee.
 """
 
+import hashlib as _hashlib
 import os as _os
+import sys as _sys
+from pathlib import Path as _Path
 
 for _name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     _os.environ.setdefault(_name, "1")
+
+
+def _kernel_cache_dir() -> str:
+    package = _Path(__file__).resolve().parent
+    digest = _hashlib.sha256()
+    for path in sorted([*package.glob("control/*.py"), *package.glob("sim/*.py")]):
+        digest.update(path.name.encode() + b"\0" + path.read_bytes())
+    base = _Path(_os.environ.get("NUMBA_CACHE_DIR") or package / "__pycache__")
+    if base.name.startswith("numba-"):   # set by this code in a parent process
+        base = base.parent
+    return str(base / f"numba-{digest.hexdigest()[:16]}")
+
+
+_cache_dir = _kernel_cache_dir()
+if "numba" in _sys.modules:        # numba read its config already: set it there
+    _sys.modules["numba"].config.CACHE_DIR = _cache_dir
+else:
+    _os.environ["NUMBA_CACHE_DIR"] = _cache_dir
 
 __version__ = "0.1.0"

@@ -140,3 +140,32 @@ def test_failed_solve_keeps_previous_forces_and_counts(params):
     bad = mpc.solve(**prob)
     assert not bad.ok and mpc.failures == 1
     np.testing.assert_array_equal(bad.forces_W[:-1], good.forces_W[1:])
+
+
+def test_compiled_warm_start_and_unscaling_match_numpy():
+    """mpc._warm_start and mpc._accept against the numpy expressions they replace (shift by one
+    step, boolean-mask gather and scatter, project_to_cone)."""
+    from quad.control.mpc import _accept, _stance_columns, _warm_start, project_to_cone
+
+    rng = np.random.default_rng(5)
+    n_steps, mu = 15, 0.6
+    for _ in range(5):
+        contacts = rng.random((n_steps, 4)) < 0.5
+        columns = _stance_columns(contacts)
+        np.testing.assert_array_equal(columns, np.flatnonzero(np.repeat(contacts.ravel(), 3)))
+        d = np.repeat(rng.uniform(0.5, 2.0, columns.size // 3), 3)
+        last_f, last_y = rng.normal(size=(n_steps, 4, 3)), rng.normal(size=(n_steps, 4, 5))
+        x_w, y_w = _warm_start(last_f, last_y, contacts, columns, d)
+        shifted = np.concatenate([last_f[1:], last_f[-1:]])
+        shifted_y = np.concatenate([last_y[1:], last_y[-1:]])[contacts]
+        np.testing.assert_array_equal(x_w, shifted.reshape(-1)[columns] / d)
+        np.testing.assert_array_equal(y_w, (shifted_y * d[::3, None]).ravel())
+        x, y = rng.normal(0.0, 50.0, columns.size), rng.normal(size=5 * (columns.size // 3))
+        forces = np.empty(n_steps * 12)
+        duals = _accept(x, y, d, columns, contacts, mu, 0.0, 150.0, forces)
+        expected = np.zeros(n_steps * 12)
+        expected[columns] = x * d
+        np.testing.assert_array_equal(forces, project_to_cone(expected, mu, 0.0, 150.0, contacts))
+        expected_duals = np.zeros((n_steps, 4, 5))
+        expected_duals[contacts] = y.reshape(-1, 5) / d[::3, None]
+        np.testing.assert_array_equal(duals, expected_duals)

@@ -179,3 +179,41 @@ def test_rollout_loop_equals_the_step_api(params):
         mujoco.mj_step(robot.model, data)
     np.testing.assert_array_equal(np.array(states), fast.state)
     np.testing.assert_array_equal(np.array(taus), fast.tau_Nm)
+
+
+def test_compiled_mpc_problem_matches_the_numpy_reference(params):
+    """tick_kernel.mpc_problem (the MPC's x0, references, moment arms and contact table) against
+    LocomotionController.mpc_problem_reference at every solve of a walk that turns the corner of
+    the gait cycle many times."""
+    from quad.control import locomotion
+
+    seen = []
+    original = locomotion.LocomotionController._solve_mpc
+
+    def solve_mpc(self, obs, tick, x, v_cmd_W, ref):
+        expected = self.mpc_problem_reference(obs, tick, x, v_cmd_W, ref)
+        captured = {}
+        real_solve = self.mpc.solve
+
+        def solve(**kw):
+            captured.update(kw)
+            return real_solve(**kw)
+
+        self.mpc.solve = solve
+        try:
+            original(self, obs, tick, x, v_cmd_W, ref)
+        finally:
+            del self.mpc.solve
+        seen.append((expected, captured))
+
+    try:
+        locomotion.LocomotionController._solve_mpc = solve_mpc
+        rollout(params=params, q_diag=np.array(q_from_set(params, "reference")), command_xy=(0.6, -0.4),
+                duration_s=0.8)
+    finally:
+        locomotion.LocomotionController._solve_mpc = original
+    assert len(seen) > 20
+    for expected, got in seen:
+        for name in ("x0", "x_ref", "r_W"):
+            np.testing.assert_allclose(got[name], expected[name], rtol=0, atol=1e-14, err_msg=name)
+        np.testing.assert_array_equal(got["contacts"], expected["contacts"])

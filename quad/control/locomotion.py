@@ -191,6 +191,26 @@ class LocomotionController:
                                max_offset_m=sw.foothold_max_offset_m, ground_z_m=ground_z)
 
     def _solve_mpc(self, obs: Observation, tick: int, x: np.ndarray, v_cmd_W: np.ndarray, ref: np.ndarray) -> None:
+        st, cfg, p = self.state, self.params.mpc, self.params
+        n = cfg.horizon_steps
+        x0, x_ref = np.empty(13), np.empty((n, 12))
+        r_W, contacts = np.empty((n, 4, 3)), np.empty((n, 4), dtype=bool)
+        tick_kernel.mpc_problem(
+            tick, x, v_cmd_W, ref, obs.p_foot_W, obs.p_hip_W, st.liftoff_W, self._gait_offset_ticks,
+            self.gait.cycle_ticks, self.gait.stance_ticks, self.ticks_per_mpc, self.tick_s, cfg.step_s,
+            self.gait.stance_ticks * self.tick_s, p.swing.raibert_gain_s, p.swing.foothold_max_offset_m,
+            cfg.position_error_clamp_m, STANDARD_GRAVITY_MPS2, x0, x_ref, r_W, contacts)
+        sol = self.mpc.solve(x0=x0, x_ref=x_ref, r_W=r_W, contacts=contacts, yaw=st.yaw_des_rad, q_diag=self.q_diag)
+        st.forces_W[:] = sol.forces_W[0]
+        st.mpc_failures = self.mpc.failures
+        st.last_status = sol.status
+        st.last_ok = sol.ok
+        st.last_solve_s = sol.solve_s
+
+    def mpc_problem_reference(self, obs: Observation, tick: int, x: np.ndarray, v_cmd_W: np.ndarray,
+                              ref: np.ndarray) -> dict[str, np.ndarray]:
+        """tick_kernel.mpc_problem written with numpy and swing.footholds: the reference it is
+        tested against. Returns x0 (13,), x_ref (N, 12), r_W (N, 4, 3), contacts (N, 4)."""
         st, cfg, gait = self.state, self.params.mpc, self.gait
         n = cfg.horizon_steps
         ticks = tick + self.ticks_per_mpc * np.arange(n)                 # (N,) start of each MPC step
@@ -209,14 +229,8 @@ class LocomotionController:
         xy_start = np.clip(ref[3:5], x[3:5] - clamp, x[3:5] + clamp)
         x_ref = np.broadcast_to(ref, (n, 12)).copy()
         x_ref[:, 3:5] = xy_start + t_k[1:] * v_cmd_W[:2]
-        x0 = np.append(x, STANDARD_GRAVITY_MPS2)
-        sol = self.mpc.solve(x0=x0, x_ref=x_ref, r_W=p_feet - p_com_plan[:n, None, :], contacts=contacts,
-                             yaw=st.yaw_des_rad, q_diag=self.q_diag)
-        st.forces_W[:] = sol.forces_W[0]
-        st.mpc_failures = self.mpc.failures
-        st.last_status = sol.status
-        st.last_ok = sol.ok
-        st.last_solve_s = sol.solve_s
+        return {"x0": np.append(x, STANDARD_GRAVITY_MPS2), "x_ref": x_ref, "r_W": p_feet - p_com_plan[:n, None, :],
+                "contacts": contacts}
 
 
 def reference_leg_control(controller: LocomotionController, obs: Observation, v_cmd_W: np.ndarray,

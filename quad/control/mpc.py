@@ -71,12 +71,27 @@ def condense(*, x0: np.ndarray, x_ref: np.ndarray, r_W: np.ndarray, contacts: np
     q_diag (12,) the Q diagonal in eq. 6 order; inertia_B (3, 3) diagonal.
     """
     contacts = np.ascontiguousarray(contacts, dtype=np.bool_)
-    columns = np.flatnonzero(np.repeat(contacts.ravel(), 3))
+    columns = _stance_columns(contacts)
     hessian, gradient = _condense_kernel(
         np.ascontiguousarray(x0, dtype=float), np.ascontiguousarray(x_ref, dtype=float),
         np.ascontiguousarray(r_W, dtype=float), columns, float(yaw), np.ascontiguousarray(q_diag, dtype=float),
         float(r_weight), float(mass_kg), np.linalg.inv(inertia_B), float(dt))
     return CondensedQp(P=hessian, q=gradient, columns=columns)
+
+
+@njit(cache=True)
+def _stance_columns(contacts):
+    """Indices (n,) of the stance feet's force components in the (N * 12,) force vector."""
+    n_steps = contacts.shape[0]
+    columns = np.empty(3 * int(contacts.sum()), dtype=np.int64)
+    v = 0
+    for k in range(n_steps):
+        for leg in range(4):
+            if contacts[k, leg]:
+                for a in range(3):
+                    columns[v] = 12 * k + 3 * leg + a
+                    v += 1
+    return columns
 
 
 @njit(cache=True)
@@ -213,6 +228,7 @@ class ConvexMpc:
         self.cfg = cfg
         self.mass_kg = robot.mass_kg
         self.inertia_B = np.diag(robot.inertia_B_kgm2)
+        self._inv_inertia_B = np.linalg.inv(self.inertia_B)
         self._solvers: dict[int, osqp.OSQP] = {}
         self.last_forces_W = np.zeros((cfg.horizon_steps, 4, 3))
         self.last_duals = np.zeros((cfg.horizon_steps, 4, 5))  # per force row, unscaled (force units)
@@ -244,41 +260,104 @@ class ConvexMpc:
         ``solve_s`` in the result is the wall time of build + solve.
         """
         start = time.perf_counter()
-        contacts = np.asarray(contacts, dtype=bool)
-        qp = condense(x0=x0, x_ref=x_ref, r_W=r_W, contacts=contacts, yaw=yaw, q_diag=q_diag,
-                      r_weight=self.cfg.r_weight, mass_kg=self.mass_kg, inertia_B=self.inertia_B,
-                      dt=self.cfg.step_s)
+        contacts = np.ascontiguousarray(contacts, dtype=np.bool_)
+        columns = _stance_columns(contacts)
+        x0, x_ref, r_W, q_diag = (np.ascontiguousarray(a, dtype=float) for a in (x0, x_ref, r_W, q_diag))
+        hessian, gradient = _condense_kernel(x0, x_ref, r_W, columns, float(yaw), q_diag, self.cfg.r_weight,
+                                             self.mass_kg, self._inv_inertia_B, self.cfg.step_s)
+        qp = CondensedQp(P=hessian, q=gradient, columns=columns)   # = condense(...), without its conversions
         if self.last_forces_W.shape[0] != contacts.shape[0]:  # a horizon other than the configured one
             self.last_forces_W = np.zeros((contacts.shape[0], 4, 3))
             self.last_duals = np.zeros((contacts.shape[0], 4, 5))
-        # Warm start: the previous plan (primal and dual) shifted by one step, last step repeated.
-        shifted = np.concatenate([self.last_forces_W[1:], self.last_forces_W[-1:]], axis=0)
-        shifted_duals = np.concatenate([self.last_duals[1:], self.last_duals[-1:]], axis=0)[contacts]  # (n/3, 5)
-        forces = np.zeros(shifted.size)
+        forces = np.zeros(self.last_forces_W.size)
         if qp.q.size == 0:  # every foot in the air over the whole horizon
             status, iterations = "no stance", 0
         else:
             cfg = self.cfg
             d, p_upper_csc, q_scaled, lower, upper = _scaled_qp(qp.P, qp.q, cfg.force_z_min_N, cfg.force_z_max_N)
             solver = self._solver(qp.q.size, p_upper_csc, q_scaled, lower, upper)
-            d_force = d[::3, None]
-            solver.warm_start(x=shifted.reshape(-1)[qp.columns] / d, y=(shifted_duals * d_force).ravel())
+            # Warm start: the previous plan (primal and dual) shifted by one step, last step repeated.
+            x_warm, y_warm = _warm_start(self.last_forces_W, self.last_duals, contacts, qp.columns, d)
+            solver.warm_start(x=x_warm, y=y_warm)
             result = solver.solve(raise_error=False)
             status, iterations = result.info.status, int(result.info.iter)
             if status in OK_STATUSES and np.all(np.isfinite(result.x)):
-                forces[qp.columns] = result.x * d
-                duals = np.zeros_like(self.last_duals)
-                duals[contacts] = result.y.reshape(-1, 5) / d_force
-                self.last_duals = duals
-                forces = project_to_cone(forces, self.cfg.friction_coefficient, self.cfg.force_z_min_N,
-                                         self.cfg.force_z_max_N, contacts)
+                self.last_duals = _accept(result.x, result.y, d, qp.columns, contacts, cfg.friction_coefficient,
+                                          cfg.force_z_min_N, cfg.force_z_max_N, forces)
             else:
-                forces = (shifted * contacts[:, :, None]).ravel()
+                forces = _shifted(self.last_forces_W, contacts).ravel()
                 self.failures += 1
-        forces = forces.reshape(shifted.shape)
+        forces = forces.reshape(self.last_forces_W.shape)
         self.last_forces_W = forces
         return MpcSolution(forces_W=forces.copy(), status=status, ok=status in OK_STATUSES or status == "no stance",
                            iterations=iterations, solve_s=time.perf_counter() - start)
+
+
+@njit(cache=True)
+def _shifted(forces_W, contacts):
+    """A plan (N, 4, 3) shifted by one step (the last step repeated), swing feet zeroed by contacts (N, 4)."""
+    n = forces_W.shape[0]
+    out = np.zeros_like(forces_W)
+    for k in range(n):
+        src = min(k + 1, n - 1)
+        for leg in range(4):
+            if contacts[k, leg]:
+                out[k, leg] = forces_W[src, leg]
+    return out
+
+
+@njit(cache=True)
+def _warm_start(last_forces_W, last_duals, contacts, columns, d):
+    """OSQP's warm start in the scaled variables: x (n,) the previous plan shifted by one step
+    (the last step repeated) at this QP's columns, divided by d; y (5 n / 3,) its duals per stance
+    force, in the same order, times d."""
+    n_steps = last_forces_W.shape[0]
+    flat = np.empty(n_steps * 12)
+    for k in range(n_steps):
+        src = min(k + 1, n_steps - 1)
+        for leg in range(4):
+            for a in range(3):
+                flat[12 * k + 3 * leg + a] = last_forces_W[src, leg, a]
+    x = np.empty(columns.size)
+    for v in range(columns.size):
+        x[v] = flat[columns[v]] / d[v]
+    y = np.empty(5 * (columns.size // 3))
+    r = 0
+    for k in range(n_steps):
+        src = min(k + 1, n_steps - 1)
+        for leg in range(4):
+            if contacts[k, leg]:
+                for j in range(5):
+                    y[5 * r + j] = last_duals[src, leg, j] * d[3 * r]
+                r += 1
+    return x, y
+
+
+@njit(cache=True)
+def _accept(x, y, d, columns, contacts, mu, fz_min, fz_max, out_forces):
+    """Unscale OSQP's solution into out_forces (N * 12,), projected onto the bounds and the pyramid
+    exactly (as :func:`project_to_cone`); returns the duals (N, 4, 5) in force units."""
+    n_steps = contacts.shape[0]
+    out_forces[:] = 0.0
+    for v in range(columns.size):
+        out_forces[columns[v]] = x[v] * d[v]
+    duals = np.zeros((n_steps, 4, 5))
+    r = 0
+    for k in range(n_steps):
+        for leg in range(4):
+            base = 12 * k + 3 * leg
+            if contacts[k, leg]:
+                for j in range(5):
+                    duals[k, leg, j] = y[5 * r + j] / d[3 * r]
+                r += 1
+                fz = min(max(out_forces[base + 2], fz_min), fz_max)
+            else:
+                fz = 0.0
+            limit = mu * fz
+            out_forces[base] = min(max(out_forces[base], -limit), limit)
+            out_forces[base + 1] = min(max(out_forces[base + 1], -limit), limit)
+            out_forces[base + 2] = fz
+    return duals
 
 
 def project_to_cone(forces: np.ndarray, mu: float, fz_min: float, fz_max: float,

@@ -4,13 +4,15 @@ in two calls, one before and one after the (every ``ticks_per_mpc``-th) MPC solv
 :func:`begin_tick` gives the body state, its reference and the gait's contacts and updates the
 lift-off points; :func:`end_tick` runs the leg control of :func:`quad.control.kernels.leg_control`
 and, for control.stance = wbic, :func:`quad.control.wbic_kernel.wbic`, then advances the
-desired xy position. Inside one compiled call these cost no Python dispatch; the pure numpy
-functions of body_state, swing.py, stance.py and wbic.py stay the references they are tested
+desired xy position; :func:`mpc_problem` builds the MPC's inputs at a solve. Inside one compiled
+call these cost no Python dispatch; the pure numpy functions of body_state, swing.py, stance.py,
+wbic.py and LocomotionController.mpc_problem_reference stay the references they are tested
 against.
 """
 
 from __future__ import annotations
 
+import numpy as np
 from numba import njit
 
 from quad.control.kernels import leg_control
@@ -83,3 +85,51 @@ def end_tick(use_wbic, x, ref, com_W, contact, since_touchdown, plan_forces_W, v
     for a in range(2):
         p_xy_des_W[a] = p_xy_des_W[a] + v_cmd_W[a] * tick_s
     return ok
+
+
+@njit(cache=True)
+def mpc_problem(tick, x, v_cmd_W, ref, p_foot_W, p_hip_W, liftoff_W, offset_ticks, cycle_ticks, stance_ticks,
+                ticks_per_mpc, tick_s, step_s, stance_s, raibert_gain_s, foothold_max_offset_m,
+                position_error_clamp_m, gravity_mps2, out_x0, out_x_ref, out_r_W, out_contacts):
+    """The MPC's inputs at ``tick`` (the plain version: LocomotionController.mpc_problem_reference).
+
+    x0 (13,) the state with gravity; x_ref (N, 12) references of x(1)..x(N), xy integrated from
+    the commanded velocity, starting within ``position_error_clamp_m`` of the robot; contacts
+    (N, 4) of the gait at the start of each MPC step; r_W (N, 4, 3) moment arms from the planned
+    COM: planted feet where they are, the others at their Raibert footholds (hip carried forward
+    at the command to the touchdown, ground height of the foot's last contact).
+    """
+    n = out_x_ref.shape[0]
+    off = np.empty(2)
+    for a in range(2):
+        o = v_cmd_W[a] * (stance_s / 2.0) + raibert_gain_s * (x[9 + a] - v_cmd_W[a])
+        off[a] = min(max(o, -foothold_max_offset_m), foothold_max_offset_m)
+    ground_z = np.empty(4)
+    for leg in range(4):
+        in_contact_now = (tick - offset_ticks[leg]) % cycle_ticks < stance_ticks
+        ground_z[leg] = p_foot_W[leg, 2] if in_contact_now else liftoff_W[leg, 2]
+    xy_start = np.empty(2)
+    for a in range(2):
+        xy_start[a] = min(max(ref[3 + a], x[3 + a] - position_error_clamp_m), x[3 + a] + position_error_clamp_m)
+    for k in range(n):
+        tick_k = tick + ticks_per_mpc * k
+        t_k = step_s * k
+        for leg in range(4):
+            since = (tick_k - offset_ticks[leg]) % cycle_ticks
+            contact = since < stance_ticks
+            out_contacts[k, leg] = contact
+            touchdown = tick_k - since
+            for a in range(3):
+                p_com = (x[3 + a] if a < 2 else x[5]) + t_k * v_cmd_W[a]
+                if contact and touchdown <= tick:
+                    p = p_foot_W[leg, a]
+                elif a < 2:
+                    p = p_hip_W[leg, a] + v_cmd_W[a] * ((touchdown - tick) * tick_s) + off[a]
+                else:
+                    p = ground_z[leg]
+                out_r_W[k, leg, a] = p - p_com
+        out_x_ref[k, :] = ref
+        for a in range(2):
+            out_x_ref[k, 3 + a] = xy_start[a] + step_s * (k + 1) * v_cmd_W[a]
+    out_x0[:12] = x
+    out_x0[12] = gravity_mps2

@@ -12,6 +12,9 @@ import numpy as np
 from numba import njit
 
 N_BASE = 6
+# square_stack hands over to general_stack below this |det J_leg| / ||J_leg||_F^3 (a leg within
+# about a hundredth of a singular pose, where the damping of the pseudo-inverses matters).
+MIN_LEG_CONDITIONING = 1e-3
 
 
 @njit(cache=True)
@@ -317,17 +320,160 @@ def friction_rows(n_forces, mu, f_ref, fz_min, fz_max):
 
 
 @njit(cache=True)
-def wbic(M, h, J_foot, qd, R_WB, p_com_W, v_com_W, com_W, w_W, contact, forces_W, rpy_des, p_com_des_W,
-         v_com_des_W, p_foot_W, v_foot_W, p_foot_des_W, v_foot_des_W, q_leg, qd_plan,
-         kp_ori, kd_ori, kp_pos, kd_pos, kp_swing, kd_swing, w_floating, w_reaction, kp_joint, kd_joint,
-         pinv_damping, mu, fz_min, fz_max, damping, torque_limit, max_qp_iter,
-         out_tau, out_forces_W, out_qdd):
-    """Fills out_tau (12,), out_forces_W (4, 3), out_qdd (nv,); returns (qp_ok, qp_iterations)."""
+def task_targets(R_WB, p_com_W, v_com_W, w_W, contact, rpy_des, p_com_des_W, v_com_des_W, p_foot_W, v_foot_W,
+                 p_foot_des_W, v_foot_des_W, kp_ori, kd_ori, kp_pos, kd_pos, kp_swing, kd_swing):
+    """Commanded accelerations, position errors and desired velocities of the tasks, each (6, 3):
+    rows 0 body orientation, 1 body (COM) position, 2 + leg the feet (zero for stance feet, whose
+    rows are the contact constraint J_c qdd = 0)."""
+    xdd = np.zeros((6, 3))
+    err = np.zeros((6, 3))
+    xd = np.zeros((6, 3))
+    err[0] = _orientation_error(_rotation_from_rpy(rpy_des[0], rpy_des[1], rpy_des[2]), R_WB)
+    for a in range(3):
+        xdd[0, a] = kp_ori * err[0, a] - kd_ori * w_W[a]
+        err[1, a] = p_com_des_W[a] - p_com_W[a]
+        xdd[1, a] = kp_pos * err[1, a] + kd_pos * (v_com_des_W[a] - v_com_W[a])
+        xd[1, a] = v_com_des_W[a]
+    for leg in range(4):
+        if not contact[leg]:
+            for a in range(3):
+                err[2 + leg, a] = p_foot_des_W[leg, a] - p_foot_W[leg, a]
+                xdd[2 + leg, a] = kp_swing * err[2 + leg, a] + kd_swing * (v_foot_des_W[leg, a] - v_foot_W[leg, a])
+                xd[2 + leg, a] = v_foot_des_W[leg, a]
+    return xdd, err, xd
+
+
+@njit(cache=True)
+def _body_jacobian(task, R_WB, com_W, nv):
+    """(3, nv) Jacobian of the orientation (task 0: w_W = R w_B) or COM position task (1:
+    v_com = v_base - [c]x R w_B) w.r.t. MuJoCo's qvel (base: world linear, body angular)."""
+    J = np.zeros((3, nv))
+    if task == 0:
+        J[:, 3:6] = R_WB
+    else:
+        c = com_W
+        for i in range(3):
+            J[i, i] = 1.0
+        sk = np.array([[0.0, -c[2], c[1]], [c[2], 0.0, -c[0]], [-c[1], c[0], 0.0]])
+        J[:, 3:6] = -_mm(sk, R_WB)
+    return J
+
+
+@njit(cache=True)
+def general_stack(M, J_foot, R_WB, com_W, contact, xdd, err, xd, pinv_damping):
+    """The prioritised task stack with explicit null-space projectors: contact constraint, body
+    orientation, body position, swing feet in leg order. Returns qdd, dq, qd_cmd (nv,) each."""
     nv = M.shape[0]
     L_M, pd = _cholesky(M)
     if not pd:
         raise ValueError("wbic: the mass matrix is not positive definite")
     L_M_T = np.ascontiguousarray(L_M.T)
+    n_c = 0
+    for leg in range(4):
+        n_c += contact[leg]
+    J_c = np.zeros((3 * n_c, nv))
+    row = 0
+    for leg in range(4):
+        if contact[leg]:
+            J_c[row:row + 3] = J_foot[leg]
+            row += 3
+    N_pre = np.eye(nv)
+    N_kin = np.eye(nv)
+    if n_c > 0:
+        _project_out(N_pre, J_c, _pinv_T(J_c, L_M, L_M_T, True, pinv_damping))
+        _project_out(N_kin, J_c, _pinv_T(J_c, L_M, L_M_T, False, pinv_damping))
+    qdd = np.zeros(nv)
+    dq = np.zeros(nv)
+    qd_cmd = np.zeros(nv)
+    tasks = [0, 1]
+    for leg in range(4):
+        if not contact[leg]:
+            tasks.append(2 + leg)
+    for t in range(len(tasks)):
+        row = tasks[t]
+        J = _body_jacobian(row, R_WB, com_W, nv) if row < 2 else np.ascontiguousarray(J_foot[row - 2])
+        # qdd += Jbar_pre (xdd - J qdd), N_pre <- N_pre (I - Jbar_pre J_pre); the same at the
+        # kinematic level for the joint position and velocity commands.
+        J_pre = _mm(J, N_pre)
+        Jbar_T = _pinv_T(J_pre, L_M, L_M_T, True, pinv_damping)
+        _step_towards(qdd, J, Jbar_T, xdd[row])
+        J_kin = _mm(J, N_kin)
+        J_kin_pinv_T = _pinv_T(J_kin, L_M, L_M_T, False, pinv_damping)
+        _step_towards(dq, J, J_kin_pinv_T, err[row])
+        _step_towards(qd_cmd, J, J_kin_pinv_T, xd[row])
+        if t < len(tasks) - 1:  # the last task's projectors are not used
+            _project_out(N_pre, J_pre, Jbar_T)
+            _project_out(N_kin, J_kin, J_kin_pinv_T)
+    return qdd, dq, qd_cmd
+
+
+@njit(cache=True)
+def square_stack(J_foot, R_WB, com_W, xdd, err, xd, min_leg_conditioning):
+    """The task stack solved in closed form. Returns (qdd, dq, qd_cmd (nv,), ok).
+
+    With every foot either in contact (3 constraint rows) or a swing task (3 rows), the contact
+    constraint, the two body tasks and the swing tasks are 18 equations in the 18 accelerations:
+    the stack is square, so where it is regular every task is met exactly and the priorities
+    (and the metric of the pseudo-inverses) do not change the answer. It is block triangular:
+    the body tasks give the base, w_B = R^T t_ori and v_base = t_pos + c x t_ori; each foot's row
+    J_base b + J_leg b_leg = t_foot gives its leg. ``ok`` is False, and the caller takes
+    :func:`general_stack`, where a leg Jacobian is near singular (|det J_leg| / ||J_leg||_F^3 below
+    ``min_leg_conditioning``), which is where the damped pseudo-inverses differ. Leg dofs are
+    6 + 3 leg .. 6 + 3 leg + 2 (the Go2 MJCF's order, as elsewhere in this kernel).
+    """
+    nv = J_foot.shape[2]
+    out = np.zeros((3, nv))
+    targets = (xdd, err, xd)
+    for lvl in range(3):
+        t = targets[lvl]
+        b = out[lvl]
+        for i in range(3):   # w_B = R^T t_ori
+            b[3 + i] = R_WB[0, i] * t[0, 0] + R_WB[1, i] * t[0, 1] + R_WB[2, i] * t[0, 2]
+        c, o = com_W, t[0]    # v_base = t_pos + [c]x R w_B = t_pos + c x t_ori
+        b[0] = t[1, 0] + (c[1] * o[2] - c[2] * o[1])
+        b[1] = t[1, 1] + (c[2] * o[0] - c[0] * o[2])
+        b[2] = t[1, 2] + (c[0] * o[1] - c[1] * o[0])
+    for leg in range(4):
+        J_leg = np.ascontiguousarray(J_foot[leg, :, N_BASE + 3 * leg:N_BASE + 3 * leg + 3])
+        scale = 0.0
+        for i in range(3):
+            for j in range(3):
+                scale += J_leg[i, j] * J_leg[i, j]
+        det = (J_leg[0, 0] * (J_leg[1, 1] * J_leg[2, 2] - J_leg[1, 2] * J_leg[2, 1])
+               - J_leg[0, 1] * (J_leg[1, 0] * J_leg[2, 2] - J_leg[1, 2] * J_leg[2, 0])
+               + J_leg[0, 2] * (J_leg[1, 0] * J_leg[2, 1] - J_leg[1, 1] * J_leg[2, 0]))
+        if not abs(det) >= min_leg_conditioning * scale ** 1.5:
+            return out[0], out[1], out[2], False
+        inv = _inv3(J_leg)
+        for lvl in range(3):
+            b = out[lvl]
+            rhs = np.empty(3)
+            for a in range(3):
+                acc = targets[lvl][2 + leg, a]
+                for j in range(N_BASE):
+                    acc -= J_foot[leg, a, j] * b[j]
+                rhs[a] = acc
+            for i in range(3):
+                b[N_BASE + 3 * leg + i] = inv[i, 0] * rhs[0] + inv[i, 1] * rhs[1] + inv[i, 2] * rhs[2]
+    return out[0], out[1], out[2], True
+
+
+@njit(cache=True)
+def wbic(M, h, J_foot, qd, R_WB, p_com_W, v_com_W, com_W, w_W, contact, forces_W, rpy_des, p_com_des_W,
+         v_com_des_W, p_foot_W, v_foot_W, p_foot_des_W, v_foot_des_W, q_leg, qd_plan,
+         kp_ori, kd_ori, kp_pos, kd_pos, kp_swing, kd_swing, w_floating, w_reaction, kp_joint, kd_joint,
+         pinv_damping, mu, fz_min, fz_max, damping, torque_limit, max_qp_iter,
+         out_tau, out_forces_W, out_qdd):
+    """Fills out_tau (12,), out_forces_W (4, 3), out_qdd (nv,); returns (qp_ok, qp_iterations).
+
+    The task stack is :func:`square_stack` where it applies, else :func:`general_stack`."""
+    nv = M.shape[0]
+    xdd, err, xd = task_targets(R_WB, p_com_W, v_com_W, w_W, contact, rpy_des, p_com_des_W, v_com_des_W,
+                                p_foot_W, v_foot_W, p_foot_des_W, v_foot_des_W, kp_ori, kd_ori, kp_pos, kd_pos,
+                                kp_swing, kd_swing)
+    qdd, dq, qd_cmd, regular = square_stack(J_foot, R_WB, com_W, xdd, err, xd, MIN_LEG_CONDITIONING)
+    if not regular:
+        qdd, dq, qd_cmd = general_stack(M, J_foot, R_WB, com_W, contact, xdd, err, xd, pinv_damping)
     n_c = 0
     for leg in range(4):
         n_c += contact[leg]
@@ -339,54 +485,6 @@ def wbic(M, h, J_foot, qd, R_WB, p_com_W, v_com_W, com_W, w_W, contact, forces_W
             J_c[row:row + 3] = J_foot[leg]
             f_mpc[row:row + 3] = forces_W[leg]
             row += 3
-    N_pre = np.eye(nv)
-    N_kin = np.eye(nv)
-    if n_c > 0:
-        _project_out(N_pre, J_c, _pinv_T(J_c, L_M, L_M_T, True, pinv_damping))
-        _project_out(N_kin, J_c, _pinv_T(J_c, L_M, L_M_T, False, pinv_damping))
-    qdd = np.zeros(nv)
-    dq = np.zeros(nv)
-    qd_cmd = np.zeros(nv)
-    n_tasks = 2 + 4 - n_c
-    for t in range(n_tasks):
-        J = np.zeros((3, nv))
-        if t == 0:  # body orientation
-            J[:, 3:6] = R_WB
-            err = _orientation_error(_rotation_from_rpy(rpy_des[0], rpy_des[1], rpy_des[2]), R_WB)
-            xdd = kp_ori * err - kd_ori * w_W
-            xd_des = np.zeros(3)
-        elif t == 1:  # body (COM) position: v = v_base - [c]x R w_B
-            c = com_W
-            for i in range(3):
-                J[i, i] = 1.0
-            sk = np.array([[0.0, -c[2], c[1]], [c[2], 0.0, -c[0]], [-c[1], c[0], 0.0]])
-            J[:, 3:6] = -_mm(sk, R_WB)
-            err = p_com_des_W - p_com_W
-            xdd = kp_pos * err + kd_pos * (v_com_des_W - v_com_W)
-            xd_des = v_com_des_W.copy()
-        else:  # the (t - 2)-th swing foot
-            k = -1
-            for leg in range(4):
-                if not contact[leg]:
-                    k += 1
-                    if k == t - 2:
-                        break
-            J[:, :] = J_foot[leg]
-            err = p_foot_des_W[leg] - p_foot_W[leg]
-            xdd = kp_swing * err + kd_swing * (v_foot_des_W[leg] - v_foot_W[leg])
-            xd_des = v_foot_des_W[leg].copy()
-        # qdd += Jbar_pre (xdd - J qdd), N_pre <- N_pre (I - Jbar_pre J_pre); the same at the
-        # kinematic level for the joint position and velocity commands.
-        J_pre = _mm(J, N_pre)
-        Jbar_T = _pinv_T(J_pre, L_M, L_M_T, True, pinv_damping)
-        _step_towards(qdd, J, Jbar_T, xdd)
-        J_kin = _mm(J, N_kin)
-        J_kin_pinv_T = _pinv_T(J_kin, L_M, L_M_T, False, pinv_damping)
-        _step_towards(dq, J, J_kin_pinv_T, err)
-        _step_towards(qd_cmd, J, J_kin_pinv_T, xd_des)
-        if t < n_tasks - 1:  # the last task's projectors are not used
-            _project_out(N_pre, J_pre, Jbar_T)
-            _project_out(N_kin, J_kin, J_kin_pinv_T)
     residual = _mv(M, qdd) + h
     d_f = np.zeros(N_BASE)
     f_r = f_mpc.copy()

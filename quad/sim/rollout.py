@@ -9,7 +9,9 @@ whole number of gait cycles. Same inputs give bit-identical outputs.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
+import functools
 import math
 import time
 from collections.abc import Callable
@@ -17,6 +19,7 @@ from typing import Protocol
 
 import mujoco
 import numpy as np
+from numba import njit
 
 from quad.config import Params
 from quad.control.locomotion import ControllerState, LocomotionController, TickBuffers
@@ -175,13 +178,29 @@ def stand_pose(robot: Robot, data: mujoco.MjData, *, base_height_m: float, itera
 
 
 def standing_robot(params: Params) -> tuple[Robot, mujoco.MjData]:
-    """A fresh Go2 (model and data) standing level with its COM at the desired height, at rest."""
+    """A fresh Go2 (model and data) standing level with its COM at the desired height, at rest.
+
+    The model is a copy of one compiled per physics timestep, and the standing pose is solved
+    once per (timestep, height): both are deterministic, and a collection worker would otherwise
+    spend about 10 ms of every rollout on them."""
     sim = params.sim
-    model = load_model(sim.control_tick_s / sim.physics_steps_per_tick)
+    template, qpos = _standing_pose(sim.control_tick_s / sim.physics_steps_per_tick,
+                                    params.mpc.desired_height_m - params.robot.com_B_m[2])
+    model = copy.copy(template)
     data = mujoco.MjData(model)
-    robot = Robot(model)
-    stand_pose(robot, data, base_height_m=params.mpc.desired_height_m - params.robot.com_B_m[2])
-    return robot, data
+    data.qpos[:] = qpos
+    mujoco.mj_forward(model, data)
+    return Robot(model), data
+
+
+@functools.lru_cache(maxsize=4)
+def _standing_pose(timestep_s: float, base_height_m: float) -> tuple[mujoco.MjModel, np.ndarray]:
+    model = load_model(timestep_s)
+    data = mujoco.MjData(model)
+    stand_pose(Robot(model), data, base_height_m=base_height_m)
+    qpos = data.qpos.copy()
+    qpos.flags.writeable = False
+    return model, qpos
 
 
 def rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[float, float], duration_s: float,
@@ -268,6 +287,15 @@ def _settle(params: Params, robot: Robot, data: mujoco.MjData, q_diag: np.ndarra
             mujoco.mj_step(robot.model, data)
 
 
+@njit(cache=True)
+def _copy_row(i, state, x, reference, ref, forces, f, contact, c, tau, t, forces_mpc, f_mpc, foothold, fh,
+              base_pos, p, base_quat, quat, q, qq, qd, qqd, p_foot, pf):
+    """Row i of each log array from this tick's values: one compiled call instead of a dozen
+    numpy assignments."""
+    state[i], reference[i], forces[i], contact[i], tau[i], forces_mpc[i] = x, ref, f, c, t, f_mpc
+    foothold[i], base_pos[i], base_quat[i], q[i], qd[i], p_foot[i] = fh, p, quat, qq, qqd, pf
+
+
 class _Log:
     """Preallocated per-tick arrays, trimmed on a fall."""
 
@@ -294,13 +322,12 @@ class _Log:
     def append(self, obs: Observation, buf: TickBuffers, solved: bool, st: ControllerState,
                base_quat_WB: np.ndarray) -> None:
         i = self.n
-        self.state[i], self.reference[i] = buf.state, buf.reference
-        self.forces[i], self.contact[i], self.tau[i] = buf.forces_W, buf.contact, buf.tau_Nm
-        self.forces_mpc[i], self.foothold[i] = buf.forces_mpc_W, buf.foothold_W
-        self.base_pos[i], self.base_quat[i] = obs.p_base_W, base_quat_WB
+        _copy_row(i, self.state, buf.state, self.reference, buf.reference, self.forces, buf.forces_W, self.contact,
+                  buf.contact, self.tau, buf.tau_Nm, self.forces_mpc, buf.forces_mpc_W, self.foothold, buf.foothold_W,
+                  self.base_pos, obs.p_base_W, self.base_quat, base_quat_WB, self.q, obs.q, self.qd, obs.qd,
+                  self.p_foot, obs.p_foot_W)
         self.solve_s_tick[i] = st.last_solve_s
         self.status_tick.append(st.last_status)
-        self.q[i], self.qd[i], self.p_foot[i] = obs.q, obs.qd, obs.p_foot_W
         if solved:
             self.mpc_tick.append(i)
             self.mpc_solve_s.append(st.last_solve_s)
