@@ -114,6 +114,7 @@ class LocomotionController:
         self._kd_joint = np.asarray(wb.kd_joint_Nms_per_rad, dtype=float)
         self._no_whole_body = (np.zeros((18, 18)), np.zeros(18), np.zeros((4, 3, 18)), np.zeros(18))  # jtf: unused
         self.state: ControllerState | None = None
+        self._args_cache: tuple | None = None
 
     def set_q(self, q_diag: np.ndarray) -> None:
         """Use another Q diagonal (12,) from the next MPC solve on (a Q schedule follows the command)."""
@@ -155,33 +156,46 @@ class LocomotionController:
         (quad.control.tick_kernel) around the MPC solve of every ticks_per_mpc-th tick."""
         if self.state is None:
             self.reset(obs)
-        st, p, gait = self.state, self.params, self.gait
-        tick_kernel.begin_tick(
-            tick, obs.rpy, obs.R_WB, obs.p_base_W, obs.v_base_W, obs.w_W, obs.p_foot_W, self.com_B, v_cmd_W,
-            st.p_xy_des_W, st.yaw_des_rad, p.mpc.desired_height_m, self._gait_offset_ticks, gait.cycle_ticks,
-            gait.stance_ticks, st.liftoff_W, st.was_contact, buf.state, buf.reference, buf.com_W, buf.contact,
-            buf.since_touchdown)
+        if self.wbic is not None and obs.M is None:
+            raise ValueError("control.stance = wbic needs observations with the mass matrix (observe(whole_body=True))")
+        begin_args, end_args = self._kernel_args(obs, v_cmd_W, buf)
+        tick_kernel.begin_tick(tick, *begin_args)
         solved = tick % self.ticks_per_mpc == 0
         if solved:
             self._solve_mpc(obs, tick, buf.state, v_cmd_W, buf.reference)
-        if self.wbic is not None and obs.M is None:
-            raise ValueError("control.stance = wbic needs observations with the mass matrix (observe(whole_body=True))")
-        whole = (obs.M, obs.h, obs.J_foot_W, obs.qvel) if obs.M is not None else self._no_whole_body
-        sw, wb = p.swing, p.stance.wbic
-        ok = tick_kernel.end_tick(
-            self.wbic is not None, buf.state, buf.reference, buf.com_W, buf.contact, buf.since_touchdown,
-            st.forces_W, v_cmd_W, st.p_xy_des_W, obs.R_WB, obs.w_W, obs.q, obs.qd, obs.p_foot_W, obs.v_foot_W,
-            obs.p_hip_W, obs.J_leg_W, obs.J_base_W, obs.tau_bias, *whole, st.liftoff_W, gait.cycle_ticks,
-            gait.stance_ticks, self.tick_s, sw.raibert_gain_s, sw.foothold_max_offset_m, sw.apex_height_m,
-            self.kp_B, self.kd_B, p.stance.kd_N_s_per_m, p.robot.joint_damping_Nms_per_rad, self.torque_limit_Nm,
-            p.mpc.position_error_clamp_m, wb.kp_orientation, wb.kd_orientation, wb.kp_position, wb.kd_position,
-            wb.kp_swing, wb.kd_swing, self._w_floating, wb.weight_reaction_force, self._kp_joint, self._kd_joint,
-            wb.pinv_damping, p.mpc.friction_coefficient, p.mpc.force_z_min_N, p.mpc.force_z_max_N,
-            wb.max_qp_iterations, buf.tau_Nm, buf.forces_W, buf.forces_mpc_W, buf.p_foot_des_W, buf.v_foot_des_W,
-            buf.foothold_W, buf.qd_plan, buf.qdd)
+        ok = tick_kernel.end_tick(*end_args)
         if not ok:
             self.wbic.qp_failures += 1
         return solved
+
+    def _kernel_args(self, obs: Observation, v_cmd_W: np.ndarray, buf: TickBuffers) -> tuple[tuple, tuple]:
+        """Arguments of tick_kernel.begin_tick (less the tick) and end_tick. They are the same arrays
+        every tick (refilled in place), so the tuples are built once per (observation, command,
+        buffers, controller state) objects; a simulator that reuses them saves rebuilding ~80
+        arguments a tick."""
+        cached = self._args_cache
+        if (cached is not None and cached[0] is obs and cached[1] is v_cmd_W and cached[2] is buf
+                and cached[3] is self.state):
+            return cached[4], cached[5]
+        st, p, gait = self.state, self.params, self.gait
+        begin = (obs.rpy, obs.R_WB, obs.p_base_W, obs.v_base_W, obs.w_W, obs.p_foot_W, self.com_B, v_cmd_W,
+                 st.p_xy_des_W, st.yaw_des_rad, p.mpc.desired_height_m, self._gait_offset_ticks, gait.cycle_ticks,
+                 gait.stance_ticks, st.liftoff_W, st.was_contact, buf.state, buf.reference, buf.com_W, buf.contact,
+                 buf.since_touchdown)
+        whole = (obs.M, obs.h, obs.J_foot_W, obs.qvel) if obs.M is not None else self._no_whole_body
+        sw, wb = p.swing, p.stance.wbic
+        end = (self.wbic is not None, buf.state, buf.reference, buf.com_W, buf.contact, buf.since_touchdown,
+               st.forces_W, v_cmd_W, st.p_xy_des_W, obs.R_WB, obs.w_W, obs.q, obs.qd, obs.p_foot_W, obs.v_foot_W,
+               obs.p_hip_W, obs.J_leg_W, obs.J_base_W, obs.tau_bias, *whole, st.liftoff_W, gait.cycle_ticks,
+               gait.stance_ticks, self.tick_s, sw.raibert_gain_s, sw.foothold_max_offset_m, sw.apex_height_m,
+               self.kp_B, self.kd_B, p.stance.kd_N_s_per_m, p.robot.joint_damping_Nms_per_rad, self.torque_limit_Nm,
+               p.mpc.position_error_clamp_m, wb.kp_orientation, wb.kd_orientation, wb.kp_position, wb.kd_position,
+               wb.kp_swing, wb.kd_swing, self._w_floating, wb.weight_reaction_force, self._kp_joint, self._kd_joint,
+               wb.pinv_damping, p.mpc.friction_coefficient, p.mpc.force_z_min_N, p.mpc.force_z_max_N,
+               wb.max_qp_iterations, buf.tau_Nm, buf.forces_W, buf.forces_mpc_W, buf.p_foot_des_W, buf.v_foot_des_W,
+               buf.foothold_W, buf.qd_plan, buf.qdd)
+        self._args_cache = (obs, v_cmd_W, buf, self.state, begin, end)
+        return begin, end
 
     def _footholds(self, obs: Observation, x: np.ndarray, v_cmd_W: np.ndarray, time_ahead_s: np.ndarray,
                    ground_z: np.ndarray) -> np.ndarray:
