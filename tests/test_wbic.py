@@ -139,3 +139,36 @@ def test_compiled_wbic_matches_reference_on_closed_loop_inputs(params):
         np.testing.assert_allclose(fast.forces_W, ref.forces_W, atol=2e-3 * params.mpc.force_z_max_N)
         np.testing.assert_allclose(fast.tau_Nm, ref.tau_Nm, atol=0.05)
         np.testing.assert_allclose(fast.qdd[:6], ref.qdd[:6], atol=0.05)
+
+
+def test_square_stack_equals_the_prioritised_stack_and_hands_over_near_a_singular_leg(params):
+    """The closed-form stack gives the prioritised null-space stack's accelerations and joint
+    commands (to the pseudo-inverses' damping) along a walk, and declines a near-singular leg."""
+    from tick_capture import capture_end_tick
+
+    from quad.config import q_from_set
+    from quad.control import wbic_kernel as wk
+
+    wb = params.stance.wbic
+    _, calls = capture_end_tick(params.with_stance("wbic"), q_diag=np.array(q_from_set(params, "reference")),
+                                command_xy=(0.5, 0.3), duration_s=0.6, every=9)
+    assert len(calls) > 30
+    for c in calls:
+        p_com_des = c["ref"][3:6].copy()
+        clamp = params.mpc.position_error_clamp_m
+        p_com_des[:2] = np.clip(p_com_des[:2], c["x"][3:5] - clamp, c["x"][3:5] + clamp)
+        xdd, err, xd = wk.task_targets(
+            c["R_WB"], c["x"][3:6], c["x"][9:12], c["w_W"], c["contact"], c["ref"][0:3], p_com_des, c["ref"][9:12],
+            c["p_foot_W"], c["v_foot_W"], c["out_p_des_W"], c["out_v_des_W"], wb.kp_orientation, wb.kd_orientation,
+            wb.kp_position, wb.kd_position, wb.kp_swing, wb.kd_swing)
+        *square, regular = wk.square_stack(c["J_foot_W"], c["R_WB"], c["com_W"], xdd, err, xd, wk.MIN_LEG_CONDITIONING)
+        general = wk.general_stack(c["M"], c["J_foot_W"], c["R_WB"], c["com_W"], c["contact"], xdd, err, xd,
+                                  wb.pinv_damping)
+        assert regular
+        np.testing.assert_allclose(square[0], general[0], atol=1e-2 + 1e-4 * np.abs(general[0]).max())  # qdd
+        np.testing.assert_allclose(square[1], general[1], atol=1e-4)                                   # dq
+        np.testing.assert_allclose(square[2], general[2], atol=1e-2)                                   # qd_cmd
+    J = calls[0]["J_foot_W"].copy()
+    J[1, :, 6 + 3 * 1 + 2] = J[1, :, 6 + 3 * 1 + 1]       # FR's calf column = its thigh column: singular
+    *_, regular = wk.square_stack(J, calls[0]["R_WB"], calls[0]["com_W"], xdd, err, xd, wk.MIN_LEG_CONDITIONING)
+    assert not regular

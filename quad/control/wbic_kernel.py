@@ -1,9 +1,14 @@
 """Compiled WBIC: the fast path of :class:`quad.control.wbic.Wbic` (the numpy + OSQP reference).
 
-The task stack is the same sequence of matrix products as in wbic.py. The relaxation QP
-(at most 12 variables, 24 one-sided constraints) is solved exactly by a primal active-set
-method started at d_r = 0, which is feasible because the MPC's forces lie in the pyramid.
-Tests check this kernel against the reference on random and closed-loop inputs.
+The task stack: on a quadruped every foot is either a contact constraint or a swing task, so
+the stack (contact, orientation, position, swing feet) is 18 equations in 18 accelerations.
+Where every leg Jacobian is regular it is solved in closed form (:func:`square_stack`, about
+1 us); near a singular leg it falls back to the prioritised null-space projections of wbic.py
+(:func:`general_stack`, the same sequence of products, about 20 us), where the damping of the
+pseudo-inverses makes a difference. The relaxation QP (at most 12 variables, 24 one-sided
+constraints) is solved exactly by a primal active-set method started at d_r = 0, which is
+feasible because the MPC's forces lie in the pyramid. Tests check both stacks against each
+other and the kernel against the reference on random and closed-loop inputs.
 """
 
 from __future__ import annotations
