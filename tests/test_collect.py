@@ -128,6 +128,36 @@ def test_shard_of_other_params_is_refused_not_overwritten(tmp_path):
     assert (out / shard_name(0)).read_bytes() == before
 
 
+def test_shard_of_other_code_is_refused(tmp_path, monkeypatch):
+    """Same params, different simulation code (here: another code fingerprint): not reused."""
+    from quad.pipeline import collect as collect_module
+
+    out = tmp_path / "rollouts"
+    collect(_params(), out, log=lambda line: None)
+    before = (out / shard_name(0)).read_bytes()
+    monkeypatch.setattr(collect_module, "code_fingerprint", lambda: "edited-controller")
+    with pytest.raises(CollectionError, match=r"shard-00000.mcap: collected under other parameters or code"):
+        collect(_params(), out, log=lambda line: None)
+    assert (out / shard_name(0)).read_bytes() == before
+
+
+def test_code_fingerprint_follows_the_simulation_sources(tmp_path, monkeypatch):
+    """The hash reads the listed sources: editing one (in a copy of the package) changes it."""
+    import shutil
+
+    from quad.pipeline import collect as collect_module
+
+    package = Path(collect_module.__file__).resolve().parents[1]
+    copy = tmp_path / "quad"
+    shutil.copytree(package, copy, ignore=shutil.ignore_patterns("__pycache__"))
+    monkeypatch.setattr(collect_module, "__file__", str(copy / "pipeline" / "collect.py"))
+    original = collect_module.code_fingerprint()
+    assert original == collect_module.code_fingerprint()
+    gains = copy / "control" / "wbic_kernel.py"
+    gains.write_text(gains.read_text() + "\n# edited\n")
+    assert collect_module.code_fingerprint() != original
+
+
 def _flaky_rollout(**kwargs):
     """Rollout whose command vx decides: raise, return NaN, or simulate."""
     vx = kwargs["command_xy"][0]

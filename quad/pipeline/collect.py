@@ -9,7 +9,8 @@ work and of resume:
   no shared filesystem); the driver writes it as ``NAME.partial`` and renames it, so a file
   under a final name is always complete;
 - a rerun keeps every finished shard whose metadata matches this configuration (the
-  fingerprint of every parameter that changes a rollout) and simulates only the missing
+  fingerprint of every parameter that changes a rollout and of the code that simulates and
+  logs it) and simulates only the missing
   ones; leftover ``.partial`` files are unfinished and removed; a shard written under other
   parameters stops the run with a message naming it (nothing is overwritten);
 - a rollout that raises or ends with a non-finite state is recorded with status ``error``
@@ -61,9 +62,27 @@ def shard_ranges(rollouts: int, shard_size: int) -> list[range]:
     return [range(start, min(start + shard_size, rollouts)) for start in range(0, rollouts, shard_size)]
 
 
+# The sources a shard's content depends on: the sampling, the robot, the controller, the simulation
+# and the MCAP format (paths relative to the quad package; folders mean every file in them).
+SHARD_SOURCES = ("config.py", "sampling.py", "robot", "control", "sim", "recording/mcap_log.py",
+                 "recording/schema.py")
+
+
+def code_fingerprint() -> str:
+    """Hash of the SHARD_SOURCES: shards collected by other code are not taken for this code's."""
+    package = Path(__file__).resolve().parents[1]
+    digest = hashlib.sha256()
+    for rel in SHARD_SOURCES:
+        path = package / rel
+        files = sorted(f for f in path.rglob("*") if f.suffix in (".py", ".xml")) if path.is_dir() else [path]
+        for f in files:
+            digest.update(f.relative_to(package).as_posix().encode() + b"\0" + f.read_bytes())
+    return digest.hexdigest()[:16]
+
+
 def fingerprint(params: Params) -> str:
     """Hash of every parameter that changes what a collected shard contains (not the executor,
-    the worker count or the number of rollouts)."""
+    the worker count or the number of rollouts), and of the code that makes it."""
     c = params.collect
     parts = {name: dataclasses.asdict(getattr(params, name))
              for name in ("robot", "sim", "control", "gait", "swing", "stance")}
@@ -72,6 +91,7 @@ def fingerprint(params: Params) -> str:
                           "foxglove": params.recording.foxglove_in_collections}
     parts["collect"] = {"duration_s": c.duration_s, "seed": c.seed, "q_range": c.q_range,
                         "vx_range_mps": c.vx_range_mps, "vy_range_mps": c.vy_range_mps, "shard_size": c.shard_size}
+    parts["code"] = code_fingerprint()
     return hashlib.sha256(json.dumps(parts, sort_keys=True).encode()).hexdigest()[:16]
 
 
@@ -177,8 +197,9 @@ def _existing_shards(out_dir: Path, ranges: list[range], fp: str, log: Callable[
             raise CollectionError(f"{exc}; remove the file and rerun to simulate it again") from None
         fps = {m.get("fingerprint") for m in metas.values()}
         if fps != {fp}:
-            raise CollectionError(f"{path}: collected under other parameters (fingerprint {sorted(map(str, fps))} "
-                                  f"!= {fp}); remove {out_dir} (or restore the params) and rerun")
+            raise CollectionError(f"{path}: collected under other parameters or code (fingerprint "
+                                  f"{sorted(map(str, fps))} != {fp}); remove {out_dir} (or restore the params and "
+                                  f"code) and rerun")
         if sorted(metas) != list(ranges[k]):
             raise CollectionError(f"{path}: holds rollouts {min(metas)}..{max(metas)} ({len(metas)}), expected "
                                   f"{ranges[k].start}..{ranges[k].stop - 1}; remove it and rerun")
