@@ -238,14 +238,20 @@ def rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[float, floa
     obs_args = observation_args(robot, mj_views(data), obs)
     buf = TickBuffers.empty(model.nv)
     v_cmd_W = np.array([command[0], command[1], 0.0])
-    ctrl, base_quat = data.ctrl, data.qpos[robot.free_qpos + 3:robot.free_qpos + 7]
+    base_quat = data.qpos[robot.free_qpos + 3:robot.free_qpos + 7]
+    first = int(actuators[0])
+    contiguous = np.array_equal(actuators, np.arange(first, first + actuators.size))
+    ctrl = data.ctrl[first:first + actuators.size] if contiguous else None   # a view: plain slice assignment
     ticks_per_mpc = params.ticks_per_mpc
     for tick in range(n_ticks):
         observe_kernel.observe_into(*obs_args)
         if q_schedule is not None and tick % ticks_per_mpc == 0:
             controller.set_q(q_schedule(command))
         solved = controller.step_into(obs, tick, v_cmd_W, buf)
-        ctrl[actuators] = buf.tau_Nm
+        if contiguous:
+            ctrl[:] = buf.tau_Nm
+        else:
+            data.ctrl[actuators] = buf.tau_Nm
         log.append(obs, buf, solved, controller.state, base_quat)
         if recorder is not None:
             st = controller.state
