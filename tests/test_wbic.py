@@ -114,7 +114,7 @@ def test_orientation_error_is_the_rotation_vector():
 def test_compiled_wbic_matches_reference_on_closed_loop_inputs(params):
     """Record the compiled tick's WBIC inputs along a closed-loop walk; the kernel inside it gives what
     Wbic.solve gives and matches the numpy + OSQP reference."""
-    from tick_capture import capture_end_tick
+    from tick_capture import capture_end_tick, clamped_com_target
 
     from quad.config import q_from_set
 
@@ -124,9 +124,7 @@ def test_compiled_wbic_matches_reference_on_closed_loop_inputs(params):
     assert len(calls) >= 50 and all(c["ok"] for c in calls)
     wbic = ctrl.wbic
     for c in calls:
-        clamp = params.mpc.position_error_clamp_m
-        p_com_des = c["ref"][3:6].copy()
-        p_com_des[:2] = np.clip(p_com_des[:2], c["x"][3:5] - clamp, c["x"][3:5] + clamp)
+        p_com_des = clamped_com_target(c, params.mpc.position_error_clamp_m)
         x = WbicInput(M=c["M"], h=c["h"], J_foot=c["J_foot_W"], qd=c["qvel"], R_WB=c["R_WB"], p_com_W=c["x"][3:6],
                       v_com_W=c["x"][9:12], com_W=c["com_W"], w_W=c["w_W"], contact=c["contact"],
                       forces_W=c["out_forces_mpc_W"], rpy_des=c["ref"][0:3], p_com_des_W=p_com_des,
@@ -144,7 +142,7 @@ def test_compiled_wbic_matches_reference_on_closed_loop_inputs(params):
 def test_square_stack_equals_the_prioritised_stack_and_hands_over_near_a_singular_leg(params):
     """The closed-form stack gives the prioritised null-space stack's accelerations and joint
     commands (to the pseudo-inverses' damping) along a walk, and declines a near-singular leg."""
-    from tick_capture import capture_end_tick
+    from tick_capture import capture_end_tick, clamped_com_target
 
     from quad.config import q_from_set
     from quad.control import wbic_kernel as wk
@@ -154,9 +152,7 @@ def test_square_stack_equals_the_prioritised_stack_and_hands_over_near_a_singula
                                 command_xy=(0.5, 0.3), duration_s=0.6, every=9)
     assert len(calls) > 30
     for c in calls:
-        p_com_des = c["ref"][3:6].copy()
-        clamp = params.mpc.position_error_clamp_m
-        p_com_des[:2] = np.clip(p_com_des[:2], c["x"][3:5] - clamp, c["x"][3:5] + clamp)
+        p_com_des = clamped_com_target(c, params.mpc.position_error_clamp_m)
         xdd, err, xd = wk.task_targets(
             c["R_WB"], c["x"][3:6], c["x"][9:12], c["w_W"], c["contact"], c["ref"][0:3], p_com_des, c["ref"][9:12],
             c["p_foot_W"], c["v_foot_W"], c["out_p_des_W"], c["out_v_des_W"], wb.kp_orientation, wb.kd_orientation,

@@ -18,6 +18,14 @@ from quad.sim.rollout import rollout
 END_TICK_ARGS = tuple(inspect.signature(tick_kernel.end_tick.py_func).parameters)
 
 
+def clamped_com_target(call: dict, clamp_m: float) -> np.ndarray:
+    """The COM position target (3,) end_tick hands to WBIC at a captured tick: the reference, with
+    xy kept within ``clamp_m`` of the robot (mpc.position_error_clamp_m)."""
+    target = call["ref"][3:6].copy()
+    target[:2] = np.clip(target[:2], call["x"][3:5] - clamp_m, call["x"][3:5] + clamp_m)
+    return target
+
+
 def capture_end_tick(params, *, q_diag, command_xy, duration_s, every=1):
     """Run a rollout; return (controller, [dict of end_tick's arguments by name: inputs as they
     were before the call, ``out_*`` as written by it] for every ``every``-th tick)."""
