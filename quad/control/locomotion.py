@@ -14,11 +14,13 @@ COM height, about 2 cm below the trunk origin.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 
 import numpy as np
 
 from quad.config import Params
 from quad.control import stance, swing, tick_kernel
+from quad.control.compiled import entry_point
 from quad.control.gait import Gait
 from quad.control.mpc import ConvexMpc
 from quad.control.types import ControlOutput, Observation
@@ -112,7 +114,6 @@ class LocomotionController:
         self._w_floating = np.asarray(wb.weight_floating_base, dtype=float)
         self._kp_joint = np.asarray(wb.kp_joint_Nm_per_rad, dtype=float)
         self._kd_joint = np.asarray(wb.kd_joint_Nms_per_rad, dtype=float)
-        self._no_whole_body = (np.zeros((18, 18)), np.zeros(18), np.zeros((4, 3, 18)), np.zeros(18))  # jtf: unused
         self.state: ControllerState | None = None
         self._args_cache: tuple | None = None
 
@@ -130,12 +131,6 @@ class LocomotionController:
             p_xy_des_W=x[3:5].copy(), yaw_des_rad=float(obs.rpy[2]), forces_W=np.zeros((4, 3)),
             liftoff_W=obs.p_foot_W.copy(), was_contact=np.ones(4, dtype=bool))
         self.mpc = ConvexMpc(self.params.robot, self.params.mpc)
-
-    def reference(self, v_cmd_W: np.ndarray) -> np.ndarray:
-        """Desired body state (12,) now: level, desired yaw and height, commanded velocity."""
-        st = self.state
-        return np.array([0.0, 0.0, st.yaw_des_rad, st.p_xy_des_W[0], st.p_xy_des_W[1],
-                         self.params.mpc.desired_height_m, 0.0, 0.0, 0.0, v_cmd_W[0], v_cmd_W[1], 0.0])
 
     def step(self, obs: Observation, v_cmd_xy: np.ndarray) -> ControlOutput:
         """One control tick. v_cmd_xy (2,) commanded COM velocity in the world frame, m/s.
@@ -158,31 +153,35 @@ class LocomotionController:
             self.reset(obs)
         if self.wbic is not None and obs.M is None:
             raise ValueError("control.stance = wbic needs observations with the mass matrix (observe(whole_body=True))")
-        begin_args, end_args = self._kernel_args(obs, v_cmd_W, buf)
-        tick_kernel.begin_tick(tick, *begin_args)
+        begin_tick, begin_args, end_tick, end_args = self._kernel_args(obs, tick, v_cmd_W, buf)
+        begin_tick(tick, *begin_args)
         solved = tick % self.ticks_per_mpc == 0
         if solved:
             self._solve_mpc(obs, tick, buf.state, v_cmd_W, buf.reference)
-        ok = tick_kernel.end_tick(*end_args)
+        ok = end_tick(*end_args)
         if not ok:
             self.wbic.qp_failures += 1
         return solved
 
-    def _kernel_args(self, obs: Observation, v_cmd_W: np.ndarray, buf: TickBuffers) -> tuple[tuple, tuple]:
-        """Arguments of tick_kernel.begin_tick (less the tick) and end_tick. They are the same arrays
-        every tick (refilled in place), so the tuples are built once per (observation, command,
-        buffers, controller state) objects; a simulator that reuses them saves rebuilding ~80
-        arguments a tick."""
+    def _kernel_args(self, obs: Observation, tick: int, v_cmd_W: np.ndarray,
+                     buf: TickBuffers) -> tuple[Callable, tuple, Callable, tuple]:
+        """(begin_tick, its arguments less the tick, end_tick, its arguments). They are the same
+        arrays every tick (refilled in place), so the tuples, and the kernels' compiled entry
+        points for their types (quad.control.compiled), are made once per (observation, command,
+        buffers, controller state) objects: a simulator that reuses them saves rebuilding and
+        type-dispatching ~80 arguments a tick."""
         cached = self._args_cache
         if (cached is not None and cached[0] is obs and cached[1] is v_cmd_W and cached[2] is buf
                 and cached[3] is self.state):
-            return cached[4], cached[5]
+            return cached[4]
         st, p, gait = self.state, self.params, self.gait
         begin = (obs.rpy, obs.R_WB, obs.p_base_W, obs.v_base_W, obs.w_W, obs.p_foot_W, self.com_B, v_cmd_W,
                  st.p_xy_des_W, st.yaw_des_rad, p.mpc.desired_height_m, self._gait_offset_ticks, gait.cycle_ticks,
                  gait.stance_ticks, st.liftoff_W, st.was_contact, buf.state, buf.reference, buf.com_W, buf.contact,
                  buf.since_touchdown)
-        whole = (obs.M, obs.h, obs.J_foot_W, obs.qvel) if obs.M is not None else self._no_whole_body
+        nv = buf.qdd.size
+        whole = ((obs.M, obs.h, obs.J_foot_W, obs.qvel) if obs.M is not None
+                 else (np.zeros((nv, nv)), np.zeros(nv), np.zeros((4, 3, nv)), np.zeros(nv)))   # jtf: unused
         sw, wb = p.swing, p.stance.wbic
         end = (self.wbic is not None, buf.state, buf.reference, buf.com_W, buf.contact, buf.since_touchdown,
                st.forces_W, v_cmd_W, st.p_xy_des_W, obs.R_WB, obs.w_W, obs.q, obs.qd, obs.p_foot_W, obs.v_foot_W,
@@ -194,8 +193,10 @@ class LocomotionController:
                wb.pinv_damping, p.mpc.friction_coefficient, p.mpc.force_z_min_N, p.mpc.force_z_max_N,
                wb.max_qp_iterations, buf.tau_Nm, buf.forces_W, buf.forces_mpc_W, buf.p_foot_des_W, buf.v_foot_des_W,
                buf.foothold_W, buf.qd_plan, buf.qdd)
-        self._args_cache = (obs, v_cmd_W, buf, self.state, begin, end)
-        return begin, end
+        kernels = (entry_point(tick_kernel.begin_tick, (tick, *begin)), begin,
+                   entry_point(tick_kernel.end_tick, end), end)
+        self._args_cache = (obs, v_cmd_W, buf, self.state, kernels)
+        return kernels
 
     def _footholds(self, obs: Observation, x: np.ndarray, v_cmd_W: np.ndarray, time_ahead_s: np.ndarray,
                    ground_z: np.ndarray) -> np.ndarray:

@@ -22,6 +22,7 @@ import numpy as np
 from numba import njit
 
 from quad.config import Params
+from quad.control.compiled import entry_point
 from quad.control.locomotion import ControllerState, LocomotionController, TickBuffers
 from quad.control.types import ControlOutput, Observation
 from quad.robot.model import Robot, load_model
@@ -231,7 +232,7 @@ def rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[float, floa
 
     controller = LocomotionController(params, q_diag=q_diag, torque_limit_Nm=robot.torque_limit_Nm)
     n_ticks = rollout_ticks(params, duration_s)
-    log = _Log(n_ticks)
+    log = _Log(n_ticks, fall_height_m=sim.fall_height_m, fall_tilt_rad=sim.fall_tilt_rad)
     fell_at = None
     # One observation and one set of outputs, refilled in place every tick (the log copies them).
     obs = empty_observation(model.nv)
@@ -243,8 +244,9 @@ def rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[float, floa
     contiguous = np.array_equal(actuators, np.arange(first, first + actuators.size))
     ctrl = data.ctrl[first:first + actuators.size] if contiguous else None   # a view: plain slice assignment
     ticks_per_mpc = params.ticks_per_mpc
+    observe_into = entry_point(observe_kernel.observe_into, obs_args)
     for tick in range(n_ticks):
-        observe_kernel.observe_into(*obs_args)
+        observe_into(*obs_args)
         if q_schedule is not None and tick % ticks_per_mpc == 0:
             controller.set_q(q_schedule(command))
         solved = controller.step_into(obs, tick, v_cmd_W, buf)
@@ -252,13 +254,13 @@ def rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[float, floa
             ctrl[:] = buf.tau_Nm
         else:
             data.ctrl[actuators] = buf.tau_Nm
-        log.append(obs, buf, solved, controller.state, base_quat)
+        fallen = log.append(obs, buf, solved, controller.state, base_quat)
         if recorder is not None:
             st = controller.state
             recorder.record_tick(time_s=tick * sim.control_tick_s, obs=dataclasses.replace(obs, tick=tick),
                                  out=_output_copy(buf, solved), tau_applied_Nm=buf.tau_Nm.copy(),
                                  mpc_status=st.last_status, mpc_solve_s=st.last_solve_s)
-        if _fallen(sim, obs):
+        if fallen:
             fell_at = tick * sim.control_tick_s
             break
         for _ in range(sim.physics_steps_per_tick):
@@ -274,13 +276,6 @@ def _output_copy(buf: TickBuffers, solved: bool) -> ControlOutput:
                          mpc_solved=solved)
 
 
-def _fallen(sim, obs: Observation) -> bool:
-    roll, pitch, yaw = obs.rpy.tolist()
-    height = float(obs.p_base_W[2])
-    return (height < sim.fall_height_m or abs(roll) > sim.fall_tilt_rad or abs(pitch) > sim.fall_tilt_rad
-            or not math.isfinite(roll + pitch + yaw + height))
-
-
 def _settle(params: Params, robot: Robot, data: mujoco.MjData, q_diag: np.ndarray, actuators: np.ndarray) -> None:
     """Stand on all four feet under the same MPC for sim.settle_s, then zero the clock."""
     standing = dataclasses.replace(params, gait=dataclasses.replace(params.gait, kind="stand"))
@@ -294,19 +289,25 @@ def _settle(params: Params, robot: Robot, data: mujoco.MjData, q_diag: np.ndarra
 
 
 @njit(cache=True)
-def _copy_row(i, state, x, reference, ref, forces, f, contact, c, tau, t, forces_mpc, f_mpc, foothold, fh,
-              base_pos, p, base_quat, quat, q, qq, qd, qqd, p_foot, pf):
-    """Row i of each log array from this tick's values: one compiled call instead of a dozen
-    numpy assignments."""
+def _record(i, state, x, reference, ref, forces, f, contact, c, tau, t, forces_mpc, f_mpc, foothold, fh,
+            base_pos, p, base_quat, quat, q, qq, qd, qqd, p_foot, pf, fall_height_m, fall_tilt_rad):
+    """Row i of each log array from this tick's values, in one compiled call instead of a dozen
+    numpy assignments; returns whether the robot has fallen (trunk origin p below
+    ``fall_height_m``, |roll| or |pitch| of x above ``fall_tilt_rad``, or a non-finite value)."""
     state[i], reference[i], forces[i], contact[i], tau[i], forces_mpc[i] = x, ref, f, c, t, f_mpc
     foothold[i], base_pos[i], base_quat[i], q[i], qd[i], p_foot[i] = fh, p, quat, qq, qqd, pf
+    roll, pitch, yaw, height = x[0], x[1], x[2], p[2]
+    return (height < fall_height_m or abs(roll) > fall_tilt_rad or abs(pitch) > fall_tilt_rad
+            or not math.isfinite(roll + pitch + yaw + height))
 
 
 class _Log:
     """Preallocated per-tick arrays, trimmed on a fall."""
 
-    def __init__(self, n: int):
+    def __init__(self, n: int, *, fall_height_m: float, fall_tilt_rad: float):
         self.n = 0
+        self.fall_height_m, self.fall_tilt_rad = fall_height_m, fall_tilt_rad
+        self._record = None
         self.state = np.zeros((n, 12))
         self.reference = np.zeros((n, 12))
         self.forces = np.zeros((n, 4, 3))
@@ -326,12 +327,16 @@ class _Log:
         self.mpc_ok: list[bool] = []
 
     def append(self, obs: Observation, buf: TickBuffers, solved: bool, st: ControllerState,
-               base_quat_WB: np.ndarray) -> None:
+               base_quat_WB: np.ndarray) -> bool:
+        """Log this tick; returns whether the robot has fallen."""
         i = self.n
-        _copy_row(i, self.state, buf.state, self.reference, buf.reference, self.forces, buf.forces_W, self.contact,
-                  buf.contact, self.tau, buf.tau_Nm, self.forces_mpc, buf.forces_mpc_W, self.foothold, buf.foothold_W,
-                  self.base_pos, obs.p_base_W, self.base_quat, base_quat_WB, self.q, obs.q, self.qd, obs.qd,
-                  self.p_foot, obs.p_foot_W)
+        args = (i, self.state, buf.state, self.reference, buf.reference, self.forces, buf.forces_W, self.contact,
+                buf.contact, self.tau, buf.tau_Nm, self.forces_mpc, buf.forces_mpc_W, self.foothold, buf.foothold_W,
+                self.base_pos, obs.p_base_W, self.base_quat, base_quat_WB, self.q, obs.q, self.qd, obs.qd,
+                self.p_foot, obs.p_foot_W, self.fall_height_m, self.fall_tilt_rad)
+        if self._record is None:
+            self._record = entry_point(_record, args)
+        fallen = self._record(*args)
         self.solve_s_tick[i] = st.last_solve_s
         self.status_tick.append(st.last_status)
         if solved:
@@ -339,6 +344,7 @@ class _Log:
             self.mpc_solve_s.append(st.last_solve_s)
             self.mpc_ok.append(st.last_ok)
         self.n += 1
+        return fallen
 
     def result(self, params: Params, controller: LocomotionController, fell_at: float | None,
                planned_s: float, wall_s: float, command: np.ndarray) -> RolloutResult:
