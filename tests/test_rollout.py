@@ -157,6 +157,8 @@ def test_compiled_observation_matches_mujoco_functions(params):
             mujoco.mj_step(robot.model, data)
         fast, ref = observe(robot, data, 7, whole_body=True), observe_reference(robot, data, 7, whole_body=True)
         for field in dataclasses.fields(ref):
+            if field.name == "flat":   # the compiled observation's buffer, behind its other fields
+                continue
             a, b = getattr(fast, field.name), getattr(ref, field.name)
             np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12, err_msg=field.name)
     slim = observe(robot, data, 0)
@@ -217,3 +219,25 @@ def test_compiled_mpc_problem_matches_the_numpy_reference(params):
         for name in ("x0", "x_ref", "r_W"):
             np.testing.assert_allclose(got[name], expected[name], rtol=0, atol=1e-14, err_msg=name)
         np.testing.assert_array_equal(got["contacts"], expected["contacts"])
+
+
+def test_packed_and_unpacked_controller_paths_agree(params):
+    """A step on an observation whose arrays are views of its buffer (the compiled kernels take the
+    buffers) equals a step on the same values in separate arrays (they take the arrays); an
+    observation edited with dataclasses.replace is not mistaken for a packed one."""
+    from quad.control.locomotion import TickBuffers, _packed
+
+    robot, data = standing_robot(params)
+    q = np.array(q_from_set(params, "reference"))
+    packed = observe(robot, data, 0, whole_body=True)
+    loose = dataclasses.replace(packed, **{f.name: getattr(packed, f.name).copy() for f in dataclasses.fields(packed)
+                                           if isinstance(getattr(packed, f.name), np.ndarray)})
+    assert _packed(packed, TickBuffers.empty(robot.model.nv))
+    assert not _packed(loose, TickBuffers.empty(robot.model.nv))
+    outs = []
+    for obs in (packed, loose):
+        ctrl = LocomotionController(params, q_diag=q, torque_limit_Nm=robot.torque_limit_Nm)
+        outs.append([ctrl.step(dataclasses.replace(obs, tick=t), np.array([0.3, -0.2])) for t in range(15)])
+    for a, b in zip(*outs, strict=True):
+        for field in dataclasses.fields(a):
+            np.testing.assert_array_equal(getattr(a, field.name), getattr(b, field.name), err_msg=field.name)

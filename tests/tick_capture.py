@@ -1,8 +1,10 @@
 """Record the compiled control tick along a real rollout (tests only).
 
-:func:`capture_end_tick` wraps quad.control.tick_kernel.end_tick (looked up per call by the
-controller), so the arrays it read and wrote at each tick can be checked against the numpy
-references (reference_leg_control, Wbic.solve_reference).
+:func:`capture_end_tick` wraps quad.control.tick_kernel.end_tick_packed (looked up by the
+controller when it builds a rollout's kernel arguments) and names what it read and wrote at each
+tick as end_tick's arguments (the observation's and the tick buffers' views, the gains by
+name), so they can be checked against the numpy references (reference_leg_control,
+Wbic.solve_reference).
 """
 
 from __future__ import annotations
@@ -11,11 +13,28 @@ import inspect
 
 import numpy as np
 
-from quad.control import tick_kernel
+from quad.control import layout, tick_kernel
 from quad.control.locomotion import LocomotionController
 from quad.sim.rollout import rollout
 
 END_TICK_ARGS = tuple(inspect.signature(tick_kernel.end_tick.py_func).parameters)
+PACKED_ARGS = tuple(inspect.signature(tick_kernel.end_tick_packed.py_func).parameters)
+TICK_AS_OUTS = {"state": "x", "reference": "ref", "com_W": "com_W", "tau_Nm": "out_tau", "forces_W": "out_forces_W",
+                "forces_mpc_W": "out_forces_mpc_W", "p_foot_des_W": "out_p_des_W", "v_foot_des_W": "out_v_des_W",
+                "foothold_W": "out_foothold_W", "qd_plan": "out_qd_plan", "qdd": "out_qdd"}
+
+
+def _named(args) -> dict:
+    """end_tick_packed's arguments as end_tick's (copies)."""
+    packed = dict(zip(PACKED_ARGS, args, strict=True))
+    nv = packed["nv"]
+    named = {k: v for k, v in packed.items() if k not in ("obs_flat", "buf_flat", "nv", "gains")}
+    named.update(zip(layout.OBSERVATION_FIELDS, layout.observation_views(packed["obs_flat"], nv), strict=True))
+    named.update((TICK_AS_OUTS[k], v) for k, v in
+                 zip(layout.TICK_FIELDS, layout.tick_views(packed["buf_flat"], nv), strict=True))
+    named.update(zip(tick_kernel.END_TICK_GAINS, packed["gains"].tolist(), strict=True))
+    assert set(END_TICK_ARGS) <= set(named), set(END_TICK_ARGS) - set(named)
+    return {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in named.items()}
 
 
 def clamped_com_target(call: dict, clamp_m: float) -> np.ndarray:
@@ -29,18 +48,16 @@ def clamped_com_target(call: dict, clamp_m: float) -> np.ndarray:
 def capture_end_tick(params, *, q_diag, command_xy, duration_s, every=1):
     """Run a rollout; return (controller, [dict of end_tick's arguments by name: inputs as they
     were before the call, ``out_*`` as written by it] for every ``every``-th tick)."""
-    original = tick_kernel.end_tick
+    original = tick_kernel.end_tick_packed
     original_init = LocomotionController.__init__
     calls, controllers = [], []
 
-    def end_tick(*args):
-        named = zip(END_TICK_ARGS, args, strict=True)
-        before = {name: (a.copy() if isinstance(a, np.ndarray) else a) for name, a in named}
+    def end_tick_packed(*args):
+        before = _named(args)
         ok = original(*args)
         if len(controllers[-1].ticks_seen) % every == 0:
-            for name, a in zip(END_TICK_ARGS, args, strict=True):
-                if name.startswith("out_"):
-                    before[name] = a.copy()
+            after = _named(args)
+            before.update({k: v for k, v in after.items() if k.startswith("out_")})
             before["ok"] = ok
             calls.append(before)
         controllers[-1].ticks_seen.append(1)
@@ -52,10 +69,10 @@ def capture_end_tick(params, *, q_diag, command_xy, duration_s, every=1):
         controllers.append(self)
 
     try:
-        tick_kernel.end_tick = end_tick
+        tick_kernel.end_tick_packed = end_tick_packed
         LocomotionController.__init__ = init
         rollout(params=params, q_diag=q_diag, command_xy=command_xy, duration_s=duration_s)
     finally:
-        tick_kernel.end_tick = original
+        tick_kernel.end_tick_packed = original
         LocomotionController.__init__ = original_init
     return controllers[-1], calls

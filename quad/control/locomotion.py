@@ -19,7 +19,7 @@ from collections.abc import Callable
 import numpy as np
 
 from quad.config import Params
-from quad.control import stance, swing, tick_kernel
+from quad.control import layout, stance, swing, tick_kernel
 from quad.control.compiled import entry_point
 from quad.control.gait import Gait
 from quad.control.mpc import ConvexMpc
@@ -66,14 +66,13 @@ class TickBuffers:
 
     state, reference (12,) eq. 6 order; com_W (3,) COM offset from the trunk origin; contact (4,)
     bool; since_touchdown (4,) ticks; tau_Nm (12,); forces_W (4, 3) in use, forces_mpc_W (4, 3) the
-    MPC's; p_foot_des_W, v_foot_des_W, foothold_W (4, 3); qd_plan (12,); qdd (nv,) WBIC's.
+    MPC's; p_foot_des_W, v_foot_des_W, foothold_W (4, 3); qd_plan (12,); qdd (nv,) WBIC's. The
+    float arrays are views of ``flat`` (quad.control.layout.tick_views).
     """
 
     state: np.ndarray
     reference: np.ndarray
     com_W: np.ndarray
-    contact: np.ndarray
-    since_touchdown: np.ndarray
     tau_Nm: np.ndarray
     forces_W: np.ndarray
     forces_mpc_W: np.ndarray
@@ -82,13 +81,15 @@ class TickBuffers:
     foothold_W: np.ndarray
     qd_plan: np.ndarray
     qdd: np.ndarray
+    contact: np.ndarray
+    since_touchdown: np.ndarray
+    flat: np.ndarray
 
     @classmethod
     def empty(cls, nv: int) -> TickBuffers:
-        return cls(state=np.zeros(12), reference=np.zeros(12), com_W=np.zeros(3), contact=np.zeros(4, dtype=bool),
-                   since_touchdown=np.zeros(4, dtype=np.int64), tau_Nm=np.zeros(12), forces_W=np.zeros((4, 3)),
-                   forces_mpc_W=np.zeros((4, 3)), p_foot_des_W=np.zeros((4, 3)), v_foot_des_W=np.zeros((4, 3)),
-                   foothold_W=np.zeros((4, 3)), qd_plan=np.zeros(12), qdd=np.zeros(nv))
+        flat = np.zeros(layout.tick_size(nv))
+        views = dict(zip(layout.TICK_FIELDS, layout.tick_views(flat, nv), strict=True))
+        return cls(**views, contact=np.zeros(4, dtype=bool), since_touchdown=np.zeros(4, dtype=np.int64), flat=flat)
 
 
 class LocomotionController:
@@ -193,8 +194,24 @@ class LocomotionController:
                wb.pinv_damping, p.mpc.friction_coefficient, p.mpc.force_z_min_N, p.mpc.force_z_max_N,
                wb.max_qp_iterations, buf.tau_Nm, buf.forces_W, buf.forces_mpc_W, buf.p_foot_des_W, buf.v_foot_des_W,
                buf.foothold_W, buf.qd_plan, buf.qdd)
-        kernels = (entry_point(tick_kernel.begin_tick, (tick, *begin)), begin,
-                   entry_point(tick_kernel.end_tick, end), end)
+        if _packed(obs, buf):   # every array a view of its buffer: pass the two buffers instead
+            gains = np.array([self.tick_s, sw.raibert_gain_s, sw.foothold_max_offset_m, sw.apex_height_m,
+                              p.stance.kd_N_s_per_m, p.robot.joint_damping_Nms_per_rad, p.mpc.position_error_clamp_m,
+                              wb.kp_orientation, wb.kd_orientation, wb.kp_position, wb.kd_position, wb.kp_swing,
+                              wb.kd_swing, wb.weight_reaction_force, wb.pinv_damping, p.mpc.friction_coefficient,
+                              p.mpc.force_z_min_N, p.mpc.force_z_max_N], dtype=float)
+            nv = buf.qdd.size
+            begin = (obs.flat, buf.flat, nv, buf.contact, buf.since_touchdown, self.com_B, v_cmd_W, st.p_xy_des_W,
+                     st.yaw_des_rad, p.mpc.desired_height_m, self._gait_offset_ticks, gait.cycle_ticks,
+                     gait.stance_ticks, st.liftoff_W, st.was_contact)
+            end = (self.wbic is not None, obs.flat, buf.flat, nv, buf.contact, buf.since_touchdown, st.forces_W,
+                   v_cmd_W, st.p_xy_des_W, st.liftoff_W, gait.cycle_ticks, gait.stance_ticks, wb.max_qp_iterations,
+                   gains, self.kp_B, self.kd_B, self.torque_limit_Nm, self._w_floating, self._kp_joint, self._kd_joint)
+            kernels = (entry_point(tick_kernel.begin_tick_packed, (tick, *begin)), begin,
+                       entry_point(tick_kernel.end_tick_packed, end), end)
+        else:
+            kernels = (entry_point(tick_kernel.begin_tick, (tick, *begin)), begin,
+                       entry_point(tick_kernel.end_tick, end), end)
         self._args_cache = (obs, v_cmd_W, buf, self.state, kernels)
         return kernels
 
@@ -246,6 +263,21 @@ class LocomotionController:
         x_ref[:, 3:5] = xy_start + t_k[1:] * v_cmd_W[:2]
         return {"x0": np.append(x, STANDARD_GRAVITY_MPS2), "x_ref": x_ref, "r_W": p_feet - p_com_plan[:n, None, :],
                 "contacts": contacts}
+
+
+def _packed(obs: Observation, buf: TickBuffers) -> bool:
+    """Whether every array of ``obs`` and ``buf`` is the view of its ``flat`` buffer that
+    quad.control.layout gives (not so after, say, dataclasses.replace of one field)."""
+    if obs.flat is None:
+        return False
+    nv = buf.qdd.size
+    if obs.flat.size != layout.observation_size(nv):
+        return False
+    pairs = [*zip(layout.OBSERVATION_FIELDS, layout.observation_views(obs.flat, nv), [obs] * 18, strict=True),
+             *zip(layout.TICK_FIELDS, layout.tick_views(buf.flat, nv), [buf] * 11, strict=True)]
+    return all(getattr(owner, name) is not None and getattr(owner, name).shape == view.shape
+               and getattr(owner, name).__array_interface__["data"][0] == view.__array_interface__["data"][0]
+               for name, view, owner in pairs)
 
 
 def reference_leg_control(controller: LocomotionController, obs: Observation, v_cmd_W: np.ndarray,

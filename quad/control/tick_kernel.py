@@ -16,6 +16,7 @@ import numpy as np
 from numba import njit
 
 from quad.control.kernels import leg_control
+from quad.control.layout import observation_views, tick_views
 from quad.control.wbic_kernel import wbic
 
 
@@ -133,3 +134,40 @@ def mpc_problem(tick, x, v_cmd_W, ref, p_foot_W, p_hip_W, liftoff_W, offset_tick
             out_x_ref[k, 3 + a] = xy_start[a] + step_s * (k + 1) * v_cmd_W[a]
     out_x0[:12] = x
     out_x0[12] = gravity_mps2
+
+
+# Scalar gains of end_tick_packed, in this order (one float64 array: one argument instead of 18).
+END_TICK_GAINS = ("tick_s", "raibert_gain_s", "foothold_max_offset_m", "apex_m", "kd_stance", "damping",
+                  "position_error_clamp_m", "kp_ori", "kd_ori", "kp_pos", "kd_pos", "kp_swing", "kd_swing",
+                  "w_reaction", "pinv_damping", "mu", "fz_min", "fz_max")
+
+
+@njit(cache=True)
+def begin_tick_packed(tick, obs_flat, buf_flat, nv, contact, since_touchdown, com_B, v_cmd_W, p_xy_des_W,
+                      yaw_des_rad, desired_height_m, offset_ticks, cycle_ticks, stance_ticks, liftoff_W, was_contact):
+    """:func:`begin_tick` on an observation's and a TickBuffers' buffers (quad.control.layout)."""
+    (rpy, R_WB, p_base_W, v_base_W, w_W, _q, _qd, p_foot_W, _v_foot_W, _J_leg_W, _J_base_W, _qvel_base, _p_hip_W,
+     _tau_bias, _M, _h, _J_foot_W, _qvel) = observation_views(obs_flat, nv)
+    (x, ref, com_W, _tau, _forces_W, _forces_mpc_W, _p_des_W, _v_des_W, _foothold_W, _qd_plan,
+     _qdd) = tick_views(buf_flat, nv)
+    begin_tick(tick, rpy, R_WB, p_base_W, v_base_W, w_W, p_foot_W, com_B, v_cmd_W, p_xy_des_W, yaw_des_rad,
+               desired_height_m, offset_ticks, cycle_ticks, stance_ticks, liftoff_W, was_contact, x, ref, com_W,
+               contact, since_touchdown)
+
+
+@njit(cache=True)
+def end_tick_packed(use_wbic, obs_flat, buf_flat, nv, contact, since_touchdown, plan_forces_W, v_cmd_W, p_xy_des_W,
+                    liftoff_W, cycle_ticks, stance_ticks, max_qp_iter, gains, kp_B, kd_B, torque_limit, w_floating,
+                    kp_joint, kd_joint):
+    """:func:`end_tick` on an observation's and a TickBuffers' buffers (quad.control.layout), the
+    scalar gains in one array (END_TICK_GAINS order)."""
+    (_rpy, R_WB, _p_base_W, _v_base_W, w_W, q, qd, p_foot_W, v_foot_W, J_leg_W, J_base_W, _qvel_base, p_hip_W,
+     tau_bias, M, h, J_foot_W, qvel) = observation_views(obs_flat, nv)
+    (x, ref, com_W, tau, forces_W, forces_mpc_W, p_des_W, v_des_W, foothold_W, qd_plan,
+     qdd) = tick_views(buf_flat, nv)
+    g = gains
+    return end_tick(use_wbic, x, ref, com_W, contact, since_touchdown, plan_forces_W, v_cmd_W, p_xy_des_W, R_WB, w_W,
+                    q, qd, p_foot_W, v_foot_W, p_hip_W, J_leg_W, J_base_W, tau_bias, M, h, J_foot_W, qvel, liftoff_W,
+                    cycle_ticks, stance_ticks, g[0], g[1], g[2], g[3], kp_B, kd_B, g[4], g[5], torque_limit, g[6],
+                    g[7], g[8], g[9], g[10], g[11], g[12], w_floating, g[13], kp_joint, kd_joint, g[14], g[15], g[16],
+                    g[17], max_qp_iter, tau, forces_W, forces_mpc_W, p_des_W, v_des_W, foothold_W, qd_plan, qdd)

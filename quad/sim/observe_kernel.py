@@ -15,16 +15,18 @@ import math
 import numpy as np
 from numba import njit
 
+from quad.control.layout import observation_views
+
 
 @njit(cache=True)
 def observe_into(qpos, qvel, xmat, xpos, site_xpos, cdof, subtree_com, M_csr, qfrc_bias,
                  base_body, free_qpos, free_dof, root_body, qpos_idx, dof_idx, foot_site, shoulder_body,
-                 foot_chain_dofs, M_rownnz, M_rowadr, M_colind,
-                 rpy, R_WB, p_base_W, v_base_W, w_W, q, qd, p_foot_W, v_foot_W, J_leg_W, J_base_W, qvel_base,
-                 p_hip_W, tau_bias, M, h, J_foot_W, qvel_out):
-    """Fill the observation arrays (shapes of :class:`quad.control.types.Observation`; M (nv, nv),
-    h (nv,), J_foot_W (4, 3, nv), qvel_out (nv,) always filled) from MjData's arrays."""
+                 foot_chain_dofs, M_rownnz, M_rowadr, M_colind, flat):
+    """Fill an observation's buffer ``flat`` (quad.control.layout.observation_views: the arrays of
+    :class:`quad.control.types.Observation`, whole-body ones included) from MjData's arrays."""
     nv = qvel.size
+    (rpy, R_WB, p_base_W, v_base_W, w_W, q, qd, p_foot_W, v_foot_W, J_leg_W, J_base_W, qvel_base, p_hip_W,
+     tau_bias, M, h, J_foot_W, qvel_out) = observation_views(flat, nv)
     for i in range(3):
         for j in range(3):
             R_WB[i, j] = xmat[base_body, 3 * i + j]

@@ -22,7 +22,9 @@ import numpy as np
 from numba import njit
 
 from quad.config import Params
+from quad.control import layout
 from quad.control.compiled import entry_point
+from quad.control.layout import observation_views, tick_views
 from quad.control.locomotion import ControllerState, LocomotionController, TickBuffers
 from quad.control.types import ControlOutput, Observation
 from quad.robot.model import Robot, load_model
@@ -93,22 +95,19 @@ def mj_views(data: mujoco.MjData) -> tuple[np.ndarray, ...]:
 
 
 def empty_observation(nv: int, tick: int = 0) -> Observation:
-    """An Observation of zeros with every field allocated (whole-body ones included)."""
-    return Observation(
-        tick=tick, rpy=np.zeros(3), R_WB=np.zeros((3, 3)), p_base_W=np.zeros(3), v_base_W=np.zeros(3),
-        w_W=np.zeros(3), q=np.zeros(12), qd=np.zeros(12), p_foot_W=np.zeros((4, 3)), v_foot_W=np.zeros((4, 3)),
-        J_leg_W=np.zeros((4, 3, 3)), J_base_W=np.zeros((4, 3, 6)), qvel_base=np.zeros(6), p_hip_W=np.zeros((4, 3)),
-        tau_bias=np.zeros(12), M=np.zeros((nv, nv)), h=np.zeros(nv), J_foot_W=np.zeros((4, 3, nv)),
-        qvel=np.zeros(nv))
+    """An Observation of zeros with every field allocated (whole-body ones included), all of them
+    views of one buffer (``flat``, quad.control.layout)."""
+    flat = np.zeros(layout.observation_size(nv))
+    views = layout.observation_views(flat, nv)
+    return Observation(tick=tick, **dict(zip(layout.OBSERVATION_FIELDS, views, strict=True)), flat=flat)
 
 
 def observation_args(robot: Robot, views: tuple[np.ndarray, ...], obs: Observation) -> tuple:
-    """Arguments of observe_kernel.observe_into that refill ``obs`` from MjData ``views``."""
+    """Arguments of observe_kernel.observe_into that refill ``obs`` (from empty_observation) from
+    MjData ``views``."""
     ix = robot.observe_index
     return (*views, ix.base_body, ix.free_qpos, ix.free_dof, ix.root_body, ix.qpos_idx, ix.dof_idx, ix.foot_site,
-            ix.shoulder_body, ix.foot_chain_dofs, ix.M_rownnz, ix.M_rowadr, ix.M_colind, obs.rpy, obs.R_WB,
-            obs.p_base_W, obs.v_base_W, obs.w_W, obs.q, obs.qd, obs.p_foot_W, obs.v_foot_W, obs.J_leg_W,
-            obs.J_base_W, obs.qvel_base, obs.p_hip_W, obs.tau_bias, obs.M, obs.h, obs.J_foot_W, obs.qvel)
+            ix.shoulder_body, ix.foot_chain_dofs, ix.M_rownnz, ix.M_rowadr, ix.M_colind, obs.flat)
 
 
 def observe(robot: Robot, data: mujoco.MjData, tick: int, *, whole_body: bool = False) -> Observation:
@@ -119,7 +118,7 @@ def observe(robot: Robot, data: mujoco.MjData, tick: int, *, whole_body: bool = 
     """
     obs = empty_observation(robot.model.nv, tick)
     observe_kernel.observe_into(*observation_args(robot, mj_views(data), obs))
-    return obs if whole_body else dataclasses.replace(obs, M=None, h=None, J_foot_W=None, qvel=None)
+    return obs if whole_body else dataclasses.replace(obs, M=None, h=None, J_foot_W=None, qvel=None, flat=None)
 
 
 def observe_reference(robot: Robot, data: mujoco.MjData, tick: int, *, whole_body: bool = False) -> Observation:
@@ -289,11 +288,14 @@ def _settle(params: Params, robot: Robot, data: mujoco.MjData, q_diag: np.ndarra
 
 
 @njit(cache=True)
-def _record(i, state, x, reference, ref, forces, f, contact, c, tau, t, forces_mpc, f_mpc, foothold, fh,
-            base_pos, p, base_quat, quat, q, qq, qd, qqd, p_foot, pf, fall_height_m, fall_tilt_rad):
-    """Row i of each log array from this tick's values, in one compiled call instead of a dozen
-    numpy assignments; returns whether the robot has fallen (trunk origin p below
-    ``fall_height_m``, |roll| or |pitch| of x above ``fall_tilt_rad``, or a non-finite value)."""
+def _record(i, state, reference, forces, contact, tau, forces_mpc, foothold, base_pos, base_quat, q, qd, p_foot,
+            obs_flat, buf_flat, nv, c, quat, fall_height_m, fall_tilt_rad):
+    """Row i of each log array from this tick's observation and outputs (their buffers,
+    quad.control.layout), in one compiled call; returns whether the robot has fallen (trunk
+    origin below ``fall_height_m``, |roll| or |pitch| above ``fall_tilt_rad``, or a non-finite value)."""
+    (_rpy, _R_WB, p, _v_base_W, _w_W, qq, qqd, pf, _v_foot_W, _J_leg_W, _J_base_W, _qvel_base, _p_hip_W,
+     _tau_bias, _M, _h, _J_foot_W, _qvel) = observation_views(obs_flat, nv)
+    (x, ref, _com_W, t, f, f_mpc, _p_des_W, _v_des_W, fh, _qd_plan, _qdd) = tick_views(buf_flat, nv)
     state[i], reference[i], forces[i], contact[i], tau[i], forces_mpc[i] = x, ref, f, c, t, f_mpc
     foothold[i], base_pos[i], base_quat[i], q[i], qd[i], p_foot[i] = fh, p, quat, qq, qqd, pf
     roll, pitch, yaw, height = x[0], x[1], x[2], p[2]
@@ -330,10 +332,9 @@ class _Log:
                base_quat_WB: np.ndarray) -> bool:
         """Log this tick; returns whether the robot has fallen."""
         i = self.n
-        args = (i, self.state, buf.state, self.reference, buf.reference, self.forces, buf.forces_W, self.contact,
-                buf.contact, self.tau, buf.tau_Nm, self.forces_mpc, buf.forces_mpc_W, self.foothold, buf.foothold_W,
-                self.base_pos, obs.p_base_W, self.base_quat, base_quat_WB, self.q, obs.q, self.qd, obs.qd,
-                self.p_foot, obs.p_foot_W, self.fall_height_m, self.fall_tilt_rad)
+        args = (i, self.state, self.reference, self.forces, self.contact, self.tau, self.forces_mpc, self.foothold,
+                self.base_pos, self.base_quat, self.q, self.qd, self.p_foot, obs.flat, buf.flat, buf.qdd.size,
+                buf.contact, base_quat_WB, self.fall_height_m, self.fall_tilt_rad)
         if self._record is None:
             self._record = entry_point(_record, args)
         fallen = self._record(*args)
