@@ -11,24 +11,21 @@ timestamp of a kernel's own file, so a kernel that calls one from another module
 after an edit of the callee.
 """
 
-import hashlib as _hashlib
 import os as _os
 import sys as _sys
 from pathlib import Path as _Path
+
+from quad import sources as _sources
 
 for _name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     _os.environ.setdefault(_name, "1")
 
 
 def _kernel_cache_dir() -> str:
-    package = _Path(__file__).resolve().parent
-    digest = _hashlib.sha256()
-    for path in sorted([*package.glob("control/*.py"), *package.glob("sim/*.py")]):
-        digest.update(path.name.encode() + b"\0" + path.read_bytes())
-    base = _Path(_os.environ.get("NUMBA_CACHE_DIR") or package / "__pycache__")
+    base = _Path(_os.environ.get("NUMBA_CACHE_DIR") or _sources.PACKAGE / "__pycache__")
     if base.name.startswith("numba-"):   # set by this code in a parent process
         base = base.parent
-    return str(base / f"numba-{digest.hexdigest()[:16]}")
+    return str(base / f"numba-{_sources.source_digest(('control', 'sim'))}")
 
 
 _cache_dir = _kernel_cache_dir()

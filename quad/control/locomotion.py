@@ -24,9 +24,10 @@ from quad.control.compiled import entry_point
 from quad.control.gait import Gait
 from quad.control.mpc import ConvexMpc
 from quad.control.types import ControlOutput, Observation
-from quad.control.wbic import Wbic
+from quad.control.wbic import Wbic, gain_arrays
 
 STANDARD_GRAVITY_MPS2 = 9.81
+FLOATING_BASE_DOF = 6
 
 
 @dataclasses.dataclass
@@ -111,10 +112,7 @@ class LocomotionController:
                           fz_max=params.mpc.force_z_max_N, torque_limit_Nm=self.torque_limit_Nm,
                           damping_Nms_per_rad=params.robot.joint_damping_Nms_per_rad)
                      if params.control.stance == "wbic" else None)
-        wb = params.stance.wbic
-        self._w_floating = np.asarray(wb.weight_floating_base, dtype=float)
-        self._kp_joint = np.asarray(wb.kp_joint_Nm_per_rad, dtype=float)
-        self._kd_joint = np.asarray(wb.kd_joint_Nms_per_rad, dtype=float)
+        self._w_floating, self._kp_joint, self._kd_joint = gain_arrays(params.stance.wbic)
         self.state: ControllerState | None = None
         self._args_cache: tuple | None = None
 
@@ -138,7 +136,7 @@ class LocomotionController:
 
         Allocates its outputs (nothing returned aliases the observation or the controller's
         state); a simulator that owns its buffers calls :meth:`step_into`."""
-        buf = TickBuffers.empty(obs.qvel.size if obs.qvel is not None else 18)
+        buf = TickBuffers.empty(FLOATING_BASE_DOF + obs.qd.size)
         solved = self.step_into(obs, obs.tick, np.array([v_cmd_xy[0], v_cmd_xy[1], 0.0]), buf)
         return ControlOutput(tau_Nm=buf.tau_Nm, forces_W=buf.forces_W, forces_mpc_W=buf.forces_mpc_W,
                              contact=buf.contact, p_foot_des_W=buf.p_foot_des_W, foothold_W=buf.foothold_W,
@@ -273,11 +271,12 @@ def _packed(obs: Observation, buf: TickBuffers) -> bool:
     nv = buf.qdd.size
     if obs.flat.size != layout.observation_size(nv):
         return False
-    pairs = [*zip(layout.OBSERVATION_FIELDS, layout.observation_views(obs.flat, nv), [obs] * 18, strict=True),
-             *zip(layout.TICK_FIELDS, layout.tick_views(buf.flat, nv), [buf] * 11, strict=True)]
-    return all(getattr(owner, name) is not None and getattr(owner, name).shape == view.shape
-               and getattr(owner, name).__array_interface__["data"][0] == view.__array_interface__["data"][0]
-               for name, view, owner in pairs)
+    pairs = [(getattr(obs, name), view) for name, view in
+             zip(layout.OBSERVATION_FIELDS, layout.observation_views(obs.flat, nv), strict=True)]
+    pairs += [(getattr(buf, name), view) for name, view in
+              zip(layout.TICK_FIELDS, layout.tick_views(buf.flat, nv), strict=True)]
+    return all(a is not None and a.shape == view.shape
+               and a.__array_interface__["data"][0] == view.__array_interface__["data"][0] for a, view in pairs)
 
 
 def reference_leg_control(controller: LocomotionController, obs: Observation, v_cmd_W: np.ndarray,

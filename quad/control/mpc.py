@@ -75,7 +75,7 @@ def condense(*, x0: np.ndarray, x_ref: np.ndarray, r_W: np.ndarray, contacts: np
     hessian, gradient = _condense_kernel(
         np.ascontiguousarray(x0, dtype=float), np.ascontiguousarray(x_ref, dtype=float),
         np.ascontiguousarray(r_W, dtype=float), columns, float(yaw), np.ascontiguousarray(q_diag, dtype=float),
-        float(r_weight), float(mass_kg), np.linalg.inv(inertia_B), float(dt))
+        float(r_weight), float(mass_kg), np.diag(1.0 / np.diag(inertia_B)), float(dt))
     return CondensedQp(P=hessian, q=gradient, columns=columns)
 
 
@@ -228,7 +228,6 @@ class ConvexMpc:
         self.cfg = cfg
         self.mass_kg = robot.mass_kg
         self.inertia_B = np.diag(robot.inertia_B_kgm2)
-        self._inv_inertia_B = np.linalg.inv(self.inertia_B)
         self._solvers: dict[int, osqp.OSQP] = {}
         self.last_forces_W = np.zeros((cfg.horizon_steps, 4, 3))
         self.last_duals = np.zeros((cfg.horizon_steps, 4, 5))  # per force row, unscaled (force units)
@@ -261,11 +260,9 @@ class ConvexMpc:
         """
         start = time.perf_counter()
         contacts = np.ascontiguousarray(contacts, dtype=np.bool_)
-        columns = _stance_columns(contacts)
-        x0, x_ref, r_W, q_diag = (np.ascontiguousarray(a, dtype=float) for a in (x0, x_ref, r_W, q_diag))
-        hessian, gradient = _condense_kernel(x0, x_ref, r_W, columns, float(yaw), q_diag, self.cfg.r_weight,
-                                             self.mass_kg, self._inv_inertia_B, self.cfg.step_s)
-        qp = CondensedQp(P=hessian, q=gradient, columns=columns)   # = condense(...), without its conversions
+        qp = condense(x0=x0, x_ref=x_ref, r_W=r_W, contacts=contacts, yaw=yaw, q_diag=q_diag,
+                      r_weight=self.cfg.r_weight, mass_kg=self.mass_kg, inertia_B=self.inertia_B,
+                      dt=self.cfg.step_s)
         if self.last_forces_W.shape[0] != contacts.shape[0]:  # a horizon other than the configured one
             self.last_forces_W = np.zeros((contacts.shape[0], 4, 3))
             self.last_duals = np.zeros((contacts.shape[0], 4, 5))

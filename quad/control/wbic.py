@@ -119,6 +119,13 @@ def kinematic_pinv(J: np.ndarray, damping: float) -> np.ndarray:
     return J.T @ np.linalg.inv(J @ J.T + damping * np.eye(J.shape[0]))
 
 
+def gain_arrays(cfg: WbicConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The per-axis gains the kernel takes as arrays: floating-base weights (6,), joint Kp and
+    Kd per leg joint (3,)."""
+    return (np.asarray(cfg.weight_floating_base, dtype=float), np.asarray(cfg.kp_joint_Nm_per_rad, dtype=float),
+            np.asarray(cfg.kd_joint_Nms_per_rad, dtype=float))
+
+
 class Wbic:
     """Holds the config and one OSQP workspace per stance-foot count; ``solve`` is per tick."""
 
@@ -130,9 +137,7 @@ class Wbic:
         self.damping = damping_Nms_per_rad
         self._qp: dict[int, osqp.OSQP] = {}
         self._friction: dict[int, sp.csc_matrix] = {}
-        self._w_floating = np.asarray(cfg.weight_floating_base, dtype=float)
-        self._kp_joint = np.asarray(cfg.kp_joint_Nm_per_rad, dtype=float)
-        self._kd_joint = np.asarray(cfg.kd_joint_Nms_per_rad, dtype=float)
+        self._w_floating, self._kp_joint, self._kd_joint = gain_arrays(cfg)
         self.qp_failures = 0
 
     def tasks(self, x: WbicInput) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:

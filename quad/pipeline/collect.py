@@ -43,6 +43,7 @@ from quad.pipeline.io import write_bytes_atomic, write_parquet_atomic
 from quad.recording.mcap_log import PARTIAL_SUFFIX, RecordingError, ShardWriter, from_result, list_rollouts
 from quad.sampling import draw_q_and_command
 from quad.sim.rollout import rollout
+from quad.sources import source_digest
 
 INDEX_NAME = "index.parquet"
 SHARD_RE = re.compile(r"^shard-(\d{5,})\.mcap$")
@@ -70,14 +71,7 @@ SHARD_SOURCES = ("config.py", "sampling.py", "robot", "control", "sim", "recordi
 
 def code_fingerprint() -> str:
     """Hash of the SHARD_SOURCES: shards collected by other code are not taken for this code's."""
-    package = Path(__file__).resolve().parents[1]
-    digest = hashlib.sha256()
-    for rel in SHARD_SOURCES:
-        path = package / rel
-        files = sorted(f for f in path.rglob("*") if f.suffix in (".py", ".xml")) if path.is_dir() else [path]
-        for f in files:
-            digest.update(f.relative_to(package).as_posix().encode() + b"\0" + f.read_bytes())
-    return digest.hexdigest()[:16]
+    return source_digest(SHARD_SOURCES, package=Path(__file__).resolve().parents[1], suffixes=(".py", ".xml"))
 
 
 def fingerprint(params: Params) -> str:

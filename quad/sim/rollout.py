@@ -239,9 +239,6 @@ def rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[float, floa
     buf = TickBuffers.empty(model.nv)
     v_cmd_W = np.array([command[0], command[1], 0.0])
     base_quat = data.qpos[robot.free_qpos + 3:robot.free_qpos + 7]
-    first = int(actuators[0])
-    contiguous = np.array_equal(actuators, np.arange(first, first + actuators.size))
-    ctrl = data.ctrl[first:first + actuators.size] if contiguous else None   # a view: plain slice assignment
     ticks_per_mpc = params.ticks_per_mpc
     observe_into = entry_point(observe_kernel.observe_into, obs_args)
     for tick in range(n_ticks):
@@ -249,14 +246,11 @@ def rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[float, floa
         if q_schedule is not None and tick % ticks_per_mpc == 0:
             controller.set_q(q_schedule(command))
         solved = controller.step_into(obs, tick, v_cmd_W, buf)
-        if contiguous:
-            ctrl[:] = buf.tau_Nm
-        else:
-            data.ctrl[actuators] = buf.tau_Nm
+        data.ctrl[actuators] = buf.tau_Nm
         fallen = log.append(obs, buf, solved, controller.state, base_quat)
         if recorder is not None:
             st = controller.state
-            recorder.record_tick(time_s=tick * sim.control_tick_s, obs=dataclasses.replace(obs, tick=tick),
+            recorder.record_tick(time_s=tick * sim.control_tick_s, obs=_observation_copy(obs, tick),
                                  out=_output_copy(buf, solved), tau_applied_Nm=buf.tau_Nm.copy(),
                                  mpc_status=st.last_status, mpc_solve_s=st.last_solve_s)
         if fallen:
@@ -266,6 +260,14 @@ def rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[float, floa
             mujoco.mj_step(model, data)
     return log.result(params, controller, fell_at, n_ticks * sim.control_tick_s, time.perf_counter() - start,
                       command)
+
+
+def _observation_copy(obs: Observation, tick: int) -> Observation:
+    """The refilled observation as a recorder may keep it: its own buffer, the same layout."""
+    flat = obs.flat.copy()
+    nv = obs.qvel.size
+    return Observation(tick=tick, **dict(zip(layout.OBSERVATION_FIELDS, layout.observation_views(flat, nv),
+                                             strict=True)), flat=flat)
 
 
 def _output_copy(buf: TickBuffers, solved: bool) -> ControlOutput:
