@@ -4,10 +4,13 @@
   geometry only. Robot geoms collide with the floor but not with each other
   (contype 1 / conaffinity 0 on the robot, the reverse on the floor).
   Units: m, kg, s, rad, N m.
+  jacobian="sparse": the same constraint solver on sparse matrices; for this
+  18-dof model with 2-4 elliptic foot contacts it is ~25 % faster than the
+  dense default (bench/bench_physics.py), and the trajectories agree to rounding.
 -->
 <mujoco model="go2">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="0.0018" integrator="implicitfast" cone="elliptic" impratio="100"/>
+  <option timestep="0.0018" integrator="implicitfast" cone="elliptic" impratio="100" jacobian="sparse"/>
 
   <default>
     <joint damping="2.0" armature="0.01" frictionloss="0.2"/>
