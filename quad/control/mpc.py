@@ -98,69 +98,68 @@ def _stance_columns(contacts):
 def _condense_kernel(x0, x_ref, r_W, columns, yaw, q, r_weight, mass, inv_inertia_B, dt):
     """Hessian (n, n) and gradient (n,) of the condensed QP over the stance forces ``columns``.
 
-    For variable c (step j, leg l, axis i), with m = I_W^-1 (r_jl x e_i) and A_c B_c = [R_z^T m; e_i/m; 0; 0]:
-    B_d e_c = b_c = [R_z^T m dt^2/2, e_i dt^2/(2 mass), m dt, e_i dt/mass] and A_c B_d e_c = a_c =
-    [R_z^T m dt, e_i dt/mass, 0, 0]. Block (k, j) of B_qp is b + (k - j) dt a for k >= j (exact, A_c^2 B_d = 0),
-    so P = S0 o (b Q b') + S1 o (b Q a') + (S1 o (b Q a'))' + S2 o (a Q a') + r I with S0, S1, S2 sums over
-    k = max(j_c, j_d) .. N-1 of 1, (k - j_d) dt and (k - j_c)(k - j_d) dt^2.
+    For variable c (step j, leg l, axis i), with m = I_W^-1 (r_jl x e_i), alpha_c = [R_z^T m; e_i/mass]
+    and beta_c = [m; e_i/mass] (6,): B_d e_c = b_c = [alpha_c dt^2/2; beta_c dt] and A_c B_d e_c =
+    a_c = [alpha_c dt; 0]. Block (k, j) of B_qp is b + (k - j) dt a for k >= j (exact, A_c^2 B_d = 0),
+    so with Q = diag(q_a, q_b) (6 + 6):
+    P_cd = sum over k >= max(j_c, j_d) of (b_c + (k - j_c) dt a_c)' Q (b_d + (k - j_d) dt a_d) + r [c = d]
+         = cA(j_c, j_d) <alpha_c, alpha_d>_qa + cB(j_c, j_d) <beta_c, beta_d>_qb + r [c = d],
+    cA = S0 dt^4/4 + (S1 + S1') dt^3/2 + S2 dt^2 and cB = S0 dt^2, where S0, S1, S2 are the sums of 1,
+    (k - j_d) dt and (k - j_c)(k - j_d) dt^2 over k = max(j_c, j_d) .. N-1. The e_i/mass halves of
+    alpha and beta are one-hot, so each product is a 3-vector dot plus one term for equal axes.
     """
     n_steps = x_ref.shape[0]
     n = columns.size
     c, s = np.cos(yaw), np.sin(yaw)
     rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
     inv_i_w = rz @ inv_inertia_B @ rz.T
-    b = np.zeros((n, 12))
-    a = np.zeros((n, 12))
+    alpha = np.empty((n, 3))   # R_z^T m, the rotational half of alpha (its other half is e_i / mass)
+    beta = np.empty((n, 3))    # m
     step = np.empty(n, dtype=np.int64)
-    cr = np.empty(3)
+    axis_of = np.empty(n, dtype=np.int64)
     for v in range(n):
         col = columns[v]
         j, rem = col // 12, col % 12
         leg, axis = rem // 3, rem % 3
-        step[v] = j
+        step[v], axis_of[v] = j, axis
         rx, ry, rz_ = r_W[j, leg, 0], r_W[j, leg, 1], r_W[j, leg, 2]
         if axis == 0:    # r x e_x
-            cr[0], cr[1], cr[2] = 0.0, rz_, -ry
+            c0, c1, c2 = 0.0, rz_, -ry
         elif axis == 1:  # r x e_y
-            cr[0], cr[1], cr[2] = -rz_, 0.0, rx
+            c0, c1, c2 = -rz_, 0.0, rx
         else:            # r x e_z
-            cr[0], cr[1], cr[2] = ry, -rx, 0.0
+            c0, c1, c2 = ry, -rx, 0.0
         for i in range(3):
-            m_i = inv_i_w[i, 0] * cr[0] + inv_i_w[i, 1] * cr[1] + inv_i_w[i, 2] * cr[2]
-            b[v, 6 + i] = m_i * dt
-        for i in range(3):  # R_z^T m
-            rm_i = rz[0, i] * b[v, 6] + rz[1, i] * b[v, 7] + rz[2, i] * b[v, 8]   # = (R_z^T m)_i dt
-            a[v, i] = rm_i
-            b[v, i] = rm_i * dt / 2.0
-        b[v, 3 + axis] = dt * dt / (2.0 * mass)
-        b[v, 9 + axis] = dt / mass
-        a[v, 3 + axis] = dt / mass
-    bq = b * q
-    aq = a * q
-    b_t = np.ascontiguousarray(b.T)
-    a_t = np.ascontiguousarray(a.T)
-    g_bb = bq @ b_t
-    g_ba = bq @ a_t
-    g_aa = aq @ a_t
-    # Horizon sums per pair of steps (N, N): S0 = count, S1[ju, jw] = sum (k - jw) dt, S2.
-    s0 = np.empty((n_steps, n_steps))
-    s1 = np.empty((n_steps, n_steps))
-    s2 = np.empty((n_steps, n_steps))
+            beta[v, i] = inv_i_w[i, 0] * c0 + inv_i_w[i, 1] * c1 + inv_i_w[i, 2] * c2
+        for i in range(3):
+            alpha[v, i] = rz[0, i] * beta[v, 0] + rz[1, i] * beta[v, 1] + rz[2, i] * beta[v, 2]
+    # Horizon coefficients per pair of steps (N, N).
+    c_a = np.empty((n_steps, n_steps))
+    c_b = np.empty((n_steps, n_steps))
     for ju in range(n_steps):
         for jw in range(n_steps):
             first = max(ju, jw)
             cnt = n_steps - first
             tri = cnt * (cnt - 1) / 2.0
             lu, lw = first - ju, first - jw
-            s0[ju, jw] = cnt
-            s1[ju, jw] = (cnt * lw + tri) * dt
-            s2[ju, jw] = (cnt * lu * lw + (lu + lw) * tri + (cnt - 1) * cnt * (2 * cnt - 1) / 6.0) * dt * dt
+            s1_sum = (cnt * (lu + lw) + 2.0 * tri) * dt
+            s2 = (cnt * lu * lw + (lu + lw) * tri + (cnt - 1) * cnt * (2 * cnt - 1) / 6.0) * dt * dt
+            c_a[ju, jw] = cnt * dt ** 4 / 4.0 + s1_sum * dt ** 3 / 2.0 + s2 * dt * dt
+            c_b[ju, jw] = cnt * dt * dt
+    inv_mass2 = 1.0 / (mass * mass)
     hessian = np.empty((n, n))
     for u in range(n):
-        ju = step[u]
+        ju, au = step[u], axis_of[u]
+        wa0, wa1, wa2 = q[0] * alpha[u, 0], q[1] * alpha[u, 1], q[2] * alpha[u, 2]
+        wb0, wb1, wb2 = q[6] * beta[u, 0], q[7] * beta[u, 1], q[8] * beta[u, 2]
         for w in range(u, n):
+            dot_a = wa0 * alpha[w, 0] + wa1 * alpha[w, 1] + wa2 * alpha[w, 2]
+            dot_b = wb0 * beta[w, 0] + wb1 * beta[w, 1] + wb2 * beta[w, 2]
+            if axis_of[w] == au:
+                dot_a += q[3 + au] * inv_mass2
+                dot_b += q[9 + au] * inv_mass2
             jw = step[w]
-            h = s0[ju, jw] * g_bb[u, w] + s1[ju, jw] * g_ba[u, w] + s1[jw, ju] * g_ba[w, u] + s2[ju, jw] * g_aa[u, w]
+            h = c_a[ju, jw] * dot_a + c_b[ju, jw] * dot_b
             hessian[u, w] = h
             hessian[w, u] = h
         hessian[u, u] += r_weight
@@ -183,11 +182,16 @@ def _condense_kernel(x0, x_ref, r_W, columns, yaw, q, r_weight, mass, inv_inerti
         for i in range(12):
             e_m[j, i] = e_m[j + 1, i] + error[j, i]
             e_t[j, i] = e_t[j + 1, i] + e_m[j + 1, i] * dt
+    # gradient_c = sum over k >= j_c of (b_c + (k - j_c) dt a_c)' Q e_k.
     gradient = np.empty(n)
     for v in range(n):
+        j, ax = step[v], axis_of[v]
         acc = 0.0
-        for i in range(12):
-            acc += bq[v, i] * e_m[step[v], i] + aq[v, i] * e_t[step[v], i]
+        for i in range(3):
+            acc += q[i] * alpha[v, i] * (dt * dt / 2.0 * e_m[j, i] + dt * e_t[j, i])
+            acc += q[6 + i] * beta[v, i] * dt * e_m[j, 6 + i]
+        acc += q[3 + ax] / mass * (dt * dt / 2.0 * e_m[j, 3 + ax] + dt * e_t[j, 3 + ax])
+        acc += q[9 + ax] / mass * dt * e_m[j, 9 + ax]
         gradient[v] = acc
     return hessian, gradient
 
