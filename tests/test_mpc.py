@@ -169,3 +169,39 @@ def test_compiled_warm_start_and_unscaling_match_numpy():
         expected_duals = np.zeros((n_steps, 4, 5))
         expected_duals[contacts] = y.reshape(-1, 5) / d[::3, None]
         np.testing.assert_array_equal(duals, expected_duals)
+
+
+def test_direct_osqp_calls_equal_the_public_wrapper(params, monkeypatch):
+    """mpc.osqp_update / osqp_solve (straight to the extension) give the same solves, bit for bit,
+    as OSQP.update / OSQP.solve, along a gait's sequence of problems that reuses the workspaces
+    (the update path), a failed solve included."""
+    from quad.control import mpc as mpc_module
+
+    def run():
+        rng = np.random.default_rng(11)
+        gait = Gait.from_config(params.gait, params.ticks_per_mpc)
+        mpc = ConvexMpc(params.robot, params.mpc)
+        out = []
+        for i in range(30):
+            prob = _problem(rng, params.mpc.horizon_steps, all_random_contacts=False)
+            prob["contacts"] = gait.horizon_contacts(13 * i, params.mpc.horizon_steps)
+            if i == 20:
+                prob["x0"] = prob["x0"] * np.nan
+            sol = mpc.solve(**prob)
+            out.append((sol.forces_W.tobytes(), sol.status, sol.iterations))
+        return out, mpc.failures
+
+    direct = run()
+
+    def public_update(solver, p_upper_csc, q, lower, upper):
+        solver.update(Px=p_upper_csc, q=q, l=lower, u=upper)
+
+    def public_solve(solver):
+        result = solver.solve(raise_error=False)
+        return result.info.status, int(result.info.iter), result.x, result.y
+
+    monkeypatch.setattr(mpc_module, "osqp_update", public_update)
+    monkeypatch.setattr(mpc_module, "osqp_solve", public_solve)
+    public = run()
+    assert direct[1] == 1
+    assert direct == public

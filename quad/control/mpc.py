@@ -37,6 +37,7 @@ from quad.config import MpcConfig, RobotConfig
 from quad.control import srbd
 
 OK_STATUSES = ("solved", "solved inaccurate")
+OSQP_INFTY = osqp.constant("OSQP_INFTY")   # OSQP's infinity: bounds beyond it are clamped to it
 
 
 @dataclasses.dataclass(frozen=True)
@@ -242,7 +243,7 @@ class ConvexMpc:
         """The workspace for n variables, set up on first use, else updated with this QP's data."""
         if n in self._solvers:
             solver = self._solvers[n]
-            solver.update(Px=p_upper_csc, q=q, l=lower, u=upper)
+            osqp_update(solver, p_upper_csc, q, lower, upper)
             return solver
         p_upper = sp.triu(sp.csc_matrix(np.ones((n, n))), format="csc")
         p_upper.data[:] = p_upper_csc
@@ -280,10 +281,9 @@ class ConvexMpc:
             # Warm start: the previous plan (primal and dual) shifted by one step, last step repeated.
             x_warm, y_warm = _warm_start(self.last_forces_W, self.last_duals, contacts, qp.columns, d)
             solver.warm_start(x=x_warm, y=y_warm)
-            result = solver.solve(raise_error=False)
-            status, iterations = result.info.status, int(result.info.iter)
-            if status in OK_STATUSES and np.all(np.isfinite(result.x)):
-                self.last_duals = _accept(result.x, result.y, d, qp.columns, contacts, cfg.friction_coefficient,
+            status, iterations, x, y = osqp_solve(solver)
+            if status in OK_STATUSES and np.all(np.isfinite(x)):
+                self.last_duals = _accept(x, y, d, qp.columns, contacts, cfg.friction_coefficient,
                                           cfg.force_z_min_N, cfg.force_z_max_N, forces)
             else:
                 forces = _shifted(self.last_forces_W, contacts).ravel()
@@ -292,6 +292,29 @@ class ConvexMpc:
         self.last_forces_W = forces
         return MpcSolution(forces_W=forces.copy(), status=status, ok=status in OK_STATUSES or status == "no stance",
                            iterations=iterations, solve_s=time.perf_counter() - start)
+
+
+def osqp_update(solver: osqp.OSQP, p_upper_csc: np.ndarray, q: np.ndarray, lower: np.ndarray,
+                upper: np.ndarray) -> None:
+    """``solver.update(Px=, q=, l=, u=)`` straight to the extension (osqp is pinned, 1.1.3).
+
+    The public wrapper also clamps the bounds to +-OSQP_INFTY (a named-constant lookup costing
+    ~9 us, twice) and keeps copies for OSQP's derivatives, which are not used here: ~30 us of
+    Python a solve, 90 solves a rollout. Bounds must already lie within +-OSQP_INFTY
+    (:func:`_scaled_qp` writes -OSQP_INFTY for "no lower bound")."""
+    solver._solver.update_data_vec(q=q, l=lower, u=upper)
+    solver._solver.update_data_mat(P_x=p_upper_csc, P_i=None, A_x=None, A_i=None)
+
+
+def osqp_solve(solver: osqp.OSQP) -> tuple[str, int, np.ndarray, np.ndarray]:
+    """``solver.solve(raise_error=False)`` straight to the extension: (status, iterations, x, y).
+
+    The public wrapper copies every info field into a new namespace per solve; only the status
+    and the iteration count are read here. x and y are valid until the next solve."""
+    ext = solver._solver
+    ext.solve()
+    info = ext.info
+    return info.status, int(info.iter), ext.solution.x, ext.solution.y
 
 
 @njit(cache=True)
@@ -390,7 +413,7 @@ def _scaled_qp(P, q, fz_min, fz_max):
     """Per-force scaling u = d z of the QP, in OSQP's input form.
 
     Returns d (n,), the upper triangle of D P D in CSC order (n (n + 1) / 2,), D q (n,), and the
-    lower and upper bounds (5n/3,) of :func:`friction_matrix`'s rows in z.
+    lower and upper bounds (5n/3,) of :func:`friction_matrix`'s rows in z (-OSQP_INFTY: none).
     """
     n = q.size
     n_forces = n // 3
@@ -405,7 +428,7 @@ def _scaled_qp(P, q, fz_min, fz_max):
             p_upper[k] = P[row, col] * d[row] * d[col]
             k += 1
     q_scaled = q * d
-    lower = np.full(5 * n_forces, -np.inf)
+    lower = np.full(5 * n_forces, -OSQP_INFTY)
     upper = np.zeros(5 * n_forces)
     for f in range(n_forces):
         lower[5 * f + 4] = fz_min / d[3 * f]
