@@ -81,6 +81,7 @@ stages:
     deps:
       - stages/collect.py
       - quad/__init__.py
+      - quad/sources.py
       - quad/config.py
       - quad/control
       - quad/robot
