@@ -1,0 +1,87 @@
+"""How much of the tuned Q's gain is the network's training run, measured.
+
+    .venv/bin/python bench/training_spread.py [--params params.yaml] [--seeds 0 1 2 3 4]
+
+Needs the pipeline's data/dataset.parquet and data/grid.parquet (`make repro`). For each
+train.seed it runs the train, optimise and validate stages' functions on that same dataset
+(nothing is written to data/ or reports/): the seed sets the network's initial weights and
+minibatch order, nothing else. Prints, per seed, the epoch training stopped at and the
+validation figures of the README (nodes where the tuned Q beats manual and reference, mean
+and median reduction, the paper's two commands), then their range over the seeds. With the
+committed params, seed 0 is the pipeline's own run and must give reports/validation.json's
+figures (training is deterministic): the script says whether it does.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+from pathlib import Path
+
+import polars as pl
+
+from quad.config import load_params
+from quad.pipeline.optimise import optimise
+from quad.pipeline.train import train
+from quad.pipeline.validate import metrics, run_validation
+
+COLUMNS = ("seed", "best epoch", "> manual", "mean %", "median %", "> reference", "mean %", "(0.7, 0) %",
+           "(0, 0.2) %")
+
+
+def _quiet(_line: str) -> None:
+    pass
+
+
+def figures(m: dict) -> list[float]:
+    """The README's validation figures from a metrics dict (quad.pipeline.validate.metrics)."""
+    g, p = m["grid"], m["paper_nodes"]
+    return [g["nodes_better_than_manual"], g["reduction_vs_manual_pct_mean"], g["reduction_vs_manual_pct_median"],
+            g["nodes_better_than_reference"], g["reduction_vs_reference_pct_mean"],
+            p["vx+0.70_vy+0.00"]["reduction_vs_manual_pct"], p["vx+0.00_vy+0.20"]["reduction_vs_manual_pct"]]
+
+
+def _row(values: list) -> str:
+    return "| " + " | ".join(f"{v:.1f}" if isinstance(v, float) else str(v) for v in values) + " |"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--params", default="params.yaml")
+    ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
+    ap.add_argument("--dataset", default="data/dataset.parquet")
+    ap.add_argument("--grid", default="data/grid.parquet")
+    ap.add_argument("--committed", default="reports/validation.json")
+    args = ap.parse_args()
+    params = load_params(args.params)
+    for path in (args.dataset, args.grid):
+        if not Path(path).is_file():
+            raise SystemExit(f"training_spread: {path} not found (run `make repro` first)")
+    dataset, grid = pl.read_parquet(args.dataset), pl.read_parquet(args.grid)
+    print(f"{len(args.seeds)} training runs on {args.dataset} ({dataset.height} rollouts), validated on "
+          f"{grid.height} nodes\n")
+    print("| " + " | ".join(COLUMNS) + " |")
+    print("|" + "---|" * len(COLUMNS))
+    rows = []
+    for seed in args.seeds:
+        cfg = dataclasses.replace(params.train, seed=seed)
+        model, _history, train_metrics = train(dataset, cfg, log=_quiet)
+        table, _ = optimise(params, grid, model, params.optimise, log=_quiet)
+        validation, _ = run_validation(params, table, model, log=_quiet)
+        values = figures(metrics(params, validation))
+        rows.append(values)
+        print(_row([seed, train_metrics["best_epoch"], *values]), flush=True)
+        if seed == params.train.seed and Path(args.committed).is_file():
+            committed = figures(json.loads(Path(args.committed).read_text()))
+            same = all(math.isclose(a, b, rel_tol=1e-9, abs_tol=1e-9) for a, b in zip(values, committed, strict=True))
+            print(f"  (seed {seed} is params.yaml's: {'equal to' if same else 'DIFFERENT from'} {args.committed})")
+    lo = [min(col) for col in zip(*rows, strict=True)]
+    hi = [max(col) for col in zip(*rows, strict=True)]
+    print("\nrange over the seeds: " + ", ".join(
+        f"{name} {a:.1f} .. {b:.1f}" for name, a, b in zip(COLUMNS[2:], lo, hi, strict=True)))
+
+
+if __name__ == "__main__":
+    main()
