@@ -27,20 +27,23 @@ from quad.sim.rollout import rollout, standing_robot
 COMMANDS = ((0.5, 0.3), (0.7, 0.0), (0.0, -0.6), (-0.35, 0.3), (0.0, 0.0))
 
 
-def replay_wall_s(params, tau_Nm: np.ndarray) -> float:
-    """Open-loop replay of per-tick torques (T, 12) from the same standing start; returns wall s."""
-    sim = params.sim
+def replay(params, tau_Nm: np.ndarray, *, jacobian: int | None = None) -> tuple[float, np.ndarray]:
+    """Open-loop replay of per-tick torques (T, 12) from the same standing start, optionally with
+    another ``opt.jacobian`` than the model's; returns (wall s, qpos (T * physics steps, nq))."""
     robot, data = standing_robot(params)
     model = robot.model
+    if jacobian is not None:
+        model.opt.jacobian = jacobian
     spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
     state0 = np.empty(mujoco.mj_stateSize(model, spec))
     mujoco.mj_getState(model, data, state0, spec)
     ctrl = np.zeros((tau_Nm.shape[0], model.nu))
     ctrl[:, robot.actuator_idx.ravel()] = tau_Nm
-    ctrl = np.repeat(ctrl, sim.physics_steps_per_tick, axis=0)
+    ctrl = np.repeat(ctrl, params.sim.physics_steps_per_tick, axis=0)
     start = time.perf_counter()
-    mj_rollout.rollout(model, data, state0[None], ctrl[None])
-    return time.perf_counter() - start
+    states, _ = mj_rollout.rollout(model, data, state0[None], ctrl[None])
+    wall_s = time.perf_counter() - start
+    return wall_s, states[0, :, 1:1 + model.nq]
 
 
 def timed_step_costs() -> list[float]:
@@ -78,7 +81,7 @@ def main() -> None:
         for i in range(args.repeats):
             result = rollout(params=params, q_diag=q, command_xy=COMMANDS[i % len(COMMANDS)], duration_s=2.0)
             walls.append(result.wall_s)
-            raws.append(replay_wall_s(params, result.tau_Nm))
+            raws.append(replay(params, result.tau_Nm)[0])
             solves.append(result.mpc_solve_s)
         ticks = len(result.time_s)
         wall, raw = float(np.median(walls)), float(np.median(raws))

@@ -12,34 +12,15 @@ rounding only). go2.xml sets jacobian="sparse" because of this measurement.
 from __future__ import annotations
 
 import argparse
-import time
 
 import mujoco
 import numpy as np
-from mujoco import rollout as mj_rollout
+from bench_controller import COMMANDS, replay  # bench/ is on sys.path when this script runs
 
 from quad.config import load_params, q_from_set
-from quad.sim.rollout import rollout, standing_robot
+from quad.sim.rollout import rollout
 
-COMMANDS = ((0.5, 0.3), (0.7, 0.0), (0.0, -0.6), (-0.35, 0.3), (0.0, 0.0))
 JACOBIANS = {"dense": mujoco.mjtJacobian.mjJAC_DENSE, "sparse": mujoco.mjtJacobian.mjJAC_SPARSE}
-
-
-def replay(params, tau_Nm: np.ndarray, jacobian: int) -> tuple[float, np.ndarray]:
-    """Open-loop replay of per-tick torques (T, 12) with the given opt.jacobian; (wall s, qpos (T, nq))."""
-    robot, data = standing_robot(params)
-    model = robot.model
-    model.opt.jacobian = jacobian
-    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
-    state0 = np.empty(mujoco.mj_stateSize(model, spec))
-    mujoco.mj_getState(model, data, state0, spec)
-    ctrl = np.zeros((tau_Nm.shape[0], model.nu))
-    ctrl[:, robot.actuator_idx.ravel()] = tau_Nm
-    ctrl = np.repeat(ctrl, params.sim.physics_steps_per_tick, axis=0)
-    start = time.perf_counter()
-    states, _ = mj_rollout.rollout(model, data, state0[None], ctrl[None])
-    wall_s = time.perf_counter() - start
-    return wall_s, states[0, :, 1:1 + model.nq]
 
 
 def main() -> None:
@@ -58,7 +39,7 @@ def main() -> None:
         steps = result.tau_Nm.shape[0] * params.sim.physics_steps_per_tick
         qpos = {}
         for name, jacobian in JACOBIANS.items():
-            wall_s, qpos[name] = replay(params, result.tau_Nm, jacobian)
+            wall_s, qpos[name] = replay(params, result.tau_Nm, jacobian=jacobian)
             walls[name].append(wall_s)
         max_diff = max(max_diff, float(np.max(np.abs(qpos["dense"] - qpos["sparse"]))))
     dense, sparse = (float(np.median(walls[name])) for name in JACOBIANS)
