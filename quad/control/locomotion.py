@@ -152,7 +152,9 @@ class LocomotionController:
             self.reset(obs)
         if self.wbic is not None and obs.M is None:
             raise ValueError("control.stance = wbic needs observations with the mass matrix (observe(whole_body=True))")
-        begin_tick, begin_args, end_tick, end_args = self._kernel_args(obs, tick, v_cmd_W, buf)
+        begin_tick, begin_args, end_tick, end_args, copy_into = self._kernel_args(obs, v_cmd_W, buf)
+        if copy_into is not None:
+            _copy_observation(obs, copy_into)
         begin_tick(tick, *begin_args)
         solved = tick % self.ticks_per_mpc == 0
         if solved:
@@ -162,54 +164,39 @@ class LocomotionController:
             self.wbic.qp_failures += 1
         return solved
 
-    def _kernel_args(self, obs: Observation, tick: int, v_cmd_W: np.ndarray,
-                     buf: TickBuffers) -> tuple[Callable, tuple, Callable, tuple]:
-        """(begin_tick, its arguments less the tick, end_tick, its arguments). They are the same
-        arrays every tick (refilled in place), so the tuples, and the kernels' compiled entry
-        points for their types (quad.control.compiled), are made once per (observation, command,
-        buffers, controller state) objects: a simulator that reuses them saves rebuilding and
-        type-dispatching ~80 arguments a tick."""
+    def _kernel_args(self, obs: Observation, v_cmd_W: np.ndarray,
+                     buf: TickBuffers) -> tuple[Callable, tuple, Callable, tuple, np.ndarray | None]:
+        """(begin_tick_packed, its arguments less the tick, end_tick_packed, its arguments, the buffer
+        to copy ``obs`` into first or None). The kernels take the observation's and the outputs'
+        buffers (quad.control.layout): an observation whose arrays are not the views of its ``flat``
+        (observe_reference, or after dataclasses.replace) is copied every tick into a buffer of the
+        controller's. The tuples, and the kernels' compiled entry points for their types
+        (quad.control.compiled), are made once per (observation, command, buffers, controller
+        state) objects: a simulator that reuses them saves rebuilding ~35 arguments a tick."""
         cached = self._args_cache
         if (cached is not None and cached[0] is obs and cached[1] is v_cmd_W and cached[2] is buf
                 and cached[3] is self.state):
             return cached[4]
-        st, p, gait = self.state, self.params, self.gait
-        begin = (obs.rpy, obs.R_WB, obs.p_base_W, obs.v_base_W, obs.w_W, obs.p_foot_W, self.com_B, v_cmd_W,
-                 st.p_xy_des_W, st.yaw_des_rad, p.mpc.desired_height_m, self._gait_offset_ticks, gait.cycle_ticks,
-                 gait.stance_ticks, st.liftoff_W, st.was_contact, buf.state, buf.reference, buf.com_W, buf.contact,
-                 buf.since_touchdown)
         nv = buf.qdd.size
-        whole = ((obs.M, obs.h, obs.J_foot_W, obs.qvel) if obs.M is not None
-                 else (np.zeros((nv, nv)), np.zeros(nv), np.zeros((4, 3, nv)), np.zeros(nv)))   # jtf: unused
+        if not _packed_buffers(buf):
+            raise ValueError("step_into: buf must come from TickBuffers.empty (its arrays views of buf.flat)")
+        copy_into = None if _packed_observation(obs, nv) else np.zeros(layout.observation_size(nv))
+        obs_flat = obs.flat if copy_into is None else copy_into
+        st, p, gait = self.state, self.params, self.gait
         sw, wb = p.swing, p.stance.wbic
-        end = (self.wbic is not None, buf.state, buf.reference, buf.com_W, buf.contact, buf.since_touchdown,
-               st.forces_W, v_cmd_W, st.p_xy_des_W, obs.R_WB, obs.w_W, obs.q, obs.qd, obs.p_foot_W, obs.v_foot_W,
-               obs.p_hip_W, obs.J_leg_W, obs.J_base_W, obs.tau_bias, *whole, st.liftoff_W, gait.cycle_ticks,
-               gait.stance_ticks, self.tick_s, sw.raibert_gain_s, sw.foothold_max_offset_m, sw.apex_height_m,
-               self.kp_B, self.kd_B, p.stance.kd_N_s_per_m, p.robot.joint_damping_Nms_per_rad, self.torque_limit_Nm,
-               p.mpc.position_error_clamp_m, wb.kp_orientation, wb.kd_orientation, wb.kp_position, wb.kd_position,
-               wb.kp_swing, wb.kd_swing, self._w_floating, wb.weight_reaction_force, self._kp_joint, self._kd_joint,
-               wb.pinv_damping, p.mpc.friction_coefficient, p.mpc.force_z_min_N, p.mpc.force_z_max_N,
-               wb.max_qp_iterations, buf.tau_Nm, buf.forces_W, buf.forces_mpc_W, buf.p_foot_des_W, buf.v_foot_des_W,
-               buf.foothold_W, buf.qd_plan, buf.qdd)
-        if _packed(obs, buf):   # every array a view of its buffer: pass the two buffers instead
-            gains = np.array([self.tick_s, sw.raibert_gain_s, sw.foothold_max_offset_m, sw.apex_height_m,
-                              p.stance.kd_N_s_per_m, p.robot.joint_damping_Nms_per_rad, p.mpc.position_error_clamp_m,
-                              wb.kp_orientation, wb.kd_orientation, wb.kp_position, wb.kd_position, wb.kp_swing,
-                              wb.kd_swing, wb.weight_reaction_force, wb.pinv_damping, p.mpc.friction_coefficient,
-                              p.mpc.force_z_min_N, p.mpc.force_z_max_N], dtype=float)
-            nv = buf.qdd.size
-            begin = (obs.flat, buf.flat, nv, buf.contact, buf.since_touchdown, self.com_B, v_cmd_W, st.p_xy_des_W,
-                     st.yaw_des_rad, p.mpc.desired_height_m, self._gait_offset_ticks, gait.cycle_ticks,
-                     gait.stance_ticks, st.liftoff_W, st.was_contact)
-            end = (self.wbic is not None, obs.flat, buf.flat, nv, buf.contact, buf.since_touchdown, st.forces_W,
-                   v_cmd_W, st.p_xy_des_W, st.liftoff_W, gait.cycle_ticks, gait.stance_ticks, wb.max_qp_iterations,
-                   gains, self.kp_B, self.kd_B, self.torque_limit_Nm, self._w_floating, self._kp_joint, self._kd_joint)
-            kernels = (entry_point(tick_kernel.begin_tick_packed, (tick, *begin)), begin,
-                       entry_point(tick_kernel.end_tick_packed, end), end)
-        else:
-            kernels = (entry_point(tick_kernel.begin_tick, (tick, *begin)), begin,
-                       entry_point(tick_kernel.end_tick, end), end)
+        gains = np.array([self.tick_s, sw.raibert_gain_s, sw.foothold_max_offset_m, sw.apex_height_m,
+                          p.stance.kd_N_s_per_m, p.robot.joint_damping_Nms_per_rad, p.mpc.position_error_clamp_m,
+                          wb.kp_orientation, wb.kd_orientation, wb.kp_position, wb.kd_position, wb.kp_swing,
+                          wb.kd_swing, wb.weight_reaction_force, wb.pinv_damping, p.mpc.friction_coefficient,
+                          p.mpc.force_z_min_N, p.mpc.force_z_max_N], dtype=float)
+        begin = (obs_flat, buf.flat, nv, buf.contact, buf.since_touchdown, self.com_B, v_cmd_W, st.p_xy_des_W,
+                 st.yaw_des_rad, p.mpc.desired_height_m, self._gait_offset_ticks, gait.cycle_ticks,
+                 gait.stance_ticks, st.liftoff_W, st.was_contact)
+        end = (self.wbic is not None, obs_flat, buf.flat, nv, buf.contact, buf.since_touchdown, st.forces_W,
+               v_cmd_W, st.p_xy_des_W, st.liftoff_W, gait.cycle_ticks, gait.stance_ticks, wb.max_qp_iterations,
+               gains, self.kp_B, self.kd_B, self.torque_limit_Nm, self._w_floating, self._kp_joint, self._kd_joint)
+        kernels = (entry_point(tick_kernel.begin_tick_packed, (0, *begin)), begin,
+                   entry_point(tick_kernel.end_tick_packed, end), end, copy_into)
         self._args_cache = (obs, v_cmd_W, buf, self.state, kernels)
         return kernels
 
@@ -263,20 +250,36 @@ class LocomotionController:
                 "contacts": contacts}
 
 
+def _packed_observation(obs: Observation, nv: int) -> bool:
+    """Whether every array of ``obs`` is the view of its ``flat`` buffer that quad.control.layout
+    gives (not so after, say, dataclasses.replace of one field)."""
+    if obs.flat is None or obs.flat.size != layout.observation_size(nv):
+        return False
+    return _views_of(obs, layout.OBSERVATION_FIELDS, layout.observation_views(obs.flat, nv))
+
+
+def _packed_buffers(buf: TickBuffers) -> bool:
+    """Whether every float array of ``buf`` is the view of ``buf.flat`` of quad.control.layout."""
+    return _views_of(buf, layout.TICK_FIELDS, layout.tick_views(buf.flat, buf.qdd.size))
+
+
+def _views_of(obj, names: tuple[str, ...], views: tuple[np.ndarray, ...]) -> bool:
+    return all(getattr(obj, name) is not None and getattr(obj, name).shape == view.shape
+               and getattr(obj, name).__array_interface__["data"][0] == view.__array_interface__["data"][0]
+               for name, view in zip(names, views, strict=True))
+
+
 def _packed(obs: Observation, buf: TickBuffers) -> bool:
-    """Whether every array of ``obs`` and ``buf`` is the view of its ``flat`` buffer that
-    quad.control.layout gives (not so after, say, dataclasses.replace of one field)."""
-    if obs.flat is None:
-        return False
-    nv = buf.qdd.size
-    if obs.flat.size != layout.observation_size(nv):
-        return False
-    pairs = [(getattr(obs, name), view) for name, view in
-             zip(layout.OBSERVATION_FIELDS, layout.observation_views(obs.flat, nv), strict=True)]
-    pairs += [(getattr(buf, name), view) for name, view in
-              zip(layout.TICK_FIELDS, layout.tick_views(buf.flat, nv), strict=True)]
-    return all(a is not None and a.shape == view.shape
-               and a.__array_interface__["data"][0] == view.__array_interface__["data"][0] for a, view in pairs)
+    """Whether the kernels can take ``obs``'s and ``buf``'s buffers as they are (no copy)."""
+    return _packed_observation(obs, buf.qdd.size) and _packed_buffers(buf)
+
+
+def _copy_observation(obs: Observation, flat: np.ndarray) -> None:
+    """Write ``obs`` into ``flat`` in quad.control.layout's layout (fields that are None: zeros)."""
+    nv = FLOATING_BASE_DOF + obs.qd.size
+    for name, view in zip(layout.OBSERVATION_FIELDS, layout.observation_views(flat, nv), strict=True):
+        value = getattr(obs, name)
+        view[...] = 0.0 if value is None else value
 
 
 def reference_leg_control(controller: LocomotionController, obs: Observation, v_cmd_W: np.ndarray,

@@ -306,12 +306,16 @@ def _record(i, state, reference, forces, contact, tau, forces_mpc, foothold, bas
 
 
 class _Log:
-    """Preallocated per-tick arrays, trimmed on a fall."""
+    """Preallocated per-tick arrays, trimmed on a fall. Every tick is appended from the same
+    observation and buffers (refilled in place by the rollout loop), so the arguments of the
+    compiled row copy are made once; the MPC's status and solve time are kept per solve and
+    spread over the ticks at the end (they change only at a solve)."""
 
     def __init__(self, n: int, *, fall_height_m: float, fall_tilt_rad: float):
         self.n = 0
         self.fall_height_m, self.fall_tilt_rad = fall_height_m, fall_tilt_rad
         self._record = None
+        self._record_args: tuple = ()
         self.state = np.zeros((n, 12))
         self.reference = np.zeros((n, 12))
         self.forces = np.zeros((n, 4, 3))
@@ -319,8 +323,6 @@ class _Log:
         self.foothold = np.zeros((n, 4, 3))
         self.base_pos = np.zeros((n, 3))
         self.base_quat = np.zeros((n, 4))
-        self.solve_s_tick = np.zeros(n)
-        self.status_tick: list[str] = []
         self.contact = np.zeros((n, 4), dtype=bool)
         self.tau = np.zeros((n, 12))
         self.q = np.zeros((n, 12))
@@ -328,23 +330,24 @@ class _Log:
         self.p_foot = np.zeros((n, 4, 3))
         self.mpc_tick: list[int] = []
         self.mpc_solve_s: list[float] = []
+        self.mpc_status: list[str] = []
         self.mpc_ok: list[bool] = []
 
     def append(self, obs: Observation, buf: TickBuffers, solved: bool, st: ControllerState,
                base_quat_WB: np.ndarray) -> bool:
         """Log this tick; returns whether the robot has fallen."""
         i = self.n
-        args = (i, self.state, self.reference, self.forces, self.contact, self.tau, self.forces_mpc, self.foothold,
-                self.base_pos, self.base_quat, self.q, self.qd, self.p_foot, obs.flat, buf.flat, buf.qdd.size,
-                buf.contact, base_quat_WB, self.fall_height_m, self.fall_tilt_rad)
         if self._record is None:
-            self._record = entry_point(_record, args)
-        fallen = self._record(*args)
-        self.solve_s_tick[i] = st.last_solve_s
-        self.status_tick.append(st.last_status)
+            self._record_args = (self.state, self.reference, self.forces, self.contact, self.tau, self.forces_mpc,
+                                 self.foothold, self.base_pos, self.base_quat, self.q, self.qd, self.p_foot, obs.flat,
+                                 buf.flat, buf.qdd.size, buf.contact, base_quat_WB, self.fall_height_m,
+                                 self.fall_tilt_rad)
+            self._record = entry_point(_record, (i, *self._record_args))
+        fallen = self._record(i, *self._record_args)
         if solved:
             self.mpc_tick.append(i)
             self.mpc_solve_s.append(st.last_solve_s)
+            self.mpc_status.append(st.last_status)
             self.mpc_ok.append(st.last_ok)
         self.n += 1
         return fallen
@@ -353,13 +356,14 @@ class _Log:
                planned_s: float, wall_s: float, command: np.ndarray) -> RolloutResult:
         n = self.n
         idx = np.array(self.mpc_tick, dtype=int)
+        latest = np.searchsorted(idx, np.arange(n), side="right") - 1   # the last solve at or before each tick
         tick_s = params.sim.control_tick_s
         return RolloutResult(
             time_s=np.arange(n) * tick_s, state=self.state[:n], reference=self.reference[:n],
             forces_W=self.forces[:n], forces_mpc_W=self.forces_mpc[:n], contact=self.contact[:n],
             tau_Nm=self.tau[:n], q=self.q[:n], foothold_W=self.foothold[:n], base_pos_W=self.base_pos[:n],
-            base_quat_WB=self.base_quat[:n], mpc_solve_s_tick=self.solve_s_tick[:n],
-            mpc_status_tick=np.array(self.status_tick), command=command.copy(),
+            base_quat_WB=self.base_quat[:n], mpc_solve_s_tick=np.array(self.mpc_solve_s)[latest],
+            mpc_status_tick=np.array(self.mpc_status)[latest], command=command.copy(),
             qd=self.qd[:n], p_foot_W=self.p_foot[:n], mpc_time_s=idx * tick_s, mpc_state=self.state[idx],
             mpc_reference=self.reference[idx], mpc_solve_s=np.array(self.mpc_solve_s),
             mpc_ok=np.array(self.mpc_ok, dtype=bool), mpc_failures=controller.state.mpc_failures,
