@@ -8,7 +8,9 @@ stages:
     cmd: python stages/controller_report.py params.yaml reports/controller.md reports/controller.json
     deps:
       - stages/controller_report.py
-      - quad/config.py
+      - quad/config/fields.py
+      - quad/config/controller.py
+      - quad/config/load.py
       - quad/control
       - quad/robot
       - quad/sim
@@ -82,7 +84,9 @@ stages:
       - stages/collect.py
       - quad/__init__.py
       - quad/sources.py
-      - quad/config.py
+      - quad/config/fields.py
+      - quad/config/controller.py
+      - quad/config/load.py
       - quad/control
       - quad/robot
       - quad/sim
@@ -159,7 +163,7 @@ stages:
     cmd: python stages/dataset.py params.yaml data/rollouts data/dataset.parquet
     deps:
       - stages/dataset.py
-      - quad/config.py
+      - quad/config
       - quad/metrics.py
       - quad/parallel.py
       - quad/recording/mcap_log.py
@@ -183,7 +187,7 @@ stages:
     cmd: python stages/train.py params.yaml data/dataset.parquet data/model.npz reports/train.json reports/train_loss.csv
     deps:
       - stages/train.py
-      - quad/config.py
+      - quad/config
       - quad/pipeline/surrogate.py
       - quad/pipeline/train.py
       - quad/pipeline/stage.py
@@ -212,7 +216,7 @@ stages:
     cmd: python stages/grid.py params.yaml data/dataset.parquet data/grid.parquet reports/figures/fig1_best_composite.png
     deps:
       - stages/grid.py
-      - quad/config.py
+      - quad/config
       - quad/pipeline/grid.py
       - quad/pipeline/collect.py
       - quad/pipeline/stage.py
@@ -230,7 +234,7 @@ stages:
     cmd: python stages/optimise.py params.yaml data/grid.parquet data/model.npz data/optimised_q.parquet reports/optimise.json
     deps:
       - stages/optimise.py
-      - quad/config.py
+      - quad/config
       - quad/pipeline/optimise.py
       - quad/pipeline/surrogate.py
       - quad/pipeline/collect.py
@@ -259,7 +263,7 @@ stages:
     deps:
       - stages/validate.py
       - quad/__init__.py
-      - quad/config.py
+      - quad/config
       - quad/control
       - quad/robot
       - quad/sim

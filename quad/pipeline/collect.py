@@ -65,8 +65,8 @@ def shard_ranges(rollouts: int, shard_size: int) -> list[range]:
 
 # The sources a shard's content depends on: the sampling, the robot, the controller, the simulation
 # and the MCAP format (paths relative to the quad package; folders mean every file in them).
-SHARD_SOURCES = ("config.py", "sampling.py", "robot", "control", "sim", "recording/mcap_log.py",
-                 "recording/schema.py")
+SHARD_SOURCES = ("config/fields.py", "config/controller.py", "config/load.py", "sampling.py", "robot", "control",
+                 "sim", "recording/mcap_log.py", "recording/schema.py")
 
 
 def code_fingerprint() -> str:

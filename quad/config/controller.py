@@ -1,0 +1,117 @@
+"""The params sections that define what a rollout is: the robot model, the simulation, the controller
+(gait, swing, stance, MPC) and the logging rates. The collect stage depends on this file (dvc.yaml,
+the shard fingerprint); the study's stage sections live in quad/config/study.py."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Literal
+
+from quad.config.fields import param
+
+
+@dataclasses.dataclass(frozen=True)
+class RobotConfig:
+    """The controller's model of the robot (Table I) and what it compensates."""
+
+    mass_kg: float = param("kg", 1.0, 200.0, "single-rigid-body mass of the MPC model")
+    com_B_m: tuple[float, ...] = param("m", -0.5, 0.5, "model COM in the trunk frame", length=3)
+    inertia_B_kgm2: tuple[float, ...] = param("kg m^2", 1e-4, 10.0, "principal inertia about the COM", length=3)
+    joint_damping_Nms_per_rad: float = param(
+        "N m s/rad", 0.0, 20.0, "joint damping fed forward at the planned joint velocity")
+
+
+@dataclasses.dataclass(frozen=True)
+class SimConfig:
+    control_tick_s: float = param("s", 1e-4, 0.01, "controller period; must divide mpc.step_s")
+    physics_steps_per_tick: int = param("-", 1, 20, "MuJoCo steps per control tick")
+    settle_s: float = param("s", 0.0, 5.0, "standing time before t = 0 (not recorded)")
+    fall_height_m: float = param("m", 0.0, 1.0, "a trunk below this height is a fall")
+    fall_tilt_rad: float = param("rad", 0.05, 3.14, "|roll| or |pitch| above this is a fall")
+    initial_joint_noise_rad: float = param("rad", 0.0, 0.2, "std of seeded noise on the initial joint angles")
+
+
+@dataclasses.dataclass(frozen=True)
+class GaitConfig:
+    kind: Literal["trot", "pace", "bound", "stand"] = param("-", doc="named phase-offset pattern")
+    cycle_segments: int = param("MPC steps", 2, 100, "length of one gait cycle")
+    stance_segments: int = param("MPC steps", 1, 100, "stance duration of each foot per cycle")
+
+
+@dataclasses.dataclass(frozen=True)
+class SwingConfig:
+    apex_height_m: float = param("m", 0.0, 0.3, "swing apex above the lift-off height")
+    raibert_gain_s: float = param("s", 0.0, 0.5, "foothold feedback on (v - v_des)")
+    foothold_max_offset_m: float = param("m", 0.0, 0.5, "clamp of the Raibert offset from the hip")
+    kp_B_N_per_m: tuple[float, ...] = param("N/m", 0.0, 1e4, "Cartesian swing stiffness (trunk axes)", length=3)
+    kd_B_Ns_per_m: tuple[float, ...] = param("N s/m", 0.0, 1e3, "Cartesian swing damping (trunk axes)", length=3)
+
+
+@dataclasses.dataclass(frozen=True)
+class WbicConfig:
+    """Whole-body impulse control (quad.control.wbic): task gains, QP weights, joint PD."""
+
+    kp_orientation: float = param("1/s^2", 0.0, 1e4, "body orientation task stiffness")
+    kd_orientation: float = param("1/s", 0.0, 1e3, "body orientation task damping")
+    kp_position: float = param("1/s^2", 0.0, 1e4, "body (COM) position task stiffness")
+    kd_position: float = param("1/s", 0.0, 1e3, "body (COM) position task damping")
+    kp_swing: float = param("1/s^2", 0.0, 1e5, "swing-foot task stiffness")
+    kd_swing: float = param("1/s", 0.0, 1e3, "swing-foot task damping")
+    weight_floating_base: tuple[float, ...] = param(
+        "-", 1e-6, 1e6, "relaxation QP weight on the floating-base acceleration change", length=6)
+    weight_reaction_force: float = param("-", 1e-6, 1e6, "relaxation QP weight on the reaction-force change")
+    kp_joint_Nm_per_rad: tuple[float, ...] = param("N m/rad", 0.0, 500.0, "joint PD (hip, thigh, calf)", length=3)
+    kd_joint_Nms_per_rad: tuple[float, ...] = param("N m s/rad", 0.0, 50.0, "joint PD (hip, thigh, calf)",
+                                                    length=3)
+    pinv_damping: float = param("-", 0.0, 1.0, "damping of the (weighted) pseudo-inverses")
+    max_qp_iterations: int = param("iterations", 1, 1000, "active-set iterations of the relaxation QP")
+
+
+@dataclasses.dataclass(frozen=True)
+class ControlConfig:
+    stance: Literal["jtf", "wbic"] = param(
+        "-", doc="ground-force controller: jtf = tau = J^T R^T f (eq. 14), wbic = whole-body impulse control")
+
+
+@dataclasses.dataclass(frozen=True)
+class StanceConfig:
+    """Gains of the ground-force controllers (the one in use is control.stance)."""
+
+    kd_N_s_per_m: float = param("N s/m", 0.0, 1e3, "light Cartesian damping of stance-foot velocity (jtf)")
+    wbic: WbicConfig
+
+
+@dataclasses.dataclass(frozen=True)
+class OsqpConfig:
+    eps_abs: float = param("-", 1e-9, 1.0)
+    eps_rel: float = param("-", 1e-9, 1.0)
+    rho: float = param("-", 1e-6, 1e6, "initial ADMM step size (the QP is scaled to a unit Hessian diagonal)")
+    max_iter: int = param("-", 1, 100000)
+    adaptive_rho_interval: int = param("iterations", 1, 10000, "fixed (not time-based) so solves are deterministic")
+    scaling: int = param("iterations", 0, 100, "OSQP's Ruiz scaling passes (0: the QP is pre-scaled here)")
+    check_termination: int = param("iterations", 1, 1000, "how often OSQP checks convergence")
+
+
+@dataclasses.dataclass(frozen=True)
+class MpcConfig:
+    horizon_steps: int = param("steps", 1, 100)
+    step_s: float = param("s", 1e-3, 0.2)
+    desired_height_m: float = param("m", 0.1, 0.6, "desired COM height (the MPC state p_z)")
+    friction_coefficient: float = param("-", 0.05, 2.0, "friction pyramid slope")
+    force_z_min_N: float = param("N", 0.0, 1000.0)
+    force_z_max_N: float = param("N", 1.0, 2000.0)
+    r_weight: float = param("1/N^2", 0.0, 1.0, "R = r_weight * I on the forces")
+    position_error_clamp_m: float = param("m", 0.0, 10.0, "reference xy kept within this of the actual xy")
+    osqp: OsqpConfig
+    q_sets: dict[str, dict[str, float]] = param("-", 0.0, 1e6, "named Q diagonals keyed by state element")
+
+
+@dataclasses.dataclass(frozen=True)
+class RecordingConfig:
+    """MCAP logging rates (in control ticks between logged steps)."""
+
+    collection_every_ticks: int = param("ticks", 1, 10000, "collections: default one MPC step (13)")
+    single_run_every_ticks: int = param("ticks", 1, 10000, "quad sim --mcap/--rrd: default every tick")
+    foxglove_in_collections: bool = param("-", doc="write Foxglove transform/arrow channels in collection shards")
+
+

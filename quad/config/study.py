@@ -1,0 +1,100 @@
+"""The params sections of the study's stages (controller_report, collect, dataset, train, grid, optimise,
+validate): how many rollouts, which seeds, how the network is trained and Q optimised. Editing this file
+does not change what a rollout is."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Literal
+
+from quad.config.fields import param
+
+
+@dataclasses.dataclass(frozen=True)
+class ControllerReportConfig:
+    """The `controller_report` stage: walk a command grid with named Q sets and both controllers."""
+
+    q_sets: tuple[str, ...] = param("-", doc="names in mpc.q_sets")
+    stance_kinds: tuple[str, ...] = param("-", doc="ground-force controllers to compare (jtf, wbic)")
+    duration_s: float = param("s", 0.5, 120.0, "rollout length (rounded to whole gait cycles)")
+    vx_mps: tuple[float, ...] = param("m/s", -2.0, 2.0, "grid of commanded vx")
+    vy_mps: tuple[float, ...] = param("m/s", -2.0, 2.0, "grid of commanded vy")
+    workers: int = param("processes", 0, 256, "0: one per core")
+
+
+@dataclasses.dataclass(frozen=True)
+class CollectConfig:
+    """Stage `collect` (§IV-A): random Q and commands, simulated, logged to MCAP shards."""
+
+    rollouts: int = param("rollouts", 1, 10_000_000, "how many rollouts (the paper: 45,000)")
+    duration_s: float = param("s", 0.1, 120.0, "rollout length, rounded to whole gait cycles")
+    seed: int = param("-", 0, 2**31 - 1, "rollout i draws its Q and command from a generator seeded by (seed, i)")
+    q_range: tuple[float, ...] = param("-", 1e-6, 1e6, "Q_ii ~ U[lo, hi]", length=2)
+    vx_range_mps: tuple[float, ...] = param("m/s", -3.0, 3.0, "commanded vx ~ U[lo, hi]", length=2)
+    vy_range_mps: tuple[float, ...] = param("m/s", -3.0, 3.0, "commanded vy ~ U[lo, hi]", length=2)
+    shard_size: int = param("rollouts", 1, 100_000, "rollouts per MCAP shard (the unit of work and of resume)")
+    executor: Literal["local", "ray"] = param("-", doc="local process pool or a Ray cluster")
+    workers: int = param("processes", 0, 4096, "local: worker processes, 0 = one per core; ray: 0 = all CPUs")
+    ray_address: str = param("-", doc="'' starts a local Ray; 'auto' or 'ray://HOST:PORT' joins a cluster")
+    max_in_flight_per_worker: int = param("shards", 1, 64, "backpressure: shards submitted ahead per worker")
+    max_retries: int = param("attempts", 0, 100, "retries of a shard whose worker died")
+
+
+@dataclasses.dataclass(frozen=True)
+class DatasetConfig:
+    """Stage `dataset` (§IV-B): error norms per rollout, read from the MCAP logs, and the split."""
+
+    seed: int = param("-", 0, 2**31 - 1, "seed of the train/val/test split (by rollout)")
+    val_fraction: float = param("-", 0.0, 0.5, "share of rollouts in the validation split")
+    test_fraction: float = param("-", 0.0, 0.5, "share of rollouts in the test split")
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    """Stage `train` (§III-A, §IV-C): the FCNN (Q, x_des) -> 12 norms + composite."""
+
+    hidden_layers: int = param("layers", 1, 32, "fully connected ReLU layers (the paper: 4)")
+    hidden_units: int = param("units", 1, 8192, "units per hidden layer (the paper: 256)")
+    learning_rate: float = param("-", 1e-7, 1.0, "Adam step size")
+    weight_decay: float = param("-", 0.0, 1.0, "Adam L2 weight decay")
+    batch_size: int = param("samples", 1, 1_000_000, "minibatch size")
+    max_epochs: int = param("epochs", 1, 100_000, "upper bound on training epochs")
+    patience: int = param("epochs", 1, 100_000, "early stopping: epochs without a better validation loss")
+    seed: int = param("-", 0, 2**31 - 1, "initial weights and minibatch order")
+    threads: int = param("threads", 1, 256, "torch CPU threads (fixed, so that the weights are reproducible)")
+    include_fallen: bool = param("-", doc="train on fallen rollouts too (their norms hold the last state)")
+
+
+@dataclasses.dataclass(frozen=True)
+class GridConfig:
+    """Stage `grid` (§IV-D): velocity nodes, each rollout at its nearest node, the best per node."""
+
+    step_mps: float = param("m/s", 0.01, 2.0, "node spacing on both axes")
+    vx_range_mps: tuple[float, ...] = param("m/s", -3.0, 3.0, "first and last node in vx", length=2)
+    vy_range_mps: tuple[float, ...] = param("m/s", -3.0, 3.0, "first and last node in vy", length=2)
+
+
+@dataclasses.dataclass(frozen=True)
+class OptimiseConfig:
+    """Stage `optimise` (§IV-E): Q per node by gradient descent through the frozen network."""
+
+    objective: Literal["match_best", "composite"] = param(
+        "-", doc="match_best: predicted norms -> the node's best norms (the paper); composite: minimise it")
+    initial_q_set: str = param("-", doc="name in mpc.q_sets: the constant Q every node starts from")
+    iterations: int = param("steps", 1, 1_000_000, "Adam steps on log Q")
+    learning_rate: float = param("-", 1e-6, 10.0, "Adam step size on log Q")
+    smoothness_weight: float = param("-", 0.0, 1e6, "penalty on squared log-Q differences of neighbouring nodes")
+    q_range: tuple[float, ...] = param("-", 1e-6, 1e6, "Q kept inside [lo, hi] (the sampled domain)", length=2)
+
+
+@dataclasses.dataclass(frozen=True)
+class ValidateConfig:
+    """Stage `validate` (§IV-F): optimised Q against the baselines, in simulation."""
+
+    duration_s: float = param("s", 0.1, 120.0, "rollout length (that of collect, so norms compare)")
+    baselines: tuple[str, ...] = param("-", doc="names in mpc.q_sets (the paper's: manual)")
+    paper_nodes_vx_mps: tuple[float, ...] = param("m/s", -3.0, 3.0, "vx of the paper's validation commands")
+    paper_nodes_vy_mps: tuple[float, ...] = param("m/s", -3.0, 3.0, "vy of the paper's validation commands")
+    workers: int = param("processes", 0, 4096, "0: one per core")
+
+

@@ -1,0 +1,99 @@
+"""The whole params tree (one field per section of params.yaml) and the checks across sections."""
+
+from __future__ import annotations
+
+import dataclasses
+
+from quad.config.controller import (
+    ControlConfig,
+    GaitConfig,
+    MpcConfig,
+    RecordingConfig,
+    RobotConfig,
+    SimConfig,
+    StanceConfig,
+    SwingConfig,
+)
+from quad.config.fields import ConfigError
+from quad.config.study import (
+    CollectConfig,
+    ControllerReportConfig,
+    DatasetConfig,
+    GridConfig,
+    OptimiseConfig,
+    TrainConfig,
+    ValidateConfig,
+)
+
+
+@dataclasses.dataclass(frozen=True)
+class Params:
+    robot: RobotConfig
+    sim: SimConfig
+    control: ControlConfig
+    gait: GaitConfig
+    swing: SwingConfig
+    stance: StanceConfig
+    mpc: MpcConfig
+    recording: RecordingConfig
+    controller_report: ControllerReportConfig
+    collect: CollectConfig
+    dataset: DatasetConfig
+    train: TrainConfig
+    grid: GridConfig
+    optimise: OptimiseConfig
+    validate: ValidateConfig
+
+    @property
+    def ticks_per_mpc(self) -> int:
+        return round(self.mpc.step_s / self.sim.control_tick_s)
+
+    def with_stance(self, kind: str) -> Params:
+        """The same params with another ground-force controller (jtf or wbic)."""
+        return dataclasses.replace(self, control=dataclasses.replace(self.control, stance=kind))
+
+
+
+def check_cross_fields(p: Params) -> None:
+    ratio = p.mpc.step_s / p.sim.control_tick_s
+    if abs(ratio - round(ratio)) > 1e-9 * ratio or round(ratio) < 1:
+        raise ConfigError(
+            f"sim.control_tick_s: {p.sim.control_tick_s!r} does not divide mpc.step_s = {p.mpc.step_s!r} "
+            f"into a whole number of ticks (ratio {ratio:.6f})")
+    if p.gait.stance_segments > p.gait.cycle_segments:
+        raise ConfigError(
+            f"gait.stance_segments: {p.gait.stance_segments} exceeds gait.cycle_segments = {p.gait.cycle_segments}")
+    for name in p.controller_report.q_sets:
+        if name not in p.mpc.q_sets:
+            raise ConfigError(f"controller_report.q_sets: {name!r} is not in mpc.q_sets ({sorted(p.mpc.q_sets)})")
+    for kind in p.controller_report.stance_kinds:
+        if kind not in ("jtf", "wbic"):
+            raise ConfigError(f"controller_report.stance_kinds: {kind!r} is not one of ['jtf', 'wbic']")
+    for key, (lo, hi) in (("collect.q_range", p.collect.q_range), ("collect.vx_range_mps", p.collect.vx_range_mps),
+                          ("collect.vy_range_mps", p.collect.vy_range_mps), ("grid.vx_range_mps", p.grid.vx_range_mps),
+                          ("grid.vy_range_mps", p.grid.vy_range_mps), ("optimise.q_range", p.optimise.q_range)):
+        if lo >= hi:
+            raise ConfigError(f"{key}: [{lo!r}, {hi!r}] is empty (lo must be below hi)")
+    for key, (lo, hi) in (("grid.vx_range_mps", p.grid.vx_range_mps), ("grid.vy_range_mps", p.grid.vy_range_mps)):
+        steps = (hi - lo) / p.grid.step_mps
+        if abs(steps - round(steps)) > 1e-6:
+            raise ConfigError(f"{key}: [{lo!r}, {hi!r}] is not a whole number of grid.step_mps = {p.grid.step_mps!r} "
+                              f"({steps:.4f} steps)")
+    if p.dataset.val_fraction + p.dataset.test_fraction >= 1.0:
+        raise ConfigError(f"dataset.val_fraction + dataset.test_fraction: {p.dataset.val_fraction!r} + "
+                          f"{p.dataset.test_fraction!r} leaves no training rollouts")
+    if p.ticks_per_mpc % p.recording.collection_every_ticks:
+        raise ConfigError(f"recording.collection_every_ticks: {p.recording.collection_every_ticks} does not divide "
+                          f"the {p.ticks_per_mpc} ticks of an MPC step (the norms are taken at the MPC step)")
+    for key, names in (("validate.baselines", p.validate.baselines), ("optimise.initial_q_set",
+                                                                       (p.optimise.initial_q_set,))):
+        for name in names:
+            if name not in p.mpc.q_sets:
+                raise ConfigError(f"{key}: {name!r} is not in mpc.q_sets ({sorted(p.mpc.q_sets)})")
+    if len(p.validate.paper_nodes_vx_mps) != len(p.validate.paper_nodes_vy_mps):
+        raise ConfigError(f"validate.paper_nodes_vy_mps: {len(p.validate.paper_nodes_vy_mps)} values for "
+                          f"{len(p.validate.paper_nodes_vx_mps)} in validate.paper_nodes_vx_mps")
+    if p.mpc.force_z_min_N >= p.mpc.force_z_max_N:
+        raise ConfigError(
+            f"mpc.force_z_min_N: {p.mpc.force_z_min_N!r} must be below mpc.force_z_max_N = {p.mpc.force_z_max_N!r}")
+
