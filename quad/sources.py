@@ -1,4 +1,4 @@
-"""A hash of some of the package's source files: what a cached or collected artefact was made by."""
+"""A hash of some of the package's source files, and the source lists of the collect stage (declared once)."""
 
 from __future__ import annotations
 
@@ -18,3 +18,16 @@ def source_digest(rel_paths: tuple[str, ...], *, package: Path = PACKAGE, suffix
         for f in files:
             digest.update(f.relative_to(package).as_posix().encode() + b"\0" + f.read_bytes())
     return digest.hexdigest()[:16]
+
+
+# What a collected rollout's content depends on (paths relative to the quad package; a folder
+# means every .py/.xml file in it): the config of what a rollout is, the robot, the controller,
+# the simulation and the MCAP format. Its hash is in every rollout's fingerprint.
+ROLLOUT_SOURCES = ("config/fields.py", "config/controller.py", "config/load.py", "robot", "control", "sim",
+                   "recording/mcap_log.py", "recording/schema.py", "pipeline/rollout_jobs.py")
+# What the collect stage runs besides: the sampling, the executors and the shard driver. These do
+# not change a rollout of a given job; they decide which jobs there are and how they are stored.
+COLLECT_DRIVER_SOURCES = ("__init__.py", "sources.py", "sampling.py", "parallel.py", "pipeline/io.py",
+                          "pipeline/lock.py", "pipeline/shards.py", "pipeline/collect.py", "pipeline/stage.py")
+# dvc.yaml's collect deps, exactly (tests/test_sources.py checks it): the stage script and both lists.
+COLLECT_DEPS = ("stages/collect.py", *(f"quad/{p}" for p in (*ROLLOUT_SOURCES, *COLLECT_DRIVER_SOURCES)))

@@ -1,29 +1,24 @@
-"""DVC stage `collect`: simulate the missing shards, rebuild the rollout index, write the summary.
+"""DVC stage `collect`: simulate the missing shards in the work folder, assemble the output folder,
+write the summary (deterministic) and the run report (measurements).
 
-    python stages/collect.py PARAMS OUT_DIR SUMMARY_JSON
+    python stages/collect.py PARAMS OUT_DIR WORK_ROOT SUMMARY_JSON RUN_JSON
 """
 
 import dataclasses
 import json
 import sys
 
-from quad.config import ConfigError, load_params
-from quad.pipeline.collect import CollectionError, collect
+from quad.config import load_params
+from quad.pipeline.collect import collect
 from quad.pipeline.io import write_text_atomic
+from quad.pipeline.stage import run_stage
 
 
-def main(params_path: str, out_dir: str, summary_json: str) -> int:
-    try:
-        params = load_params(params_path)
-        summary = collect(params, out_dir)
-    except (ConfigError, CollectionError) as exc:
-        print(f"collect: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        return 130
+def main(params_path: str, out_dir: str, work_root: str, summary_json: str, run_json: str) -> None:
+    summary, run = collect(load_params(params_path), out_dir, work_root=work_root)
     write_text_atomic(summary_json, json.dumps(dataclasses.asdict(summary), indent=2) + "\n")
-    return 0
+    write_text_atomic(run_json, json.dumps(dataclasses.asdict(run), indent=2) + "\n")
 
 
 if __name__ == "__main__":
-    sys.exit(main(*sys.argv[1:]))
+    sys.exit(run_stage("collect", main, __doc__))

@@ -27,7 +27,8 @@ import polars as pl
 from quad.config import STATE_NAMES, Params
 from quad.metrics import composite_norm, error_norms
 from quad.parallel import ExecutorSpec, run_tasks
-from quad.pipeline.collect import INDEX_NAME, Q_COLUMNS
+from quad.pipeline.rollout_jobs import Q_COLUMNS, rollout_fingerprint
+from quad.pipeline.shards import INDEX_NAME
 from quad.recording.mcap_log import read_shard
 
 DESIRED_COLUMNS = tuple(f"d_{name}" for name in STATE_NAMES)
@@ -59,36 +60,42 @@ def held_norms(state: np.ndarray, reference: np.ndarray, planned_steps: int) -> 
 
 @dataclasses.dataclass(frozen=True)
 class ShardJob:
+    """One shard to read: its rows of the index (rollouts with steps), as dicts."""
+
     path: Path
     params: Params
+    fingerprint: str
+    rows: tuple[dict, ...]
 
 
 def shard_rows(job: ShardJob) -> list[dict]:
-    """Dataset rows of one shard's rollouts with steps (worker function)."""
+    """Dataset rows of one shard's rollouts with steps (worker function). Q, the command and
+    the planned window come from the index; the steps from the shard, whose metadata must
+    carry the current fingerprint."""
     params = job.params
     metas, arrays = read_shard(job.path, fields=("time_s", "state", "reference"))
     per_mpc = params.ticks_per_mpc // params.recording.collection_every_ticks
-    rows = []
-    for rid in sorted(arrays):
-        meta = metas[rid]
-        every = int(meta["every_ticks"])
-        if every != params.recording.collection_every_ticks:
-            raise ValueError(
-                f"{job.path}: rollout {rid} logged every {every} ticks, params say "
-                f"{params.recording.collection_every_ticks}"
-            )
+    out = []
+    for index_row in job.rows:
+        rid = index_row["rollout_id"]
+        meta = metas.get(rid, {})
+        if meta.get("fingerprint") != job.fingerprint:
+            raise ValueError(f"{job.path}: rollout {rid} was simulated under other parameters or code (fingerprint "
+                             f"{meta.get('fingerprint')} != {job.fingerprint}); rerun the collect stage")
+        if rid not in arrays:
+            raise ValueError(f"{job.path}: rollout {rid} is in the index but has no steps in its shard")
         a = arrays[rid]
         state, reference = a["state"][::per_mpc], a["reference"][::per_mpc]
-        planned = round(float(meta["planned_duration_s"]) / params.mpc.step_s)
+        planned = round(float(index_row["planned_duration_s"]) / params.mpc.step_s)
         norms = held_norms(state, reference, planned)
-        vx, vy = (float(v) for v in meta["command"])
-        row = {"rollout_id": rid, "status": meta["status"], "fell": bool(meta["fell"]), "samples": state.shape[0]}
-        row.update({c: float(meta["q"][n]) for c, n in zip(Q_COLUMNS, STATE_NAMES, strict=True)})
-        row.update(dict(zip(DESIRED_COLUMNS, desired_state(params, vx, vy).tolist(), strict=True)))
+        row = {"rollout_id": rid, "status": index_row["status"], "fell": bool(index_row["fell"]),
+               "samples": state.shape[0], **{c: float(index_row[c]) for c in Q_COLUMNS}}
+        row.update(dict(zip(DESIRED_COLUMNS, desired_state(params, index_row["vx"], index_row["vy"]).tolist(),
+                            strict=True)))
         row.update(dict(zip(NORM_COLUMNS[:12], norms.tolist(), strict=True)))
         row["e_composite"] = composite_norm(norms)
-        rows.append(row)
-    return rows
+        out.append(row)
+    return out
 
 
 def split_labels(rollout_ids: np.ndarray, *, seed: int, val_fraction: float, test_fraction: float) -> list[str]:
@@ -112,20 +119,25 @@ def build_dataset(params: Params, rollouts_dir: str | Path, *, workers: int = 0)
     if not index_path.exists():
         raise FileNotFoundError(f"{index_path}: no rollout index (run the collect stage first)")
     index = pl.read_parquet(index_path)
-    shards = sorted(index["shard"].unique().to_list())
-    jobs = [ShardJob(rollouts_dir / name, params) for name in shards]
+    fp = rollout_fingerprint(params)
+    every = params.recording.collection_every_ticks
+    for column, want in (("fingerprint", fp), ("every_ticks", every)):
+        if column not in index.columns:
+            raise ValueError(f"{index_path}: no {column} column (written by older code); rerun the collect stage")
+        other = index.filter(pl.col(column) != want)
+        if other.height:
+            raise ValueError(f"{index_path}: {other.height} of {index.height} rollouts have {column} "
+                             f"{other[column][0]}, the current params and code give {want}; rerun the collect stage")
+    stepped = index.filter(pl.col("status") != "error").sort("rollout_id")
+    if stepped.height == 0:
+        raise ValueError(f"{rollouts_dir}: no rollout with steps to learn from")
+    jobs = [ShardJob(rollouts_dir / name, params, fp, tuple(group.to_dicts()))
+            for (name,), group in sorted(stepped.group_by("shard"), key=lambda g: g[0])]
     results: dict[int, list[dict]] = {}
     run_tasks(
         shard_rows, jobs, ExecutorSpec(kind="local", workers=workers), lambda i, rows: results.__setitem__(i, rows)
     )
-    rows = [row for i in range(len(jobs)) for row in results[i]]
-    if not rows:
-        raise ValueError(f"{rollouts_dir}: no rollout with steps to learn from")
-    frame = pl.DataFrame(rows).sort("rollout_id")
-    expected = set(index.filter(pl.col("status") != "error")["rollout_id"].to_list())
-    if set(frame["rollout_id"].to_list()) != expected:
-        missing = sorted(expected - set(frame["rollout_id"].to_list()))[:5]
-        raise ValueError(f"{rollouts_dir}: rollouts {missing} are in the index but have no steps in their shard")
+    frame = pl.DataFrame([row for i in range(len(jobs)) for row in results[i]]).sort("rollout_id")
     d = params.dataset
     split = split_labels(
         frame["rollout_id"].to_numpy(), seed=d.seed, val_fraction=d.val_fraction, test_fraction=d.test_fraction

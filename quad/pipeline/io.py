@@ -9,10 +9,10 @@ PARTIAL_SUFFIX = ".partial"
 
 
 def write_bytes_atomic(path: str | Path, data: bytes) -> None:
-    """Write to ``PATH.partial``, fsync, rename over PATH."""
+    """Write to ``PATH.<pid>.partial`` (a name only this process uses), fsync, rename over PATH."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + PARTIAL_SUFFIX)
+    tmp = path.with_name(f"{path.name}.{os.getpid()}{PARTIAL_SUFFIX}")
     with open(tmp, "wb") as f:
         f.write(data)
         f.flush()
@@ -28,6 +28,6 @@ def write_parquet_atomic(frame, path: str | Path) -> None:
     """A polars DataFrame as Parquet, written under a temporary name and renamed."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + PARTIAL_SUFFIX)
+    tmp = path.with_name(f"{path.name}.{os.getpid()}{PARTIAL_SUFFIX}")
     frame.write_parquet(tmp)
     tmp.replace(path)

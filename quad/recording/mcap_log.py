@@ -14,8 +14,9 @@ status, fell, params hash, stance controller, logging rate, ...). Log times are 
 since the rollout's start. Channels are per rollout, so reading one rollout touches only the
 chunks that hold its messages.
 
-Crash safety: a shard is written to ``NAME.partial`` and renamed to ``NAME`` by ``close()``;
-a file that is truncated or has a corrupted byte raises :class:`RecordingError` naming it.
+Crash safety: a shard is written to ``NAME.<pid>.partial`` (a name only its writer uses) and
+renamed to ``NAME`` by ``close()``; a file that is truncated or has a corrupted byte raises
+:class:`RecordingError` naming it.
 """
 
 from __future__ import annotations
@@ -34,8 +35,8 @@ from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 
 from quad.config import LEG_NAMES
+from quad.recording.schema import FIELD_DTYPES, FIELD_NAMES, STEP_SHAPES, VECTOR_FIELDS, rollout_step_class
 from quad.recording.schema import file_descriptor_set as _fds
-from quad.recording.schema import rollout_step_class
 
 ARROW_M_PER_N = 0.004
 PARTIAL_SUFFIX = ".partial"
@@ -45,33 +46,20 @@ class RecordingError(RuntimeError):
     """A log that cannot be read as a whole (truncated, corrupt, or missing what was asked)."""
 
 
-@dataclasses.dataclass(frozen=True)
-class LoggedRollout:
-    """One rollout at its logging rate: K steps. Arrays as in :class:`quad.sim.rollout.RolloutResult`
-    at the logged ticks; meta: the metadata record (strings decoded from JSON)."""
-
-    time_s: np.ndarray
-    state: np.ndarray
-    reference: np.ndarray
-    forces_W: np.ndarray
-    forces_mpc_W: np.ndarray
-    contact: np.ndarray
-    q: np.ndarray
-    qd: np.ndarray
-    tau_Nm: np.ndarray
-    p_foot_W: np.ndarray
-    foothold_W: np.ndarray
-    command: np.ndarray
-    mpc_solve_s: np.ndarray
-    mpc_status: np.ndarray
-    base_pos_W: np.ndarray
-    base_quat_WB: np.ndarray
-    meta: dict
+LoggedRollout = dataclasses.make_dataclass(
+    "LoggedRollout", [*((name, np.ndarray) for name in FIELD_NAMES), ("meta", dict)], frozen=True)
+LoggedRollout.__doc__ = """One rollout at its logging rate: K steps, one array per field of
+quad.recording.schema.FIELDS, shaped (K, *shape); meta: the metadata record (strings decoded
+from JSON)."""
+LoggedRollout.__module__ = __name__
+ARRAY_FIELDS = FIELD_NAMES
+# RolloutResult attributes whose name differs from the logged field's (the rest share the name)
+_RESULT_NAMES = {"mpc_solve_s": "mpc_solve_s_tick", "mpc_status": "mpc_status_tick"}
 
 
-ARRAY_FIELDS = tuple(f.name for f in dataclasses.fields(LoggedRollout) if f.name != "meta")
-STEP_VECTORS = ("state", "reference", "forces_W", "forces_mpc_W", "contact", "q", "qd", "tau_Nm", "p_foot_W",
-                "foothold_W", "command", "base_pos_W", "base_quat_WB")
+def partial_name(path: Path) -> Path:
+    """The temporary name only this process writes: ``NAME.<pid>.partial``."""
+    return path.with_name(f"{path.name}.{os.getpid()}{PARTIAL_SUFFIX}")
 
 
 def from_result(result, *, every_ticks: int, meta: dict) -> LoggedRollout:
@@ -81,14 +69,9 @@ def from_result(result, *, every_ticks: int, meta: dict) -> LoggedRollout:
     """
     meta = {"stance": result.stance, "every_ticks": every_ticks, **meta}
     idx = np.arange(0, len(result.time_s), every_ticks)
-    k = idx.size
-    return LoggedRollout(
-        time_s=result.time_s[idx], state=result.state[idx], reference=result.reference[idx],
-        forces_W=result.forces_W[idx], forces_mpc_W=result.forces_mpc_W[idx], contact=result.contact[idx],
-        q=result.q[idx], qd=result.qd[idx], tau_Nm=result.tau_Nm[idx], p_foot_W=result.p_foot_W[idx],
-        foothold_W=result.foothold_W[idx], command=np.tile(result.command, (k, 1)),
-        mpc_solve_s=result.mpc_solve_s_tick[idx], mpc_status=result.mpc_status_tick[idx],
-        base_pos_W=result.base_pos_W[idx], base_quat_WB=result.base_quat_WB[idx], meta=meta)
+    arrays = {name: getattr(result, _RESULT_NAMES.get(name, name))[idx] for name in FIELD_NAMES if name != "command"}
+    arrays["command"] = np.tile(result.command, (idx.size, 1))
+    return LoggedRollout(**arrays, meta=meta)
 
 
 class ShardWriter:
@@ -103,7 +86,7 @@ class ShardWriter:
         self.foxglove = foxglove
         if self.path.exists():
             raise FileExistsError(f"{self.path}: exists; a shard is never overwritten")
-        self.partial = self.path.with_name(self.path.name + PARTIAL_SUFFIX)
+        self.partial = partial_name(self.path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._file = open(self.partial, "wb")  # noqa: SIM115 (closed in close/abort)
         self._writer = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD,
@@ -131,12 +114,12 @@ class ShardWriter:
             for kind, cls in kinds[:3 if self.foxglove else 1]}
         frame = f"r{rollout_id}"
         k_steps = log.time_s.size
-        vectors = {name: getattr(log, name).reshape(k_steps, -1).tolist() for name in STEP_VECTORS}
+        vectors = {name: getattr(log, name).reshape(k_steps, -1).tolist() for name in VECTOR_FIELDS}
         times_ns = np.round(log.time_s * 1e9).astype(np.int64).tolist()
         for k in range(k_steps):
             t_ns = times_ns[k]
             step = step_cls(time_s=float(log.time_s[k]), mpc_solve_s=float(log.mpc_solve_s[k]),
-                            mpc_status=str(log.mpc_status[k]), **{name: vectors[name][k] for name in STEP_VECTORS})
+                            mpc_status=str(log.mpc_status[k]), **{name: vectors[name][k] for name in VECTOR_FIELDS})
             self._writer.add_message(channels["step"], log_time=t_ns, publish_time=t_ns,
                                      data=step.SerializeToString())
             if not self.foxglove:
@@ -244,8 +227,8 @@ def _quat_x_to(d: np.ndarray) -> tuple[float, float, float, float]:
 
 def _open(path: Path):
     if not path.exists():
-        partial = path.with_name(path.name + PARTIAL_SUFFIX)
-        hint = f" (an unfinished {partial.name} exists: the writer did not finish)" if partial.exists() else ""
+        partials = sorted(path.parent.glob(f"{path.name}.*{PARTIAL_SUFFIX}"))
+        hint = f" (an unfinished {partials[0].name} exists: the writer did not finish)" if partials else ""
         raise RecordingError(f"{path}: no such log{hint}")
     f = open(path, "rb")  # noqa: SIM115 (closed by the callers' context)
     try:
@@ -300,18 +283,11 @@ def read_rollout(path: str | Path, rollout_id: int) -> LoggedRollout:
     k = len(rows["time_s"])
     if k == 0:
         raise RecordingError(f"{path}: rollout {rollout_id} has no steps")
-    shapes = {"state": (12,), "reference": (12,), "forces_W": (4, 3), "forces_mpc_W": (4, 3), "contact": (4,),
-              "q": (12,), "qd": (12,), "tau_Nm": (12,), "p_foot_W": (4, 3), "foothold_W": (4, 3), "command": (2,),
-              "base_pos_W": (3,), "base_quat_WB": (4,)}
     arrays = {}
     for name in ARRAY_FIELDS:
-        if name in shapes:
-            dtype = bool if name == "contact" else float
-            arrays[name] = np.array([list(v) for v in rows[name]], dtype=dtype).reshape((k, *shapes[name]))
-        elif name == "mpc_status":
-            arrays[name] = np.array(rows[name], dtype=str)
-        else:
-            arrays[name] = np.array(rows[name], dtype=float)
+        dtype, shape = FIELD_DTYPES[name], STEP_SHAPES[name]
+        values = [list(v) for v in rows[name]] if shape else rows[name]
+        arrays[name] = np.array(values, dtype=dtype).reshape((k, *shape))
     return LoggedRollout(**arrays, meta=metas[rollout_id])
 
 

@@ -31,25 +31,31 @@ import functools
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 
 _D, _F = descriptor_pb2.FieldDescriptorProto.TYPE_DOUBLE, descriptor_pb2.FieldDescriptorProto.TYPE_FLOAT
-FIELDS: tuple[tuple[str, int, bool], ...] = (
-    # name, protobuf type, repeated
-    ("time_s", _D, False),
-    ("state", _D, True),
-    ("reference", _D, True),
-    ("forces_W", _F, True),
-    ("forces_mpc_W", _F, True),
-    ("contact", descriptor_pb2.FieldDescriptorProto.TYPE_BOOL, True),
-    ("q", _F, True),
-    ("qd", _F, True),
-    ("tau_Nm", _F, True),
-    ("p_foot_W", _F, True),
-    ("foothold_W", _F, True),
-    ("command", _D, True),
-    ("mpc_solve_s", _D, False),
-    ("mpc_status", descriptor_pb2.FieldDescriptorProto.TYPE_STRING, False),
-    ("base_pos_W", _F, True),
-    ("base_quat_WB", _F, True),
+_B, _S = descriptor_pb2.FieldDescriptorProto.TYPE_BOOL, descriptor_pb2.FieldDescriptorProto.TYPE_STRING
+# The one list of per-step fields: the protobuf message, LoggedRollout's arrays and the readers'
+# shapes are all derived from it. name, protobuf type, shape of one step (() = a scalar field).
+FIELDS: tuple[tuple[str, int, tuple[int, ...]], ...] = (
+    ("time_s", _D, ()),
+    ("state", _D, (12,)),
+    ("reference", _D, (12,)),
+    ("forces_W", _F, (4, 3)),
+    ("forces_mpc_W", _F, (4, 3)),
+    ("contact", _B, (4,)),
+    ("q", _F, (12,)),
+    ("qd", _F, (12,)),
+    ("tau_Nm", _F, (12,)),
+    ("p_foot_W", _F, (4, 3)),
+    ("foothold_W", _F, (4, 3)),
+    ("command", _D, (2,)),
+    ("mpc_solve_s", _D, ()),
+    ("mpc_status", _S, ()),
+    ("base_pos_W", _F, (3,)),
+    ("base_quat_WB", _F, (4,)),
 )
+FIELD_NAMES = tuple(name for name, _, _ in FIELDS)
+STEP_SHAPES = {name: shape for name, _, shape in FIELDS}
+VECTOR_FIELDS = tuple(name for name, _, shape in FIELDS if shape)
+FIELD_DTYPES = {name: (bool if kind == _B else str if kind == _S else float) for name, kind, _ in FIELDS}
 SINGLE_PRECISION = tuple(name for name, kind, _ in FIELDS if kind == _F)
 MESSAGE_NAME = "quad.RolloutStep"
 
@@ -59,8 +65,8 @@ def rollout_step_class() -> type:
     """The generated message class for quad.RolloutStep."""
     file = descriptor_pb2.FileDescriptorProto(name="quad/rollout_step.proto", package="quad", syntax="proto3")
     msg = file.message_type.add(name="RolloutStep")
-    for number, (name, kind, repeated) in enumerate(FIELDS, start=1):
-        label = (descriptor_pb2.FieldDescriptorProto.LABEL_REPEATED if repeated
+    for number, (name, kind, shape) in enumerate(FIELDS, start=1):
+        label = (descriptor_pb2.FieldDescriptorProto.LABEL_REPEATED if shape
                  else descriptor_pb2.FieldDescriptorProto.LABEL_OPTIONAL)
         msg.field.add(name=name, number=number, type=kind, label=label)
     pool = descriptor_pool.DescriptorPool()
