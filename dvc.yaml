@@ -79,22 +79,30 @@ stages:
           cache: false
 
   collect:
-    cmd: python stages/collect.py params.yaml data/rollouts reports/collect.json
-    deps:
+    # data/rollouts is assembled from the untracked work folder data/.collect-work/<key>/ (key: what a
+    # rollout is, quad.pipeline.collect.work_key), which keeps every simulated shard across experiments
+    # and interruptions; data/rollouts itself is an ordinary cached output (restored by dvc checkout).
+    cmd: python stages/collect.py params.yaml data/rollouts data/.collect-work reports/collect.json reports/collect_run.json
+    deps:  # = quad.sources.COLLECT_DEPS (tests/test_sources.py)
       - stages/collect.py
-      - quad/__init__.py
-      - quad/sources.py
       - quad/config/fields.py
       - quad/config/controller.py
       - quad/config/load.py
-      - quad/control
       - quad/robot
+      - quad/control
       - quad/sim
+      - quad/recording/mcap_log.py
+      - quad/recording/schema.py
+      - quad/pipeline/rollout_jobs.py
+      - quad/__init__.py
+      - quad/sources.py
       - quad/sampling.py
-      - quad/recording
       - quad/parallel.py
-      - quad/pipeline/collect.py
       - quad/pipeline/io.py
+      - quad/pipeline/lock.py
+      - quad/pipeline/shards.py
+      - quad/pipeline/collect.py
+      - quad/pipeline/stage.py
     params:
       - robot.mass_kg
       - robot.com_B_m
@@ -153,10 +161,11 @@ stages:
       - collect.vy_range_mps
       - collect.shard_size
     outs:
-      - data/rollouts:
-          persist: true
+      - data/rollouts
     metrics:
       - reports/collect.json:
+          cache: false
+      - reports/collect_run.json:   # measurements of this run (wall times, hosts, shards kept)
           cache: false
 
   dataset:
@@ -169,7 +178,8 @@ stages:
       - quad/recording/mcap_log.py
       - quad/recording/schema.py
       - quad/pipeline/dataset.py
-      - quad/pipeline/collect.py
+      - quad/pipeline/rollout_jobs.py
+      - quad/pipeline/shards.py
       - quad/pipeline/stage.py
       - data/rollouts
     params:

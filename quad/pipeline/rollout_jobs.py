@@ -34,7 +34,7 @@ import polars as pl
 from quad.config import STATE_NAMES, Params
 from quad.recording.mcap_log import ShardWriter, from_result
 from quad.sim.rollout import rollout
-from quad.sources import ROLLOUT_SOURCES, source_digest
+from quad.sources import PACKAGE, ROLLOUT_SOURCES, source_digest
 
 Q_COLUMNS = tuple(f"q_{name}" for name in STATE_NAMES)
 
@@ -115,9 +115,9 @@ def index_frame(rows: list[dict]) -> pl.DataFrame:
     return pl.DataFrame(rows, schema=INDEX_SCHEMA).sort("rollout_id")
 
 
-def code_fingerprint() -> str:
+def code_fingerprint(package: Path = PACKAGE) -> str:
     """Hash of the ROLLOUT_SOURCES: shards simulated by other code are not taken for this code's."""
-    return source_digest(ROLLOUT_SOURCES, suffixes=(".py", ".xml"))
+    return source_digest(ROLLOUT_SOURCES, package=package, suffixes=(".py", ".xml"))
 
 
 def rollout_fingerprint(params: Params) -> str:
@@ -176,7 +176,8 @@ def simulate_shard(task: ShardTask) -> ShardOutput:
                     meta = RolloutMeta(**base, status="fell" if result.fell else "ok", fell=bool(result.fell),
                                        fall_time_s=result.fall_time_s, mpc_failures=int(result.mpc_failures),
                                        planned_duration_s=result.planned_duration_s)
-                    writer.add(job.rollout_id, from_result(result, every_ticks=every, meta=meta.to_record()))
+                    writer.add(job.rollout_id, from_result(result, every_ticks=every, meta=meta.to_record(),
+                                                            timings=False))
                 statuses.append(meta.status)
         return ShardOutput(task.name, path.read_bytes(), tuple(statuses), time.perf_counter() - start,
                            socket.gethostname())

@@ -119,8 +119,8 @@ def simulate_jobs(params: Params, jobs: Sequence[RolloutJob], out_dir: str | Pat
     fp = rollout_fingerprint(params)
     with DirectoryLock(out_dir, stage=stage, log=log):
         manifest = _read_manifest(out_dir, shard_size)
-        kept, corrupt, extended = _accept(out_dir, groups, fp, manifest, log)
-        _remove_own_partials(out_dir, log)
+        kept, corrupt, extended = _accept(out_dir, groups, fp, manifest, log, stage)
+        _remove_own_partials(out_dir, log, stage)
         todo = sorted(k for k in groups if k not in kept)
         tasks = [ShardTask(shard_name(k), groups[k], params, fp, rollout_fn) for k in todo]
         n_todo = sum(len(groups[k]) for k in todo)
@@ -195,10 +195,10 @@ def _store(out_dir: Path, out: ShardOutput, manifest: dict, shard_size: int) -> 
 
 
 def _accept(out_dir: Path, groups: dict[int, tuple[RolloutJob, ...]], fp: str, manifest: dict,
-            log: Callable[[str], None]) -> tuple[set[int], list[str], list[str]]:
+            log: Callable[[str], None], stage: str) -> tuple[set[int], list[str], list[str]]:
     """The shards to keep; corrupt ones moved aside, superseded tails removed. Raises on a conflict."""
     kept, corrupt, extended = set(), [], []
-    checks = []
+    checks, bad = [], []
     for path in sorted(out_dir.glob("*.mcap")):
         match = SHARD_RE.match(path.name)
         if match is None:
@@ -216,10 +216,7 @@ def _accept(out_dir: Path, groups: dict[int, tuple[RolloutJob, ...]], fp: str, m
             except (RecordingError, KeyError, TypeError, ValueError) as exc:
                 problem = str(exc)
         if problem is not None:
-            aside = _aside(path)
-            log(f"collect: {path.name}: {problem}; moved aside as {aside.name}, simulating it again")
-            manifest["shards"].pop(path.name, None)
-            corrupt.append(path.name)
+            bad.append((path, problem))
             continue
         checks.append((k, path, metas))
     for k, path, metas in checks:               # conflicts are checked before anything else is changed
@@ -236,6 +233,11 @@ def _accept(out_dir: Path, groups: dict[int, tuple[RolloutJob, ...]], fp: str, m
             extra = sorted(set(metas) - set(asked))
             raise CollectionError(f"{path}: holds rollouts {extra[:5]} not asked for beside ones asked for; "
                                   "use another directory")
+    for path, problem in bad:                   # the directory is accepted: now change it
+        aside = _aside(path)
+        log(f"{stage}: {path.name}: {problem}; moved aside as {aside.name}, simulating it again")
+        manifest["shards"].pop(path.name, None)
+        corrupt.append(path.name)
     for k, path, metas in checks:
         asked_ids = {job.rollout_id for job in groups.get(k, ())}
         if not asked_ids:
@@ -243,7 +245,7 @@ def _accept(out_dir: Path, groups: dict[int, tuple[RolloutJob, ...]], fp: str, m
         if set(metas) == asked_ids:
             kept.add(k)
             continue
-        log(f"collect: {path.name}: holds {len(metas)} of the {len(asked_ids)} rollouts now asked for its range; "
+        log(f"{stage}: {path.name}: holds {len(metas)} of the {len(asked_ids)} rollouts now asked for its range; "
             "simulating it again whole")
         manifest["shards"].pop(path.name, None)
         path.unlink()
@@ -263,12 +265,12 @@ def _aside(path: Path) -> Path:
     return aside
 
 
-def _remove_own_partials(out_dir: Path, log: Callable[[str], None]) -> None:
+def _remove_own_partials(out_dir: Path, log: Callable[[str], None], stage: str) -> None:
     for path in sorted(out_dir.iterdir()):
         match = OWN_PARTIAL_RE.match(path.name)
         if match is None or _alive(int(match.group(2))):
             continue
-        log(f"collect: removing {path.name} (left unfinished by process {match.group(2)}, which is gone)")
+        log(f"{stage}: removing {path.name} (left unfinished by process {match.group(2)}, which is gone)")
         path.unlink()
 
 

@@ -62,15 +62,18 @@ def partial_name(path: Path) -> Path:
     return path.with_name(f"{path.name}.{os.getpid()}{PARTIAL_SUFFIX}")
 
 
-def from_result(result, *, every_ticks: int, meta: dict) -> LoggedRollout:
+def from_result(result, *, every_ticks: int, meta: dict, timings: bool = True) -> LoggedRollout:
     """Subsample a RolloutResult at every ``every_ticks``-th tick (from tick 0).
 
-    The metadata always records the ground-force controller and the logging rate.
+    The metadata always records the ground-force controller and the logging rate. timings=False
+    writes 0 for the measured MPC solve times (collections: the same rollout gives the same bytes).
     """
     meta = {"stance": result.stance, "every_ticks": every_ticks, **meta}
     idx = np.arange(0, len(result.time_s), every_ticks)
     arrays = {name: getattr(result, _RESULT_NAMES.get(name, name))[idx] for name in FIELD_NAMES if name != "command"}
     arrays["command"] = np.tile(result.command, (idx.size, 1))
+    if not timings:
+        arrays["mpc_solve_s"] = np.zeros_like(arrays["mpc_solve_s"])
     return LoggedRollout(**arrays, meta=meta)
 
 

@@ -18,7 +18,8 @@ which halves a 45,000-rollout collection:
     repeated float p_foot_W = 10;      (12,) foot centres
     repeated float foothold_W = 11;    (12,) planned touchdown points
     repeated double command = 12;      (2,) commanded (vx, vy), m/s
-    double mpc_solve_s = 13;           wall time of the latest MPC build + solve
+    double mpc_solve_s = 13;           wall time of the latest MPC build + solve (0 in collections:
+                                       a measurement, kept out of their reproducible bytes)
     string mpc_status = 14;            OSQP status of the latest solve
     repeated float base_pos_W = 15;    (3,) trunk origin
     repeated float base_quat_WB = 16;  (4,) trunk orientation (w, x, y, z)

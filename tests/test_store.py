@@ -1,0 +1,205 @@
+"""How rollouts are stored: the jobs API, verified resume, one owner per directory, own temporary
+files only, reproducible bytes, and the collect stage's one source list."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import polars as pl
+import pytest
+import yaml
+from tiny_config import REPO, tiny_raw, write_tiny
+
+from quad.config import params_from_dict
+from quad.parallel import ExecutorSpec
+from quad.pipeline.collect import collect, collect_jobs, shard_name
+from quad.pipeline.dataset import build_dataset
+from quad.pipeline.lock import DirectoryLock, DirectoryLockedError, lock_path
+from quad.pipeline.rollout_jobs import INDEX_SCHEMA, RolloutJob, RolloutMeta
+from quad.pipeline.shards import CollectionError, simulate_jobs
+from quad.sources import COLLECT_DEPS, COLLECT_DRIVER_SOURCES, PACKAGE, ROLLOUT_SOURCES
+
+QUIET = {"log": lambda line: None}
+
+
+def _params(**collect_fields):
+    return params_from_dict(tiny_raw(**{"rollouts": 4, "shard_size": 2, "duration_s": 0.2, **collect_fields}))
+
+
+def _files(directory: Path) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in sorted(directory.iterdir()) if p.is_file()}
+
+
+# ----------------------------------------------------------------------------- one source list
+
+
+def test_collect_sources_agree_with_dvc_yaml_and_the_imports():
+    stage = yaml.safe_load((REPO / "dvc.yaml").read_text())["stages"]["collect"]
+    assert stage["deps"] == list(COLLECT_DEPS)
+    assert "persist" not in json.dumps(stage["outs"])
+    for rel in (*ROLLOUT_SOURCES, *COLLECT_DRIVER_SOURCES):
+        assert (PACKAGE / rel).exists(), rel
+    # every quad module the collect stage loads is in one of the lists (but the config sections of
+    # other stages, whose collect parameters dvc.yaml lists at leaf level)
+    code = ("import sys; sys.argv = ['x']; import quad.pipeline.collect, quad.pipeline.stage;"
+            "print('\\n'.join(m.__file__ for n, m in sys.modules.items() if n.startswith('quad') and m.__file__))")
+    loaded = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
+    listed = [PACKAGE / rel for rel in (*ROLLOUT_SOURCES, *COLLECT_DRIVER_SOURCES)]
+    exempt = {PACKAGE / "config" / name for name in ("__init__.py", "study.py", "tree.py")}
+    for file in map(Path, loaded):
+        if file in exempt or file.stat().st_size == 0:          # empty package markers
+            continue
+        assert any(file == p or p in file.parents for p in listed), f"{file} is loaded by collect but not listed"
+
+
+def test_rollout_meta_is_the_index_schema_and_the_mcap_keys():
+    job = RolloutJob(3, tuple(range(1, 13)), 0.1, -0.2, 7, 0.5)
+    meta = RolloutMeta(**vars(job), fingerprint="f", status="ok", every_ticks=13)
+    assert RolloutMeta.from_record(json.loads(json.dumps(meta.to_record()))) == meta
+    assert meta.job() == job
+    assert set(meta.index_row("s")) == set(INDEX_SCHEMA)
+    with pytest.raises(ValueError, match="q must be 12 finite"):
+        RolloutJob(0, (1.0,) * 11, 0.0, 0.0, 0, 1.0)
+
+
+# ----------------------------------------------------------------------------- bytes and resume
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    """A 4-rollout collection straight into a folder (1 worker): (params, folder, its files)."""
+    out = tmp_path_factory.mktemp("tiny") / "rollouts"
+    params = _params()
+    collect(params, out, **QUIET)
+    return params, out, _files(out)
+
+
+def test_two_collections_give_byte_identical_shards_and_index(tmp_path, tiny):
+    _, _, files = tiny
+    out = tmp_path / "rollouts"
+    summary, run = collect(_params(workers=2), out, work_root=tmp_path / "work", **QUIET)
+    assert _files(out) == {k: v for k, v in files.items() if k != "shards.json"}   # the assembled output
+    assert (summary.rollouts, run.shards_simulated) == (4, 2) and run.hosts  # measurements go to the run report
+    index = pl.read_parquet(out / "index.parquet")
+    assert "wall_s" not in index.columns and dict(index.schema) == INDEX_SCHEMA
+
+
+def test_corrupt_kept_shard_is_resimulated_and_foreign_partials_survive(tmp_path, tiny):
+    params, _, files = tiny
+    out = tmp_path / "rollouts"
+    out.mkdir()
+    for name, data in files.items():
+        (out / name).write_bytes(data)
+    flipped = bytearray(files[shard_name(1)])
+    flipped[len(flipped) // 2] ^= 0xFF                               # a byte inside a chunk
+    (out / shard_name(1)).write_bytes(bytes(flipped))
+    sleeper = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    gone = subprocess.Popen(["true"])
+    gone.wait()
+    foreign = [out / "shard-00000.mcap.partial", out / "notes.partial",
+               out / f"shard-00001.mcap.{sleeper.pid}.partial"]       # a live writer's
+    own_dead = out / f"shard-00001.mcap.{gone.pid}.partial"
+    try:
+        for path in (*foreign, own_dead):
+            path.write_bytes(b"x")
+        # refused first (another seed): nothing moved, nothing removed
+        with pytest.raises(CollectionError, match="another job"):
+            collect(_params(seed=5), out, **QUIET)
+        assert own_dead.exists() and (out / shard_name(1)).read_bytes() == bytes(flipped)
+        lines = []
+        _, run = collect(params, out, log=lines.append)
+    finally:
+        sleeper.kill()
+    assert (run.shards_kept, run.shards_simulated, run.shards_corrupt) == (1, 1, 1)
+    assert (out / f"{shard_name(1)}.corrupt").read_bytes() == bytes(flipped)
+    assert any("moved aside as shard-00001.mcap.corrupt" in line for line in lines)
+    assert all(p.exists() for p in foreign) and not own_dead.exists()
+    assert (out / shard_name(1)).read_bytes() == files[shard_name(1)]
+    assert (out / "index.parquet").read_bytes() == files["index.parquet"]
+
+
+def test_growing_job_lists_keep_finished_shards(tmp_path):
+    """A tuner's batches: 3 jobs, then 5 in the same folder == 5 at once, shard for shard."""
+    params = _params()
+    jobs = collect_jobs(_params(rollouts=5))
+    spec = ExecutorSpec("local", workers=1)
+    grown = tmp_path / "grown"
+    first = simulate_jobs(params, jobs[:3], grown, spec=spec, shard_size=2, **QUIET)
+    assert first.index["rollout_id"].to_list() == [0, 1, 2]
+    again = simulate_jobs(params, jobs, grown, spec=spec, shard_size=2, **QUIET)
+    assert (again.summary.shards_kept, again.summary.shards_simulated, again.summary.shards_extended) == (1, 2, 1)
+    once = tmp_path / "once"
+    simulate_jobs(params, jobs, once, spec=spec, shard_size=2, **QUIET)
+    assert _files(grown) == _files(once)
+    # asking for fewer is fine (the index lists those asked), asking for other jobs under known ids is not
+    fewer = simulate_jobs(params, jobs[:2], grown, spec=spec, shard_size=2, **QUIET)
+    assert fewer.index["rollout_id"].to_list() == [0, 1] and fewer.summary.shards_simulated == 0
+    other = RolloutJob(1, (5.0,) * 12, 0.1, 0.0, 1, 0.2)
+    with pytest.raises(CollectionError, match="rollout 1 was simulated for another job"):
+        simulate_jobs(params, [jobs[0], other], grown, spec=spec, shard_size=2, **QUIET)
+    with pytest.raises(CollectionError, match="shards of 2 rollouts, asked for 3"):
+        simulate_jobs(params, jobs, grown, spec=spec, shard_size=3, **QUIET)
+
+
+def test_dataset_refuses_other_fingerprints(tmp_path, tiny):
+    params, source, _ = tiny
+    raw = tiny_raw(rollouts=4, shard_size=2, duration_s=0.2)
+    raw["stance"]["kd_N_s_per_m"] *= 2
+    with pytest.raises(ValueError, match=r"index.parquet: 4 of 4 rollouts have fingerprint .* rerun the collect"):
+        build_dataset(params_from_dict(raw), source, workers=1)
+    mixed = tmp_path / "mixed"
+    mixed.mkdir()
+    for name, data in _files(source).items():
+        (mixed / name).write_bytes(data)
+    index = pl.read_parquet(mixed / "index.parquet")
+    index.with_columns(pl.when(pl.col("rollout_id") == 2).then(pl.lit("0" * 16)).otherwise(pl.col("fingerprint"))
+                       .alias("fingerprint")).write_parquet(mixed / "index.parquet")
+    with pytest.raises(ValueError, match=r"1 of 4 rollouts have fingerprint 0000000000000000"):
+        build_dataset(params, mixed, workers=1)
+
+
+# ----------------------------------------------------------------------------- one owner
+
+
+def test_stale_lock_of_a_dead_process_is_taken_over(tmp_path):
+    gone = subprocess.Popen(["true"])
+    gone.wait()
+    lock_path(tmp_path / "d").write_text(json.dumps({"pid": gone.pid, "host": "h", "started": "s"}) + "\n")
+    lines = []
+    with DirectoryLock(tmp_path / "d", stage="collect", log=lines.append):
+        assert json.loads(lock_path(tmp_path / "d").read_text())["pid"] == os.getpid()
+        with pytest.raises(DirectoryLockedError, match=rf"pid {os.getpid()} on .*, started 20"):
+            DirectoryLock(tmp_path / "d", stage="collect").acquire()
+    assert len(lines) == 1 and "stale lock" in lines[0] and f"pid {gone.pid} on h" in lines[0]
+    assert not lock_path(tmp_path / "d").exists()
+
+
+def test_second_collect_on_a_directory_fails_at_once_naming_the_holder(tmp_path):
+    params_path = write_tiny(tmp_path / "params.yaml", rollouts=200, shard_size=2, duration_s=1.0)
+    out, work = tmp_path / "rollouts", tmp_path / "work"
+    args = [str(out), str(work), str(tmp_path / "c.json"), str(tmp_path / "r.json")]
+    first = subprocess.Popen([sys.executable, str(REPO / "stages/collect.py"), str(params_path), *args],
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 60
+        while not (lock_path(out).exists() and lock_path(out).read_text().strip()):
+            assert first.poll() is None and time.monotonic() < deadline, first.communicate()
+            time.sleep(0.05)
+        for other in (params_path, write_tiny(tmp_path / "other.yaml", rollouts=200, shard_size=2, seed=3)):
+            start = time.monotonic()
+            done = subprocess.run([sys.executable, str(REPO / "stages/collect.py"), str(other), *args],
+                                  capture_output=True, text=True, timeout=60)
+            assert done.returncode == 2 and "Traceback" not in done.stderr, done.stderr
+            line, = done.stderr.strip().splitlines()
+            assert f"in use by another collect run (pid {first.pid} on " in line and ", started 20" in line
+            assert time.monotonic() - start < 20                           # an import and a refusal, no work
+    finally:
+        os.killpg(first.pid, signal.SIGKILL)
+        first.wait()
+    assert not (tmp_path / "c.json").exists() or first.returncode == 0
