@@ -21,7 +21,7 @@ from quad.recording.mcap_log import (
     list_rollouts,
     read_rollout,
 )
-from quad.recording.schema import SINGLE_PRECISION
+from quad.recording.schema import SINGLE_PRECISION, rollout_step_class
 from quad.sim.rollout import rollout
 
 
@@ -140,7 +140,7 @@ def test_killed_writer_leaves_no_file_under_the_final_name(tmp_path):
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     assert not target.exists()
-    partial = target.with_name(target.name + PARTIAL_SUFFIX)
+    partial = target.with_name(f"{target.name}.{proc.pid}{PARTIAL_SUFFIX}")   # a name only its writer uses
     assert partial.exists()
     with pytest.raises(RecordingError, match=r"unfinished .*\.partial"):
         read_rollout(target, 0)
@@ -198,3 +198,28 @@ def test_cli_logs_views_and_refuses_to_overwrite(tmp_path):
     bad = _quad("view", str(broken), "--rrd", str(tmp_path / "x.rrd"))
     assert bad.returncode == 2 and "broken.mcap" in bad.stderr and "Traceback" not in bad.stderr
     assert not (tmp_path / "x.rrd").exists()
+
+
+def test_per_step_fields_are_declared_once():
+    """The protobuf message, LoggedRollout and the readers' shapes all come from schema.FIELDS."""
+    import dataclasses
+
+    from quad.recording.mcap_log import LoggedRollout
+    from quad.recording.schema import FIELD_NAMES, FIELDS, STEP_SHAPES
+
+    assert [f.name for f in dataclasses.fields(LoggedRollout)] == [*FIELD_NAMES, "meta"]
+    assert [f.name for f in rollout_step_class().DESCRIPTOR.fields] == list(FIELD_NAMES)
+    assert len(FIELDS) == len(STEP_SHAPES)
+
+
+def test_read_rollout_shapes_follow_the_schema(tmp_path, params, result):
+    from quad.recording.schema import STEP_SHAPES
+
+    path = tmp_path / "one.mcap"
+    with ShardWriter(path, foxglove=False) as writer:
+        writer.add(0, from_result(result, every_ticks=13, meta=_meta(params), timings=False))
+    log = read_rollout(path, 0)
+    k = log.time_s.shape[0]
+    for name, shape in STEP_SHAPES.items():
+        assert getattr(log, name).shape == (k, *shape), name
+    assert not log.mpc_solve_s.any()          # timings=False: no measurement in the bytes

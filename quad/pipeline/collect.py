@@ -39,7 +39,7 @@ from pathlib import Path
 from quad.config import Params
 from quad.parallel import ExecutorSpec
 from quad.pipeline.lock import DirectoryLock
-from quad.pipeline.rollout_jobs import Q_COLUMNS, RolloutJob, derive_seed, rollout_fingerprint
+from quad.pipeline.rollout_jobs import INDEX_SCHEMA, Q_COLUMNS, RolloutJob, derive_seed, rollout_fingerprint
 from quad.pipeline.shards import INDEX_NAME, MANIFEST_NAME, SHARD_RE, CollectionError, shard_name, simulate_jobs
 from quad.sampling import draw_q_and_command
 from quad.sim.rollout import rollout
@@ -47,6 +47,7 @@ from quad.sources import source_digest
 
 __all__ = [
     "INDEX_NAME",
+    "INDEX_SCHEMA",
     "Q_COLUMNS",
     "CollectRun",
     "CollectSummary",

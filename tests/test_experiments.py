@@ -1,0 +1,65 @@
+"""Experiments in place (issue 14, point 5): `dvc exp run -S` on a parameter that changes what a
+rollout is, then back to the first configuration, in a temporary copy of the repo (tiny params).
+
+A: the tiny configuration; B: another stance damping (a controller parameter, so another
+collection). Applying A again restores A's outputs from DVC's cache, and rerunning A's
+pipeline simulates nothing: its shards live on in the work folder data/.collect-work/<key>/.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+import pytest
+import yaml
+from test_pipeline_e2e import _dvc, _ran
+from test_pipeline_e2e import repo as repo
+
+
+def _digest(directory: Path) -> dict[str, str]:
+    return {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(directory.iterdir())}
+
+
+def _outputs(repo: Path) -> tuple[dict[str, str], str]:
+    return _digest(repo / "data/rollouts"), hashlib.sha256((repo / "data/dataset.parquet").read_bytes()).hexdigest()
+
+
+def _work_shards(repo: Path) -> dict[str, int]:
+    return {d.name: len(list(d.glob("shard-*.mcap"))) for d in sorted((repo / "data/.collect-work").iterdir())
+            if d.is_dir()}
+
+
+@pytest.mark.slow
+def test_exp_run_b_then_apply_a_restores_without_simulating(repo: Path):
+    kd = yaml.safe_load((repo / "params.yaml").read_text())["stance"]["kd_N_s_per_m"]
+    first = _dvc(repo, "exp", "run", "-n", "exp-a", "dataset")
+    assert _ran(first.stdout) == ["collect", "dataset"]
+    a = _outputs(repo)
+    lock_a = yaml.safe_load((repo / "dvc.lock").read_text())["stages"]["collect"]["outs"]
+    assert "Data and pipelines are up to date" in _dvc(repo, "status", "dataset").stdout
+    assert len(_work_shards(repo)) == 1
+
+    second = _dvc(repo, "exp", "run", "-n", "exp-b", "-S", f"stance.kd_N_s_per_m={kd * 2}", "dataset")
+    assert _ran(second.stdout) == ["collect", "dataset"]
+    b = _outputs(repo)
+    assert b[0] != a[0] and b[1] != a[1]                      # another controller: other rollouts
+    shards = _work_shards(repo)
+    assert len(shards) == 2 and set(shards.values()) == {3}  # A's shards were not thrown away
+
+    _dvc(repo, "exp", "apply", "exp-a")                       # back to A: params, lock and outputs
+    assert yaml.safe_load((repo / "params.yaml").read_text())["stance"]["kd_N_s_per_m"] == kd
+    assert _outputs(repo) == a
+    assert yaml.safe_load((repo / "dvc.lock").read_text())["stages"]["collect"]["outs"] == lock_a
+    assert "Data and pipelines are up to date" in _dvc(repo, "status", "dataset").stdout
+
+    again = _dvc(repo, "exp", "run", "-n", "exp-a2", "dataset")     # A's pipeline again: nothing simulated
+    if "collect" in _ran(again.stdout):
+        run = json.loads((repo / "reports/collect_run.json").read_text())
+        assert (run["shards_simulated"], run["shards_kept"]) == (0, 3)
+    assert _outputs(repo) == a and _work_shards(repo) == shards
+
+    shown = json.loads(_dvc(repo, "exp", "show", "--json").stdout)
+    text = json.dumps(shown)
+    assert "reports/collect.json" in text and '"rollouts": 12' in text
