@@ -1,7 +1,7 @@
 """Experiments in place (issue 14, point 5): `dvc exp run -S` on a parameter that changes what a
 rollout is, then back to the first configuration, in a temporary copy of the repo (tiny params).
 
-A: the tiny configuration; B: another stance damping (a controller parameter, so another
+A: the tiny configuration; B: another swing apex height (a controller parameter, so another
 collection). Applying A again restores A's outputs from DVC's cache, and rerunning A's
 pipeline simulates nothing: its shards live on in the work folder data/.collect-work/<key>/.
 """
@@ -10,12 +10,47 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
+import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
 import yaml
-from test_pipeline_e2e import _dvc, _ran
-from test_pipeline_e2e import repo as repo
+from test_pipeline_e2e import _ran
+from tiny_config import REPO, write_tiny
+
+
+@pytest.fixture()
+def repo(tmp_path) -> Path:
+    """A copy of the tracked files, tiny params, a dvc.yaml of the collect and dataset stages only
+    (the stages under test: exp apply checks out every stage's outputs), its own git repo."""
+    files = subprocess.run(["git", "ls-files", "-co", "--exclude-standard"], cwd=REPO, capture_output=True,
+                           text=True, check=True).stdout.split()
+    for name in files:
+        if name == "dvc.lock" or name.startswith("reports/") or not (REPO / name).is_file():
+            continue
+        (tmp_path / name).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(REPO / name, tmp_path / name)
+    write_tiny(tmp_path / "params.yaml")
+    pipeline = yaml.safe_load((REPO / "dvc.yaml").read_text())
+    pipeline = {"stages": {name: pipeline["stages"][name] for name in ("collect", "dataset")}}
+    (tmp_path / "dvc.yaml").write_text(yaml.safe_dump(pipeline, sort_keys=False))
+    for cmd in (["git", "init", "-q"], ["git", "add", "-A"],
+                ["git", "-c", "user.email=t@t", "-c", "user.name=t", "commit", "-qm", "tiny"]):
+        subprocess.run(cmd, cwd=tmp_path, check=True, capture_output=True)
+    return tmp_path
+
+
+def _dvc(repo: Path, *args: str) -> subprocess.CompletedProcess:
+    """dvc in the copy, its stages importing the copy's quad (not an installed one)."""
+    env = {**os.environ, "DVC_NO_ANALYTICS": "1", "RAY_USAGE_STATS_ENABLED": "0", "PYTHONPATH": str(repo),
+           "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}"}
+    done = subprocess.run([sys.executable, "-m", "dvc", *args], cwd=repo, env=env, capture_output=True, text=True,
+                          timeout=900)
+    assert done.returncode == 0, f"dvc {' '.join(args)} failed:\n{done.stdout}\n{done.stderr}"
+    return done
 
 
 def _digest(directory: Path) -> dict[str, str]:
@@ -33,15 +68,15 @@ def _work_shards(repo: Path) -> dict[str, int]:
 
 @pytest.mark.slow
 def test_exp_run_b_then_apply_a_restores_without_simulating(repo: Path):
-    kd = yaml.safe_load((repo / "params.yaml").read_text())["stance"]["kd_N_s_per_m"]
-    first = _dvc(repo, "exp", "run", "-n", "exp-a", "dataset")
+    apex = yaml.safe_load((repo / "params.yaml").read_text())["swing"]["apex_height_m"]
+    first = _dvc(repo, "exp", "run", "-n", "exp-a")
     assert _ran(first.stdout) == ["collect", "dataset"]
     a = _outputs(repo)
     lock_a = yaml.safe_load((repo / "dvc.lock").read_text())["stages"]["collect"]["outs"]
-    assert "Data and pipelines are up to date" in _dvc(repo, "status", "dataset").stdout
+    assert "Data and pipelines are up to date" in _dvc(repo, "status").stdout
     assert len(_work_shards(repo)) == 1
 
-    second = _dvc(repo, "exp", "run", "-n", "exp-b", "-S", f"stance.kd_N_s_per_m={kd * 2}", "dataset")
+    second = _dvc(repo, "exp", "run", "-n", "exp-b", "-S", f"swing.apex_height_m={apex * 1.25}")
     assert _ran(second.stdout) == ["collect", "dataset"]
     b = _outputs(repo)
     assert b[0] != a[0] and b[1] != a[1]                      # another controller: other rollouts
@@ -49,12 +84,12 @@ def test_exp_run_b_then_apply_a_restores_without_simulating(repo: Path):
     assert len(shards) == 2 and set(shards.values()) == {3}  # A's shards were not thrown away
 
     _dvc(repo, "exp", "apply", "exp-a")                       # back to A: params, lock and outputs
-    assert yaml.safe_load((repo / "params.yaml").read_text())["stance"]["kd_N_s_per_m"] == kd
+    assert yaml.safe_load((repo / "params.yaml").read_text())["swing"]["apex_height_m"] == apex
     assert _outputs(repo) == a
     assert yaml.safe_load((repo / "dvc.lock").read_text())["stages"]["collect"]["outs"] == lock_a
-    assert "Data and pipelines are up to date" in _dvc(repo, "status", "dataset").stdout
+    assert "Data and pipelines are up to date" in _dvc(repo, "status").stdout
 
-    again = _dvc(repo, "exp", "run", "-n", "exp-a2", "dataset")     # A's pipeline again: nothing simulated
+    again = _dvc(repo, "exp", "run", "-n", "exp-a2")     # A's pipeline again: nothing simulated
     if "collect" in _ran(again.stdout):
         run = json.loads((repo / "reports/collect_run.json").read_text())
         assert (run["shards_simulated"], run["shards_kept"]) == (0, 3)
