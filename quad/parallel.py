@@ -9,9 +9,14 @@ the task, not of the machine, and is raised in the driver; tasks that can fail p
 
 - ``local``: a process pool (fork start method: the workers inherit the imported modules),
   BLAS pinned to one thread per worker (quad/__init__.py).
-- ``ray``: ``ray.init(address=...)``; ``''`` starts a local Ray with ``workers`` CPUs, ``auto``
-  or ``ray://HOST:PORT`` joins a running cluster. Results travel back through Ray's object
-  store, so workers need no shared filesystem. Usage statistics are switched off.
+- ``ray``: ``ray.init(address=...)``; ``''`` starts a local Ray with ``workers`` CPUs and no
+  dashboard, ``auto``, ``HOST:PORT`` or ``ray://HOST:PORT`` joins a running cluster. Ray 2.60
+  cannot be held to loopback: ``ray.init`` and ``ray start`` replace a 127.0.0.1 node address by
+  the routable one (services.resolve_ip_for_localhost) and its GCS and raylet listen on all
+  interfaces; token authentication (``RAY_AUTH_MODE=token``) is what guards them (README).
+  Results travel back through Ray's object store, so workers need no shared filesystem. Usage
+  statistics are switched off. A task whose worker or whole node died
+  (WorkerCrashedError, NodeDiedError, ObjectLostError, ...) is resubmitted, to any node.
 """
 
 from __future__ import annotations
@@ -126,7 +131,10 @@ def _worker_init() -> None:
 def _run_ray(fn, tasks, spec: ExecutorSpec, on_done) -> RunStats:
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
     import ray
-    from ray.exceptions import RayActorError, WorkerCrashedError
+    from ray import exceptions as rex
+
+    lost_errors = (rex.WorkerCrashedError, rex.RayActorError, rex.NodeDiedError, rex.LocalRayletDiedError,
+                   rex.ObjectLostError, rex.OwnerDiedError)
 
     started_here = not ray.is_initialized()
     if started_here:
@@ -152,7 +160,7 @@ def _run_ray(fn, tasks, spec: ExecutorSpec, on_done) -> RunStats:
                 i = in_flight.pop(ref)
                 try:
                     result = ray.get(ref)
-                except (WorkerCrashedError, RayActorError):
+                except lost_errors:
                     _check_retries([i], attempts, spec.max_retries)
                     stats.retried += 1
                     pending.append(i)

@@ -23,6 +23,7 @@ import dataclasses
 import hashlib
 import json
 import socket
+import sys
 import tempfile
 import time
 from collections.abc import Callable
@@ -148,7 +149,7 @@ class ShardOutput:
     mcap: bytes
     statuses: tuple[str, ...]
     wall_s: float
-    host: str
+    host: str          # hostname, or hostname/ray-node-id
 
 
 def simulate_shard(task: ShardTask) -> ShardOutput:
@@ -179,8 +180,15 @@ def simulate_shard(task: ShardTask) -> ShardOutput:
                     writer.add(job.rollout_id, from_result(result, every_ticks=every, meta=meta.to_record(),
                                                             timings=False))
                 statuses.append(meta.status)
-        return ShardOutput(task.name, path.read_bytes(), tuple(statuses), time.perf_counter() - start,
-                           socket.gethostname())
+        return ShardOutput(task.name, path.read_bytes(), tuple(statuses), time.perf_counter() - start, _where())
+
+
+def _where() -> str:
+    """The host, and in a Ray worker the node id (8 hex), of the process that ran a shard."""
+    ray = sys.modules.get("ray")
+    if ray is not None and ray.is_initialized():
+        return f"{socket.gethostname()}/{ray.get_runtime_context().get_node_id()[:8]}"
+    return socket.gethostname()
 
 
 def _non_finite(result) -> str | None:
