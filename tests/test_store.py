@@ -132,14 +132,20 @@ def test_growing_job_lists_keep_finished_shards(tmp_path):
     grown = tmp_path / "grown"
     first = simulate_jobs(params, jobs[:3], grown, spec=spec, shard_size=2, **QUIET)
     assert first.index["rollout_id"].to_list() == [0, 1, 2]
+    three = _files(grown)
     again = simulate_jobs(params, jobs, grown, spec=spec, shard_size=2, **QUIET)
-    assert (again.summary.shards_kept, again.summary.shards_simulated, again.summary.shards_extended) == (1, 2, 1)
+    assert (again.summary.shards_kept, again.summary.shards_simulated, again.summary.shards_resized) == (1, 2, 1)
     once = tmp_path / "once"
     simulate_jobs(params, jobs, once, spec=spec, shard_size=2, **QUIET)
     assert _files(grown) == _files(once)
     # asking for fewer is fine (the index lists those asked), asking for other jobs under known ids is not
     fewer = simulate_jobs(params, jobs[:2], grown, spec=spec, shard_size=2, **QUIET)
     assert fewer.index["rollout_id"].to_list() == [0, 1] and fewer.summary.shards_simulated == 0
+    back = simulate_jobs(params, jobs[:3], grown, spec=spec, shard_size=2, **QUIET)  # the tail shrinks again
+    assert back.summary.shards_resized == 1
+    kept_apart = ("shard-00002.mcap", "shards.json")                # left alone: asked for by no job now
+    assert {k: v for k, v in _files(grown).items() if k not in kept_apart} == {
+        k: v for k, v in three.items() if k != "shards.json"}        # the bytes: the jobs, not the history
     other = RolloutJob(1, (5.0,) * 12, 0.1, 0.0, 1, 0.2)
     with pytest.raises(CollectionError, match="rollout 1 was simulated for another job"):
         simulate_jobs(params, [jobs[0], other], grown, spec=spec, shard_size=2, **QUIET)

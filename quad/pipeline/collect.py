@@ -103,7 +103,7 @@ class CollectRun:
     shards_kept: int
     shards_simulated: int
     shards_corrupt: int
-    shards_extended: int
+    shards_resized: int
     retried: int
     wall_s: float
     work_dir: str
@@ -141,13 +141,13 @@ def collect(params: Params, out_dir: str | Path, *, work_root: str | Path | None
         h["rollouts"] += t["rollouts"]
         h["wall_s"] += t["wall_s"]
     run = CollectRun(shards_kept=s.shards_kept, shards_simulated=s.shards_simulated, shards_corrupt=s.shards_corrupt,
-                     shards_extended=s.shards_extended, retried=s.retried, wall_s=time.perf_counter() - start,
+                     shards_resized=s.shards_resized, retried=s.retried, wall_s=time.perf_counter() - start,
                      work_dir=str(work_dir), hosts=hosts)
     summary = CollectSummary(rollouts=s.rollouts, ok=s.ok, fell=s.fell, error=s.error,
                              fingerprint=rollout_fingerprint(params))
     log(f"collect: done: {s.rollouts} rollouts, {s.ok} ok, {s.fell} fell, {s.error} error; shards: "
-        f"{s.shards_kept} kept, {s.shards_simulated} simulated ({s.shards_corrupt} corrupt, {s.shards_extended} "
-        f"extended, {s.retried} retried), {run.wall_s:.0f} s")
+        f"{s.shards_kept} kept, {s.shards_simulated} simulated ({s.shards_corrupt} corrupt, {s.shards_resized} "
+        f"resized, {s.retried} retried), {run.wall_s:.0f} s")
     return summary, run
 
 

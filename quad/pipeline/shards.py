@@ -3,7 +3,7 @@
     from quad.pipeline.shards import simulate_jobs
     result = simulate_jobs(params, jobs, out_dir, spec=ExecutorSpec("local", workers=2), shard_size=50)
     result.index      # polars DataFrame, INDEX_SCHEMA (quad.pipeline.rollout_jobs), one row per job
-    result.summary    # JobsSummary: counts (ok, fell, error, kept, simulated, corrupt, extended, retried)
+    result.summary    # JobsSummary: counts (ok, fell, error, kept, simulated, corrupt, resized, retried)
     result.timing     # [{shard, rollouts, wall_s, host}] of the shards simulated now (measurements)
 
 ``jobs`` are :class:`~quad.pipeline.rollout_jobs.RolloutJob` (unique ids). Job ``i`` goes to
@@ -22,11 +22,11 @@ only shards with jobs not simulated yet are (re)simulated. What it does, in orde
 3. checks that each kept shard belongs to this request: fingerprint of the params and code
    (:func:`~quad.pipeline.rollout_jobs.rollout_fingerprint`) equal, and every rollout in it the
    same job as asked (Q, command, seed, duration). A mismatch stops the run with one line
-   naming the shard (:class:`CollectionError`), nothing touched. A shard that holds a strict
-   subset of the jobs now asked for its range (the tail of an earlier, shorter list) is
-   re-simulated whole (deterministic: its old rollouts come out the same) and counted
-   ``extended``; shards whose ids are not asked for at all are left alone and left out of the
-   returned index;
+   naming the shard (:class:`CollectionError`), nothing touched. A shard that holds other ids
+   than now asked for its range (the tail of an earlier, shorter or longer list) is
+   re-simulated whole (deterministic: its rollouts come out the same, so the bytes depend on
+   the jobs only, never on the history) and counted ``resized``; shards whose ids are not asked
+   for at all are left alone and left out of the returned index;
 4. removes leftover temporary files of its own pattern (``shard-NNNNN.mcap.<pid>.partial``,
    ``index.parquet.<pid>.partial``, ``shards.json.<pid>.partial``) whose writer is dead,
    only now that the directory is accepted; anything else (a foreign ``.partial``) stays;
@@ -93,7 +93,7 @@ class JobsSummary:
     shards_kept: int
     shards_simulated: int
     shards_corrupt: int
-    shards_extended: int
+    shards_resized: int
     retried: int
 
 
@@ -119,7 +119,7 @@ def simulate_jobs(params: Params, jobs: Sequence[RolloutJob], out_dir: str | Pat
     fp = rollout_fingerprint(params)
     with DirectoryLock(out_dir, stage=stage, log=log):
         manifest = _read_manifest(out_dir, shard_size)
-        kept, corrupt, extended = _accept(out_dir, groups, fp, manifest, log, stage)
+        kept, corrupt, resized = _accept(out_dir, groups, fp, manifest, log, stage)
         _remove_own_partials(out_dir, log, stage)
         todo = sorted(k for k in groups if k not in kept)
         tasks = [ShardTask(shard_name(k), groups[k], params, fp, rollout_fn) for k in todo]
@@ -150,7 +150,7 @@ def simulate_jobs(params: Params, jobs: Sequence[RolloutJob], out_dir: str | Pat
             signal.signal(signal.SIGTERM, previous)
         index = _index(out_dir, groups)
         write_parquet_atomic(index, out_dir / INDEX_NAME)
-    summary = _summary(index, len(kept), len(todo), len(corrupt), len(extended), stats)
+    summary = _summary(index, len(kept), len(todo), len(corrupt), len(resized), stats)
     return SimulatedJobs(index, summary, timing)
 
 
@@ -197,7 +197,7 @@ def _store(out_dir: Path, out: ShardOutput, manifest: dict, shard_size: int) -> 
 def _accept(out_dir: Path, groups: dict[int, tuple[RolloutJob, ...]], fp: str, manifest: dict,
             log: Callable[[str], None], stage: str) -> tuple[set[int], list[str], list[str]]:
     """The shards to keep; corrupt ones moved aside, superseded tails removed. Raises on a conflict."""
-    kept, corrupt, extended = set(), [], []
+    kept, corrupt, resized = set(), [], []
     checks, bad = [], []
     for path in sorted(out_dir.glob("*.mcap")):
         match = SHARD_RE.match(path.name)
@@ -229,10 +229,6 @@ def _accept(out_dir: Path, groups: dict[int, tuple[RolloutJob, ...]], fp: str, m
             if rid in asked and meta.job() != asked[rid]:
                 raise CollectionError(f"{path}: rollout {rid} was simulated for another job ({meta.job()} != "
                                       f"{asked[rid]}); use another directory")
-        if asked and not set(metas) <= set(asked):
-            extra = sorted(set(metas) - set(asked))
-            raise CollectionError(f"{path}: holds rollouts {extra[:5]} not asked for beside ones asked for; "
-                                  "use another directory")
     for path, problem in bad:                   # the directory is accepted: now change it
         aside = _aside(path)
         log(f"{stage}: {path.name}: {problem}; moved aside as {aside.name}, simulating it again")
@@ -245,14 +241,14 @@ def _accept(out_dir: Path, groups: dict[int, tuple[RolloutJob, ...]], fp: str, m
         if set(metas) == asked_ids:
             kept.add(k)
             continue
-        log(f"{stage}: {path.name}: holds {len(metas)} of the {len(asked_ids)} rollouts now asked for its range; "
-            "simulating it again whole")
+        log(f"{stage}: {path.name}: holds rollouts {min(metas)}..{max(metas)} ({len(metas)}), now asked for "
+            f"{min(asked_ids)}..{max(asked_ids)} ({len(asked_ids)}); simulating it again whole")
         manifest["shards"].pop(path.name, None)
         path.unlink()
-        extended.append(path.name)
-    if corrupt or extended:
+        resized.append(path.name)
+    if corrupt or resized:
         _write_manifest(out_dir, manifest)
-    return kept, corrupt, extended
+    return kept, corrupt, resized
 
 
 def _aside(path: Path) -> Path:
@@ -295,12 +291,12 @@ def _index(out_dir: Path, groups: dict[int, tuple[RolloutJob, ...]]) -> pl.DataF
     return index_frame(rows)
 
 
-def _summary(index: pl.DataFrame, kept: int, simulated: int, corrupt: int, extended: int,
+def _summary(index: pl.DataFrame, kept: int, simulated: int, corrupt: int, resized: int,
              stats: RunStats) -> JobsSummary:
     counts = dict(index.group_by("status").len().iter_rows())
     return JobsSummary(rollouts=index.height, ok=counts.get("ok", 0), fell=counts.get("fell", 0),
                        error=counts.get("error", 0), shards_kept=kept, shards_simulated=simulated,
-                       shards_corrupt=corrupt, shards_extended=extended, retried=stats.retried)
+                       shards_corrupt=corrupt, shards_resized=resized, retried=stats.retried)
 
 
 def _raise_interrupt(signum, frame) -> None:
