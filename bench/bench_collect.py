@@ -5,7 +5,8 @@
 Runs the real collect stage (quad.pipeline.collect.collect: simulate, log to MCAP shards,
 rebuild the index) on the first N rollouts of params.yaml's collection (default duration,
 2 s) into a temporary folder, once per executor setting. Prints rollouts/s, the speedup over
-one worker and the projected wall time of params.yaml's collect.rollouts. Run it on an idle
+one worker, the projected wall time of params.yaml's collect.rollouts, and the cost of a resume
+that finds every shard there (the full verification of kept shards) relative to simulating them. Run it on an idle
 machine: a concurrent collection halves what it measures.
 """
 
@@ -16,6 +17,7 @@ import dataclasses
 import os
 import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -51,6 +53,13 @@ def main() -> None:
             start = time.perf_counter()
             collect(dataclasses.replace(params, collect=c), tmp, log=lambda line: None)
             wall = time.perf_counter() - start
+            if (kind, workers) == ("local", 1):  # a resume with every shard there: full verification only
+                start = time.perf_counter()
+                _, run = collect(dataclasses.replace(params, collect=c), tmp, log=lambda line: None)
+                check = time.perf_counter() - start
+                size_mb = sum(f.stat().st_size for f in Path(tmp).glob("shard-*.mcap")) / 1e6
+                print(f"resume of {run.shards_kept} kept shards ({size_mb:.1f} MB, sha256 + metadata checked): "
+                      f"{check:.2f} s, {check / wall:.4f} of simulating them")
         rates[(kind, workers)] = args.rollouts / wall
         rate = rates[(kind, workers)]
         print(f"{kind:5s} {workers} worker(s): {wall:6.1f} s, {rate:5.2f} rollouts/s, "
