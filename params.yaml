@@ -136,3 +136,20 @@ validate:                           # stage `validate`: §IV-F
   paper_nodes_vx_mps: [0.7, 0.0]
   paper_nodes_vy_mps: [0.0, 0.2]
   workers: 0
+  seeds: 10                         # rollouts per method and node, paired by seed across methods
+  seed: 0
+  initial_joint_noise_rad: 0.02     # composite spread 1.8-3.1 % (std/mean) at 3 nodes, no falls (README)
+
+baselines:                          # stage `baselines`: tuners with the collection's rollouts per node
+  tuners: [dataset_best, random, cmaes, bo]
+  budget: 231                       # rollouts per node and tuner: 45,000 / 195 nodes, rounded
+  nodes_vx_mps: [-0.7, -0.3, 0.0, 0.3, 0.7]   # 5 x 5 nodes, the paper's (0.7, 0) and (0, 0.2) among them
+  nodes_vy_mps: [-0.6, -0.2, 0.0, 0.2, 0.6]
+  bo_nodes: 2                       # BO at the first 2 nodes of the list order below (the paper's two)
+  seed: 0
+  q_range: [0.1, 100.0]
+  cmaes_population: 11              # 4 + 3 ln 12, the default for 12 dimensions
+  cmaes_sigma: 1.15                 # on ln Q: a quarter of the range (ln 1000 / 6)
+  bo_startup_trials: 20
+  batch: 8                          # evaluations asked per round by random and BO
+  workers: 0

@@ -96,5 +96,26 @@ class ValidateConfig:
     paper_nodes_vx_mps: tuple[float, ...] = param("m/s", -3.0, 3.0, "vx of the paper's validation commands")
     paper_nodes_vy_mps: tuple[float, ...] = param("m/s", -3.0, 3.0, "vy of the paper's validation commands")
     workers: int = param("processes", 0, 4096, "0: one per core")
+    seeds: int = param("rollouts", 1, 1000, "rollouts per method and node, differing only in the initial condition")
+    seed: int = param("-", 0, 2**31 - 1, "validation seed k runs the simulator seeded by (seed, k)")
+    initial_joint_noise_rad: float = param("rad", 0.0, 0.5, "std of the seeded noise on the initial joint angles")
+
+
+@dataclasses.dataclass(frozen=True)
+class BaselinesConfig:
+    """Stage `baselines`: tuners given the same rollouts per node as the collection spends, at the exact command."""
+
+    tuners: tuple[str, ...] = param("-", doc="dataset_best | random | cmaes | bo")
+    budget: int = param("rollouts", 1, 1_000_000, "rollouts per node and tuner (collection: 45,000 / 195 = 231)")
+    nodes_vx_mps: tuple[float, ...] = param("m/s", -3.0, 3.0, "vx of the tuned nodes (grid nodes)")
+    nodes_vy_mps: tuple[float, ...] = param("m/s", -3.0, 3.0, "vy of the tuned nodes (all pairs with nodes_vx_mps)")
+    bo_nodes: int = param("nodes", 0, 100_000, "BO runs at the first this many nodes (0: all; its GP fit is slow)")
+    seed: int = param("-", 0, 2**31 - 1, "tuner draws and rollouts seeded by (seed, node, tuner, evaluation)")
+    q_range: tuple[float, ...] = param("-", 1e-6, 1e6, "Q_ii searched in [lo, hi] (the collection's)", length=2)
+    cmaes_population: int = param("candidates", 2, 1000, "CMA-ES population per generation")
+    cmaes_sigma: float = param("-", 1e-3, 10.0, "CMA-ES initial step size on natural log Q")
+    bo_startup_trials: int = param("rollouts", 1, 10_000, "BO: random trials before the GP is used")
+    batch: int = param("rollouts", 1, 10_000, "random and BO: evaluations asked per round (parallelism)")
+    workers: int = param("processes", 0, 4096, "0: one per core")
 
 

@@ -16,6 +16,7 @@ from quad.config.controller import (
 )
 from quad.config.fields import ConfigError
 from quad.config.study import (
+    BaselinesConfig,
     CollectConfig,
     ControllerReportConfig,
     DatasetConfig,
@@ -43,6 +44,7 @@ class Params:
     grid: GridConfig
     optimise: OptimiseConfig
     validate: ValidateConfig
+    baselines: BaselinesConfig
 
     @property
     def ticks_per_mpc(self) -> int:
@@ -93,7 +95,29 @@ def check_cross_fields(p: Params) -> None:
     if len(p.validate.paper_nodes_vx_mps) != len(p.validate.paper_nodes_vy_mps):
         raise ConfigError(f"validate.paper_nodes_vy_mps: {len(p.validate.paper_nodes_vy_mps)} values for "
                           f"{len(p.validate.paper_nodes_vx_mps)} in validate.paper_nodes_vx_mps")
+    check_baselines(p)
     if p.mpc.force_z_min_N >= p.mpc.force_z_max_N:
         raise ConfigError(
             f"mpc.force_z_min_N: {p.mpc.force_z_min_N!r} must be below mpc.force_z_max_N = {p.mpc.force_z_max_N!r}")
 
+
+TUNERS = ("dataset_best", "random", "cmaes", "bo")
+
+
+def check_baselines(p: Params) -> None:
+    """baselines: known tuners, nodes on the grid, a search range inside the collection's."""
+    b = p.baselines
+    for name in b.tuners:
+        if name not in TUNERS:
+            raise ConfigError(f"baselines.tuners: {name!r} is not one of {list(TUNERS)}")
+    if len(set(b.tuners)) != len(b.tuners):
+        raise ConfigError(f"baselines.tuners: {list(b.tuners)} names a tuner twice")
+    lo, hi = b.q_range
+    if lo >= hi:
+        raise ConfigError(f"baselines.q_range: [{lo!r}, {hi!r}] is empty (lo must be below hi)")
+    for key, values, (glo, ghi) in (("baselines.nodes_vx_mps", b.nodes_vx_mps, p.grid.vx_range_mps),
+                                    ("baselines.nodes_vy_mps", b.nodes_vy_mps, p.grid.vy_range_mps)):
+        for v in values:
+            steps = (v - glo) / p.grid.step_mps
+            if v < glo - 1e-9 or v > ghi + 1e-9 or abs(steps - round(steps)) > 1e-6:
+                raise ConfigError(f"{key}: {v!r} is not a grid node ([{glo!r}, {ghi!r}] every {p.grid.step_mps!r})")

@@ -1,12 +1,18 @@
 """Stage `validate` (§IV-F): the optimised Q against hand-tuned Q, in closed-loop simulation.
 
-Methods, all from identical initial conditions (the same standing start, the same seed):
+Every method is run at every node over ``validate.seeds`` rollouts that differ only in their initial
+condition: seed k (k = 0 .. seeds - 1) adds seeded normal noise of std ``validate.initial_joint_noise_rad``
+to the initial joint angles (the simulator's ``sim.initial_joint_noise_rad``, set for validation only;
+the collection keeps its own). Seed k is the same for every method (paired), so differences are taken
+per seed before averaging (quad.pipeline.stats gives the CIs). Methods:
 
 - ``optimised``: the Q schedule of the optimise stage (quad.pipeline.optimise.QSchedule). Under
   a constant command the schedule gives one Q, so each rollout runs that Q throughout (settling
   included);
 - each name in validate.baselines (mpc.q_sets): ``manual`` is Table II's, the paper's baseline;
   ``reference`` the project's own hand-tuned Q, a stronger baseline;
+- each tuner of the baselines stage (quad.pipeline.baselines), at the nodes it tuned: its chosen Q,
+  re-evaluated here on the validation seeds (never its own best-seen value, which is optimistic);
 - at the paper's two commands only, ``paper_fcnn``: the FCNN Q the paper printed (Tables II and
   IV, eq. 6 order) run in this simulator, to separate "their Q" from "our tuning".
 
@@ -26,22 +32,23 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from pathlib import Path
+from collections.abc import Mapping
 
 import numpy as np
 import polars as pl
 
-from quad.config import STATE_NAMES, Params, q_from_set
-from quad.metrics import COMPOSITE_ELEMENTS, composite_norm
+from quad.config import Params, q_from_set
+from quad.metrics import composite_norm
 from quad.parallel import ExecutorSpec, run_tasks
+from quad.pipeline import stats
 from quad.pipeline.collect import Q_COLUMNS
 from quad.pipeline.dataset import NORM_COLUMNS, desired_state, held_norms
 from quad.pipeline.optimise import QSchedule
-from quad.pipeline.surrogate import Surrogate
 from quad.sim.rollout import RolloutResult, rollout
 
 OPTIMISED = "optimised"
 PAPER_FCNN = "paper_fcnn"
+BEST_TUNER = "best_tuner"
 
 PAPER_MANUAL_Q = (30, 30, 400, 70, 70, 50, 100, 100, 100, 7, 7, 1)
 """Table II's (and IV's) manual Q, printed beside ours (params.yaml's `manual` is the same, eq. 6 order)."""
@@ -74,7 +81,8 @@ FIGURE_GROUPS: tuple[tuple[str, tuple[str, ...], str], ...] = (
 
 @dataclasses.dataclass(frozen=True)
 class Job:
-    """One validation rollout. keep: return the whole RolloutResult (paper nodes: figures, .rrd)."""
+    """One validation rollout. keep: return the whole RolloutResult (paper nodes, seed 0: figures, .rrd).
+    seed_index: k of the validation seeds (the initial condition; the same k for every method)."""
 
     params: Params
     method: str
@@ -82,6 +90,7 @@ class Job:
     command: tuple[float, float]
     paper_node: bool
     keep: bool
+    seed_index: int = 0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -94,11 +103,22 @@ class Outcome:
     result: RolloutResult | None
 
 
+def validation_seed(params: Params, k: int) -> int:
+    """The simulator seed of validation seed k: a function of (validate.seed, k) only."""
+    return int(np.random.SeedSequence([params.validate.seed, k]).generate_state(1)[0])
+
+
+def validation_params(params: Params) -> Params:
+    """params with the validation's initial-condition noise in sim (what a validation rollout runs)."""
+    sim = dataclasses.replace(params.sim, initial_joint_noise_rad=params.validate.initial_joint_noise_rad)
+    return dataclasses.replace(params, sim=sim)
+
+
 def simulate(job: Job) -> Outcome:
     """Run one validation rollout and its norms (worker function)."""
-    p = job.params
+    p = validation_params(job.params)
     result = rollout(params=p, q_diag=np.array(job.q), command_xy=job.command, duration_s=p.validate.duration_s,
-                     seed=p.collect.seed)
+                     seed=validation_seed(p, job.seed_index))
     planned = round(result.planned_duration_s / p.mpc.step_s)
     norms = held_norms(result.mpc_state, result.mpc_reference, planned)
     return Outcome(job, bool(result.fell), result.fall_time_s, norms, composite_norm(norms),
@@ -110,21 +130,42 @@ def paper_node_commands(params: Params) -> list[tuple[float, float]]:
     return [(float(x), float(y)) for x, y in zip(v.paper_nodes_vx_mps, v.paper_nodes_vy_mps, strict=True)]
 
 
-def jobs_for(params: Params, optimised: pl.DataFrame) -> list[Job]:
-    """Every validation rollout: grid nodes x methods, then the paper's nodes x methods (+ paper_fcnn)."""
+def tuned_q(tuned: pl.DataFrame | None) -> dict[tuple[float, float], dict[str, tuple[float, ...]]]:
+    """The baselines stage's table as {node: {tuner: Q (12,)}} (empty without one)."""
+    out: dict[tuple[float, float], dict[str, tuple[float, ...]]] = {}
+    if tuned is None:
+        return out
+    for row in tuned.iter_rows(named=True):
+        out.setdefault(_key((row["node_vx"], row["node_vy"])), {})[row["tuner"]] = tuple(row[c] for c in Q_COLUMNS)
+    return out
+
+
+def _methods_at(params: Params, schedule: QSchedule, command: tuple[float, float],
+                tuned: Mapping[tuple[float, float], Mapping[str, tuple[float, ...]]]) -> dict[str, tuple[float, ...]]:
+    methods = {OPTIMISED: tuple(schedule(np.array(command)).tolist())}
+    methods.update({name: tuple(q_from_set(params, name)) for name in params.validate.baselines})
+    methods.update(tuned.get(_key(command), {}))
+    return methods
+
+
+def jobs_for(params: Params, optimised: pl.DataFrame, tuned: pl.DataFrame | None = None) -> list[Job]:
+    """Every validation rollout: grid nodes x methods x seeds, then the paper's nodes x methods (+ paper_fcnn)
+    x seeds. Methods at a node: optimised, validate.baselines, and the tuners that tuned that node."""
     schedule = QSchedule(optimised)
-    methods = {name: tuple(q_from_set(params, name)) for name in params.validate.baselines}
+    by_node = tuned_q(tuned)
+    seeds = range(params.validate.seeds)
     jobs = []
     for vx, vy in optimised.select("node_vx", "node_vy").iter_rows():
         command = (float(vx), float(vy))
-        jobs.append(Job(params, OPTIMISED, tuple(schedule(np.array(command)).tolist()), command, False, False))
-        jobs.extend(Job(params, name, q, command, False, False) for name, q in methods.items())
+        for name, q in _methods_at(params, schedule, command, by_node).items():
+            jobs.extend(Job(params, name, q, command, False, False, k) for k in seeds)
     for command in paper_node_commands(params):
-        jobs.append(Job(params, OPTIMISED, tuple(schedule(np.array(command)).tolist()), command, True, True))
-        jobs.extend(Job(params, name, q, command, True, True) for name, q in methods.items())
+        for name, q in _methods_at(params, schedule, command, by_node).items():
+            jobs.extend(Job(params, name, q, command, True, k == 0, k) for k in seeds)
         paper = PAPER.get(_key(command))
         if paper is not None:
-            jobs.append(Job(params, PAPER_FCNN, tuple(float(v) for v in paper["fcnn_q"]), command, True, False))
+            q = tuple(float(v) for v in paper["fcnn_q"])
+            jobs.extend(Job(params, PAPER_FCNN, q, command, True, False, k) for k in seeds)
     return jobs
 
 
@@ -132,10 +173,11 @@ def _key(command: tuple[float, float]) -> tuple[float, float]:
     return (round(command[0], 6) + 0.0, round(command[1], 6) + 0.0)
 
 
-def run_validation(params: Params, optimised: pl.DataFrame, model: Surrogate, *, log=print
-                   ) -> tuple[pl.DataFrame, list[Outcome]]:
-    """Simulate every job; (table of all rollouts, outcomes of the paper's nodes)."""
-    jobs = jobs_for(params, optimised)
+def run_validation(params: Params, optimised: pl.DataFrame, model, *, tuned: pl.DataFrame | None = None,
+                   log=print) -> tuple[pl.DataFrame, list[Outcome]]:
+    """Simulate every job; (table of all rollouts, outcomes of the paper's nodes at seed 0).
+    model: anything with ``predict(inputs (n, 24)) -> (n, 13)`` (a Surrogate or an ensemble)."""
+    jobs = jobs_for(params, optimised, tuned)
     outcomes: dict[int, Outcome] = {}
 
     def done(i: int, outcome: Outcome) -> None:
@@ -150,7 +192,8 @@ def run_validation(params: Params, optimised: pl.DataFrame, model: Surrogate, *,
     rows = []
     for o, pred in zip(ordered, predicted, strict=True):
         row = {"node_vx": o.job.command[0], "node_vy": o.job.command[1], "method": o.job.method,
-               "paper_node": o.job.paper_node, "fell": o.fell, "fall_time_s": o.fall_time_s}
+               "paper_node": o.job.paper_node, "seed_index": o.job.seed_index, "fell": o.fell,
+               "fall_time_s": o.fall_time_s}
         row.update(dict(zip(Q_COLUMNS, o.job.q, strict=True)))
         row.update(dict(zip(NORM_COLUMNS[:12], o.norms.tolist(), strict=True)))
         row["e_composite"] = o.composite
@@ -167,165 +210,129 @@ def reduction_pct(baseline: float, optimised: float) -> float:
     return 100.0 * (baseline - optimised) / baseline if baseline > 0 else math.nan
 
 
-def grid_comparison(table: pl.DataFrame, baseline: str) -> pl.DataFrame:
-    """Per grid node: composite of optimised and of a baseline, falls, and the reduction in %."""
+def node_key(command: tuple[float, float]) -> str:
+    return f"vx{command[0]:+.2f}_vy{command[1]:+.2f}"
+
+
+def composites(table: pl.DataFrame, method: str, *, paper_node: bool = False) -> pl.DataFrame:
+    """One row per node of a method: node_vx, node_vy and the composite per seed as a list ``c`` (seed order)."""
+    rows = table.filter((pl.col("method") == method) & (pl.col("paper_node") == paper_node))
+    return (rows.sort("node_vx", "node_vy", "seed_index").group_by(["node_vx", "node_vy"], maintain_order=True)
+            .agg(pl.col("e_composite").alias("c")))
+
+
+def paired(table: pl.DataFrame, method: str, baseline: str, *, paper_node: bool = False) -> pl.DataFrame:
+    """Nodes where both ran: node_vx, node_vy, method and baseline composites (n_nodes, n_seeds) as lists."""
+    a = composites(table, method, paper_node=paper_node).rename({"c": "method"})
+    b = composites(table, baseline, paper_node=paper_node).rename({"c": "baseline"})
+    return a.join(b, on=["node_vx", "node_vy"], how="inner").sort("node_vx", "node_vy")
+
+
+def _array(column: pl.Series) -> np.ndarray:
+    return np.array(column.to_list(), dtype=float).reshape(len(column), -1)
+
+
+def per_node_reduction(table: pl.DataFrame, method: str, baseline: str) -> pl.DataFrame:
+    """Per grid node: the mean per-seed composite reduction (%) of method against baseline and its CI."""
+    both = paired(table, method, baseline)
+    if both.height == 0:
+        return both.select("node_vx", "node_vy").with_columns(
+            reduction_pct=pl.lit(None, pl.Float64), lo=pl.lit(None, pl.Float64), hi=pl.lit(None, pl.Float64))
+    ci = stats.node_ci(stats.reduction_pct(_array(both["baseline"]), _array(both["method"])))
+    return both.select("node_vx", "node_vy").with_columns(pl.Series("reduction_pct", ci.mean),
+                                                          pl.Series("lo", ci.lo), pl.Series("hi", ci.hi))
+
+
+def grid_reduction(table: pl.DataFrame, method: str, baseline: str) -> dict:
+    """Over the grid nodes both ran: mean reduction (%) with its two-stage CI, node counts by CI sign."""
+    both = paired(table, method, baseline)
+    if both.height == 0:
+        return {"nodes": 0}
+    diff = stats.reduction_pct(_array(both["baseline"]), _array(both["method"]))
+    g, counts = stats.grid_ci(diff), stats.ci_counts(stats.node_ci(diff))
+    return {"nodes": both.height, "mean_pct": g.mean, "lo_pct": g.lo, "hi_pct": g.hi,
+            "median_node_pct": float(np.median(diff.mean(axis=1))), "nodes_above": counts["above"],
+            "nodes_below": counts["below"], "nodes_straddling": counts["straddling"]}
+
+
+def best_tuner_table(table: pl.DataFrame, tuners: tuple[str, ...]) -> pl.DataFrame:
+    """Per grid node, the tuner whose Q has the lowest mean validated composite there (rows of ``table``
+    relabelled method ``best_tuner``; an empty frame without tuners). Chosen on the validation seeds: the
+    strongest tuner comparator, so a method "better than the best tuner" is conservatively so."""
+    rows = table.filter(pl.col("method").is_in(list(tuners)) & ~pl.col("paper_node"))
+    if rows.height == 0:
+        return rows
+    means = rows.group_by("node_vx", "node_vy", "method").agg(pl.col("e_composite").mean().alias("m"))
+    best = means.sort("m", "method").group_by("node_vx", "node_vy", maintain_order=True).first()
+    pick = best.select("node_vx", "node_vy", "method")
+    return rows.join(pick, on=["node_vx", "node_vy", "method"], how="inner").with_columns(
+        pl.lit(BEST_TUNER).alias("method"))
+
+
+def metrics(params: Params, table: pl.DataFrame, *, rollouts: Mapping[str, int] | None = None) -> dict:
+    """DVC metrics. Per method: composite mean with CI at the paper's nodes, reduction against each baseline
+    (and the best tuner) there and over the grid with CIs and node counts, falls, rollouts used; and the
+    network's prediction error on the validation rollouts. rollouts: method -> rollouts it simulated to get
+    its Q (shared data counted once)."""
+    methods = table["method"].unique(maintain_order=True).to_list()
+    tuners = tuple(m for m in methods if m not in (OPTIMISED, PAPER_FCNN, *params.validate.baselines))
+    full = pl.concat([table, best_tuner_table(table, tuners)]) if tuners else table
+    against = (*params.validate.baselines, *((BEST_TUNER,) if tuners else ()))
+    out: dict = {"seeds": params.validate.seeds, "initial_joint_noise_rad": params.validate.initial_joint_noise_rad,
+                 "methods": {}, "paper_nodes": {}, "grid": {}, "falls": {}, "network": {}}
+    for method in methods:
+        entry: dict = {"rollouts": None if rollouts is None else rollouts.get(method), "paper_nodes": {}, "grid": {}}
+        for command in paper_node_commands(params):
+            at = full.filter(pl.col("paper_node") & (pl.col("node_vx") == command[0])
+                             & (pl.col("node_vy") == command[1]))
+            mine = at.filter(pl.col("method") == method).sort("seed_index")["e_composite"].to_numpy()
+            if mine.size == 0:
+                continue
+            ci = stats.node_ci(mine)
+            node = {"composite": float(ci.mean[0]), "composite_lo": float(ci.lo[0]), "composite_hi": float(ci.hi[0])}
+            for base in params.validate.baselines:
+                other = at.filter(pl.col("method") == base).sort("seed_index")["e_composite"].to_numpy()
+                if method != base and other.size == mine.size:
+                    r = stats.node_ci(stats.reduction_pct(other, mine))
+                    node[f"reduction_vs_{base}_pct"] = float(r.mean[0])
+                    node[f"reduction_vs_{base}_lo"] = float(r.lo[0])
+                    node[f"reduction_vs_{base}_hi"] = float(r.hi[0])
+            entry["paper_nodes"][node_key(command)] = node
+        if method != PAPER_FCNN:
+            for base in against:
+                if base != method and not (base == BEST_TUNER and method in tuners):
+                    entry["grid"][f"vs_{base}"] = grid_reduction(full, method, base)
+        out["methods"][method] = entry
     grid = table.filter(~pl.col("paper_node"))
-    opt = grid.filter(pl.col("method") == OPTIMISED).select(
-        "node_vx", "node_vy", pl.col("e_composite").alias("optimised"), pl.col("fell").alias("optimised_fell"))
-    base = grid.filter(pl.col("method") == baseline).select(
-        "node_vx", "node_vy", pl.col("e_composite").alias("baseline"), pl.col("fell").alias("baseline_fell"))
-    both = opt.join(base, on=["node_vx", "node_vy"], how="inner").sort("node_vx", "node_vy")
-    return both.with_columns((100.0 * (pl.col("baseline") - pl.col("optimised")) / pl.col("baseline"))
-                             .alias("reduction_pct"))
-
-
-def metrics(params: Params, table: pl.DataFrame) -> dict:
-    """DVC metrics: reductions at the paper's nodes and over the grid, falls, network error."""
-    out: dict = {"paper_nodes": {}, "grid": {}, "falls": {}, "network": {}}
-    paper = table.filter(pl.col("paper_node"))
-    for command in paper_node_commands(params):
-        at = paper.filter((pl.col("node_vx") == command[0]) & (pl.col("node_vy") == command[1]))
-        comp = dict(zip(at["method"].to_list(), at["e_composite"].to_list(), strict=True))
-        entry = {f"composite_{m}": c for m, c in comp.items()}
-        for name in params.validate.baselines:
-            entry[f"reduction_vs_{name}_pct"] = reduction_pct(comp[name], comp[OPTIMISED])
-        ref = PAPER.get(_key(command))
+    opt = out["methods"].get(OPTIMISED, {})
+    for key, node in opt.get("paper_nodes", {}).items():
+        out["paper_nodes"][key] = {k: v for k, v in node.items()}
+        ref = PAPER.get(_key(tuple(float(v) for v in key.replace("vx", "").split("_vy"))))
         if ref is not None:
-            entry["paper_reduction_pct"] = ref["reduction_pct"]
-        out["paper_nodes"][f"vx{command[0]:+.2f}_vy{command[1]:+.2f}"] = entry
-    grid = table.filter(~pl.col("paper_node"))
-    out["grid"]["nodes"] = grid.filter(pl.col("method") == OPTIMISED).height
-    for name in params.validate.baselines:
-        cmp = grid_comparison(table, name)
-        r = cmp["reduction_pct"].to_numpy()
-        out["grid"][f"reduction_vs_{name}_pct_mean"] = float(np.mean(r))
-        out["grid"][f"reduction_vs_{name}_pct_median"] = float(np.median(r))
-        out["grid"][f"nodes_better_than_{name}"] = int(np.sum(r > 0))
-        out["grid"][f"composite_{name}_mean"] = float(cmp["baseline"].mean())
-    out["grid"]["composite_optimised_mean"] = float(grid.filter(pl.col("method") == OPTIMISED)["e_composite"].mean())
-    for method in grid["method"].unique(maintain_order=True).to_list():
+            out["paper_nodes"][key]["paper_reduction_pct"] = ref["reduction_pct"]
+    out["grid"]["nodes"] = composites(table, OPTIMISED).height
+    for base in params.validate.baselines:
+        g = opt.get("grid", {}).get(f"vs_{base}", {})
+        out["grid"][f"reduction_vs_{base}_pct_mean"] = g.get("mean_pct")
+        out["grid"][f"reduction_vs_{base}_pct_lo"] = g.get("lo_pct")
+        out["grid"][f"reduction_vs_{base}_pct_hi"] = g.get("hi_pct")
+        out["grid"][f"reduction_vs_{base}_pct_median"] = g.get("median_node_pct")
+        out["grid"][f"nodes_better_than_{base}"] = g.get("nodes_above")
+        out["grid"][f"nodes_worse_than_{base}"] = g.get("nodes_below")
+    for method in methods:
         out["falls"][method] = int(grid.filter((pl.col("method") == method) & pl.col("fell")).height)
     sim, pred = grid["e_composite"].to_numpy(), grid["pred_e_composite"].to_numpy()
     out["network"]["composite_mae"] = float(np.mean(np.abs(pred - sim)))
     out["network"]["composite_rel_error_median_pct"] = float(np.median(np.abs(pred - sim) / sim) * 100.0)
     out["network"]["composite_r2"] = float(1.0 - np.sum((pred - sim) ** 2) / np.sum((sim - sim.mean()) ** 2))
-    opt = grid.filter(pl.col("method") == OPTIMISED)
+    o = grid.filter(pl.col("method") == OPTIMISED)
     out["network"]["optimised_composite_mae"] = float(
-        np.mean(np.abs(opt["pred_e_composite"].to_numpy() - opt["e_composite"].to_numpy())))
+        np.mean(np.abs(o["pred_e_composite"].to_numpy() - o["e_composite"].to_numpy())))
     return out
 
 
-# ----------------------------------------------------------------------------- report
-
-
-def _fmt(value: float, digits: int = 2) -> str:
-    return "-" if value is None or (isinstance(value, float) and math.isnan(value)) else f"{value:.{digits}f}"
-
-
-def _table_norms(row: dict) -> list[float]:
-    """The 10 composite norms of a table row, in the order of Tables III/V."""
-    return [row[f"e_{name}"] for name in COMPOSITE_ELEMENTS]
-
-
-def report(params: Params, table: pl.DataFrame, m: dict, figures: dict[str, str]) -> str:
-    """validation.md: Tables II-V analogues beside the paper's numbers, grid summary, figures."""
-    lines = ["# Validation: network-tuned Q against hand-tuned Q", "",
-             "Written by `dvc repro validate` (quad/pipeline/validate.py); every number here is simulated by this",
-             f"run: {params.validate.duration_s} s rollouts (rounded to whole gait cycles), stance controller "
-             f"`{params.control.stance}`, the same standing start for every method. Norms: L2 over the MPC-step",
-             "samples (quad.metrics); a fall holds its last error to the end of the window. `paper` rows are the",
-             "paper's printed numbers (Raisim, its own robot model); `paper_fcnn` is the paper's FCNN Q run here.", ""]
-    paper = table.filter(pl.col("paper_node"))
-    for command in paper_node_commands(params):
-        at = {r["method"]: r for r in paper.filter((pl.col("node_vx") == command[0])
-                                                   & (pl.col("node_vy") == command[1])).iter_rows(named=True)}
-        ref = PAPER.get(_key(command))
-        q_table, e_table = ref["tables"] if ref else ("-", "-")
-        title = f"V_x = {command[0]:.2f} m/s, V_y = {command[1]:.2f} m/s"
-        lines += [f"## {title}", "", f"Q weights (the analogue of Table {q_table}; eq. 6 order)", "",
-                  "| method | " + " | ".join(f"Q_{i + 1} ({n})" for i, n in enumerate(STATE_NAMES)) + " |",
-                  "|---" * 13 + "|"]
-        if ref:
-            lines.append("| paper manual | " + " | ".join(_fmt(v) for v in ref["manual_q"]) + " |")
-            lines.append("| paper FCNN | " + " | ".join(_fmt(v) for v in ref["fcnn_q"]) + " |")
-        for method, row in at.items():
-            if method != PAPER_FCNN:
-                lines.append(f"| {method} (here) | " + " | ".join(_fmt(row[c]) for c in Q_COLUMNS) + " |")
-        lines += ["", f"Error norms (the analogue of Table {e_table}; e_1 .. e_10 = height, linear velocity x y z, "
-                  "orientation roll pitch yaw, angular velocity x y z)", "",
-                  "| method | " + " | ".join(f"e_{i + 1} ({n})" for i, n in enumerate(COMPOSITE_ELEMENTS))
-                  + " | composite | fell |", "|---" * 13 + "|"]
-        if ref:
-            lines.append("| paper manual | " + " | ".join(_fmt(v) for v in ref["manual_norms"])
-                         + f" | {_fmt(ref['manual_composite'])} | no |")
-            lines.append("| paper FCNN | " + " | ".join(_fmt(v) for v in ref["fcnn_norms"])
-                         + f" | {_fmt(ref['fcnn_composite'])} | no |")
-        for method, row in at.items():
-            fell = f"at {row['fall_time_s']:.2f} s" if row["fell"] else "no"
-            lines.append(f"| {method} (here) | " + " | ".join(_fmt(v) for v in _table_norms(row))
-                         + f" | {_fmt(row['e_composite'])} | {fell} |")
-        entry = m["paper_nodes"][f"vx{command[0]:+.2f}_vy{command[1]:+.2f}"]
-        said = [f"{_fmt(entry[f'reduction_vs_{b}_pct'], 1)} % against `{b}`" for b in params.validate.baselines]
-        lines += ["", "Composite reduction by the optimised Q: " + ", ".join(said)
-                  + (f" (paper: {ref['reduction_pct']:.0f} % against its manual Q)." if ref else "."), ""]
-        key = f"vx{command[0]:+.2f}_vy{command[1]:+.2f}"
-        figs = [f"![{g[0]}]({figures[f'{key}/{g[0]}']})" for g in FIGURE_GROUPS if f"{key}/{g[0]}" in figures]
-        if figs:
-            numbers = ref["figures"] if ref else ()
-            lines += [f"Error over time, manual vs optimised (the analogues of Figs. {', '.join(map(str, numbers))}):"
-                      if numbers else "Error over time, manual vs optimised:", "", *figs, ""]
-    g = m["grid"]
-    lines += ["## Over the whole grid", "", f"{g['nodes']} velocity nodes, one rollout per node and method.", "",
-              "| against | mean reduction | median reduction | nodes where optimised is better | "
-              "mean composite (baseline) | mean composite (optimised) |", "|---|---|---|---|---|---|"]
-    for name in params.validate.baselines:
-        lines.append(f"| `{name}` | {_fmt(g[f'reduction_vs_{name}_pct_mean'], 1)} % | "
-                     f"{_fmt(g[f'reduction_vs_{name}_pct_median'], 1)} % | {g[f'nodes_better_than_{name}']} / "
-                     f"{g['nodes']} | {_fmt(g[f'composite_{name}_mean'])} | {_fmt(g['composite_optimised_mean'])} |")
-    lines += ["", "Falls over the grid: " + ", ".join(f"`{k}` {v}" for k, v in m["falls"].items()) + ".", ""]
-    for name in params.validate.baselines:
-        if f"improvement/{name}" in figures:
-            lines += [f"![composite reduction against {name}]({figures[f'improvement/{name}']})", ""]
-    n = m["network"]
-    lines += ["## The network on these simulations", "",
-              f"Composite predicted vs simulated over all grid rollouts: MAE {_fmt(n['composite_mae'], 3)}, median "
-              f"relative error {_fmt(n['composite_rel_error_median_pct'], 1)} %, R^2 {_fmt(n['composite_r2'], 3)}; "
-              f"on the optimised Q alone: MAE {_fmt(n['optimised_composite_mae'], 3)}.", ""]
-    return "\n".join(lines)
-
-
-def plot_errors(outcomes: list[Outcome], command: tuple[float, float], methods: tuple[str, ...], group: tuple,
-                path: str | Path) -> None:
-    """Error (desired - actual) over time of one group of state elements, one line per method."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    title, names, unit = group
-    fig, axes = plt.subplots(len(names), 1, figsize=(6.4, 1.2 + 1.6 * len(names)), dpi=110, sharex=True,
-                             squeeze=False)
-    styles = {OPTIMISED: "-", "manual": "--"}
-    for o in outcomes:
-        if o.job.command != command or o.job.method not in methods:
-            continue
-        r = o.result
-        for ax, name in zip(axes[:, 0], names, strict=True):
-            j = STATE_NAMES.index(name)
-            ax.plot(r.time_s, r.reference[:, j] - r.state[:, j], styles.get(o.job.method, ":"), lw=1.0,
-                    label=o.job.method)
-    for ax, name in zip(axes[:, 0], names, strict=True):
-        ax.set_ylabel(f"{name} ({unit})")
-        ax.grid(alpha=0.3)
-    axes[0, 0].legend(loc="upper right", fontsize=8)
-    axes[-1, 0].set_xlabel("time (s)")
-    fig.suptitle(f"{title}, V_x = {command[0]:.2f} m/s, V_y = {command[1]:.2f} m/s", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, metadata={"Software": None})
-    plt.close(fig)
-
-
-def improvement_frame(table: pl.DataFrame, baseline: str, optimised: pl.DataFrame) -> pl.DataFrame:
-    """Per node (with ix, iy for quad.pipeline.grid.plot_heatmap): reduction_pct against a baseline."""
-    cmp = grid_comparison(table, baseline)
+def improvement_frame(table: pl.DataFrame, baseline: str, optimised: pl.DataFrame,
+                      method: str = OPTIMISED) -> pl.DataFrame:
+    """Per node (with ix, iy for quad.pipeline.grid.plot_heatmap): reduction_pct (mean over seeds) and its CI."""
+    cmp = per_node_reduction(table, method, baseline)
     return optimised.select("node_vx", "node_vy", "ix", "iy").join(cmp, on=["node_vx", "node_vy"], how="left")
