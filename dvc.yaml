@@ -2,6 +2,15 @@ plots:
   - reports/train_loss.csv:
       x: epoch
       y: [train_loss, val_loss]
+  - reports/baselines_curves.csv:
+      x: rollouts
+      y: best_so_far_mean
+      title: Tuners' best composite so far (mean over nodes) against rollouts used
+  - reports/validation_reductions.csv:
+      template: scatter
+      x: node_vx
+      y: reduction_pct
+      title: Per-node composite reduction of the network's Q (mean over validation seeds, %)
 
 stages:
   controller_report:
@@ -256,10 +265,107 @@ stages:
       - reports/optimise.json:
           cache: false
 
+  baselines:
+    cmd: python stages/baselines.py params.yaml data/grid.parquet data/baselines reports/baselines_curves.csv
+    deps:
+      - stages/baselines.py
+      - quad/__init__.py
+      - quad/sources.py
+      - quad/config
+      - quad/control
+      - quad/robot
+      - quad/sim
+      - quad/metrics.py
+      - quad/parallel.py
+      - quad/pipeline/baselines.py
+      - quad/pipeline/tuners.py
+      - quad/pipeline/validate.py
+      - quad/pipeline/dataset.py
+      - quad/pipeline/collect.py
+      - quad/pipeline/stage.py
+      - data/grid.parquet
+    params:
+      - robot.mass_kg
+      - robot.com_B_m
+      - robot.inertia_B_kgm2
+      - robot.joint_damping_Nms_per_rad
+      - sim.control_tick_s
+      - sim.physics_steps_per_tick
+      - sim.settle_s
+      - sim.fall_height_m
+      - sim.fall_tilt_rad
+      - sim.initial_joint_noise_rad
+      - control.stance
+      - gait.kind
+      - gait.cycle_segments
+      - gait.stance_segments
+      - swing.apex_height_m
+      - swing.raibert_gain_s
+      - swing.foothold_max_offset_m
+      - swing.kp_B_N_per_m
+      - swing.kd_B_Ns_per_m
+      - stance.kd_N_s_per_m
+      - stance.wbic.kp_orientation
+      - stance.wbic.kd_orientation
+      - stance.wbic.kp_position
+      - stance.wbic.kd_position
+      - stance.wbic.kp_swing
+      - stance.wbic.kd_swing
+      - stance.wbic.weight_floating_base
+      - stance.wbic.weight_reaction_force
+      - stance.wbic.kp_joint_Nm_per_rad
+      - stance.wbic.kd_joint_Nms_per_rad
+      - stance.wbic.pinv_damping
+      - stance.wbic.max_qp_iterations
+      - mpc.horizon_steps
+      - mpc.step_s
+      - mpc.desired_height_m
+      - mpc.friction_coefficient
+      - mpc.force_z_min_N
+      - mpc.force_z_max_N
+      - mpc.r_weight
+      - mpc.position_error_clamp_m
+      - mpc.osqp.eps_abs
+      - mpc.osqp.eps_rel
+      - mpc.osqp.rho
+      - mpc.osqp.max_iter
+      - mpc.osqp.adaptive_rho_interval
+      - mpc.osqp.scaling
+      - mpc.osqp.check_termination
+      - mpc.q_sets
+      - collect.seed
+      - validate.duration_s
+      - validate.paper_nodes_vx_mps
+      - validate.paper_nodes_vy_mps
+      - validate.seeds
+      - validate.seed
+      - validate.initial_joint_noise_rad
+      - baselines.tuners
+      - baselines.budget
+      - baselines.nodes_vx_mps
+      - baselines.nodes_vy_mps
+      - baselines.bo_nodes
+      - baselines.seed
+      - baselines.q_range
+      - baselines.cmaes_population
+      - baselines.cmaes_sigma
+      - baselines.bo_startup_trials
+      - baselines.batch
+      - grid.step_mps
+      - grid.vx_range_mps
+      - grid.vy_range_mps
+    outs:
+      - data/baselines:
+          persist: true
+    plots:
+      - reports/baselines_curves.csv:
+          cache: false
+
   validate:
     cmd: >-
-      python stages/validate.py params.yaml data/optimised_q.parquet data/model.npz data/validation
-      reports/validation.md reports/validation.json reports/figures/validation
+      python stages/validate.py params.yaml data/optimised_q.parquet data/model.npz data/baselines/tuned_q.parquet
+      data/baselines/curves.parquet data/validation reports/validation.md reports/validation.json
+      reports/figures/validation reports/validation_reductions.csv
     deps:
       - stages/validate.py
       - quad/__init__.py
@@ -275,10 +381,15 @@ stages:
       - quad/pipeline/optimise.py
       - quad/pipeline/surrogate.py
       - quad/pipeline/validate.py
+      - quad/pipeline/validate_report.py
+      - quad/pipeline/stats.py
+      - quad/pipeline/baselines.py
       - quad/pipeline/collect.py
       - quad/pipeline/stage.py
       - data/optimised_q.parquet
       - data/model.npz
+      - data/baselines/tuned_q.parquet
+      - data/baselines/curves.parquet
     params:
       - robot.mass_kg
       - robot.com_B_m
@@ -334,8 +445,13 @@ stages:
       - validate.baselines
       - validate.paper_nodes_vx_mps
       - validate.paper_nodes_vy_mps
+      - validate.seeds
+      - validate.seed
+      - validate.initial_joint_noise_rad
     outs:
       - data/validation
+      - reports/validation_reductions.csv:
+          cache: false
       - reports/validation.md:
           cache: false
       - reports/figures/validation:

@@ -1,6 +1,7 @@
 """DVC stage `validate`: optimised Q against the baselines in simulation; report, figures, metrics, recordings.
 
-    python stages/validate.py PARAMS OPTIMISED_Q_PARQUET MODEL_NPZ OUT_DIR REPORT_MD METRICS_JSON FIGURE_DIR
+    python stages/validate.py PARAMS OPTIMISED_Q_PARQUET MODEL_NPZ TUNED_Q_PARQUET CURVES_PARQUET OUT_DIR
+        REPORT_MD METRICS_JSON FIGURE_DIR REDUCTIONS_CSV
 """
 
 import json
@@ -11,6 +12,7 @@ from pathlib import Path
 import polars as pl
 
 from quad.config import load_params
+from quad.pipeline.baselines import plot_curves
 from quad.pipeline.grid import plot_heatmap
 from quad.pipeline.io import write_parquet_atomic, write_text_atomic
 from quad.pipeline.stage import run_stage
@@ -21,25 +23,29 @@ from quad.pipeline.validate import (
     improvement_frame,
     metrics,
     paper_node_commands,
-    plot_errors,
-    report,
     run_validation,
 )
+from quad.pipeline.validate_report import plot_errors, report
 from quad.recording.mcap_log import from_result
 from quad.recording.rerun_log import write_rrd
 
 
-def main(params_path: str, optimised_parquet: str, model_npz: str, out_dir: str, report_md: str,
-         metrics_json: str, figure_dir: str) -> None:
+def main(params_path: str, optimised_parquet: str, model_npz: str, tuned_parquet: str, curves_parquet: str,
+         out_dir: str, report_md: str, metrics_json: str, figure_dir: str, reductions_csv: str) -> None:
     params = load_params(params_path)
     optimised = pl.read_parquet(optimised_parquet)
-    table, kept = run_validation(params, optimised, Surrogate.load(model_npz),
+    tuned, curves = pl.read_parquet(tuned_parquet), pl.read_parquet(curves_parquet)
+    table, kept = run_validation(params, optimised, Surrogate.load(model_npz), tuned=tuned,
                                  log=lambda line: print(line, file=sys.stderr, flush=True))
     out, figs = Path(out_dir), Path(figure_dir)
     out.mkdir(parents=True, exist_ok=True)
     figs.mkdir(parents=True, exist_ok=True)
     write_parquet_atomic(table, out / "nodes.parquet")
-    m = metrics(params, table)
+    rollouts = {OPTIMISED: params.collect.rollouts, **{b: 0 for b in params.validate.baselines}}
+    for name in tuned["tuner"].unique(maintain_order=True).to_list():
+        used = int(tuned.filter(pl.col("tuner") == name)["rollouts_used"].sum())
+        rollouts[name] = params.collect.rollouts + used if name == "dataset_best" else used
+    m = metrics(params, table, rollouts=rollouts)
     figures: dict[str, str] = {}
     rel = Path(os.path.relpath(figs, Path(report_md).parent))
     methods = (OPTIMISED, *params.validate.baselines)
@@ -61,6 +67,16 @@ def main(params_path: str, optimised_parquet: str, model_npz: str, out_dir: str,
                      title=f"Composite reduction of optimised Q against {name} (%)", label="reduction (%)",
                      cmap="RdBu", symmetric=True)
         figures[f"improvement/{name}"] = str(rel / png)
+    if curves.height:
+        at = table.filter(~pl.col("paper_node") & (pl.col("method") == OPTIMISED))
+        at = at.join(tuned.select("node_vx", "node_vy").unique(), on=["node_vx", "node_vy"], how="inner")
+        plot_curves(curves, figs / "best_so_far.png", network_rollouts=params.collect.rollouts,
+                    network_composite=float(at["e_composite"].mean()) if at.height else None)
+        figures["curves"] = str(rel / "best_so_far.png")
+    parts = [improvement_frame(table, b, optimised).with_columns(pl.lit(b).alias("against"))
+             for b in params.validate.baselines]
+    write_text_atomic(reductions_csv, pl.concat(parts).select("node_vx", "node_vy", "against", "reduction_pct",
+                                                              "lo", "hi").write_csv())
     write_text_atomic(report_md, report(params, table, m, figures) + "\n")
     write_text_atomic(metrics_json, json.dumps(m, indent=2) + "\n")
 

@@ -36,6 +36,7 @@ def test_tuner_improves_a_noisy_quadratic_and_stays_in_bounds(name, budget):
     centre = np.full(12, (math.log(0.1) + math.log(100.0)) / 2)
     start = float(np.sum((centre - OPTIMUM) ** 2))
     best_q, best = tuner.best()
+    assert best_q.shape == (12,)
     assert best == curve[-1] and best < curve[0]
     assert best < 0.6 * start, (name, best, start)        # well below the value at the centre of the box
     assert np.all(np.diff(curve) <= 0)

@@ -20,7 +20,9 @@ def tiny_raw(**collect) -> dict:
     raw["train"].update(max_epochs=3, hidden_units=16, hidden_layers=2, patience=2, batch_size=4, threads=1)
     raw["grid"].update(step_mps=0.6, vx_range_mps=[-0.6, 0.6], vy_range_mps=[-0.6, 0.6])
     raw["optimise"].update(iterations=20)
-    raw["validate"].update(duration_s=0.3, workers=1)
+    raw["validate"].update(duration_s=0.3, workers=1, seeds=2)
+    raw["baselines"].update(budget=4, nodes_vx_mps=[0.0, 0.6], nodes_vy_mps=[0.0], bo_nodes=1, bo_startup_trials=2,
+                            batch=2, cmaes_population=2, workers=1)
     return raw
 
 

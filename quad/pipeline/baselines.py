@@ -1,0 +1,233 @@
+"""Stage `baselines`: equal-budget tuners of Q at each node's exact command (quad.pipeline.tuners).
+
+Nodes: every pair of baselines.nodes_vx_mps x nodes_vy_mps (grid nodes), the paper's validation
+commands first (then vx, vy order); BO runs at the first baselines.bo_nodes of them (its GP fit per
+trial is the cost; 0: all). Tuners: ``dataset_best`` (the grid stage's best standing rollout of the
+node: no new rollouts) and ``random``, ``cmaes``, ``bo`` with baselines.budget rollouts each.
+
+Rollouts: the validation's rollout (quad.pipeline.validate.simulate: its initial-condition noise,
+duration) with seeds of their own: evaluation e of tuner t at node n runs the simulator seeded by
+(baselines.seed, n, t, e), so a tuner optimises the composite the validation measures, on seeds the
+validation never uses. All (node, tuner) pairs advance in rounds; a round's rollouts go through the
+collection's executor (quad.parallel.run_tasks), so results do not depend on the worker count.
+
+Resume: each round's evaluations are written atomically to ``evaluations/round-NNNNN.parquet``
+before the next round is asked, under a fingerprint of the params and the simulating code (files of
+another fingerprint are a stale cache and are removed). A rerun replays the tuners from those files
+(they are deterministic given the values told) and simulates only what is missing, so a run killed at
+any point and rerun
+gives the uninterrupted run's tables. Files from other parameters are refused (their Q differ from
+what the replay asks).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import math
+from pathlib import Path
+
+import numpy as np
+import polars as pl
+
+from quad.config import Params
+from quad.metrics import composite_norm
+from quad.parallel import ExecutorSpec, run_tasks
+from quad.pipeline.collect import Q_COLUMNS, code_fingerprint
+from quad.pipeline.dataset import held_norms
+from quad.pipeline.io import write_parquet_atomic, write_text_atomic
+from quad.pipeline.tuners import Tuner, make_tuner
+from quad.pipeline.validate import paper_node_commands, validation_params
+from quad.sim.rollout import rollout
+
+TUNER_INDEX = {"dataset_best": 0, "random": 1, "cmaes": 2, "bo": 3}
+EVAL_SCHEMA = {"node": pl.Int64, "tuner": pl.String, "evaluation": pl.Int64, **{c: pl.Float64 for c in Q_COLUMNS},
+               "e_composite": pl.Float64, "fell": pl.Boolean}
+
+
+def nodes_for(params: Params) -> list[tuple[float, float]]:
+    """The tuned commands: the paper's first (those in the set), then the rest in (vx, vy) order."""
+    b = params.baselines
+    every = [(round(float(x), 9), round(float(y), 9)) for x in b.nodes_vx_mps for y in b.nodes_vy_mps]
+    paper = [c for c in ((round(x, 9), round(y, 9)) for x, y in paper_node_commands(params)) if c in every]
+    return paper + [c for c in sorted(every) if c not in paper]
+
+
+@dataclasses.dataclass(frozen=True)
+class Evaluation:
+    """One tuner rollout: Q (12,) at command, seeded by (seed, node, tuner, evaluation)."""
+
+    params: Params
+    node: int
+    tuner: str
+    evaluation: int
+    command: tuple[float, float]
+    q: tuple[float, ...]
+
+
+def evaluation_seed(params: Params, node: int, tuner: str, evaluation: int) -> int:
+    entropy = [params.baselines.seed, node, TUNER_INDEX[tuner], evaluation, 0xBA5E]
+    return int(np.random.SeedSequence(entropy).generate_state(1)[0])
+
+
+def evaluate(job: Evaluation) -> tuple[float, bool]:
+    """(composite, fell) of one tuner rollout (worker function)."""
+    p = validation_params(job.params)
+    r = rollout(params=p, q_diag=np.array(job.q), command_xy=job.command, duration_s=p.validate.duration_s,
+                seed=evaluation_seed(p, job.node, job.tuner, job.evaluation))
+    norms = held_norms(r.mpc_state, r.mpc_reference, round(r.planned_duration_s / p.mpc.step_s))
+    return composite_norm(norms), bool(r.fell)
+
+
+def _tuners_for(params: Params, n_nodes: int) -> dict[tuple[int, str], Tuner]:
+    b = params.baselines
+    out = {}
+    for node in range(n_nodes):
+        for name in b.tuners:
+            if name == "dataset_best" or (name == "bo" and b.bo_nodes and node >= b.bo_nodes):
+                continue
+            seed = int(np.random.SeedSequence([b.seed, node, TUNER_INDEX[name]]).generate_state(1)[0])
+            out[(node, name)] = make_tuner(name, budget=b.budget, q_range=b.q_range, seed=seed, batch=b.batch,
+                                           population=b.cmaes_population, sigma=b.cmaes_sigma,
+                                           startup=b.bo_startup_trials)
+    return out
+
+
+def fingerprint(params: Params) -> str:
+    """Hash of the params (but worker counts) and of the code that simulates a rollout."""
+    p = dataclasses.replace(params, baselines=dataclasses.replace(params.baselines, workers=0),
+                            validate=dataclasses.replace(params.validate, workers=0))
+    return hashlib.sha256(f"{p!r}|{code_fingerprint()}".encode()).hexdigest()
+
+
+def _load_rounds(folder: Path, params: Params) -> dict[tuple[int, str, int], tuple[tuple[float, ...], float, bool]]:
+    """Evaluations logged by an earlier run of the same params and code (others are removed: a cache)."""
+    stamp = folder / "fingerprint.txt"
+    mine = fingerprint(params)
+    if not stamp.is_file() or stamp.read_text().strip() != mine:
+        for path in folder.glob("round-*.parquet"):
+            path.unlink()
+        write_text_atomic(stamp, mine + "\n")
+    cache = {}
+    for path in sorted(folder.glob("round-*.parquet")):
+        for row in pl.read_parquet(path).iter_rows(named=True):
+            cache[(row["node"], row["tuner"], row["evaluation"])] = (
+                tuple(row[c] for c in Q_COLUMNS), row["e_composite"], row["fell"])
+    for partial in folder.glob("*.partial"):
+        partial.unlink()
+    return cache
+
+
+def run_baselines(params: Params, grid: pl.DataFrame, out_dir: str | Path, *, log=print
+                  ) -> tuple[pl.DataFrame, pl.DataFrame]:
+    """Tune every (node, tuner); (table: node_vx, node_vy, tuner, q_* (12), best_composite_seen,
+    rollouts_used; curves: node_vx, node_vy, tuner, rollouts, best_so_far)."""
+    folder = Path(out_dir) / "evaluations"
+    folder.mkdir(parents=True, exist_ok=True)
+    cache = _load_rounds(folder, params)
+    nodes = nodes_for(params)
+    tuners = _tuners_for(params, len(nodes))
+    told = {key: 0 for key in tuners}
+    curves: dict[tuple[int, str], list[float]] = {key: [] for key in tuners}
+    spec = ExecutorSpec(kind="local", workers=params.baselines.workers)
+    round_index = 0
+    while any(t.remaining > 0 for t in tuners.values()):
+        asks = {key: t.ask() for key, t in tuners.items() if t.remaining > 0}
+        jobs = []
+        for (node, name), log_q in asks.items():
+            for j, x in enumerate(log_q):
+                q = tuple(np.exp(x).tolist())
+                jobs.append(Evaluation(params, node, name, told[(node, name)] + j, nodes[node], q))
+        values: dict[int, tuple[float, bool]] = {}
+        missing = []
+        for i, job in enumerate(jobs):
+            hit = cache.get((job.node, job.tuner, job.evaluation))
+            if hit is None:
+                missing.append(i)
+            elif not np.allclose(hit[0], job.q, rtol=1e-12, atol=0.0):
+                raise ValueError(f"{folder}: evaluation {job.evaluation} of {job.tuner} at node {job.node} was made "
+                                 "under other parameters (remove the folder to start again)")
+            else:
+                values[i] = (hit[1], hit[2])
+        if missing:
+            fresh: dict[int, tuple[float, bool]] = {}
+            run_tasks(evaluate, [jobs[i] for i in missing], spec, fresh.__setitem__)
+            values.update({missing[k]: result for k, result in fresh.items()})
+            rows = [{"node": j.node, "tuner": j.tuner, "evaluation": j.evaluation,
+                     **dict(zip(Q_COLUMNS, j.q, strict=True)), "e_composite": values[i][0], "fell": values[i][1]}
+                    for i, j in enumerate(jobs)]
+            write_parquet_atomic(pl.DataFrame(rows, schema=EVAL_SCHEMA), folder / f"round-{round_index:05d}.parquet")
+        k = 0
+        for key, log_q in asks.items():
+            y = np.array([values[k + j][0] for j in range(len(log_q))])
+            k += len(log_q)
+            tuners[key].tell(log_q, y)
+            told[key] += len(log_q)
+            for v in y:
+                curves[key].append(min(float(v), curves[key][-1]) if curves[key] else float(v))
+        round_index += 1
+        if round_index % 10 == 0:
+            log(f"baselines: round {round_index}, {sum(told.values())} rollouts")
+    rows, curve_rows = [], []
+    for node, command in enumerate(nodes):
+        if "dataset_best" in params.baselines.tuners:
+            rows.append(_dataset_best(grid, command))
+        for name in params.baselines.tuners:
+            t = tuners.get((node, name))
+            if t is None:
+                continue
+            log_q, best = t.best()
+            rows.append({"node_vx": command[0], "node_vy": command[1], "tuner": name,
+                         **dict(zip(Q_COLUMNS, np.exp(log_q).tolist(), strict=True)),
+                         "best_composite_seen": best, "rollouts_used": told[(node, name)]})
+            curve_rows += [{"node_vx": command[0], "node_vy": command[1], "tuner": name, "rollouts": i + 1,
+                            "best_so_far": v} for i, v in enumerate(curves[(node, name)])]
+    schema = {"node_vx": pl.Float64, "node_vy": pl.Float64, "tuner": pl.String, **{c: pl.Float64 for c in Q_COLUMNS},
+              "best_composite_seen": pl.Float64, "rollouts_used": pl.Int64}
+    curve_schema = {"node_vx": pl.Float64, "node_vy": pl.Float64, "tuner": pl.String, "rollouts": pl.Int64,
+                    "best_so_far": pl.Float64}
+    return pl.DataFrame(rows, schema=schema), pl.DataFrame(curve_rows, schema=curve_schema)
+
+
+def _dataset_best(grid: pl.DataFrame, command: tuple[float, float]) -> dict:
+    row = grid.filter((pl.col("node_vx") - command[0]).abs() < 1e-6)
+    row = row.filter((pl.col("node_vy") - command[1]).abs() < 1e-6)
+    if row.height != 1 or row["best_rollout_id"][0] is None:
+        raise ValueError(f"baselines.nodes: {command} has no standing rollout in the grid table")
+    r = row.row(0, named=True)
+    return {"node_vx": command[0], "node_vy": command[1], "tuner": "dataset_best",
+            **{c: r[f"best_{c}"] for c in Q_COLUMNS}, "best_composite_seen": r["best_e_composite"],
+            "rollouts_used": 0}
+
+
+def mean_curves(curves: pl.DataFrame) -> pl.DataFrame:
+    """Best-so-far averaged over nodes: tuner, rollouts, best_so_far_mean (for the DVC plot)."""
+    return (curves.group_by("tuner", "rollouts").agg(pl.col("best_so_far").mean().alias("best_so_far_mean"),
+                                                    pl.len().alias("nodes"))
+            .sort("tuner", "rollouts"))
+
+
+def plot_curves(curves: pl.DataFrame, path: str | Path, *, network_rollouts: int | None = None,
+                network_composite: float | None = None) -> None:
+    """Mean best-so-far composite against rollouts used, one line per tuner (log x); the network's
+    validated mean composite at these nodes drawn at its own total budget, if given."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.2), dpi=110)
+    for name in curves["tuner"].unique(maintain_order=True).to_list():
+        c = mean_curves(curves.filter(pl.col("tuner") == name))
+        ax.plot(c["rollouts"], c["best_so_far_mean"], label=f"{name} ({c['nodes'].max()} nodes)")
+    if network_rollouts and network_composite is not None and math.isfinite(network_composite):
+        ax.plot([network_rollouts], [network_composite], "k*", ms=10, label="network (collection's rollouts)")
+    ax.set_xscale("log")
+    ax.set_xlabel("rollouts used")
+    ax.set_ylabel("best composite so far (mean over nodes)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, metadata={"Software": None})
+    plt.close(fig)
