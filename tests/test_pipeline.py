@@ -237,9 +237,16 @@ def test_validation_jobs_and_reduction(tiny):
     table = _schedule_table()
     jobs = jobs_for(tiny, table)
     grid_jobs = [j for j in jobs if not j.paper_node]
-    assert len(grid_jobs) == 4 * (1 + len(tiny.validate.baselines))
+    seeds = tiny.validate.seeds
+    assert len(grid_jobs) == 4 * (1 + len(tiny.validate.baselines)) * seeds
     assert {j.method for j in jobs if j.paper_node} == {OPTIMISED, *tiny.validate.baselines, PAPER_FCNN}
-    assert all(j.keep == (j.paper_node and j.method != PAPER_FCNN) for j in jobs)
+    assert all(j.keep == (j.paper_node and j.method != PAPER_FCNN and j.seed_index == 0) for j in jobs)
+    assert sorted({j.seed_index for j in jobs}) == list(range(seeds))
+    node = grid_jobs[0].command
+    tuned = pl.DataFrame([{"node_vx": node[0], "node_vy": node[1], "tuner": "cmaes",
+                           **{c: 1.0 for c in Q_COLUMNS}, "best_composite_seen": 1.0, "rollouts_used": 4}])
+    extra = [j for j in jobs_for(tiny, table, tuned) if j.method == "cmaes"]
+    assert len(extra) == seeds and {j.command for j in extra} == {node} and extra[0].q == (1.0,) * 12
     assert reduction_pct(5.71, 4.91) == pytest.approx(14.0, abs=0.1)
     assert reduction_pct(4.03, 2.22) == pytest.approx(45.0, abs=0.1)
     assert reduction_pct(2.0, 3.0) < 0

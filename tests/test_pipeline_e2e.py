@@ -14,17 +14,18 @@ import pytest
 import yaml
 from tiny_config import REPO, write_tiny
 
+from quad.config.tree import TUNERS
 from quad.pipeline.collect import INDEX_SCHEMA
 from quad.pipeline.dataset import INPUT_COLUMNS, NORM_COLUMNS
 from quad.pipeline.surrogate import Surrogate
 
-STAGES = ["controller_report", "collect", "dataset", "train", "grid", "optimise", "validate"]
+STAGES = ["controller_report", "collect", "dataset", "train", "grid", "optimise", "baselines", "validate"]
 
 
 def _dvc(repo: Path, *args: str) -> subprocess.CompletedProcess:
     env = {**os.environ, "DVC_NO_ANALYTICS": "1", "RAY_USAGE_STATS_ENABLED": "0",
            "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}"}
-    env.pop("PYTHONPATH", None)
+    env["PYTHONPATH"] = str(repo)           # the copy's code, not whichever checkout the venv has installed
     done = subprocess.run([sys.executable, "-m", "dvc", *args], cwd=repo, env=env, capture_output=True, text=True,
                           timeout=900)
     assert done.returncode == 0, f"dvc {' '.join(args)} failed:\n{done.stdout}\n{done.stderr}"
@@ -74,15 +75,25 @@ def test_dvc_repro_end_to_end(repo: Path):
     optimised = pl.read_parquet(repo / "data/optimised_q.parquet")
     q = optimised.select([c for c in optimised.columns if c.startswith("q_")]).to_numpy()
     assert optimised.height == 9 and q.shape[1] == 12 and (q >= 0.1 - 1e-9).all() and (q <= 100 + 1e-9).all()
+    tuned = pl.read_parquet(repo / "data/baselines/tuned_q.parquet")
+    assert {"random", "cmaes", "bo"} <= set(tuned["tuner"]) and set(tuned["tuner"]) <= set(TUNERS)
+    assert tuned.filter(pl.col("tuner") != "dataset_best")["rollouts_used"].to_list() == [4] * 5
+    assert len(list((repo / "data/baselines/evaluations").glob("round-*.parquet"))) >= 2
+    assert pl.read_csv(repo / "reports/baselines_curves.csv").columns == ["tuner", "rollouts", "best_so_far_mean",
+                                                                          "nodes"]
     nodes = pl.read_parquet(repo / "data/validation/nodes.parquet")
-    assert set(nodes["method"].unique().to_list()) == {"optimised", "manual", "reference", "paper_fcnn"}
-    assert nodes.filter(~pl.col("paper_node")).height == 9 * 3
+    assert set(nodes["method"].unique().to_list()) == {"optimised", "manual", "reference", "paper_fcnn",
+                                                        *tuned["tuner"].to_list()}
+    seeds = 2
+    assert nodes.filter(~pl.col("paper_node")).height == (9 * 3 + tuned.height) * seeds
     metrics = json.loads((repo / "reports/validation.json").read_text())
     assert {"vx+0.70_vy+0.00", "vx+0.00_vy+0.20"} == set(metrics["paper_nodes"])
     assert "reduction_vs_manual_pct_mean" in metrics["grid"]
+    assert "vs_best_tuner" in metrics["methods"]["optimised"]["grid"]
+    assert metrics["methods"]["random"]["rollouts"] == 8 and metrics["methods"]["optimised"]["rollouts"] == 12
     report = (repo / "reports/validation.md").read_text()
-    assert "Table III" in report and "Table V" in report and "5.71" in report
-    assert len(list((repo / "reports/figures/validation").glob("*.png"))) == 2 * 4 + 2
+    assert "Table III" in report and "Table V" in report and "5.71" in report and "## Verdict" in report
+    assert len(list((repo / "reports/figures/validation").glob("*.png"))) == 2 * 4 + 2 + 1
     assert len(list((repo / "data/validation").glob("*.rrd"))) == 2 * 3
     assert (repo / "reports/figures/fig1_best_composite.png").stat().st_size > 0
 

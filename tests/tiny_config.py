@@ -22,7 +22,7 @@ def tiny_raw(**collect) -> dict:
     raw["optimise"].update(iterations=20)
     raw["validate"].update(duration_s=0.3, workers=1, seeds=2)
     raw["baselines"].update(budget=4, nodes_vx_mps=[0.0, 0.6], nodes_vy_mps=[0.0], bo_nodes=1, bo_startup_trials=2,
-                            batch=2, cmaes_population=2, workers=1)
+                            batch=2, cmaes_population=4, workers=1)
     return raw
 
 

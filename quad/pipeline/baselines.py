@@ -171,7 +171,11 @@ def run_baselines(params: Params, grid: pl.DataFrame, out_dir: str | Path, *, lo
     rows, curve_rows = [], []
     for node, command in enumerate(nodes):
         if "dataset_best" in params.baselines.tuners:
-            rows.append(_dataset_best(grid, command))
+            best = _dataset_best(grid, command)
+            if best is None:
+                log(f"baselines: dataset_best has no standing rollout at node {command} (no row)")
+            else:
+                rows.append(best)
         for name in params.baselines.tuners:
             t = tuners.get((node, name))
             if t is None:
@@ -189,11 +193,12 @@ def run_baselines(params: Params, grid: pl.DataFrame, out_dir: str | Path, *, lo
     return pl.DataFrame(rows, schema=schema), pl.DataFrame(curve_rows, schema=curve_schema)
 
 
-def _dataset_best(grid: pl.DataFrame, command: tuple[float, float]) -> dict:
+def _dataset_best(grid: pl.DataFrame, command: tuple[float, float]) -> dict | None:
+    """The grid stage's best standing rollout at the node (None if it has none)."""
     row = grid.filter((pl.col("node_vx") - command[0]).abs() < 1e-6)
     row = row.filter((pl.col("node_vy") - command[1]).abs() < 1e-6)
     if row.height != 1 or row["best_rollout_id"][0] is None:
-        raise ValueError(f"baselines.nodes: {command} has no standing rollout in the grid table")
+        return None
     r = row.row(0, named=True)
     return {"node_vx": command[0], "node_vy": command[1], "tuner": "dataset_best",
             **{c: r[f"best_{c}"] for c in Q_COLUMNS}, "best_composite_seen": r["best_e_composite"],
