@@ -193,11 +193,13 @@ stages:
       - data/dataset.parquet
 
   train:
-    cmd: python stages/train.py params.yaml data/dataset.parquet data/model.npz reports/train.json reports/train_loss.csv
+    cmd: python stages/train.py params.yaml data/dataset.parquet data/model.npz data/ensemble reports/train.json
+      reports/train_loss.csv
     deps:
       - stages/train.py
       - quad/config
       - quad/pipeline/surrogate.py
+      - quad/pipeline/ensemble.py
       - quad/pipeline/train.py
       - quad/pipeline/stage.py
       - data/dataset.parquet
@@ -212,8 +214,10 @@ stages:
       - train.seed
       - train.threads
       - train.include_fallen
+      - train.ensemble
     outs:
       - data/model.npz
+      - data/ensemble
     metrics:
       - reports/train.json:
           cache: false
@@ -240,16 +244,17 @@ stages:
           cache: false
 
   optimise:
-    cmd: python stages/optimise.py params.yaml data/grid.parquet data/model.npz data/optimised_q.parquet reports/optimise.json
+    cmd: python stages/optimise.py params.yaml data/grid.parquet data/ensemble data/optimised_q.parquet reports/optimise.json
     deps:
       - stages/optimise.py
       - quad/config
       - quad/pipeline/optimise.py
       - quad/pipeline/surrogate.py
+      - quad/pipeline/ensemble.py
       - quad/pipeline/collect.py
       - quad/pipeline/stage.py
       - data/grid.parquet
-      - data/model.npz
+      - data/ensemble
     params:
       - optimise.objective
       - optimise.initial_q_set
@@ -257,6 +262,7 @@ stages:
       - optimise.learning_rate
       - optimise.smoothness_weight
       - optimise.q_range
+      - optimise.uncertainty_weight
       - mpc.q_sets
       - mpc.desired_height_m
     outs:
@@ -363,7 +369,7 @@ stages:
 
   validate:
     cmd: >-
-      python stages/validate.py params.yaml data/optimised_q.parquet data/model.npz data/baselines/tuned_q.parquet
+      python stages/validate.py params.yaml data/optimised_q.parquet data/ensemble data/baselines/tuned_q.parquet
       data/baselines/curves.parquet data/validation reports/validation.md reports/validation.json
       reports/figures/validation reports/validation_reductions.csv
     deps:
@@ -380,6 +386,7 @@ stages:
       - quad/pipeline/grid.py
       - quad/pipeline/optimise.py
       - quad/pipeline/surrogate.py
+      - quad/pipeline/ensemble.py
       - quad/pipeline/validate.py
       - quad/pipeline/validate_report.py
       - quad/pipeline/stats.py
@@ -387,7 +394,7 @@ stages:
       - quad/pipeline/collect.py
       - quad/pipeline/stage.py
       - data/optimised_q.parquet
-      - data/model.npz
+      - data/ensemble
       - data/baselines/tuned_q.parquet
       - data/baselines/curves.parquet
     params:

@@ -116,6 +116,7 @@ train:                              # stage `train`: §III-A, §IV-C (24 -> 4 x 
   seed: 0
   threads: 2
   include_fallen: true
+  ensemble: 5                       # networks, member k with seed train.seed + k (member 0: data/model.npz)
 
 grid:                               # stage `grid`: §IV-D
   step_mps: 0.1
@@ -129,6 +130,7 @@ optimise:                           # stage `optimise`: §IV-E
   learning_rate: 0.02
   smoothness_weight: 0.01
   q_range: [0.1, 100.0]
+  uncertainty_weight: 0.0           # pessimism x the ensemble members' std (scaled composite); not yet measured
 
 validate:                           # stage `validate`: §IV-F
   duration_s: 2.0

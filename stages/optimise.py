@@ -1,6 +1,6 @@
 """DVC stage `optimise`: Q per grid node through the frozen network.
 
-    python stages/optimise.py PARAMS GRID_PARQUET MODEL_NPZ OPTIMISED_Q_PARQUET METRICS_JSON
+    python stages/optimise.py PARAMS GRID_PARQUET ENSEMBLE_DIR OPTIMISED_Q_PARQUET METRICS_JSON
 """
 
 import json
@@ -9,15 +9,15 @@ import sys
 import polars as pl
 
 from quad.config import load_params
+from quad.pipeline.ensemble import Ensemble
 from quad.pipeline.io import write_parquet_atomic, write_text_atomic
 from quad.pipeline.optimise import optimise
 from quad.pipeline.stage import run_stage
-from quad.pipeline.surrogate import Surrogate
 
 
-def main(params_path: str, grid_parquet: str, model_npz: str, optimised_parquet: str, metrics_json: str) -> None:
+def main(params_path: str, grid_parquet: str, model_dir: str, optimised_parquet: str, metrics_json: str) -> None:
     params = load_params(params_path)
-    table, metrics = optimise(params, pl.read_parquet(grid_parquet), Surrogate.load(model_npz), params.optimise,
+    table, metrics = optimise(params, pl.read_parquet(grid_parquet), Ensemble.load(model_dir), params.optimise,
                               log=lambda line: print(line, file=sys.stderr, flush=True))
     write_parquet_atomic(table, optimised_parquet)
     write_text_atomic(metrics_json, json.dumps(metrics, indent=2) + "\n")

@@ -1,6 +1,8 @@
 """DVC stage `train`: the surrogate network, its metrics and loss curves.
 
-    python stages/train.py PARAMS DATASET_PARQUET MODEL_NPZ METRICS_JSON LOSS_CSV
+    python stages/train.py PARAMS DATASET_PARQUET MODEL_NPZ ENSEMBLE_DIR METRICS_JSON LOSS_CSV
+
+MODEL_NPZ is member 0 (the single network, seed train.seed); ENSEMBLE_DIR holds every member.
 """
 
 import json
@@ -11,14 +13,16 @@ import polars as pl
 from quad.config import load_params
 from quad.pipeline.io import write_text_atomic
 from quad.pipeline.stage import run_stage
-from quad.pipeline.train import train
+from quad.pipeline.train import train_ensemble
 
 
-def main(params_path: str, dataset_parquet: str, model_npz: str, metrics_json: str, loss_csv: str) -> None:
+def main(params_path: str, dataset_parquet: str, model_npz: str, ensemble_dir: str, metrics_json: str,
+         loss_csv: str) -> None:
     cfg = load_params(params_path).train
-    model, history, metrics = train(pl.read_parquet(dataset_parquet), cfg,
-                                    log=lambda line: print(line, file=sys.stderr, flush=True))
-    model.save(model_npz)
+    ensemble, history, metrics = train_ensemble(pl.read_parquet(dataset_parquet), cfg,
+                                                log=lambda line: print(line, file=sys.stderr, flush=True))
+    ensemble.members[0].save(model_npz)
+    ensemble.save(ensemble_dir)
     write_text_atomic(metrics_json, json.dumps(metrics, indent=2) + "\n")
     write_text_atomic(loss_csv, pl.DataFrame(history).write_csv())
 

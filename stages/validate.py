@@ -1,6 +1,6 @@
 """DVC stage `validate`: optimised Q against the baselines in simulation; report, figures, metrics, recordings.
 
-    python stages/validate.py PARAMS OPTIMISED_Q_PARQUET MODEL_NPZ TUNED_Q_PARQUET CURVES_PARQUET OUT_DIR
+    python stages/validate.py PARAMS OPTIMISED_Q_PARQUET ENSEMBLE_DIR TUNED_Q_PARQUET CURVES_PARQUET OUT_DIR
         REPORT_MD METRICS_JSON FIGURE_DIR REDUCTIONS_CSV
 """
 
@@ -13,10 +13,10 @@ import polars as pl
 
 from quad.config import load_params
 from quad.pipeline.baselines import plot_curves
+from quad.pipeline.ensemble import Ensemble
 from quad.pipeline.grid import plot_heatmap
 from quad.pipeline.io import write_parquet_atomic, write_text_atomic
 from quad.pipeline.stage import run_stage
-from quad.pipeline.surrogate import Surrogate
 from quad.pipeline.validate import (
     FIGURE_GROUPS,
     OPTIMISED,
@@ -30,12 +30,12 @@ from quad.recording.mcap_log import from_result
 from quad.recording.rerun_log import write_rrd
 
 
-def main(params_path: str, optimised_parquet: str, model_npz: str, tuned_parquet: str, curves_parquet: str,
+def main(params_path: str, optimised_parquet: str, model_dir: str, tuned_parquet: str, curves_parquet: str,
          out_dir: str, report_md: str, metrics_json: str, figure_dir: str, reductions_csv: str) -> None:
     params = load_params(params_path)
     optimised = pl.read_parquet(optimised_parquet)
     tuned, curves = pl.read_parquet(tuned_parquet), pl.read_parquet(curves_parquet)
-    table, kept = run_validation(params, optimised, Surrogate.load(model_npz), tuned=tuned,
+    table, kept = run_validation(params, optimised, Ensemble.load(model_dir), tuned=tuned,
                                  log=lambda line: print(line, file=sys.stderr, flush=True))
     out, figs = Path(out_dir), Path(figure_dir)
     out.mkdir(parents=True, exist_ok=True)

@@ -17,7 +17,7 @@ def tiny_raw(**collect) -> dict:
     raw["controller_report"].update(q_sets=["reference"], stance_kinds=["wbic"], duration_s=0.5, vx_mps=[0.0],
                                     vy_mps=[0.0], workers=1)
     raw["collect"].update({"rollouts": 12, "shard_size": 4, "duration_s": 0.3, "workers": 1, **collect})
-    raw["train"].update(max_epochs=3, hidden_units=16, hidden_layers=2, patience=2, batch_size=4, threads=1)
+    raw["train"].update(max_epochs=3, hidden_units=16, hidden_layers=2, patience=2, batch_size=4, threads=1, ensemble=2)
     raw["grid"].update(step_mps=0.6, vx_range_mps=[-0.6, 0.6], vy_range_mps=[-0.6, 0.6])
     raw["optimise"].update(iterations=20)
     raw["validate"].update(duration_s=0.3, workers=1, seeds=2)

@@ -63,6 +63,7 @@ class TrainConfig:
     seed: int = param("-", 0, 2**31 - 1, "initial weights and minibatch order")
     threads: int = param("threads", 1, 256, "torch CPU threads (fixed, so that the weights are reproducible)")
     include_fallen: bool = param("-", doc="train on fallen rollouts too (their norms hold the last state)")
+    ensemble: int = param("networks", 1, 100, "ensemble members, member k trained with seed train.seed + k")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -85,6 +86,7 @@ class OptimiseConfig:
     learning_rate: float = param("-", 1e-6, 10.0, "Adam step size on log Q")
     smoothness_weight: float = param("-", 0.0, 1e6, "penalty on squared log-Q differences of neighbouring nodes")
     q_range: tuple[float, ...] = param("-", 1e-6, 1e6, "Q kept inside [lo, hi] (the sampled domain)", length=2)
+    uncertainty_weight: float = param("-", 0.0, 1e3, "pessimism: + weight x the members' std of the scaled composite")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -9,6 +9,8 @@ has seen data). The loss, in the network's scaled output units, is
   between the predicted 13 outputs (12 norms + composite) and the node's best rollout's;
 - ``composite``: the mean predicted composite over all nodes;
 
+plus ``uncertainty_weight`` times the mean over nodes of the members' standard deviation of the scaled
+composite, when the model is an ensemble (quad.pipeline.ensemble; its mean is what is optimised),
 plus ``smoothness_weight`` times the mean squared log-Q difference between neighbouring nodes
 (4-neighbourhood), so that Q changes smoothly with the command. Nodes without a best rollout
 feel only the smoothness term (they follow their neighbours).
@@ -23,6 +25,7 @@ import torch
 from quad.config import STATE_NAMES, OptimiseConfig, Params, q_from_set
 from quad.pipeline.collect import Q_COLUMNS
 from quad.pipeline.dataset import NORM_COLUMNS, desired_state
+from quad.pipeline.ensemble import Ensemble
 from quad.pipeline.surrogate import Surrogate
 
 
@@ -34,7 +37,7 @@ def neighbour_pairs(ix: np.ndarray, iy: np.ndarray) -> np.ndarray:
     return np.array(pairs, dtype=int).reshape(-1, 2)
 
 
-def optimise(params: Params, grid: pl.DataFrame, model: Surrogate, cfg: OptimiseConfig, *,
+def optimise(params: Params, grid: pl.DataFrame, model: Surrogate | Ensemble, cfg: OptimiseConfig, *,
              log=print) -> tuple[pl.DataFrame, dict]:
     """Returns (a frame per node: node_vx, node_vy, ix, iy, q_* (12), pred_e_* (13), initial_pred_e_composite,
     best_e_composite), metrics."""
@@ -56,12 +59,20 @@ def optimise(params: Params, grid: pl.DataFrame, model: Surrogate, cfg: Optimise
         raise ValueError("optimise: no node has a best rollout to match (objective match_best)")
     optimiser = torch.optim.Adam([log_q], lr=cfg.learning_rate)
 
+    pessimism = cfg.uncertainty_weight if hasattr(model, "scaled_members") else 0.0
+
     def losses() -> tuple[torch.Tensor, torch.Tensor]:
-        scaled = model.scaled_from_log_q(log_q, d)
+        if pessimism > 0:
+            every = model.scaled_members(log_q, d)
+            scaled = every.mean(dim=0)
+        else:
+            scaled = model.scaled_from_log_q(log_q, d)
         if cfg.objective == "match_best":
             fit = (((scaled - target_t) ** 2) * mask).sum() / (mask.sum() * scaled.shape[1])
         else:
             fit = scaled[:, -1].mean()
+        if pessimism > 0:
+            fit = fit + pessimism * every[:, :, -1].std(dim=0).mean()
         smooth = ((log_q[pairs[:, 0]] - log_q[pairs[:, 1]]) ** 2).sum(dim=1).mean() if len(pairs) else 0.0 * fit
         return fit, smooth
 

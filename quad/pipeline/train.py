@@ -12,6 +12,7 @@ Metrics (DVC): validation and test MSE (scaled outputs), R^2 per output on the t
 from __future__ import annotations
 
 import copy
+import dataclasses
 import time
 from collections.abc import Callable
 
@@ -21,6 +22,7 @@ import torch
 
 from quad.config import TrainConfig
 from quad.pipeline.dataset import INPUT_COLUMNS, NORM_COLUMNS
+from quad.pipeline.ensemble import Ensemble
 from quad.pipeline.surrogate import N_LOG_INPUTS, Normalisation, Surrogate, build_network, transform_inputs
 
 
@@ -104,3 +106,35 @@ def train(frame: pl.DataFrame, cfg: TrainConfig, *, log: Callable[[str], None] =
         metrics["test_r2"] = {name: (None if np.isnan(v) else float(v)) for name, v in zip(NORM_COLUMNS, r2,
                                                                                          strict=True)}
     return model, history, metrics
+
+
+def train_ensemble(frame: pl.DataFrame, cfg: TrainConfig, *, log: Callable[[str], None] = print
+                   ) -> tuple[Ensemble, list[dict], dict]:
+    """train.ensemble members, member k with seed train.seed + k; (ensemble, member 0's history, metrics:
+    member 0's (the single-network figures) plus per-member best epochs and test MSE, and the ensemble
+    mean's test MSE and R^2)."""
+    members, seeds, per_member = [], [], []
+    history: list[dict] = []
+    for k in range(cfg.ensemble):
+        seed = cfg.seed + k
+        model, hist, m = train(frame, dataclasses.replace(cfg, seed=seed),
+                               log=lambda line, k=k: log(f"[member {k}] {line}"))
+        members.append(model)
+        seeds.append(seed)
+        per_member.append({"seed": seed, "best_epoch": m["best_epoch"], "val_mse": m["val_mse"],
+                           "test_mse": m["test_mse"]})
+        if k == 0:
+            history, metrics = hist, m
+    ensemble = Ensemble(members, seeds)
+    metrics["members"] = per_member
+    part = (frame if cfg.include_fallen else frame.filter(~pl.col("fell")))
+    x_test, y_test = _arrays(part, "test")
+    if len(x_test):
+        predicted = ensemble.predict(x_test)
+        metrics["ensemble_test_mse"] = float(np.mean((ensemble.scale(predicted) - ensemble.scale(y_test)) ** 2))
+        r2 = r2_scores(predicted, y_test)
+        metrics["ensemble_test_r2"] = {name: (None if np.isnan(v) else float(v))
+                                       for name, v in zip(NORM_COLUMNS, r2, strict=True)}
+        spread = ensemble.predict_members(x_test)[:, :, -1].std(axis=0)
+        metrics["ensemble_test_composite_std_mean"] = float(spread.mean())
+    return ensemble, history, metrics

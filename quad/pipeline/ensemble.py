@@ -1,0 +1,86 @@
+"""An ensemble of surrogates (quad.pipeline.surrogate): members that differ in seed and data order.
+
+Member k is trained with seed ``train.seed + k`` (initial weights and minibatch order), on the
+same split and so with the same normalisation; the ensemble's prediction is the members' mean,
+and their standard deviation is its uncertainty. Ensembles from ``train.seed`` = 0, 5, 10, ...
+with 5 members use disjoint seed sets.
+
+Files: a folder holding ``member-NN.npz`` (each a Surrogate file, loaded through
+Surrogate.load: no pickle) and ``ensemble.json`` (format, member count, seeds).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from quad.pipeline.io import write_text_atomic
+from quad.pipeline.surrogate import N_LOG_INPUTS, Surrogate, transform_inputs
+
+FORMAT = "quad-ensemble-1"
+
+
+class Ensemble:
+    """Members with one normalisation; the interface optimise and validate use (as Surrogate's)."""
+
+    def __init__(self, members: list[Surrogate], seeds: list[int]):
+        if not members:
+            raise ValueError("ensemble: no members")
+        first = members[0].norm
+        for m in members[1:]:
+            if not all(np.array_equal(getattr(first, k), getattr(m.norm, k)) for k in vars(first)):
+                raise ValueError("ensemble: members trained with different normalisations")
+        self.members, self.seeds = members, seeds
+        self.network = nn.ModuleList([m.network for m in members])     # for .parameters()
+        self.norm = first
+
+    def scaled_members(self, log_q: torch.Tensor, desired: torch.Tensor) -> torch.Tensor:
+        """Differentiable: (M, N, 13) scaled outputs of every member."""
+        return torch.stack([m.scaled_from_log_q(log_q, desired) for m in self.members])
+
+    def scaled_from_log_q(self, log_q: torch.Tensor, desired: torch.Tensor) -> torch.Tensor:
+        """Differentiable: the members' mean (N, 13), scaled."""
+        return self.scaled_members(log_q, desired).mean(dim=0)
+
+    def unscale(self, scaled: torch.Tensor) -> torch.Tensor:
+        return self.members[0].unscale(scaled)
+
+    def scale(self, norms: np.ndarray) -> np.ndarray:
+        return self.members[0].scale(norms)
+
+    def predict_members(self, inputs: np.ndarray) -> np.ndarray:
+        """Raw inputs (N, 24) -> norms (M, N, 13) per member."""
+        return np.stack([m.predict(inputs) for m in self.members])
+
+    def predict(self, inputs: np.ndarray) -> np.ndarray:
+        """Raw inputs (N, 24) -> norms (N, 13): the members' mean (in the scaled space, which is affine)."""
+        x = torch.as_tensor(transform_inputs(inputs), dtype=torch.float32)
+        with torch.no_grad():
+            out = self.unscale(self.scaled_from_log_q(x[:, :N_LOG_INPUTS], x[:, N_LOG_INPUTS:]))
+        return out.numpy().astype(float)
+
+    def save(self, folder: str | Path) -> None:
+        folder = Path(folder)
+        folder.mkdir(parents=True, exist_ok=True)
+        for old in folder.glob("member-*.npz"):
+            old.unlink()
+        for k, m in enumerate(self.members):
+            m.save(folder / f"member-{k:02d}.npz")
+        write_text_atomic(folder / "ensemble.json",
+                          json.dumps({"format": FORMAT, "members": len(self.members), "seeds": self.seeds}) + "\n")
+
+    @staticmethod
+    def load(folder: str | Path) -> Ensemble:
+        folder = Path(folder)
+        try:
+            header = json.loads((folder / "ensemble.json").read_text())
+        except (OSError, ValueError) as exc:
+            raise ValueError(f"{folder}: not an ensemble folder ({exc})") from None
+        if header.get("format") != FORMAT:
+            raise ValueError(f"{folder}/ensemble.json: format {header.get('format')!r}, expected {FORMAT!r}")
+        members = [Surrogate.load(folder / f"member-{k:02d}.npz") for k in range(int(header["members"]))]
+        return Ensemble(members, list(header["seeds"]))
