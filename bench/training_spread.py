@@ -1,6 +1,12 @@
 """How much of the tuned Q's gain is the network's training run, measured.
 
-    .venv/bin/python bench/training_spread.py [--params params.yaml] [--seeds 0 1 2 3 4]
+    .venv/bin/python bench/training_spread.py [--params params.yaml] [--seeds 0 1 2 3 4] [--ensemble N]
+
+With --ensemble N (default: train.ensemble), "seed" s trains an ensemble of N members with
+train.seed = s * N, so the ensembles use disjoint seed sets ({0..N-1}, {N..2N-1}, ...): the spread
+of the validated figures over them is how much the ensemble's tuned Q still depends on training.
+The ensemble's prediction error on the test split (ensemble_test_mse) and on the validation
+rollouts (composite MAE) is printed per ensemble. --ensemble 1 is the single-network study.
 
 Needs the pipeline's data/dataset.parquet and data/grid.parquet (`make repro`). For each
 train.seed it runs the train, optimise and validate stages' functions on that same dataset
@@ -24,7 +30,7 @@ import polars as pl
 
 from quad.config import load_params
 from quad.pipeline.optimise import optimise
-from quad.pipeline.train import train
+from quad.pipeline.train import train_ensemble
 from quad.pipeline.validate import metrics, run_validation
 
 COLUMNS = ("seed", "best epoch", "> manual", "mean %", "median %", "> reference", "mean %", "(0.7, 0) %",
@@ -54,6 +60,7 @@ def main() -> None:
     ap.add_argument("--dataset", default="data/dataset.parquet")
     ap.add_argument("--grid", default="data/grid.parquet")
     ap.add_argument("--committed", default="reports/validation.json")
+    ap.add_argument("--ensemble", type=int, default=0, help="members per ensemble (0: train.ensemble)")
     args = ap.parse_args()
     params = load_params(args.params)
     for path in (args.dataset, args.grid):
@@ -65,15 +72,19 @@ def main() -> None:
     print("| " + " | ".join(COLUMNS) + " |")
     print("|" + "---|" * len(COLUMNS))
     rows = []
+    members = args.ensemble or params.train.ensemble
     for seed in args.seeds:
-        cfg = dataclasses.replace(params.train, seed=seed)
-        model, _history, train_metrics = train(dataset, cfg, log=_quiet)
+        cfg = dataclasses.replace(params.train, seed=seed * members, ensemble=members)
+        model, _history, train_metrics = train_ensemble(dataset, cfg, log=_quiet)
         table, _ = optimise(params, grid, model, params.optimise, log=_quiet)
         validation, _ = run_validation(params, table, model, log=_quiet)
-        values = figures(metrics(params, validation))
+        m = metrics(params, validation)
+        values = figures(m)
         rows.append(values)
-        print(_row([seed, train_metrics["best_epoch"], *values]), flush=True)
-        if seed == params.train.seed and Path(args.committed).is_file():
+        print(_row([seed, train_metrics["best_epoch"], *values]) + f"  (members' seeds {model.seeds}; test MSE "
+              f"{train_metrics.get('ensemble_test_mse', float('nan')):.3g}; validation composite MAE "
+              f"{m['network']['composite_mae']:.3f})", flush=True)
+        if seed * members == params.train.seed and Path(args.committed).is_file():
             committed = figures(json.loads(Path(args.committed).read_text()))
             same = all(math.isclose(a, b, rel_tol=1e-9, abs_tol=1e-9) for a, b in zip(values, committed, strict=True))
             print(f"  (seed {seed} is params.yaml's: {'equal to' if same else 'DIFFERENT from'} {args.committed})")

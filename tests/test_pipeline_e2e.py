@@ -17,6 +17,7 @@ from tiny_config import REPO, write_tiny
 from quad.config.tree import TUNERS
 from quad.pipeline.collect import INDEX_SCHEMA
 from quad.pipeline.dataset import INPUT_COLUMNS, NORM_COLUMNS
+from quad.pipeline.ensemble import Ensemble
 from quad.pipeline.surrogate import Surrogate
 
 STAGES = ["controller_report", "collect", "dataset", "train", "grid", "optimise", "baselines", "validate"]
@@ -67,6 +68,8 @@ def test_dvc_repro_end_to_end(repo: Path):
     assert set(dataset["split"].unique().to_list()) <= {"train", "val", "test"}
     model = Surrogate.load(repo / "data/model.npz")
     assert model.hidden_layers == 2 and model.hidden_units == 16
+    ensemble = Ensemble.load(repo / "data/ensemble")
+    assert len(ensemble.members) == 2 and ensemble.seeds == [0, 1]
     train = json.loads((repo / "reports/train.json").read_text())
     assert {"val_mse", "test_mse"} <= set(train) and len(train["test_r2"]) == 13
     assert pl.read_csv(repo / "reports/train_loss.csv").columns[:3] == ["epoch", "train_loss", "val_loss"]
