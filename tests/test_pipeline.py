@@ -20,7 +20,7 @@ from quad.pipeline.grid import best_per_node, nearest_node, node_axes
 from quad.pipeline.optimise import QSchedule, neighbour_pairs, optimise
 from quad.pipeline.surrogate import Surrogate
 from quad.pipeline.train import train
-from quad.pipeline.validate import OPTIMISED, PAPER_FCNN, jobs_for, reduction_pct
+from quad.pipeline.validate import OPTIMISED, PAPER_FCNN, jobs_for, reduction_pct, run_validation
 from quad.sim.rollout import rollout
 
 
@@ -280,3 +280,27 @@ def test_stage_with_a_missing_input_says_which_and_keeps_outputs(tmp_path):
     done = subprocess.run([sys.executable, str(REPO / "stages/grid.py"), "params.yaml"], capture_output=True,
                           text=True)
     assert done.returncode == 2 and "expected 4 arguments, got 1" in done.stderr
+
+
+class _OnesModel:
+    def predict(self, inputs: np.ndarray) -> np.ndarray:
+        return np.ones((len(inputs), 13))
+
+
+def test_validation_seeds_spread_and_same_tables_and_cis_with_one_and_two_workers(tiny):
+    from quad.pipeline.validate import metrics
+
+    manual = q_from_set(tiny, "manual")
+    table = pl.DataFrame([{"node_vx": vx, "node_vy": vy, **dict(zip(Q_COLUMNS, manual, strict=True))}
+                          for vx in (0.0, 0.6) for vy in (0.0,)])
+    p1 = dataclasses.replace(tiny, validate=dataclasses.replace(tiny.validate, paper_nodes_vx_mps=(),
+                                                                paper_nodes_vy_mps=(), seeds=3))
+    p2 = dataclasses.replace(p1, validate=dataclasses.replace(p1.validate, workers=2))
+    a, _ = run_validation(p1, table, _OnesModel(), log=lambda line: None)
+    b, _ = run_validation(p2, table, _OnesModel(), log=lambda line: None)
+    assert a.equals(b) and metrics(p1, a) == metrics(p2, b)
+    at = a.filter((pl.col("method") == "manual") & (pl.col("node_vx") == 0.6))["e_composite"].to_numpy()
+    assert len(at) == 3 and len(np.unique(at)) == 3                # the seeds differ in their initial condition
+    still = dataclasses.replace(p1, validate=dataclasses.replace(p1.validate, initial_joint_noise_rad=0.0))
+    c, _ = run_validation(still, table.head(1), _OnesModel(), log=lambda line: None)
+    assert c.filter(pl.col("method") == "manual")["e_composite"].n_unique() == 1
