@@ -1,0 +1,100 @@
+"""Experiments in place (issue 14, point 5): `dvc exp run -S` on a parameter that changes what a
+rollout is, then back to the first configuration, in a temporary copy of the repo (tiny params).
+
+A: the tiny configuration; B: another swing apex height (a controller parameter, so another
+collection). Applying A again restores A's outputs from DVC's cache, and rerunning A's
+pipeline simulates nothing: its shards live on in the work folder data/.collect-work/<key>/.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+from test_pipeline_e2e import _ran
+from tiny_config import REPO, write_tiny
+
+
+@pytest.fixture()
+def repo(tmp_path) -> Path:
+    """A copy of the tracked files, tiny params, a dvc.yaml of the collect and dataset stages only
+    (the stages under test: exp apply checks out every stage's outputs), its own git repo."""
+    files = subprocess.run(["git", "ls-files", "-co", "--exclude-standard"], cwd=REPO, capture_output=True,
+                           text=True, check=True).stdout.split()
+    for name in files:
+        if name == "dvc.lock" or name.startswith("reports/") or not (REPO / name).is_file():
+            continue
+        (tmp_path / name).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(REPO / name, tmp_path / name)
+    write_tiny(tmp_path / "params.yaml")
+    pipeline = yaml.safe_load((REPO / "dvc.yaml").read_text())
+    pipeline = {"stages": {name: pipeline["stages"][name] for name in ("collect", "dataset")}}
+    (tmp_path / "dvc.yaml").write_text(yaml.safe_dump(pipeline, sort_keys=False))
+    for cmd in (["git", "init", "-q"], ["git", "add", "-A"],
+                ["git", "-c", "user.email=t@t", "-c", "user.name=t", "commit", "-qm", "tiny"]):
+        subprocess.run(cmd, cwd=tmp_path, check=True, capture_output=True)
+    return tmp_path
+
+
+def _dvc(repo: Path, *args: str) -> subprocess.CompletedProcess:
+    """dvc in the copy, its stages importing the copy's quad (not an installed one)."""
+    env = {**os.environ, "DVC_NO_ANALYTICS": "1", "RAY_USAGE_STATS_ENABLED": "0", "PYTHONPATH": str(repo),
+           "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}"}
+    done = subprocess.run([sys.executable, "-m", "dvc", *args], cwd=repo, env=env, capture_output=True, text=True,
+                          timeout=900)
+    assert done.returncode == 0, f"dvc {' '.join(args)} failed:\n{done.stdout}\n{done.stderr}"
+    return done
+
+
+def _digest(directory: Path) -> dict[str, str]:
+    return {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(directory.iterdir())}
+
+
+def _outputs(repo: Path) -> tuple[dict[str, str], str]:
+    return _digest(repo / "data/rollouts"), hashlib.sha256((repo / "data/dataset.parquet").read_bytes()).hexdigest()
+
+
+def _work_shards(repo: Path) -> dict[str, int]:
+    return {d.name: len(list(d.glob("shard-*.mcap"))) for d in sorted((repo / "data/.collect-work").iterdir())
+            if d.is_dir()}
+
+
+@pytest.mark.slow
+def test_exp_run_b_then_apply_a_restores_without_simulating(repo: Path):
+    apex = yaml.safe_load((repo / "params.yaml").read_text())["swing"]["apex_height_m"]
+    first = _dvc(repo, "exp", "run", "-n", "exp-a")
+    assert _ran(first.stdout) == ["collect", "dataset"]
+    a = _outputs(repo)
+    lock_a = yaml.safe_load((repo / "dvc.lock").read_text())["stages"]["collect"]["outs"]
+    assert "Data and pipelines are up to date" in _dvc(repo, "status").stdout
+    assert len(_work_shards(repo)) == 1
+
+    second = _dvc(repo, "exp", "run", "-n", "exp-b", "-S", f"swing.apex_height_m={apex * 1.25}")
+    assert _ran(second.stdout) == ["collect", "dataset"]
+    b = _outputs(repo)
+    assert b[0] != a[0] and b[1] != a[1]                      # another controller: other rollouts
+    shards = _work_shards(repo)
+    assert len(shards) == 2 and set(shards.values()) == {3}  # A's shards were not thrown away
+
+    _dvc(repo, "exp", "apply", "exp-a")                       # back to A: params, lock and outputs
+    assert yaml.safe_load((repo / "params.yaml").read_text())["swing"]["apex_height_m"] == apex
+    assert _outputs(repo) == a
+    assert yaml.safe_load((repo / "dvc.lock").read_text())["stages"]["collect"]["outs"] == lock_a
+    assert "Data and pipelines are up to date" in _dvc(repo, "status").stdout
+
+    again = _dvc(repo, "exp", "run", "-n", "exp-a2")     # A's pipeline again: nothing simulated
+    if "collect" in _ran(again.stdout):
+        run = json.loads((repo / "reports/collect_run.json").read_text())
+        assert (run["shards_simulated"], run["shards_kept"]) == (0, 3)
+    assert _outputs(repo) == a and _work_shards(repo) == shards
+
+    shown = json.loads(_dvc(repo, "exp", "show", "--json").stdout)
+    text = json.dumps(shown)
+    assert "reports/collect.json" in text and '"rollouts": 12' in text
