@@ -296,6 +296,11 @@ stages:
       - quad/pipeline/baselines.py
       - quad/pipeline/tuners.py
       - quad/pipeline/validate.py
+      - quad/pipeline/shards.py
+      - quad/pipeline/rollout_jobs.py
+      - quad/pipeline/lock.py
+      - quad/pipeline/io.py
+      - quad/recording
       - quad/pipeline/dataset.py
       - quad/pipeline/collect.py
       - quad/pipeline/stage.py
@@ -356,6 +361,8 @@ stages:
       - validate.seeds
       - validate.seed
       - validate.initial_joint_noise_rad
+      - recording.collection_every_ticks
+      - recording.foxglove_in_collections
       - baselines.tuners
       - baselines.budget
       - baselines.nodes_vx_mps

@@ -50,7 +50,7 @@ def test_killed_and_rerun_gives_the_uninterrupted_tables(tmp_path):
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     folder = tmp_path / "cut/evaluations"
     deadline = time.time() + 120
-    while time.time() < deadline and len(list(folder.glob("round-*.parquet"))) < 3:
+    while time.time() < deadline and len(list(folder.glob("round-*/index.parquet"))) < 3:
         time.sleep(0.05)
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()

@@ -81,7 +81,8 @@ def test_dvc_repro_end_to_end(repo: Path):
     tuned = pl.read_parquet(repo / "data/baselines/tuned_q.parquet")
     assert {"random", "cmaes", "bo"} <= set(tuned["tuner"]) and set(tuned["tuner"]) <= set(TUNERS)
     assert tuned.filter(pl.col("tuner") != "dataset_best")["rollouts_used"].to_list() == [4] * 5
-    assert len(list((repo / "data/baselines/evaluations").glob("round-*.parquet"))) >= 2
+    assert len(list((repo / "data/baselines/evaluations").glob("round-*/index.parquet"))) >= 2
+    assert list((repo / "data/baselines/evaluations").glob("round-00000/shard-*.mcap"))
     assert pl.read_csv(repo / "reports/baselines_curves.csv").columns == ["tuner", "rollouts", "best_so_far_mean",
                                                                           "nodes"]
     nodes = pl.read_parquet(repo / "data/validation/nodes.parquet")

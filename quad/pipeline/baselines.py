@@ -11,13 +11,14 @@ duration) with seeds of their own: evaluation e of tuner t at node n runs the si
 validation never uses. All (node, tuner) pairs advance in rounds; a round's rollouts go through the
 collection's executor (quad.parallel.run_tasks), so results do not depend on the worker count.
 
-Resume: each round's evaluations are written atomically to ``evaluations/round-NNNNN.parquet``
-before the next round is asked, under a fingerprint of the params and the simulating code (files of
-another fingerprint are a stale cache and are removed). A rerun replays the tuners from those files
-(they are deterministic given the values told) and simulates only what is missing, so a run killed at
-any point and rerun
-gives the uninterrupted run's tables. Files from other parameters are refused (their Q differ from
-what the replay asks).
+Logging and resume: round r's rollouts are simulated by the collection's machinery
+(quad.pipeline.shards.simulate_jobs: MCAP shards plus an index, verified and resumable) into
+``evaluations/round-NNNNN/``; the composite of each is read back from its shard as the dataset
+stage does (quad.pipeline.dataset.shard_rows). A rerun replays the tuners (deterministic given
+the values told) round by round; finished rounds are kept and only what is missing is simulated,
+so a run killed at any point and rerun gives the uninterrupted run's tables. The folder carries a
+fingerprint of the params and code; under another one it is a stale cache and is removed first.
+A rollout that errors (no steps) is told ERROR_COMPOSITE.
 """
 
 from __future__ import annotations
@@ -25,24 +26,24 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import math
+import shutil
 from pathlib import Path
 
 import numpy as np
 import polars as pl
 
 from quad.config import Params
-from quad.metrics import composite_norm
-from quad.parallel import ExecutorSpec, run_tasks
-from quad.pipeline.collect import Q_COLUMNS, code_fingerprint
-from quad.pipeline.dataset import held_norms
-from quad.pipeline.io import write_parquet_atomic, write_text_atomic
+from quad.parallel import ExecutorSpec
+from quad.pipeline.dataset import ShardJob, shard_rows
+from quad.pipeline.io import write_text_atomic
+from quad.pipeline.rollout_jobs import Q_COLUMNS, RolloutJob, code_fingerprint, rollout_fingerprint
+from quad.pipeline.shards import simulate_jobs
 from quad.pipeline.tuners import Tuner, make_tuner
 from quad.pipeline.validate import paper_node_commands, validation_params
-from quad.sim.rollout import rollout
 
 TUNER_INDEX = {"dataset_best": 0, "random": 1, "cmaes": 2, "bo": 3}
-EVAL_SCHEMA = {"node": pl.Int64, "tuner": pl.String, "evaluation": pl.Int64, **{c: pl.Float64 for c in Q_COLUMNS},
-               "e_composite": pl.Float64, "fell": pl.Boolean}
+SHARDS_PER_ROUND = 8            # a round's rollouts in at most 8 shards: parallel on the workers
+ERROR_COMPOSITE = 1e3           # told for a rollout that errored (no steps): worse than any composite seen
 
 
 def nodes_for(params: Params) -> list[tuple[float, float]]:
@@ -70,15 +71,6 @@ def evaluation_seed(params: Params, node: int, tuner: str, evaluation: int) -> i
     return int(np.random.SeedSequence(entropy).generate_state(1)[0])
 
 
-def evaluate(job: Evaluation) -> tuple[float, bool]:
-    """(composite, fell) of one tuner rollout (worker function)."""
-    p = validation_params(job.params)
-    r = rollout(params=p, q_diag=np.array(job.q), command_xy=job.command, duration_s=p.validate.duration_s,
-                seed=evaluation_seed(p, job.node, job.tuner, job.evaluation))
-    norms = held_norms(r.mpc_state, r.mpc_reference, round(r.planned_duration_s / p.mpc.step_s))
-    return composite_norm(norms), bool(r.fell)
-
-
 def _tuners_for(params: Params, n_nodes: int) -> dict[tuple[int, str], Tuner]:
     b = params.baselines
     out = {}
@@ -100,22 +92,34 @@ def fingerprint(params: Params) -> str:
     return hashlib.sha256(f"{p!r}|{code_fingerprint()}".encode()).hexdigest()
 
 
-def _load_rounds(folder: Path, params: Params) -> dict[tuple[int, str, int], tuple[tuple[float, ...], float, bool]]:
-    """Evaluations logged by an earlier run of the same params and code (others are removed: a cache)."""
+def _prepare(folder: Path, params: Params) -> None:
+    """Keep the evaluations of an earlier run of the same params and code; remove any other."""
     stamp = folder / "fingerprint.txt"
     mine = fingerprint(params)
-    if not stamp.is_file() or stamp.read_text().strip() != mine:
-        for path in folder.glob("round-*.parquet"):
-            path.unlink()
+    if folder.is_dir() and (not stamp.is_file() or stamp.read_text().strip() != mine):
+        shutil.rmtree(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    if not stamp.is_file():
         write_text_atomic(stamp, mine + "\n")
-    cache = {}
-    for path in sorted(folder.glob("round-*.parquet")):
-        for row in pl.read_parquet(path).iter_rows(named=True):
-            cache[(row["node"], row["tuner"], row["evaluation"])] = (
-                tuple(row[c] for c in Q_COLUMNS), row["e_composite"], row["fell"])
-    for partial in folder.glob("*.partial"):
-        partial.unlink()
-    return cache
+
+
+def _simulate_round(params: Params, jobs: list[Evaluation], folder: Path, spec: ExecutorSpec
+                    ) -> list[tuple[float, bool]]:
+    """(composite, fell) of each job, simulated into ``folder`` (MCAP shards + index) or kept from it."""
+    vp = validation_params(params)
+    rjobs = [RolloutJob(rollout_id=i, q=j.q, vx=j.command[0], vy=j.command[1],
+                        sim_seed=evaluation_seed(params, j.node, j.tuner, j.evaluation),
+                        duration_s=params.validate.duration_s) for i, j in enumerate(jobs)]
+    shard_size = max(1, math.ceil(len(rjobs) / SHARDS_PER_ROUND))
+    index = simulate_jobs(vp, rjobs, folder, spec=spec, shard_size=shard_size, log=lambda line: None,
+                          stage="baselines").index
+    fp = rollout_fingerprint(vp)
+    out: dict[int, tuple[float, bool]] = {}
+    stepped = index.filter(pl.col("status") != "error")
+    for (shard,), part in stepped.group_by(["shard"], maintain_order=True):
+        rows = shard_rows(ShardJob(folder / shard, vp, fp, tuple(part.iter_rows(named=True))))
+        out.update({r["rollout_id"]: (r["e_composite"], r["fell"]) for r in rows})
+    return [out.get(i, (ERROR_COMPOSITE, False)) for i in range(len(jobs))]
 
 
 def run_baselines(params: Params, grid: pl.DataFrame, out_dir: str | Path, *, log=print
@@ -123,40 +127,23 @@ def run_baselines(params: Params, grid: pl.DataFrame, out_dir: str | Path, *, lo
     """Tune every (node, tuner); (table: node_vx, node_vy, tuner, q_* (12), best_composite_seen,
     rollouts_used; curves: node_vx, node_vy, tuner, rollouts, best_so_far)."""
     folder = Path(out_dir) / "evaluations"
-    folder.mkdir(parents=True, exist_ok=True)
-    cache = _load_rounds(folder, params)
+    _prepare(folder, params)
     nodes = nodes_for(params)
     tuners = _tuners_for(params, len(nodes))
     told = {key: 0 for key in tuners}
     curves: dict[tuple[int, str], list[float]] = {key: [] for key in tuners}
-    spec = ExecutorSpec(kind="local", workers=params.baselines.workers)
+    b = params.baselines
+    spec = ExecutorSpec(kind="local", workers=b.workers)
     round_index = 0
     while any(t.remaining > 0 for t in tuners.values()):
         asks = {key: t.ask() for key, t in tuners.items() if t.remaining > 0}
         jobs = []
         for (node, name), log_q in asks.items():
             for j, x in enumerate(log_q):
-                q = tuple(np.exp(x).tolist())
+                q = tuple(np.clip(np.exp(x), b.q_range[0], b.q_range[1]).tolist())
                 jobs.append(Evaluation(params, node, name, told[(node, name)] + j, nodes[node], q))
-        values: dict[int, tuple[float, bool]] = {}
-        missing = []
-        for i, job in enumerate(jobs):
-            hit = cache.get((job.node, job.tuner, job.evaluation))
-            if hit is None:
-                missing.append(i)
-            elif not np.allclose(hit[0], job.q, rtol=1e-12, atol=0.0):
-                raise ValueError(f"{folder}: evaluation {job.evaluation} of {job.tuner} at node {job.node} was made "
-                                 "under other parameters (remove the folder to start again)")
-            else:
-                values[i] = (hit[1], hit[2])
-        if missing:
-            fresh: dict[int, tuple[float, bool]] = {}
-            run_tasks(evaluate, [jobs[i] for i in missing], spec, fresh.__setitem__)
-            values.update({missing[k]: result for k, result in fresh.items()})
-            rows = [{"node": j.node, "tuner": j.tuner, "evaluation": j.evaluation,
-                     **dict(zip(Q_COLUMNS, j.q, strict=True)), "e_composite": values[i][0], "fell": values[i][1]}
-                    for i, j in enumerate(jobs)]
-            write_parquet_atomic(pl.DataFrame(rows, schema=EVAL_SCHEMA), folder / f"round-{round_index:05d}.parquet")
+        results = _simulate_round(params, jobs, folder / f"round-{round_index:05d}", spec)
+        values = dict(enumerate(results))
         k = 0
         for key, log_q in asks.items():
             y = np.array([values[k + j][0] for j in range(len(log_q))])
@@ -182,7 +169,7 @@ def run_baselines(params: Params, grid: pl.DataFrame, out_dir: str | Path, *, lo
                 continue
             log_q, best = t.best()
             rows.append({"node_vx": command[0], "node_vy": command[1], "tuner": name,
-                         **dict(zip(Q_COLUMNS, np.exp(log_q).tolist(), strict=True)),
+                         **dict(zip(Q_COLUMNS, np.clip(np.exp(log_q), *b.q_range).tolist(), strict=True)),
                          "best_composite_seen": best, "rollouts_used": told[(node, name)]})
             curve_rows += [{"node_vx": command[0], "node_vy": command[1], "tuner": name, "rollouts": i + 1,
                             "best_so_far": v} for i, v in enumerate(curves[(node, name)])]
