@@ -273,8 +273,8 @@ def test_stage_with_a_missing_input_says_which_and_keeps_outputs(tmp_path):
     metrics = tmp_path / "train.json"
     metrics.write_text("previous")
     done = subprocess.run([sys.executable, str(REPO / "stages/train.py"), str(REPO / "params.yaml"),
-                           str(tmp_path / "missing.parquet"), str(tmp_path / "m.npz"), str(metrics),
-                           str(tmp_path / "loss.csv")], capture_output=True, text=True)
+                           str(tmp_path / "missing.parquet"), str(tmp_path / "m.npz"), str(tmp_path / "e"),
+                           str(metrics), str(tmp_path / "loss.csv")], capture_output=True, text=True)
     assert done.returncode == 2 and done.stderr.startswith("train: ") and "missing.parquet" in done.stderr
     assert "Traceback" not in done.stderr and metrics.read_text() == "previous"
     done = subprocess.run([sys.executable, str(REPO / "stages/grid.py"), "params.yaml"], capture_output=True,
