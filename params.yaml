@@ -147,7 +147,7 @@ baselines:                          # stage `baselines`: tuners with the collect
   budget: 231                       # rollouts per node and tuner: 45,000 / 195 nodes, rounded
   nodes_vx_mps: [-0.7, -0.3, 0.0, 0.3, 0.7]   # 5 x 5 nodes, the paper's (0.7, 0) and (0, 0.2) among them
   nodes_vy_mps: [-0.6, -0.2, 0.0, 0.2, 0.6]
-  bo_nodes: 2                       # BO at the first 2 nodes of the list order below (the paper's two)
+  bo_nodes: 2                       # BO only at the first 2 tuned nodes: the paper's (0.7, 0), (0, 0.2) (its GP is slow)
   seed: 0
   q_range: [0.1, 100.0]
   cmaes_population: 11              # 4 + 3 ln 12, the default for 12 dimensions
