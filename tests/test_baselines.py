@@ -20,7 +20,7 @@ from quad.pipeline.baselines import nodes_for, run_baselines
 
 def _params(**baselines):
     raw = tiny_raw()
-    raw["baselines"].update(tuners=["random", "cmaes", "bo"], **baselines)
+    raw["baselines"].update({"tuners": ["random", "cmaes", "bo"], **baselines})
     return params_from_dict(raw)
 
 
@@ -86,3 +86,13 @@ def test_stage_with_bad_params_exits_2_and_keeps_outputs(tmp_path):
                           capture_output=True, text=True)
     assert done.returncode == 2 and done.stderr.count("\n") == 1 and "baselines.tuners" in done.stderr
     assert curves.read_text() == "previous" and not (tmp_path / "out").exists()
+
+
+def test_ray_gives_the_local_tables(tmp_path):
+    pytest.importorskip("ray")
+    local = _params(tuners=["random", "cmaes"])
+    ray_params = dataclasses.replace(local, collect=dataclasses.replace(local.collect, executor="ray"),
+                                     baselines=dataclasses.replace(local.baselines, workers=2))
+    a = run_baselines(local, pl.DataFrame(), tmp_path / "a", log=lambda line: None)
+    b = run_baselines(ray_params, pl.DataFrame(), tmp_path / "b", log=lambda line: None)
+    assert a[0].equals(b[0]) and a[1].equals(b[1])

@@ -9,7 +9,8 @@ Rollouts: the validation's rollout (quad.pipeline.validate.simulate: its initial
 duration) with seeds of their own: evaluation e of tuner t at node n runs the simulator seeded by
 (baselines.seed, n, t, e), so a tuner optimises the composite the validation measures, on seeds the
 validation never uses. All (node, tuner) pairs advance in rounds; a round's rollouts go through the
-collection's executor (quad.parallel.run_tasks), so results do not depend on the worker count.
+collection's executor (collect.executor: the local pool or Ray, one Ray session for all rounds;
+baselines.workers), so results do not depend on the executor or the worker count.
 
 Logging and resume: round r's rollouts are simulated by the collection's machinery
 (quad.pipeline.shards.simulate_jobs: MCAP shards plus an index, verified and resumable) into
@@ -23,9 +24,11 @@ A rollout that errors (no steps) is told ERROR_COMPOSITE.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import math
+import os
 import shutil
 from pathlib import Path
 
@@ -33,7 +36,7 @@ import numpy as np
 import polars as pl
 
 from quad.config import Params
-from quad.parallel import ExecutorSpec
+from quad.parallel import ExecutorSpec, local_workers
 from quad.pipeline.dataset import ShardJob, shard_rows
 from quad.pipeline.io import write_text_atomic
 from quad.pipeline.rollout_jobs import Q_COLUMNS, RolloutJob, code_fingerprint, rollout_fingerprint
@@ -130,10 +133,41 @@ def run_baselines(params: Params, grid: pl.DataFrame, out_dir: str | Path, *, lo
     _prepare(folder, params)
     nodes = nodes_for(params)
     tuners = _tuners_for(params, len(nodes))
+    b = params.baselines
+    c = params.collect
+    spec = ExecutorSpec(kind=c.executor, workers=b.workers, ray_address=c.ray_address,
+                        max_in_flight_per_worker=c.max_in_flight_per_worker, max_retries=c.max_retries)
+    with _ray_session(spec):
+        return _tune(params, grid, nodes, tuners, folder, spec, log)
+
+
+@contextlib.contextmanager
+def _ray_session(spec: ExecutorSpec):
+    """One Ray session for all rounds (quad.parallel starts and stops one per call otherwise)."""
+    if spec.kind != "ray":
+        yield
+        return
+    os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
+    import ray
+
+    started = not ray.is_initialized()
+    if started:
+        if spec.ray_address:
+            ray.init(address=spec.ray_address, log_to_driver=False)
+        else:
+            ray.init(num_cpus=local_workers(spec.workers), include_dashboard=False, log_to_driver=False)
+    try:
+        yield
+    finally:
+        if started:
+            ray.shutdown()
+
+
+def _tune(params: Params, grid: pl.DataFrame, nodes: list[tuple[float, float]], tuners: dict[tuple[int, str], Tuner],
+          folder: Path, spec: ExecutorSpec, log) -> tuple[pl.DataFrame, pl.DataFrame]:
+    b = params.baselines
     told = {key: 0 for key in tuners}
     curves: dict[tuple[int, str], list[float]] = {key: [] for key in tuners}
-    b = params.baselines
-    spec = ExecutorSpec(kind="local", workers=b.workers)
     round_index = 0
     while any(t.remaining > 0 for t in tuners.values()):
         asks = {key: t.ask() for key, t in tuners.items() if t.remaining > 0}
