@@ -14,6 +14,15 @@ sim:
   fall_height_m: 0.15               # trunk origin below this: fall
   fall_tilt_rad: 0.8                # |roll| or |pitch| above this: fall
   initial_joint_noise_rad: 0.0      # std of seeded noise on the initial joint angles
+  disturbance:                      # perturbations the MPC's model does not see (README); all off
+    payload_kg: 0.0                 # point mass on the trunk
+    payload_offset_B_m: [0.0, 0.0, 0.0]   # where, trunk frame, from the trunk origin
+    friction_coefficient: 0.0       # feet and floor sliding friction; 0: the MJCF's (0.8 at the feet)
+    push_impulse_Ns: 0.0            # horizontal impulse on the trunk
+    push_time_s: 1.0                # push start, s from t = 0
+    push_duration_s: 0.05           # window; force = impulse / window
+    push_direction_deg: 90.0        # world xy, from +x toward +y
+    push_random_direction: false    # true: direction ~ U[0, 360) deg from the rollout's seed
 
 control:
   stance: wbic                      # wbic: whole-body impulse control (default, README) | jtf: tau = J^T R^T f (eq. 14)

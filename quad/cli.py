@@ -1,7 +1,8 @@
 """The `quad` command.
 
-    quad sim --vx VX --vy VY [--duration S] [--q manual|reference|Q1,...,Q12] [--params FILE] [--json]
-             [--mcap OUT.mcap] [--rrd OUT.rrd]
+    quad sim (--vx VX --vy VY | --profile ramp|steps|figure8|FILE) [--duration S]
+             [--q manual|reference|Q1,...,Q12 | --q-schedule FILE] [--params FILE] [--json]
+             [--payload KG] [--friction MU] [--push NS] [--mcap OUT.mcap] [--rrd OUT.rrd]
     quad view LOG.mcap [--rollout ID] [--rrd OUT.rrd]
 
 Bad input (a params file that does not validate, a malformed --q) is reported in
@@ -45,7 +46,8 @@ def _sim(args: argparse.Namespace) -> int:
     from quad.sim.rollout import rollout
     from quad.sim.summary import summarize
 
-    params = load_params(args.params)
+    params = _with_disturbance(load_params(args.params), args)
+    profile = _profile(args)
     schedule = None
     if args.q_schedule is not None:
         from quad.pipeline.optimise import QSchedule
@@ -59,6 +61,8 @@ def _sim(args: argparse.Namespace) -> int:
     q = parse_q(args.q or "reference", params) if schedule is None else None
     for name in ("vx", "vy", "duration"):
         value = getattr(args, name)
+        if value is None:
+            continue
         if not math.isfinite(value):
             raise ConfigError(f"--{name}: must be finite, got {value!r}")
     if args.duration <= 0:
@@ -67,17 +71,18 @@ def _sim(args: argparse.Namespace) -> int:
         out = getattr(args, name)
         if out and Path(out).exists():
             raise ConfigError(f"--{name}: {out} exists; choose a new file (logs are never overwritten)")
+    command = (args.vx, args.vy) if profile is None else tuple(profile(0.0).tolist())
     if schedule is not None:
-        q = schedule(np.array([args.vx, args.vy]))  # settling Q; the schedule then sets Q at every MPC step
-    result = rollout(params=params, q_diag=q, command_xy=(args.vx, args.vy), duration_s=args.duration,
-                     seed=args.seed, q_schedule=schedule)
+        q = schedule(np.array(command))  # settling Q; the schedule then sets Q at every MPC step
+    result = rollout(params=params, q_diag=q, command_xy=command, duration_s=args.duration,
+                     seed=args.seed, q_schedule=schedule, profile=profile)
     summary = summarize(result, params)
     if args.mcap or args.rrd:
         from quad.recording.mcap_log import ShardWriter, from_result
 
-        meta = {"q": [float(v) for v in q], "command": [args.vx, args.vy], "seed": args.seed,
+        meta = {"q": [float(v) for v in q], "command": list(command), "seed": args.seed,
                 "status": "fell" if result.fell else "ok", "fell": bool(result.fell),
-                "params_hash": params_hash(args.params), "q_schedule": args.q_schedule}
+                "params_hash": params_hash(args.params), "q_schedule": args.q_schedule, "profile": args.profile}
         log = from_result(result, every_ticks=params.recording.single_run_every_ticks, meta=meta)
         if args.mcap:
             with ShardWriter(args.mcap) as writer:
@@ -85,13 +90,59 @@ def _sim(args: argparse.Namespace) -> int:
         if args.rrd:
             from quad.recording.rerun_log import write_rrd
 
-            recording_id = f"quad-sim-{params_hash(args.params)[:8]}-{args.vx:+.2f}-{args.vy:+.2f}"
+            tag = f"{command[0]:+.2f}-{command[1]:+.2f}" if profile is None else f"profile-{profile.name}"
+            recording_id = f"quad-sim-{params_hash(args.params)[:8]}-{tag}"
             write_rrd(log, args.rrd, recording_id=recording_id, tick_s=params.sim.control_tick_s)
+    if profile is not None:
+        summary["profile"] = profile.name
     if args.json:
         print(json.dumps(summary))
     else:
-        _print_human(summary, (args.vx, args.vy))
+        _print_human(summary, command if profile is None else None)
     return 0
+
+
+def _profile(args: argparse.Namespace):
+    """The --profile (a built-in name or a CSV/YAML file), checked against --duration; or None
+    when --vx and --vy give a constant command."""
+    if args.profile is None:
+        if args.vx is None or args.vy is None:
+            raise ConfigError("--vx and --vy (a constant command) or --profile: one of them is required")
+        return None
+    if args.vx is not None or args.vy is not None:
+        raise ConfigError("--profile and --vx/--vy: give one of them, not both")
+    from quad.sim.profile import ProfileError, resolve
+
+    try:
+        return resolve(args.profile, args.duration if math.isfinite(args.duration) else None)
+    except ProfileError as exc:
+        raise ConfigError(str(exc)) from None
+
+
+DISTURBANCE_OPTIONS = {"payload": "payload_kg", "friction": "friction_coefficient", "push": "push_impulse_Ns"}
+"""quad sim's disturbance options and the sim.disturbance fields they set."""
+
+
+def _with_disturbance(params: Params, args: argparse.Namespace) -> Params:
+    """params with sim.disturbance fields overridden by --payload, --friction, --push (checked
+    against the fields' bounds, one line naming the option)."""
+    import dataclasses
+
+    from quad.config.controller import DisturbanceConfig
+
+    changes = {}
+    for option, name in DISTURBANCE_OPTIONS.items():
+        value = getattr(args, option)
+        if value is None:
+            continue
+        meta = DisturbanceConfig.__dataclass_fields__[name].metadata
+        if not (math.isfinite(value) and meta["lo"] <= value <= meta["hi"]):
+            raise ConfigError(f"--{option}: {value!r} is outside [{meta['lo']}, {meta['hi']}] {meta['unit']}")
+        changes[name] = value
+    if not changes:
+        return params
+    sim = dataclasses.replace(params.sim, disturbance=dataclasses.replace(params.sim.disturbance, **changes))
+    return dataclasses.replace(params, sim=sim)
 
 
 def params_hash(path: str) -> str:
@@ -133,9 +184,10 @@ def _view(args: argparse.Namespace) -> int:
     return 0
 
 
-def _print_human(s: dict, command: tuple[float, float]) -> None:
+def _print_human(s: dict, command: tuple[float, float] | None) -> None:
     status = f"FELL at {s['fall_time_s']:.2f} s" if s["fell"] else "walked"
-    print(f"{status}: {s['duration_s']:.2f} s at command ({command[0]:+.2f}, {command[1]:+.2f}) m/s")
+    where = f"command ({command[0]:+.2f}, {command[1]:+.2f}) m/s" if command is not None else f"profile {s['profile']}"
+    print(f"{status}: {s['duration_s']:.2f} s at {where}")
     print(f"  mean velocity (2nd half)  ({s['mean_velocity'][0]:+.3f}, {s['mean_velocity'][1]:+.3f}) m/s")
     print(f"  mean COM height           {s['mean_height']:.3f} m (desired {s['desired_height']:.3f})")
     print(f"  max |roll|, |pitch|       {s['max_tilt']:.3f} rad")
@@ -145,12 +197,25 @@ def _print_human(s: dict, command: tuple[float, float]) -> None:
     print(f"  wall time                 {s['wall_s']:.2f} s")
 
 
+def _add_adaptation_options(sim: argparse.ArgumentParser) -> None:
+    sim.add_argument("--profile", default=None, metavar="NAME|FILE",
+                     help="a command that changes over time instead of --vx/--vy: ramp, steps, figure8, or a "
+                          "CSV/YAML table of t_s,vx_mps,vy_mps (README)")
+    sim.add_argument("--payload", type=float, default=None, metavar="KG",
+                     help="sim.disturbance.payload_kg: a mass on the trunk (at payload_offset_B_m)")
+    sim.add_argument("--friction", type=float, default=None, metavar="MU",
+                     help="sim.disturbance.friction_coefficient: feet and floor sliding friction")
+    sim.add_argument("--push", type=float, default=None, metavar="NS",
+                     help="sim.disturbance.push_impulse_Ns: a push on the trunk (time, direction from params)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="quad", description="Convex-MPC Go2 study: simulate, collect, tune.")
     sub = ap.add_subparsers(dest="command", required=True)
     sim = sub.add_parser("sim", help="simulate one closed-loop rollout and print its summary")
-    sim.add_argument("--vx", type=float, required=True, help="commanded COM velocity x, m/s (world)")
-    sim.add_argument("--vy", type=float, required=True, help="commanded COM velocity y, m/s (world)")
+    sim.add_argument("--vx", type=float, default=None, help="commanded COM velocity x, m/s (world)")
+    sim.add_argument("--vy", type=float, default=None, help="commanded COM velocity y, m/s (world)")
+    _add_adaptation_options(sim)
     sim.add_argument("--duration", type=float, default=10.0, help="seconds, rounded to whole gait cycles")
     sim.add_argument("--q", default=None, help="Q set name, or 12 weights in eq. 6 order (default: reference)")
     sim.add_argument("--q-schedule", default=None, metavar="FILE",

@@ -22,6 +22,27 @@ class RobotConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class DisturbanceConfig:
+    """Perturbations of the simulated robot and ground (quad.sim.disturbance), each off at its zero.
+
+    The MPC's model (section robot) does not see them: they test how a Q copes with what it was
+    not tuned for."""
+
+    payload_kg: float = param("kg", 0.0, 50.0, "point mass added to the trunk body (0: off)")
+    payload_offset_B_m: tuple[float, ...] = param("m", -0.5, 0.5, "payload position, trunk frame, from the "
+                                                  "trunk origin", length=3)
+    friction_coefficient: float = param("-", 0.0, 3.0, "sliding friction of the feet and floor "
+                                        "(0: off, the MJCF's: 0.8 at the feet, which take priority)")
+    push_impulse_Ns: float = param("N s", 0.0, 500.0, "horizontal impulse on the trunk (0: off)")
+    push_time_s: float = param("s", 0.0, 120.0, "push start, from t = 0 (rounded to a control tick)")
+    push_duration_s: float = param("s", 0.0, 1.0, "push window (rounded to whole ticks, at least one); "
+                                   "force = impulse / window")
+    push_direction_deg: float = param("deg", -360.0, 360.0, "push direction in the world xy plane, from +x "
+                                      "toward +y (when push_random_direction is false)")
+    push_random_direction: bool = param("-", doc="draw the direction ~ U[0, 360) deg from the rollout's seed")
+
+
+@dataclasses.dataclass(frozen=True)
 class SimConfig:
     control_tick_s: float = param("s", 1e-4, 0.01, "controller period; must divide mpc.step_s")
     physics_steps_per_tick: int = param("-", 1, 20, "MuJoCo steps per control tick")
@@ -29,6 +50,7 @@ class SimConfig:
     fall_height_m: float = param("m", 0.0, 1.0, "a trunk below this height is a fall")
     fall_tilt_rad: float = param("rad", 0.05, 3.14, "|roll| or |pitch| above this is a fall")
     initial_joint_noise_rad: float = param("rad", 0.0, 0.2, "std of seeded noise on the initial joint angles")
+    disturbance: DisturbanceConfig
 
 
 @dataclasses.dataclass(frozen=True)
