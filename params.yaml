@@ -145,3 +145,25 @@ validate:                           # stage `validate`: §IV-F
   paper_nodes_vx_mps: [0.7, 0.0]
   paper_nodes_vy_mps: [0.0, 0.2]
   workers: 0
+
+profiles:                           # stage `profiles`: the Q schedule under commands that change over time
+  names: [ramp, steps, figure8]     # built-ins of quad.sim.profile (README)
+  baselines: [manual, reference]
+  duration_s: 10.0
+  seeds: 4                          # paired across methods
+  seed: 0
+  initial_joint_noise_rad: 0.02     # what makes seeds differ
+  workers: 0
+
+robustness:                         # stage `robustness`: tuned Q vs baselines under sim.disturbance, one kind at a time
+  baselines: [manual, reference]
+  commands_vx_mps: [0.7, 0.0, 0.35, -0.35]   # the paper's two first
+  commands_vy_mps: [0.0, 0.2, 0.3, 0.0]
+  payload_kg: [0.0, 2.5, 5.0]       # at sim.disturbance.payload_offset_B_m
+  friction_coefficient: [0.3, 0.6, 1.0]
+  push_impulse_Ns: [5.0, 15.0, 30.0]   # at sim.disturbance.push_time_s, direction ~ U[0, 360) deg per seed
+  duration_s: 3.0
+  seeds: 3                          # paired across methods
+  seed: 0
+  initial_joint_noise_rad: 0.02
+  workers: 0

@@ -2,10 +2,7 @@
 
 from __future__ import annotations
 
-import json
-
 import numpy as np
-import polars as pl
 import pytest
 
 from quad.cli import main

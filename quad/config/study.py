@@ -98,3 +98,38 @@ class ValidateConfig:
     workers: int = param("processes", 0, 4096, "0: one per core")
 
 
+
+
+@dataclasses.dataclass(frozen=True)
+class ProfilesConfig:
+    """Stage `profiles`: the optimised Q schedule against the baselines under time-varying commands."""
+
+    names: tuple[str, ...] = param("-", doc="built-in command profiles (quad.sim.profile: ramp, steps, figure8)")
+    baselines: tuple[str, ...] = param("-", doc="constant Q sets (mpc.q_sets) run beside the schedule")
+    duration_s: float = param("s", 0.5, 120.0, "rollout length (the built-ins span 10 s)")
+    seeds: int = param("seeds", 1, 10_000, "paired seeds per (profile, method)")
+    seed: int = param("-", 0, 2**31 - 1, "seed j of a run is derived from (seed, j)")
+    initial_joint_noise_rad: float = param("rad", 0.0, 0.2, "std of the seeded initial joint noise that makes "
+                                           "seeds differ (replaces sim.initial_joint_noise_rad here)")
+    workers: int = param("processes", 0, 4096, "0: one per core")
+
+
+@dataclasses.dataclass(frozen=True)
+class RobustnessConfig:
+    """Stage `robustness`: tuned Q vs the baselines under payloads, friction and pushes (sim.disturbance).
+
+    Each disturbance is varied alone (the others off) over its levels, at every command."""
+
+    baselines: tuple[str, ...] = param("-", doc="constant Q sets (mpc.q_sets) run beside the tuned Q")
+    commands_vx_mps: tuple[float, ...] = param("m/s", -3.0, 3.0, "vx of the commands (the paper's two first)")
+    commands_vy_mps: tuple[float, ...] = param("m/s", -3.0, 3.0, "vy of the commands")
+    payload_kg: tuple[float, ...] = param("kg", 0.0, 50.0, "payload levels (at sim.disturbance.payload_offset_B_m)")
+    friction_coefficient: tuple[float, ...] = param("-", 0.01, 3.0, "ground friction levels")
+    push_impulse_Ns: tuple[float, ...] = param("N s", 0.0, 500.0, "push levels (direction drawn per seed, "
+                                               "at sim.disturbance.push_time_s)")
+    duration_s: float = param("s", 0.5, 120.0, "rollout length (long enough to recover from the push)")
+    seeds: int = param("seeds", 1, 10_000, "paired seeds per (level, command, method)")
+    seed: int = param("-", 0, 2**31 - 1, "seed j of a run is derived from (seed, j)")
+    initial_joint_noise_rad: float = param("rad", 0.0, 0.2, "std of the seeded initial joint noise that makes "
+                                           "seeds differ (replaces sim.initial_joint_noise_rad here)")
+    workers: int = param("processes", 0, 4096, "0: one per core")

@@ -21,6 +21,8 @@ from quad.config.study import (
     DatasetConfig,
     GridConfig,
     OptimiseConfig,
+    ProfilesConfig,
+    RobustnessConfig,
     TrainConfig,
     ValidateConfig,
 )
@@ -43,6 +45,8 @@ class Params:
     grid: GridConfig
     optimise: OptimiseConfig
     validate: ValidateConfig
+    profiles: ProfilesConfig
+    robustness: RobustnessConfig
 
     @property
     def ticks_per_mpc(self) -> int:
@@ -93,7 +97,20 @@ def check_cross_fields(p: Params) -> None:
     if len(p.validate.paper_nodes_vx_mps) != len(p.validate.paper_nodes_vy_mps):
         raise ConfigError(f"validate.paper_nodes_vy_mps: {len(p.validate.paper_nodes_vy_mps)} values for "
                           f"{len(p.validate.paper_nodes_vx_mps)} in validate.paper_nodes_vx_mps")
+    check_adaptation(p)
     if p.mpc.force_z_min_N >= p.mpc.force_z_max_N:
         raise ConfigError(
             f"mpc.force_z_min_N: {p.mpc.force_z_min_N!r} must be below mpc.force_z_max_N = {p.mpc.force_z_max_N!r}")
 
+
+
+def check_adaptation(p: Params) -> None:
+    """Cross-section checks of the profiles and robustness sections."""
+    for key, names in (("profiles.baselines", p.profiles.baselines), ("robustness.baselines", p.robustness.baselines)):
+        for name in names:
+            if name not in p.mpc.q_sets:
+                raise ConfigError(f"{key}: {name!r} is not in mpc.q_sets ({sorted(p.mpc.q_sets)})")
+    r = p.robustness
+    if len(r.commands_vx_mps) != len(r.commands_vy_mps) or not r.commands_vx_mps:
+        raise ConfigError(f"robustness.commands_vy_mps: {len(r.commands_vy_mps)} values for "
+                          f"{len(r.commands_vx_mps)} in robustness.commands_vx_mps (need the same, at least one)")

@@ -67,8 +67,8 @@ def add_point_mass(model: mujoco.MjModel, body: int, mass_kg: float, p_B_m: np.n
     I0 = R0.reshape(3, 3) @ np.diag(model.body_inertia[body]) @ R0.reshape(3, 3).T   # about c0, body axes
     m = m0 + mass_kg
     c = (m0 * c0 + mass_kg * p_B_m) / m
-    I = I0 + _parallel_axis(m0, c0 - c) + _parallel_axis(mass_kg, p_B_m - c)
-    eigval, eigvec = np.linalg.eigh(I)
+    inertia = I0 + _parallel_axis(m0, c0 - c) + _parallel_axis(mass_kg, p_B_m - c)
+    eigval, eigvec = np.linalg.eigh(inertia)
     if np.linalg.det(eigvec) < 0:
         eigvec[:, 0] = -eigvec[:, 0]
     quat = np.empty(4)

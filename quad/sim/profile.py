@@ -81,7 +81,7 @@ def from_columns(name: str, t_s, vx_mps, vy_mps) -> CommandProfile:
     for col, values in cols.items():
         bad = np.flatnonzero(~np.isfinite(values))
         if bad.size:
-            raise ProfileError(f"profile {name}: row {bad[0] + 1}: {col} = {values[bad[0]]!r} is not finite")
+            raise ProfileError(f"profile {name}: row {bad[0] + 1}: {col} = {float(values[bad[0]])!r} is not finite")
     t = cols["t_s"]
     if t[0] < 0:
         raise ProfileError(f"profile {name}: row 1: t_s = {t[0]:g} is negative")

@@ -25,10 +25,11 @@ from quad.config import Params
 from quad.control import layout
 from quad.control.compiled import entry_point
 from quad.control.layout import observation_views, tick_views
-from quad.control.locomotion import ControllerState, LocomotionController, TickBuffers
+from quad.control.locomotion import LocomotionController, TickBuffers
 from quad.control.types import ControlOutput, Observation
 from quad.robot.model import Robot, load_model
-from quad.sim import observe_kernel
+from quad.sim import disturbance, observe_kernel
+from quad.sim.profile import CommandProfile
 
 
 class Recorder(Protocol):
@@ -47,8 +48,8 @@ class RolloutResult:
     (T, 4, 3); base_pos_W (T, 3); base_quat_WB (T, 4) (w, x, y, z); mpc_solve_s_tick (T,) and
     mpc_status_tick (T,) of the latest solve at each tick; command (2,).
     mpc_time_s (M,); mpc_state, mpc_reference (M, 12); mpc_solve_s (M,) build + solve wall time;
-    mpc_ok (M,) bool. fell: the rollout ended early on a fall at ``fall_time_s``. stance: the
-    ground-force controller that ran (control.stance).
+    mpc_ok (M,) bool; mpc_q (M, 12) the Q of each solve. fell: the rollout ended early on a fall
+    at ``fall_time_s``. stance: the ground-force controller that ran (control.stance).
     """
 
     time_s: np.ndarray
@@ -72,6 +73,7 @@ class RolloutResult:
     mpc_reference: np.ndarray
     mpc_solve_s: np.ndarray
     mpc_ok: np.ndarray
+    mpc_q: np.ndarray
     mpc_failures: int
     fell: bool
     fall_time_s: float | None
@@ -205,18 +207,24 @@ def _standing_pose(timestep_s: float, base_height_m: float) -> tuple[mujoco.MjMo
 
 def rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[float, float], duration_s: float,
             seed: int = 0, recorder: Recorder | None = None,
-            q_schedule: Callable[[np.ndarray], np.ndarray] | None = None) -> RolloutResult:
+            q_schedule: Callable[[np.ndarray], np.ndarray] | None = None,
+            profile: CommandProfile | None = None) -> RolloutResult:
     """Simulate one closed-loop rollout. See :class:`RolloutResult` for the arrays returned.
 
     q_diag (12,) MPC state weights (eq. 6 order); command_xy (vx, vy) world-frame COM velocity,
     m/s; duration_s is rounded to whole gait cycles; seed drives the only randomness
     (sim.initial_joint_noise_rad, zero by default). q_schedule, if given, maps the command (2,)
-    to Q (12,) before every MPC solve (then q_diag is only the settling Q).
+    to Q (12,) before every MPC solve (then q_diag is only the settling Q). profile, if given,
+    sets the command at every tick (quad.sim.profile; command_xy is then only the result's
+    ``command``). sim.disturbance (quad.sim.disturbance) edits the model and pushes the trunk.
     """
     start = time.perf_counter()
     sim = params.sim
     robot, data = standing_robot(params)
     model = robot.model
+    if not disturbance.is_off(sim.disturbance):
+        disturbance.edit_model(robot, sim.disturbance)
+        mujoco.mj_forward(model, data)
     if sim.initial_joint_noise_rad > 0:
         rng = np.random.default_rng(seed)
         data.qpos[robot.qpos_idx.ravel()] += rng.normal(0.0, sim.initial_joint_noise_rad, 12)
@@ -241,13 +249,17 @@ def rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[float, floa
     base_quat = data.qpos[robot.free_qpos + 3:robot.free_qpos + 7]
     ticks_per_mpc = params.ticks_per_mpc
     observe_into = entry_point(observe_kernel.observe_into, obs_args)
+    commands = None if profile is None else profile.sample(np.arange(n_ticks) * sim.control_tick_s)  # (T, 2)
+    push = disturbance.plan_push(sim.disturbance, seed=seed, tick_s=sim.control_tick_s, n_ticks=n_ticks)
     for tick in range(n_ticks):
         observe_into(*obs_args)
+        if commands is not None:
+            v_cmd_W[:2] = commands[tick]
         if q_schedule is not None and tick % ticks_per_mpc == 0:
-            controller.set_q(q_schedule(command))
+            controller.set_q(q_schedule(v_cmd_W[:2]))
         solved = controller.step_into(obs, tick, v_cmd_W, buf)
         data.ctrl[actuators] = buf.tau_Nm
-        fallen = log.append(obs, buf, solved, controller.state, base_quat)
+        fallen = log.append(obs, buf, solved, controller, base_quat)
         if recorder is not None:
             st = controller.state
             recorder.record_tick(time_s=tick * sim.control_tick_s, obs=_observation_copy(obs, tick),
@@ -256,6 +268,7 @@ def rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[float, floa
         if fallen:
             fell_at = tick * sim.control_tick_s
             break
+        disturbance.apply_push(push, data, robot.base_body, tick)
         for _ in range(sim.physics_steps_per_tick):
             mujoco.mj_step(model, data)
     return log.result(params, controller, fell_at, n_ticks * sim.control_tick_s, time.perf_counter() - start,
@@ -332,10 +345,12 @@ class _Log:
         self.mpc_solve_s: list[float] = []
         self.mpc_status: list[str] = []
         self.mpc_ok: list[bool] = []
+        self.mpc_q: list[np.ndarray] = []
 
-    def append(self, obs: Observation, buf: TickBuffers, solved: bool, st: ControllerState,
+    def append(self, obs: Observation, buf: TickBuffers, solved: bool, controller: LocomotionController,
                base_quat_WB: np.ndarray) -> bool:
         """Log this tick; returns whether the robot has fallen."""
+        st = controller.state
         i = self.n
         if self._record is None:
             self._record_args = (self.state, self.reference, self.forces, self.contact, self.tau, self.forces_mpc,
@@ -349,6 +364,7 @@ class _Log:
             self.mpc_solve_s.append(st.last_solve_s)
             self.mpc_status.append(st.last_status)
             self.mpc_ok.append(st.last_ok)
+            self.mpc_q.append(controller.q_diag)
         self.n += 1
         return fallen
 
@@ -366,6 +382,7 @@ class _Log:
             mpc_status_tick=np.array(self.mpc_status)[latest], command=command.copy(),
             qd=self.qd[:n], p_foot_W=self.p_foot[:n], mpc_time_s=idx * tick_s, mpc_state=self.state[idx],
             mpc_reference=self.reference[idx], mpc_solve_s=np.array(self.mpc_solve_s),
-            mpc_ok=np.array(self.mpc_ok, dtype=bool), mpc_failures=controller.state.mpc_failures,
+            mpc_ok=np.array(self.mpc_ok, dtype=bool), mpc_q=np.array(self.mpc_q).reshape(-1, 12),
+            mpc_failures=controller.state.mpc_failures,
             fell=fell_at is not None, fall_time_s=fell_at, planned_duration_s=planned_s, wall_s=wall_s,
             stance=params.control.stance)
