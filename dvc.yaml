@@ -27,6 +27,14 @@ stages:
       - sim.fall_height_m
       - sim.fall_tilt_rad
       - sim.initial_joint_noise_rad
+      - sim.disturbance.payload_kg
+      - sim.disturbance.payload_offset_B_m
+      - sim.disturbance.friction_coefficient
+      - sim.disturbance.push_impulse_Ns
+      - sim.disturbance.push_time_s
+      - sim.disturbance.push_duration_s
+      - sim.disturbance.push_direction_deg
+      - sim.disturbance.push_random_direction
       - control.stance
       - gait.kind
       - gait.cycle_segments
@@ -106,6 +114,14 @@ stages:
       - sim.fall_height_m
       - sim.fall_tilt_rad
       - sim.initial_joint_noise_rad
+      - sim.disturbance.payload_kg
+      - sim.disturbance.payload_offset_B_m
+      - sim.disturbance.friction_coefficient
+      - sim.disturbance.push_impulse_Ns
+      - sim.disturbance.push_time_s
+      - sim.disturbance.push_duration_s
+      - sim.disturbance.push_direction_deg
+      - sim.disturbance.push_random_direction
       - control.stance
       - gait.kind
       - gait.cycle_segments
@@ -290,6 +306,14 @@ stages:
       - sim.fall_height_m
       - sim.fall_tilt_rad
       - sim.initial_joint_noise_rad
+      - sim.disturbance.payload_kg
+      - sim.disturbance.payload_offset_B_m
+      - sim.disturbance.friction_coefficient
+      - sim.disturbance.push_impulse_Ns
+      - sim.disturbance.push_time_s
+      - sim.disturbance.push_duration_s
+      - sim.disturbance.push_direction_deg
+      - sim.disturbance.push_random_direction
       - control.stance
       - gait.kind
       - gait.cycle_segments
@@ -342,4 +366,194 @@ stages:
           cache: false
     metrics:
       - reports/validation.json:
+          cache: false
+
+  profiles:
+    cmd: >-
+      python stages/profiles.py params.yaml data/optimised_q.parquet data/profiles
+      reports/profiles.md reports/profiles.json reports/figures/profiles
+    deps:
+      - stages/profiles.py
+      - quad/__init__.py
+      - quad/config
+      - quad/control
+      - quad/robot
+      - quad/sim
+      - quad/metrics.py
+      - quad/parallel.py
+      - quad/pipeline/dataset.py
+      - quad/pipeline/optimise.py
+      - quad/pipeline/paired_runs.py
+      - quad/pipeline/stats.py
+      - quad/pipeline/profiles.py
+      - quad/pipeline/io.py
+      - quad/pipeline/stage.py
+      - data/optimised_q.parquet
+    params:
+      - robot.mass_kg
+      - robot.com_B_m
+      - robot.inertia_B_kgm2
+      - robot.joint_damping_Nms_per_rad
+      - sim.control_tick_s
+      - sim.physics_steps_per_tick
+      - sim.settle_s
+      - sim.fall_height_m
+      - sim.fall_tilt_rad
+      - sim.disturbance.payload_kg
+      - sim.disturbance.payload_offset_B_m
+      - sim.disturbance.friction_coefficient
+      - sim.disturbance.push_impulse_Ns
+      - sim.disturbance.push_time_s
+      - sim.disturbance.push_duration_s
+      - sim.disturbance.push_direction_deg
+      - sim.disturbance.push_random_direction
+      - control.stance
+      - gait.kind
+      - gait.cycle_segments
+      - gait.stance_segments
+      - swing.apex_height_m
+      - swing.raibert_gain_s
+      - swing.foothold_max_offset_m
+      - swing.kp_B_N_per_m
+      - swing.kd_B_Ns_per_m
+      - stance.kd_N_s_per_m
+      - stance.wbic.kp_orientation
+      - stance.wbic.kd_orientation
+      - stance.wbic.kp_position
+      - stance.wbic.kd_position
+      - stance.wbic.kp_swing
+      - stance.wbic.kd_swing
+      - stance.wbic.weight_floating_base
+      - stance.wbic.weight_reaction_force
+      - stance.wbic.kp_joint_Nm_per_rad
+      - stance.wbic.kd_joint_Nms_per_rad
+      - stance.wbic.pinv_damping
+      - stance.wbic.max_qp_iterations
+      - mpc.horizon_steps
+      - mpc.step_s
+      - mpc.desired_height_m
+      - mpc.friction_coefficient
+      - mpc.force_z_min_N
+      - mpc.force_z_max_N
+      - mpc.r_weight
+      - mpc.position_error_clamp_m
+      - mpc.osqp.eps_abs
+      - mpc.osqp.eps_rel
+      - mpc.osqp.rho
+      - mpc.osqp.max_iter
+      - mpc.osqp.adaptive_rho_interval
+      - mpc.osqp.scaling
+      - mpc.osqp.check_termination
+      - mpc.q_sets
+      - profiles.names
+      - profiles.baselines
+      - profiles.duration_s
+      - profiles.seeds
+      - profiles.seed
+      - profiles.initial_joint_noise_rad
+    outs:
+      - data/profiles
+      - reports/profiles.md:
+          cache: false
+      - reports/figures/profiles:
+          cache: false
+    metrics:
+      - reports/profiles.json:
+          cache: false
+
+  robustness:
+    cmd: >-
+      python stages/robustness.py params.yaml data/optimised_q.parquet data/robustness
+      reports/robustness.md reports/robustness.json reports/figures/robustness.png
+    deps:
+      - stages/robustness.py
+      - quad/__init__.py
+      - quad/config
+      - quad/control
+      - quad/robot
+      - quad/sim
+      - quad/metrics.py
+      - quad/parallel.py
+      - quad/pipeline/dataset.py
+      - quad/pipeline/optimise.py
+      - quad/pipeline/paired_runs.py
+      - quad/pipeline/stats.py
+      - quad/pipeline/robustness.py
+      - quad/pipeline/io.py
+      - quad/pipeline/stage.py
+      - data/optimised_q.parquet
+    params:
+      - robot.mass_kg
+      - robot.com_B_m
+      - robot.inertia_B_kgm2
+      - robot.joint_damping_Nms_per_rad
+      - sim.control_tick_s
+      - sim.physics_steps_per_tick
+      - sim.settle_s
+      - sim.fall_height_m
+      - sim.fall_tilt_rad
+      - sim.disturbance.payload_kg
+      - sim.disturbance.payload_offset_B_m
+      - sim.disturbance.friction_coefficient
+      - sim.disturbance.push_impulse_Ns
+      - sim.disturbance.push_time_s
+      - sim.disturbance.push_duration_s
+      - sim.disturbance.push_direction_deg
+      - sim.disturbance.push_random_direction
+      - control.stance
+      - gait.kind
+      - gait.cycle_segments
+      - gait.stance_segments
+      - swing.apex_height_m
+      - swing.raibert_gain_s
+      - swing.foothold_max_offset_m
+      - swing.kp_B_N_per_m
+      - swing.kd_B_Ns_per_m
+      - stance.kd_N_s_per_m
+      - stance.wbic.kp_orientation
+      - stance.wbic.kd_orientation
+      - stance.wbic.kp_position
+      - stance.wbic.kd_position
+      - stance.wbic.kp_swing
+      - stance.wbic.kd_swing
+      - stance.wbic.weight_floating_base
+      - stance.wbic.weight_reaction_force
+      - stance.wbic.kp_joint_Nm_per_rad
+      - stance.wbic.kd_joint_Nms_per_rad
+      - stance.wbic.pinv_damping
+      - stance.wbic.max_qp_iterations
+      - mpc.horizon_steps
+      - mpc.step_s
+      - mpc.desired_height_m
+      - mpc.friction_coefficient
+      - mpc.force_z_min_N
+      - mpc.force_z_max_N
+      - mpc.r_weight
+      - mpc.position_error_clamp_m
+      - mpc.osqp.eps_abs
+      - mpc.osqp.eps_rel
+      - mpc.osqp.rho
+      - mpc.osqp.max_iter
+      - mpc.osqp.adaptive_rho_interval
+      - mpc.osqp.scaling
+      - mpc.osqp.check_termination
+      - mpc.q_sets
+      - robustness.baselines
+      - robustness.commands_vx_mps
+      - robustness.commands_vy_mps
+      - robustness.payload_kg
+      - robustness.friction_coefficient
+      - robustness.push_impulse_Ns
+      - robustness.duration_s
+      - robustness.seeds
+      - robustness.seed
+      - robustness.initial_joint_noise_rad
+    outs:
+      - data/robustness
+      - reports/robustness.md:
+          cache: false
+      - reports/figures/robustness.png:
+          cache: false
+    metrics:
+      - reports/robustness.json:
           cache: false

@@ -2,11 +2,24 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
+import polars as pl
 import pytest
 
 from quad.cli import main
+from quad.config import load_params, q_from_set
+from quad.pipeline.collect import Q_COLUMNS
+from quad.pipeline.optimise import QSchedule
 from quad.sim.profile import BUILTINS, STEP_NODES_MPS, ProfileError, from_columns, load_profile, resolve
+from quad.sim.rollout import rollout
+from tests.tiny_config import REPO
+
+
+@pytest.fixture(scope="module")
+def params():
+    return load_params(REPO / "params.yaml")
 
 
 def test_command_equals_the_table_at_knots_and_is_linear_between():
@@ -64,3 +77,47 @@ def test_csv_and_yaml_tables_load_alike(tmp_path):
     np.testing.assert_array_equal(a.v_xy_mps, b.v_xy_mps)
     with pytest.raises(ProfileError, match="strictly increasing"):
         from_columns("x", [0, 0], [0, 0], [0, 0])
+
+
+def _schedule_table(params) -> pl.DataFrame:
+    """A 2 x 2 Q schedule on nodes vx {0, 0.7} x vy {0, 0.2}: the reference Q scaled per node."""
+    q_ref = np.array(q_from_set(params, "reference"))
+    rows = []
+    for i, vx in enumerate((0.0, 0.7)):
+        for j, vy in enumerate((0.0, 0.2)):
+            rows.append({"node_vx": vx, "node_vy": vy,
+                         **dict(zip(Q_COLUMNS, (q_ref * (1 + i + 2 * j)).tolist(), strict=True))})
+    return pl.DataFrame(rows)
+
+
+def test_the_schedule_switches_q_when_the_profile_crosses_nodes(params):
+    schedule = QSchedule(_schedule_table(params))
+    profile = from_columns("cross", [0.0, 0.2, 0.35, 0.7], [0.0, 0.0, 0.7, 0.7], [0.0, 0.0, 0.0, 0.0])
+    r = rollout(params=params, q_diag=schedule(np.zeros(2)), command_xy=(0.0, 0.0), duration_s=0.7,
+                q_schedule=schedule, profile=profile)
+    assert not r.fell
+    cmd = profile.sample(r.mpc_time_s)
+    np.testing.assert_array_equal(r.mpc_reference[:, 9:11], cmd)       # the reference follows the profile
+    q_ref = np.array(q_from_set(params, "reference"))
+    at_start, at_end = cmd[:, 0] == 0.0, cmd[:, 0] == 0.7
+    assert at_start.sum() >= 5 and at_end.sum() >= 5
+    np.testing.assert_allclose(r.mpc_q[at_start], np.tile(q_ref, (at_start.sum(), 1)), rtol=1e-12)
+    np.testing.assert_allclose(r.mpc_q[at_end], np.tile(2 * q_ref, (at_end.sum(), 1)), rtol=1e-12)
+    between = ~at_start & ~at_end
+    ratio = r.mpc_q[between, 0] / q_ref[0]
+    assert np.all((ratio > 1) & (ratio < 2)) and np.all(np.diff(ratio) > 0)   # Q moves with the command
+
+
+def test_quad_sim_profile_with_a_schedule_json_and_mcap(params, tmp_path, capsys):
+    table = tmp_path / "q.parquet"
+    _schedule_table(params).write_parquet(table)
+    (tmp_path / "p.csv").write_text("t_s,vx_mps,vy_mps\n0,0,0\n0.3,0.4,0.1\n")
+    out = tmp_path / "run.mcap"
+    argv = ["sim", "--profile", str(tmp_path / "p.csv"), "--duration", "0.47", "--q-schedule", str(table), "--json",
+            "--mcap", str(out), "--params", str(REPO / "params.yaml")]
+    assert main(argv) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["profile"] == str(tmp_path / "p.csv") and not summary["fell"]
+    assert out.exists()
+    assert main(["sim", "--profile", "ramp", "--vx", "0.1", "--vy", "0"]) == 2
+    assert "not both" in capsys.readouterr().err

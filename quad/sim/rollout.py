@@ -195,6 +195,16 @@ def standing_robot(params: Params) -> tuple[Robot, mujoco.MjData]:
     return Robot(model), data
 
 
+def simulated_robot(params: Params) -> tuple[Robot, mujoco.MjData]:
+    """:func:`standing_robot` with sim.disturbance's payload and friction applied to its model
+    (the same as standing_robot when they are off)."""
+    robot, data = standing_robot(params)
+    if not disturbance.is_off(params.sim.disturbance):
+        disturbance.edit_model(robot, params.sim.disturbance)
+        mujoco.mj_forward(robot.model, data)
+    return robot, data
+
+
 @functools.lru_cache(maxsize=4)
 def _standing_pose(timestep_s: float, base_height_m: float) -> tuple[mujoco.MjModel, np.ndarray]:
     model = load_model(timestep_s)
@@ -220,11 +230,8 @@ def rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[float, floa
     """
     start = time.perf_counter()
     sim = params.sim
-    robot, data = standing_robot(params)
+    robot, data = simulated_robot(params)
     model = robot.model
-    if not disturbance.is_off(sim.disturbance):
-        disturbance.edit_model(robot, sim.disturbance)
-        mujoco.mj_forward(model, data)
     if sim.initial_joint_noise_rad > 0:
         rng = np.random.default_rng(seed)
         data.qpos[robot.qpos_idx.ravel()] += rng.normal(0.0, sim.initial_joint_noise_rad, 12)

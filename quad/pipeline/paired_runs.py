@@ -1,0 +1,165 @@
+"""Paired closed-loop runs of several Q methods, and their comparison with bootstrap CIs over seeds.
+
+Shared by the `profiles` and `robustness` stages. A :class:`Run` is one rollout: a method (the
+optimised Q schedule, or a constant named Q set), a command (constant, or a profile of
+quad.sim.profile), a seed, and the params it runs under (the disturbance already in
+``params.sim.disturbance``). Every method of a comparison runs on the same seeds (the same
+initial joint noise and, for pushes, the same direction), so differences are taken per seed
+(DESIGN.md, "Comparing methods") and given with the paired bootstrap CIs of quad.pipeline.stats.
+
+Norms are the dataset's (quad.pipeline.dataset.held_norms at the MPC step, against the
+time-varying reference; a fall holds its last error to the end of the planned window).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+
+import numpy as np
+import polars as pl
+
+from quad.config import STATE_NAMES, Params
+from quad.metrics import composite_norm
+from quad.parallel import ExecutorSpec, run_tasks
+from quad.pipeline import stats
+from quad.pipeline.dataset import held_norms
+from quad.pipeline.optimise import QSchedule
+from quad.sim.profile import resolve
+from quad.sim.rollout import rollout
+
+OPTIMISED = "optimised"
+"""The method name of the optimise stage's Q schedule."""
+
+
+def seed_of(seed: int, j: int) -> int:
+    """The simulator seed of paired seed j (the same for every method)."""
+    return int(np.random.SeedSequence([seed, j, 3]).generate_state(1)[0])
+
+
+def with_noise(params: Params, noise_rad: float) -> Params:
+    """params with sim.initial_joint_noise_rad replaced (what makes the paired seeds differ)."""
+    return dataclasses.replace(params, sim=dataclasses.replace(params.sim, initial_joint_noise_rad=noise_rad))
+
+
+def with_disturbance(params: Params, **fields) -> Params:
+    """params with some sim.disturbance fields replaced."""
+    d = dataclasses.replace(params.sim.disturbance, **fields)
+    return dataclasses.replace(params, sim=dataclasses.replace(params.sim, disturbance=d))
+
+
+@dataclasses.dataclass(frozen=True)
+class Run:
+    """One rollout. schedule (the optimised method) or q (a constant Q (12,)); command (vx, vy) or
+    profile (a built-in name or file); labels: the columns that identify its comparison group."""
+
+    params: Params
+    method: str
+    seed_index: int
+    seed: int
+    duration_s: float
+    labels: tuple[tuple[str, object], ...]
+    q: tuple[float, ...] | None = None
+    schedule: QSchedule | None = None
+    command: tuple[float, float] | None = None
+    profile: str | None = None
+    keep_trace: bool = False
+
+
+@dataclasses.dataclass(frozen=True)
+class RunOutcome:
+    """norms (12,); trace, when kept: time_s (M,), commanded v_cmd (M, 2) and actual v (M, 2) at the MPC step."""
+
+    run: Run
+    fell: bool
+    fall_time_s: float | None
+    norms: np.ndarray
+    composite: float
+    wall_s: float
+    trace: dict | None
+
+
+def simulate(run: Run) -> RunOutcome:
+    """One paired run and its norms (worker function)."""
+    profile = resolve(run.profile, run.duration_s) if run.profile is not None else None
+    command = run.command if profile is None else tuple(profile(0.0).tolist())
+    q = np.array(run.q) if run.schedule is None else run.schedule(np.array(command))
+    result = rollout(params=run.params, q_diag=q, command_xy=command, duration_s=run.duration_s, seed=run.seed,
+                     q_schedule=run.schedule, profile=profile)
+    planned = round(result.planned_duration_s / run.params.mpc.step_s)
+    norms = held_norms(result.mpc_state, result.mpc_reference, planned)
+    trace = None
+    if run.keep_trace:
+        trace = {"time_s": result.mpc_time_s.copy(), "v_cmd": result.mpc_reference[:, 9:11].copy(),
+                 "v": result.mpc_state[:, 9:11].copy()}
+    return RunOutcome(run, bool(result.fell), result.fall_time_s, norms, composite_norm(norms), result.wall_s, trace)
+
+
+def run_all(runs: list[Run], workers: int, *, log: Callable[[str], None] = print, name: str = "runs"
+            ) -> list[RunOutcome]:
+    """Simulate every run on the local process pool (quad.parallel); outcomes in the order of runs."""
+    outcomes: dict[int, RunOutcome] = {}
+
+    def done(i: int, outcome: RunOutcome) -> None:
+        outcomes[i] = outcome
+        if len(outcomes) % max(1, len(runs) // 10) == 0 or len(outcomes) == len(runs):
+            log(f"{name}: {len(outcomes)}/{len(runs)} rollouts")
+
+    run_tasks(simulate, runs, ExecutorSpec(kind="local", workers=workers), done)
+    return [outcomes[i] for i in range(len(runs))]
+
+
+def table(outcomes: list[RunOutcome]) -> pl.DataFrame:
+    """One row per run: its labels, method, seed, fall, norms (e_*) and composite."""
+    rows = []
+    for o in outcomes:
+        row = dict(o.run.labels)
+        row.update(method=o.run.method, seed_index=o.run.seed_index, fell=o.fell, fall_time_s=o.fall_time_s)
+        row.update({f"e_{n}": float(v) for n, v in zip(STATE_NAMES, o.norms, strict=True)})
+        row.update(e_composite=o.composite, wall_s=o.wall_s)
+        rows.append(row)
+    return pl.DataFrame(rows)
+
+
+def compare(frame: pl.DataFrame, groups: list[str], baseline: str, method: str = OPTIMISED) -> pl.DataFrame:
+    """Per group: mean composite of method and baseline, falls of each, and the paired per-seed
+    composite difference (baseline - method) and reduction (%) with their bootstrap CIs
+    (positive: method better)."""
+    keys = frame.select(groups).unique(maintain_order=True)
+    rows = []
+    for key in keys.iter_rows(named=True):
+        at = frame
+        for col, value in key.items():
+            at = at.filter(pl.col(col) == value)
+        m = at.filter(pl.col("method") == method).sort("seed_index")
+        b = at.filter(pl.col("method") == baseline).sort("seed_index")
+        if m["seed_index"].to_list() != b["seed_index"].to_list():
+            raise ValueError(f"{key}: {method} and {baseline} ran on different seeds (not paired)")
+        cm, cb = m["e_composite"].to_numpy(), b["e_composite"].to_numpy()
+        diff = stats.node_ci(cb - cm)
+        red = stats.node_ci(stats.reduction_pct(cb, cm))
+        rows.append({**key, "baseline": baseline, "seeds": int(cm.size),
+                     f"composite_{method}": float(cm.mean()), "composite_baseline": float(cb.mean()),
+                     f"falls_{method}": int(m["fell"].sum()), "falls_baseline": int(b["fell"].sum()),
+                     "diff": float(diff.mean[0]), "diff_lo": float(diff.lo[0]), "diff_hi": float(diff.hi[0]),
+                     "reduction_pct": float(red.mean[0]), "reduction_lo": float(red.lo[0]),
+                     "reduction_hi": float(red.hi[0])})
+    return pl.DataFrame(rows)
+
+
+def markdown(cmp: pl.DataFrame, groups: list[str], method: str = OPTIMISED) -> str:
+    """A Markdown table of :func:`compare`'s rows (one per group and baseline)."""
+    head = [*groups, "baseline", f"composite {method}", "composite baseline", "reduction % [95 % CI]",
+            f"falls {method}/baseline", "seeds"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in cmp.iter_rows(named=True):
+        cells = [_cell(r[g]) for g in groups]
+        cells += [r["baseline"], f"{r[f'composite_{method}']:.3f}", f"{r['composite_baseline']:.3f}",
+                  f"{r['reduction_pct']:+.1f} [{r['reduction_lo']:+.1f}, {r['reduction_hi']:+.1f}]",
+                  f"{r[f'falls_{method}']}/{r['falls_baseline']}", str(r["seeds"])]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def _cell(value) -> str:
+    return f"{value:g}" if isinstance(value, float) else str(value)

@@ -1,0 +1,40 @@
+"""DVC stage `profiles`: the optimised Q schedule against the baselines under command profiles.
+
+    python stages/profiles.py PARAMS OPTIMISED_Q_PARQUET OUT_DIR REPORT_MD METRICS_JSON FIGURE_DIR
+"""
+
+import json
+import os
+import sys
+from pathlib import Path
+
+import polars as pl
+
+from quad.config import load_params
+from quad.pipeline.io import write_parquet_atomic, write_text_atomic
+from quad.pipeline.profiles import comparison, metrics, plot_velocity, report, run_profiles
+from quad.pipeline.stage import run_stage
+
+
+def main(params_path: str, optimised_parquet: str, out_dir: str, report_md: str, metrics_json: str,
+         figure_dir: str) -> None:
+    params = load_params(params_path)
+    optimised = pl.read_parquet(optimised_parquet)
+    runs, traced = run_profiles(params, optimised, log=lambda line: print(line, file=sys.stderr, flush=True))
+    out, figs = Path(out_dir), Path(figure_dir)
+    figs.mkdir(parents=True, exist_ok=True)
+    write_parquet_atomic(runs, out / "runs.parquet")
+    cmp = comparison(params, runs)
+    write_parquet_atomic(cmp, out / "comparison.parquet")
+    rel = Path(os.path.relpath(figs, Path(report_md).parent))
+    figures = {}
+    for name in params.profiles.names:
+        png = f"{name}_velocity.png"
+        plot_velocity(traced, name, figs / png)
+        figures[name] = str(rel / png)
+    write_text_atomic(report_md, report(params, cmp, figures) + "\n")
+    write_text_atomic(metrics_json, json.dumps(metrics(cmp), indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    sys.exit(run_stage("profiles", main, __doc__))
