@@ -21,7 +21,7 @@ import numpy as np
 from mujoco import rollout as mj_rollout
 
 from quad.config import load_params, q_from_set
-from quad.control.locomotion import LocomotionController
+from quad.control.locomotion import BoundTick
 from quad.sim.rollout import rollout, standing_robot
 
 COMMANDS = ((0.5, 0.3), (0.7, 0.0), (0.0, -0.6), (-0.35, 0.3), (0.0, 0.0))
@@ -47,18 +47,18 @@ def replay(params, tau_Nm: np.ndarray, *, jacobian: int | None = None) -> tuple[
 
 
 def timed_step_costs() -> list[float]:
-    """Wrap LocomotionController.step_into to collect the wall time of ticks without an MPC solve."""
+    """Wrap BoundTick.__call__ to collect the wall time of ticks without an MPC solve."""
     costs: list[float] = []
-    original = LocomotionController.step_into
+    original = BoundTick.__call__
 
-    def step_into(self, obs, tick, v_cmd_W, buf):
+    def call(self, tick):
         start = time.perf_counter()
-        solved = original(self, obs, tick, v_cmd_W, buf)
+        solved = original(self, tick)
         if not solved:
             costs.append(time.perf_counter() - start)
         return solved
 
-    LocomotionController.step_into = step_into
+    BoundTick.__call__ = call
     return costs
 
 

@@ -2,7 +2,7 @@ import numba
 import numpy as np
 from numba import njit
 
-from quad.control.compiled import entry_point, signature_key
+from quad.control.compiled import bind_kernel, signature_key
 
 
 def _arguments():
@@ -39,7 +39,15 @@ def _scale(x, factor):
 
 
 def test_entry_point_is_kept_per_signature_and_runs_the_kernel():
-    a = entry_point(_scale, (np.ones(3), 2.0))
-    assert entry_point(_scale, (np.zeros(3), 5.0)) is a
-    assert entry_point(_scale, (np.ones((2, 2)), 2.0)) is not a
+    a = bind_kernel(_scale, (np.ones(3), 2.0), plain=False)
+    assert a is not _scale
+    assert bind_kernel(_scale, (np.zeros(3), 5.0), plain=False) is a
+    assert bind_kernel(_scale, (np.ones((2, 2)), 2.0), plain=False) is not a
     np.testing.assert_array_equal(a(np.arange(3.0), 2.0), [0.0, 2.0, 4.0])
+
+
+def test_plain_dispatch_switch_returns_the_dispatcher(monkeypatch):
+    monkeypatch.setenv("QUAD_PLAIN_DISPATCH", "1")
+    assert bind_kernel(_scale, (np.ones(3), 2.0)) is _scale
+    monkeypatch.setenv("QUAD_PLAIN_DISPATCH", "0")
+    assert bind_kernel(_scale, (np.ones(3), 2.0)) is not _scale

@@ -28,6 +28,39 @@ def test_same_inputs_same_bytes(params, walk):
             assert a == b, field.name
 
 
+def test_plain_dispatch_gives_the_same_bytes(params, walk, monkeypatch):
+    """QUAD_PLAIN_DISPATCH=1 (numba's per-call dispatch instead of the bound entry points) runs the
+    same machine code: the same rollout bytes."""
+    monkeypatch.setenv("QUAD_PLAIN_DISPATCH", "1")
+    plain = rollout(params=params, q_diag=np.array(q_from_set(params, "reference")), command_xy=(0.5, -0.3),
+                    duration_s=1.0)
+    for name in ("state", "tau_Nm", "forces_W", "q", "qd", "p_foot_W", "foothold_W"):
+        assert getattr(plain, name).tobytes() == getattr(walk, name).tobytes(), name
+
+
+def test_bound_tick_reads_the_command_in_place_and_refuses_a_reset(params):
+    """A bound tick reads the command array's contents at every call (a command written into it
+    takes effect at the next tick) and refuses to run after the controller was reset."""
+    from quad.control.locomotion import TickBuffers
+
+    robot, data = standing_robot(params)
+    q = np.array(q_from_set(params, "reference"))
+    obs = observe(robot, data, 0, whole_body=True)
+    outs = []
+    for late_command in (False, True):
+        ctrl = LocomotionController(params, q_diag=q, torque_limit_Nm=robot.torque_limit_Nm)
+        buf = TickBuffers.empty(robot.model.nv)
+        v_cmd_W = np.array([0.0, 0.0, 0.0]) if late_command else np.array([0.4, 0.1, 0.0])
+        tick = ctrl.bind(obs, buf, v_cmd_W)
+        v_cmd_W[:2] = [0.4, 0.1]
+        tick(0)
+        outs.append(buf.flat.copy())
+    np.testing.assert_array_equal(outs[0], outs[1])
+    ctrl.reset(obs)
+    with pytest.raises(RuntimeError, match="reset"):
+        tick(1)
+
+
 def test_starts_standing_and_runs_whole_cycles(params, walk):
     assert len(walk.time_s) == rollout_ticks(params, 1.0)
     assert len(walk.time_s) % (params.gait.cycle_segments * params.ticks_per_mpc) == 0

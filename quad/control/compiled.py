@@ -1,30 +1,42 @@
-"""Calling a compiled kernel without numba's per-call type dispatch.
+"""Binding a compiled kernel to the arguments a caller passes it every call.
 
 A numba dispatcher works out the numba type of every argument on every call (about 60 ns an
-argument, measured here); the tick kernels take 20-60 arguments, 1170 times per 2 s rollout.
-When a caller passes the same objects every tick (arrays refilled in place), it can look the
-compiled overload up once, for the types of those arguments, and call its entry point
-directly: the same machine code, without the lookup. Arguments of other types must not be
-passed to it (its wrapper unboxes them as the types it was compiled for).
+argument, measured here); the tick kernels run 1170 times per 2 s rollout. A caller that passes
+the same objects every call (arrays refilled in place) binds the kernel to them once
+(:func:`bind_kernel`): the compiled overload for their types is looked up then, with numba's
+type checks, and called directly afterwards, the same machine code without the lookup.
+Arguments of other types must not be passed to what it returns (its wrapper unboxes them as
+the types it was compiled for); the objects it was bound to, refilled in place, are fine.
 
-The lookup itself (numba.typeof of every argument, then the dispatcher's overload table)
-costs about 0.5 ms for 20 arguments, four times per rollout; entry points are therefore kept
-per kernel and per *signature key*: for an ndarray its dtype, ndim, contiguity, writeability
-and alignment (what numba's array type is made of), for a Python or numpy scalar its type
-(and, for an int, whether it fits int64). Any other argument is typed by numba every time.
+``QUAD_PLAIN_DISPATCH=1`` in the environment (or ``plain=True``) makes :func:`bind_kernel`
+return the dispatcher itself: numba's ordinary per-call dispatch, for checking that both give
+the same bytes.
+
+The lookup (numba.typeof of every argument, then the dispatcher's overload table) costs about
+25 us an argument; entry points are therefore kept per dispatcher (the object, not its id) and
+per *signature key*: for an ndarray its dtype, ndim, contiguity, writeability and alignment
+(what numba's array type is made of), for a Python or numpy scalar its type (and, for an int,
+whether it fits int64). Any other argument is typed by numba at every bind.
 """
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable, Hashable, Sequence
 
 import numba
 import numpy as np
 from numba.core.dispatcher import Dispatcher
 
+PLAIN_DISPATCH_ENV = "QUAD_PLAIN_DISPATCH"
 _INT64_MIN, _INT64_MAX = -(2 ** 63), 2 ** 63 - 1
 _SCALAR_TYPES = (float, bool, np.float64, np.int64, np.bool_)
 _entry_points: dict[tuple, Callable] = {}
+
+
+def plain_dispatch() -> bool:
+    """Whether the environment asks for numba's plain dispatch (QUAD_PLAIN_DISPATCH=1)."""
+    return os.environ.get(PLAIN_DISPATCH_ENV, "0") == "1"
 
 
 def signature_key(arg) -> Hashable | None:
@@ -40,16 +52,17 @@ def signature_key(arg) -> Hashable | None:
     return None
 
 
-def entry_point(kernel, args: Sequence) -> Callable:
-    """The compiled entry point of numba dispatcher ``kernel`` for the types of ``args``
-    (compiled, or loaded from the on-disk cache, now if need be); ``kernel`` itself if it is
-    not a numba dispatcher (a test's wrapper, say)."""
-    if not isinstance(kernel, Dispatcher):
+def bind_kernel(kernel, args: Sequence, *, plain: bool | None = None) -> Callable:
+    """What to call ``kernel`` with ``args`` (the same objects, refilled in place) through: its
+    compiled entry point for their types (compiled, or loaded from the on-disk cache, now if need
+    be), or ``kernel`` itself for plain dispatch (``plain``, default: :func:`plain_dispatch`) or
+    when it is not a numba dispatcher (a test's wrapper, say)."""
+    if not isinstance(kernel, Dispatcher) or (plain_dispatch() if plain is None else plain):
         return kernel
     keys = tuple(signature_key(a) for a in args)
     if None in keys:
         return kernel.compile(tuple(numba.typeof(a) for a in args))
-    cache_key = (id(kernel), keys)
+    cache_key = (kernel, keys)
     found = _entry_points.get(cache_key)
     if found is None:
         found = _entry_points[cache_key] = kernel.compile(tuple(numba.typeof(a) for a in args))

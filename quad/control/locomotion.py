@@ -14,13 +14,12 @@ COM height, about 2 cm below the trunk origin.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
 
 import numpy as np
 
 from quad.config import Params
 from quad.control import layout, stance, swing, tick_kernel
-from quad.control.compiled import entry_point
+from quad.control.compiled import bind_kernel
 from quad.control.gait import Gait
 from quad.control.mpc import ConvexMpc
 from quad.control.types import ControlOutput, Observation
@@ -114,7 +113,6 @@ class LocomotionController:
                      if params.control.stance == "wbic" else None)
         self._w_floating, self._kp_joint, self._kd_joint = gain_arrays(params.stance.wbic)
         self.state: ControllerState | None = None
-        self._args_cache: tuple | None = None
 
     def set_q(self, q_diag: np.ndarray) -> None:
         """Use another Q diagonal (12,) from the next MPC solve on (a Q schedule follows the command)."""
@@ -132,73 +130,25 @@ class LocomotionController:
         self.mpc = ConvexMpc(self.params.robot, self.params.mpc)
 
     def step(self, obs: Observation, v_cmd_xy: np.ndarray) -> ControlOutput:
-        """One control tick. v_cmd_xy (2,) commanded COM velocity in the world frame, m/s.
+        """One control tick at obs.tick. v_cmd_xy (2,) commanded COM velocity in the world frame, m/s.
 
-        Allocates its outputs (nothing returned aliases the observation or the controller's
-        state); a simulator that owns its buffers calls :meth:`step_into`."""
+        The allocating path: fresh outputs every call (nothing returned aliases the observation or
+        the controller's state); a simulator that refills its buffers in place uses :meth:`bind`."""
         buf = TickBuffers.empty(FLOATING_BASE_DOF + obs.qd.size)
-        solved = self.step_into(obs, obs.tick, np.array([v_cmd_xy[0], v_cmd_xy[1], 0.0]), buf)
+        solved = self.bind(obs, buf, np.array([v_cmd_xy[0], v_cmd_xy[1], 0.0]))(obs.tick)
         return ControlOutput(tau_Nm=buf.tau_Nm, forces_W=buf.forces_W, forces_mpc_W=buf.forces_mpc_W,
                              contact=buf.contact, p_foot_des_W=buf.p_foot_des_W, foothold_W=buf.foothold_W,
                              state=buf.state, reference=buf.reference, mpc_solved=solved)
 
-    def step_into(self, obs: Observation, tick: int, v_cmd_W: np.ndarray, buf: TickBuffers) -> bool:
-        """One control tick into preallocated outputs; returns whether the MPC was solved at it.
-
-        tick: the control tick (obs.tick is not read, so a simulator may refill one observation);
-        v_cmd_W (3,) commanded COM velocity (z ignored). Two compiled calls
-        (quad.control.tick_kernel) around the MPC solve of every ticks_per_mpc-th tick."""
+    def bind(self, obs: Observation, buf: TickBuffers, v_cmd_W: np.ndarray, *,
+             plain_dispatch: bool | None = None) -> BoundTick:
+        """The control tick bound to these objects (see :class:`BoundTick` for what it reads and
+        writes each call). Resets the controller from ``obs`` as it is now if it has not been reset.
+        plain_dispatch: numba's per-call dispatch instead of the bound entry points (default:
+        the QUAD_PLAIN_DISPATCH environment variable, quad.control.compiled)."""
         if self.state is None:
             self.reset(obs)
-        if self.wbic is not None and obs.M is None:
-            raise ValueError("control.stance = wbic needs observations with the mass matrix (observe(whole_body=True))")
-        begin_tick, begin_args, end_tick, end_args, copy_into = self._kernel_args(obs, v_cmd_W, buf)
-        if copy_into is not None:
-            _copy_observation(obs, copy_into)
-        begin_tick(tick, *begin_args)
-        solved = tick % self.ticks_per_mpc == 0
-        if solved:
-            self._solve_mpc(obs, tick, buf.state, v_cmd_W, buf.reference)
-        ok = end_tick(*end_args)
-        if not ok:
-            self.wbic.qp_failures += 1
-        return solved
-
-    def _kernel_args(self, obs: Observation, v_cmd_W: np.ndarray,
-                     buf: TickBuffers) -> tuple[Callable, tuple, Callable, tuple, np.ndarray | None]:
-        """(begin_tick_packed, its arguments less the tick, end_tick_packed, its arguments, the buffer
-        to copy ``obs`` into first or None). The kernels take the observation's and the outputs'
-        buffers (quad.control.layout): an observation whose arrays are not the views of its ``flat``
-        (observe_reference, or after dataclasses.replace) is copied every tick into a buffer of the
-        controller's. The tuples, and the kernels' compiled entry points for their types
-        (quad.control.compiled), are made once per (observation, command, buffers, controller
-        state) objects: a simulator that reuses them saves rebuilding ~35 arguments a tick."""
-        cached = self._args_cache
-        if (cached is not None and cached[0] is obs and cached[1] is v_cmd_W and cached[2] is buf
-                and cached[3] is self.state):
-            return cached[4]
-        nv = buf.qdd.size
-        if not _packed_buffers(buf):
-            raise ValueError("step_into: buf must come from TickBuffers.empty (its arrays views of buf.flat)")
-        copy_into = None if _packed_observation(obs, nv) else np.zeros(layout.observation_size(nv))
-        obs_flat = obs.flat if copy_into is None else copy_into
-        st, p, gait = self.state, self.params, self.gait
-        sw, wb = p.swing, p.stance.wbic
-        gains = np.array([self.tick_s, sw.raibert_gain_s, sw.foothold_max_offset_m, sw.apex_height_m,
-                          p.stance.kd_N_s_per_m, p.robot.joint_damping_Nms_per_rad, p.mpc.position_error_clamp_m,
-                          wb.kp_orientation, wb.kd_orientation, wb.kp_position, wb.kd_position, wb.kp_swing,
-                          wb.kd_swing, wb.weight_reaction_force, wb.pinv_damping, p.mpc.friction_coefficient,
-                          p.mpc.force_z_min_N, p.mpc.force_z_max_N], dtype=float)
-        begin = (obs_flat, buf.flat, nv, buf.contact, buf.since_touchdown, self.com_B, v_cmd_W, st.p_xy_des_W,
-                 st.yaw_des_rad, p.mpc.desired_height_m, self._gait_offset_ticks, gait.cycle_ticks,
-                 gait.stance_ticks, st.liftoff_W, st.was_contact)
-        end = (self.wbic is not None, obs_flat, buf.flat, nv, buf.contact, buf.since_touchdown, st.forces_W,
-               v_cmd_W, st.p_xy_des_W, st.liftoff_W, gait.cycle_ticks, gait.stance_ticks, wb.max_qp_iterations,
-               gains, self.kp_B, self.kd_B, self.torque_limit_Nm, self._w_floating, self._kp_joint, self._kd_joint)
-        kernels = (entry_point(tick_kernel.begin_tick_packed, (0, *begin)), begin,
-                   entry_point(tick_kernel.end_tick_packed, end), end, copy_into)
-        self._args_cache = (obs, v_cmd_W, buf, self.state, kernels)
-        return kernels
+        return BoundTick(self, obs, buf, v_cmd_W, plain_dispatch)
 
     def _footholds(self, obs: Observation, x: np.ndarray, v_cmd_W: np.ndarray, time_ahead_s: np.ndarray,
                    ground_z: np.ndarray) -> np.ndarray:
@@ -248,6 +198,70 @@ class LocomotionController:
         x_ref[:, 3:5] = xy_start + t_k[1:] * v_cmd_W[:2]
         return {"x0": np.append(x, STANDARD_GRAVITY_MPS2), "x_ref": x_ref, "r_W": p_feet - p_com_plan[:n, None, :],
                 "contacts": contacts}
+
+
+class BoundTick:
+    """One control tick of a controller bound to an observation, output buffers and a command.
+
+    ``bound(tick)`` runs the tick (two compiled calls, quad.control.tick_kernel, around the MPC
+    solve of every ticks_per_mpc-th tick) and returns whether the MPC was solved at it.
+
+    In-place contract. Read at every call: the contents of ``obs``'s arrays (its buffer ``flat``
+    if they are views of it, else the arrays themselves, copied into a buffer of the runner's;
+    obs.tick is not read), of ``v_cmd_W`` (3,) (commanded COM velocity, world frame, m/s; z
+    ignored: a caller may write a new command into it every tick), the controller's ``q_diag``
+    (:meth:`LocomotionController.set_q`) and the arrays of its ControllerState. Written at every
+    call: every array of ``buf``, the ControllerState's arrays and counters, the WBIC's
+    qp_failures. The objects themselves are bound: replacing one (a new observation, buffer,
+    command array, or a reset() of the controller, which makes a new state) needs a new bind;
+    a call after a reset raises. The kernels' arguments, and their compiled entry points
+    (quad.control.compiled.bind_kernel), are made here once.
+    """
+
+    def __init__(self, controller: LocomotionController, obs: Observation, buf: TickBuffers, v_cmd_W: np.ndarray,
+                 plain_dispatch: bool | None):
+        if controller.wbic is not None and obs.M is None:
+            raise ValueError("control.stance = wbic needs observations with the mass matrix (observe(whole_body=True))")
+        nv = buf.qdd.size
+        if not _packed_buffers(buf):
+            raise ValueError("bind: buf must come from TickBuffers.empty (its arrays views of buf.flat)")
+        v_cmd_W = np.asarray(v_cmd_W)
+        if v_cmd_W.shape != (3,) or v_cmd_W.dtype != np.float64:
+            raise ValueError(f"bind: v_cmd_W must be a float64 array (3,), got {v_cmd_W!r}")
+        self.controller, self.obs, self.buf, self.v_cmd_W = controller, obs, buf, v_cmd_W
+        self._state = st = controller.state
+        self._copy_into = None if _packed_observation(obs, nv) else np.zeros(layout.observation_size(nv))
+        obs_flat = obs.flat if self._copy_into is None else self._copy_into
+        p, gait = controller.params, controller.gait
+        sw, wb = p.swing, p.stance.wbic
+        gains = np.array([controller.tick_s, sw.raibert_gain_s, sw.foothold_max_offset_m, sw.apex_height_m,
+                          p.stance.kd_N_s_per_m, p.robot.joint_damping_Nms_per_rad, p.mpc.position_error_clamp_m,
+                          wb.kp_orientation, wb.kd_orientation, wb.kp_position, wb.kd_position, wb.kp_swing,
+                          wb.kd_swing, wb.weight_reaction_force, wb.pinv_damping, p.mpc.friction_coefficient,
+                          p.mpc.force_z_min_N, p.mpc.force_z_max_N], dtype=float)
+        self._begin_args = (obs_flat, buf.flat, nv, buf.contact, buf.since_touchdown, controller.com_B, v_cmd_W,
+                            st.p_xy_des_W, st.yaw_des_rad, p.mpc.desired_height_m, controller._gait_offset_ticks,
+                            gait.cycle_ticks, gait.stance_ticks, st.liftoff_W, st.was_contact)
+        self._end_args = (controller.wbic is not None, obs_flat, buf.flat, nv, buf.contact, buf.since_touchdown,
+                          st.forces_W, v_cmd_W, st.p_xy_des_W, st.liftoff_W, gait.cycle_ticks, gait.stance_ticks,
+                          wb.max_qp_iterations, gains, controller.kp_B, controller.kd_B, controller.torque_limit_Nm,
+                          controller._w_floating, controller._kp_joint, controller._kd_joint)
+        self._begin = bind_kernel(tick_kernel.begin_tick_packed, (0, *self._begin_args), plain=plain_dispatch)
+        self._end = bind_kernel(tick_kernel.end_tick_packed, self._end_args, plain=plain_dispatch)
+
+    def __call__(self, tick: int) -> bool:
+        controller = self.controller
+        if controller.state is not self._state:
+            raise RuntimeError("BoundTick: the controller was reset since bind(); bind again")
+        if self._copy_into is not None:
+            _copy_observation(self.obs, self._copy_into)
+        self._begin(tick, *self._begin_args)
+        solved = tick % controller.ticks_per_mpc == 0
+        if solved:
+            controller._solve_mpc(self.obs, tick, self.buf.state, self.v_cmd_W, self.buf.reference)
+        if not self._end(*self._end_args):
+            controller.wbic.qp_failures += 1
+        return solved
 
 
 def _packed_observation(obs: Observation, nv: int) -> bool:

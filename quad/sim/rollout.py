@@ -15,7 +15,6 @@ import functools
 import math
 import time
 from collections.abc import Callable
-from typing import Protocol
 
 import mujoco
 import numpy as np
@@ -23,19 +22,12 @@ from numba import njit
 
 from quad.config import Params
 from quad.control import layout
-from quad.control.compiled import entry_point
+from quad.control.compiled import bind_kernel
 from quad.control.layout import observation_views, tick_views
 from quad.control.locomotion import ControllerState, LocomotionController, TickBuffers
-from quad.control.types import ControlOutput, Observation
+from quad.control.types import Observation
 from quad.robot.model import Robot, load_model
 from quad.sim import observe_kernel
-
-
-class Recorder(Protocol):
-    """Receives every control tick of a rollout (the MCAP and Rerun writers implement this)."""
-
-    def record_tick(self, *, time_s: float, obs: Observation, out: ControlOutput, tau_applied_Nm: np.ndarray,
-                    mpc_status: str, mpc_solve_s: float) -> None: ...
 
 
 @dataclasses.dataclass(frozen=True)
@@ -204,7 +196,7 @@ def _standing_pose(timestep_s: float, base_height_m: float) -> tuple[mujoco.MjMo
 
 
 def rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[float, float], duration_s: float,
-            seed: int = 0, recorder: Recorder | None = None,
+            seed: int = 0,
             q_schedule: Callable[[np.ndarray], np.ndarray] | None = None) -> RolloutResult:
     """Simulate one closed-loop rollout. See :class:`RolloutResult` for the arrays returned.
 
@@ -233,48 +225,31 @@ def rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[float, floa
     n_ticks = rollout_ticks(params, duration_s)
     log = _Log(n_ticks, fall_height_m=sim.fall_height_m, fall_tilt_rad=sim.fall_tilt_rad)
     fell_at = None
-    # One observation and one set of outputs, refilled in place every tick (the log copies them).
+    # One observation, one command and one set of outputs, refilled in place every tick (the log
+    # copies them); the controller's tick and the observation are bound to them once.
     obs = empty_observation(model.nv)
-    obs_args = observation_args(robot, mj_views(data), obs)
     buf = TickBuffers.empty(model.nv)
     v_cmd_W = np.array([command[0], command[1], 0.0])
+    obs_args = observation_args(robot, mj_views(data), obs)
+    observe_into = bind_kernel(observe_kernel.observe_into, obs_args)
+    observe_into(*obs_args)
+    controller.reset(obs)                      # from the robot as it stands now
+    control_tick = controller.bind(obs, buf, v_cmd_W)
     base_quat = data.qpos[robot.free_qpos + 3:robot.free_qpos + 7]
     ticks_per_mpc = params.ticks_per_mpc
-    observe_into = entry_point(observe_kernel.observe_into, obs_args)
     for tick in range(n_ticks):
         observe_into(*obs_args)
         if q_schedule is not None and tick % ticks_per_mpc == 0:
             controller.set_q(q_schedule(command))
-        solved = controller.step_into(obs, tick, v_cmd_W, buf)
+        solved = control_tick(tick)
         data.ctrl[actuators] = buf.tau_Nm
-        fallen = log.append(obs, buf, solved, controller.state, base_quat)
-        if recorder is not None:
-            st = controller.state
-            recorder.record_tick(time_s=tick * sim.control_tick_s, obs=_observation_copy(obs, tick),
-                                 out=_output_copy(buf, solved), tau_applied_Nm=buf.tau_Nm.copy(),
-                                 mpc_status=st.last_status, mpc_solve_s=st.last_solve_s)
-        if fallen:
+        if log.append(obs, buf, solved, controller.state, base_quat):
             fell_at = tick * sim.control_tick_s
             break
         for _ in range(sim.physics_steps_per_tick):
             mujoco.mj_step(model, data)
     return log.result(params, controller, fell_at, n_ticks * sim.control_tick_s, time.perf_counter() - start,
                       command)
-
-
-def _observation_copy(obs: Observation, tick: int) -> Observation:
-    """The refilled observation as a recorder may keep it: its own buffer, the same layout."""
-    flat = obs.flat.copy()
-    nv = obs.qvel.size
-    return Observation(tick=tick, **dict(zip(layout.OBSERVATION_FIELDS, layout.observation_views(flat, nv),
-                                             strict=True)), flat=flat)
-
-
-def _output_copy(buf: TickBuffers, solved: bool) -> ControlOutput:
-    return ControlOutput(tau_Nm=buf.tau_Nm.copy(), forces_W=buf.forces_W.copy(), forces_mpc_W=buf.forces_mpc_W.copy(),
-                         contact=buf.contact.copy(), p_foot_des_W=buf.p_foot_des_W.copy(),
-                         foothold_W=buf.foothold_W.copy(), state=buf.state.copy(), reference=buf.reference.copy(),
-                         mpc_solved=solved)
 
 
 def _settle(params: Params, robot: Robot, data: mujoco.MjData, q_diag: np.ndarray, actuators: np.ndarray) -> None:
@@ -342,7 +317,7 @@ class _Log:
                                  self.foothold, self.base_pos, self.base_quat, self.q, self.qd, self.p_foot, obs.flat,
                                  buf.flat, buf.qdd.size, buf.contact, base_quat_WB, self.fall_height_m,
                                  self.fall_tilt_rad)
-            self._record = entry_point(_record, (i, *self._record_args))
+            self._record = bind_kernel(_record, (i, *self._record_args))
         fallen = self._record(i, *self._record_args)
         if solved:
             self.mpc_tick.append(i)
