@@ -29,7 +29,7 @@ def main(params_path: str, optimised_parquet: str, out_dir: str, report_md: str,
     rel = Path(os.path.relpath(figs, Path(report_md).parent))
     figures = {}
     for name in params.profiles.names:
-        png = f"{name}_velocity.png"
+        png = f"{Path(name).stem}_velocity.png"
         plot_velocity(traced, name, figs / png)
         figures[name] = str(rel / png)
     write_text_atomic(report_md, report(params, cmp, figures) + "\n")
