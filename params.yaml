@@ -150,7 +150,7 @@ profiles:                           # stage `profiles`: the Q schedule under com
   names: [ramp, steps, figure8]     # built-ins of quad.sim.profile (README)
   baselines: [manual, reference]
   duration_s: 10.0
-  seeds: 4                          # paired across methods
+  seeds: 8                          # paired across methods
   seed: 0
   initial_joint_noise_rad: 0.02     # what makes seeds differ
   workers: 0
@@ -159,11 +159,11 @@ robustness:                         # stage `robustness`: tuned Q vs baselines u
   baselines: [manual, reference]
   commands_vx_mps: [0.7, 0.0, 0.35, -0.35]   # the paper's two first
   commands_vy_mps: [0.0, 0.2, 0.3, 0.0]
-  payload_kg: [0.0, 2.5, 5.0]       # at sim.disturbance.payload_offset_B_m
-  friction_coefficient: [0.3, 0.6, 1.0]
-  push_impulse_Ns: [5.0, 15.0, 30.0]   # at sim.disturbance.push_time_s, direction ~ U[0, 360) deg per seed
-  duration_s: 3.0
-  seeds: 3                          # paired across methods
+  payload_kg: [0.0, 1.0, 2.5, 5.0]  # at sim.disturbance.payload_offset_B_m (0: the undisturbed reference)
+  friction_coefficient: [0.3, 0.45, 0.6, 1.0]
+  push_impulse_Ns: [5.0, 10.0, 20.0, 30.0]   # at sim.disturbance.push_time_s, direction ~ U[0, 360) deg per seed
+  duration_s: 3.0                   # push at 1 s, 2 s to recover
+  seeds: 6                          # paired across methods (bench/bench_robustness.py: <= 10 min on 2 cores)
   seed: 0
   initial_joint_noise_rad: 0.02
   workers: 0

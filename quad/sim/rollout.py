@@ -251,12 +251,13 @@ def rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[float, floa
     control_tick = controller.bind(obs, buf, v_cmd_W)
     base_quat = data.qpos[robot.free_qpos + 3:robot.free_qpos + 7]
     ticks_per_mpc = params.ticks_per_mpc
-    commands = None if profile is None else profile.sample(np.arange(n_ticks) * sim.control_tick_s)  # (T, 2)
+    # The profile's command at every tick, as Python floats (two scalar stores a tick).
+    commands = None if profile is None else profile.sample(np.arange(n_ticks) * sim.control_tick_s).tolist()
     push = disturbance.plan_push(sim.disturbance, seed=seed, tick_s=sim.control_tick_s, n_ticks=n_ticks)
     for tick in range(n_ticks):
         observe_into(*obs_args)
         if commands is not None:
-            v_cmd_W[:2] = commands[tick]
+            v_cmd_W[0], v_cmd_W[1] = commands[tick]
         if q_schedule is not None and tick % ticks_per_mpc == 0:
             controller.set_q(q_schedule(v_cmd_W[:2]))
         solved = control_tick(tick)
