@@ -24,7 +24,7 @@ from quad.config import load_params, q_from_set
 from quad.parallel import local_workers
 from quad.pipeline.collect import Q_COLUMNS
 from quad.pipeline.optimise import QSchedule
-from quad.pipeline.paired_runs import run_all
+from quad.pipeline.paired_runs import run_all, simulate
 from quad.pipeline.robustness import runs_for
 
 
@@ -46,7 +46,7 @@ def main() -> None:
     runs = runs_for(params, schedule_or_stand_in(params, args.optimised))
     workers = min(local_workers(params.robustness.workers), len(runs))
     pick = np.linspace(0, len(runs) - 1, min(args.sample, len(runs))).round().astype(int)
-    run_all([runs[0]], 1, log=lambda _: None)                               # compile, warm the caches
+    simulate(runs[0])              # compile in this process: the forked workers inherit it (as in the stage, once)
     start = time.perf_counter()
     sample = run_all([runs[i] for i in pick], workers, log=lambda _: None)
     sample_s = time.perf_counter() - start
