@@ -90,7 +90,7 @@ def _sim(args: argparse.Namespace) -> int:
         if args.rrd:
             from quad.recording.rerun_log import write_rrd
 
-            tag = f"{command[0]:+.2f}-{command[1]:+.2f}" if profile is None else f"profile-{profile.name}"
+            tag = f"{command[0]:+.2f}-{command[1]:+.2f}" if profile is None else f"profile-{Path(profile.name).stem}"
             recording_id = f"quad-sim-{params_hash(args.params)[:8]}-{tag}"
             write_rrd(log, args.rrd, recording_id=recording_id, tick_s=params.sim.control_tick_s)
     if profile is not None:

@@ -102,3 +102,16 @@ def test_all_off_gives_the_same_bytes(params):
     model_a, model_b = simulated_robot(params)[0].model, standing_robot(params)[0].model
     for field in ("body_mass", "body_ipos", "body_inertia", "body_iquat", "geom_friction", "body_subtreemass"):
         assert getattr(model_a, field).tobytes() == getattr(model_b, field).tobytes(), field
+
+
+def test_quad_sim_disturbance_options_are_checked_and_applied(tmp_path, capsys):
+    from quad.cli import main
+
+    assert main(["sim", "--vx", "0", "--vy", "0", "--friction", "-1"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--friction" in err and "-1" in err
+    argv = ["sim", "--vx", "0.3", "--vy", "0", "--duration", "0.47", "--json", "--params", str(REPO / "params.yaml")]
+    assert main(argv) == 0
+    plain = capsys.readouterr().out
+    assert main([*argv, "--payload", "3", "--push", "10"]) == 0
+    assert capsys.readouterr().out != plain
