@@ -386,6 +386,9 @@ stages:
       - quad/pipeline/paired_runs.py
       - quad/pipeline/stats.py
       - quad/pipeline/profiles.py
+      - quad/pipeline/collect.py
+      - quad/pipeline/surrogate.py
+      - quad/recording
       - quad/pipeline/io.py
       - quad/pipeline/stage.py
       - data/optimised_q.parquet
@@ -479,6 +482,9 @@ stages:
       - quad/pipeline/paired_runs.py
       - quad/pipeline/stats.py
       - quad/pipeline/robustness.py
+      - quad/pipeline/collect.py
+      - quad/pipeline/surrogate.py
+      - quad/recording
       - quad/pipeline/io.py
       - quad/pipeline/stage.py
       - data/optimised_q.parquet

@@ -80,7 +80,7 @@ def test_a_push_changes_the_base_velocity_by_impulse_over_mass(params):
     k0, k1 = push.start_tick, push.end_tick       # state at k1 is observed after the window's physics steps
     np.testing.assert_array_equal(a.state[:k0 + 1], b.state[:k0 + 1])      # nothing before the push
     dv = (b.state[k1, 9:12] - b.state[k0, 9:12]) - (a.state[k1, 9:12] - a.state[k0, 9:12])
-    assert dv[1] == pytest.approx(impulse / mass, rel=0.15)
+    assert dv[1] == pytest.approx(impulse / mass, rel=0.05)     # measured: 0.975 x (the feet resist a little)
     assert abs(dv[0]) < 0.05 * impulse / mass
 
 
