@@ -118,3 +118,12 @@ def test_profiles_stage_writes_comparison_and_velocity_figures(tiny):
     done = _stage("profiles", tmp, "p2", "p2.md", "p2.json", "f2", params="bad.yaml")
     assert done.returncode == 2 and done.stderr.count("\n") == 1 and "profiles.names" in done.stderr
     assert not (tmp / "p2.md").exists()
+
+
+def test_wilson_interval():
+    from quad.pipeline.robustness import wilson
+
+    lo, hi = wilson(0, 10)
+    assert lo == 0.0 and 0.25 < hi < 0.35           # 0/10: [0, 0.28]
+    lo, hi = wilson(5, 10)
+    assert lo == pytest.approx(0.2366, abs=1e-3) and hi == pytest.approx(0.7634, abs=1e-3)

@@ -86,14 +86,26 @@ def metrics(params: Params, runs: pl.DataFrame) -> dict:
     out: dict = {}
     for kind, level in levels(params):
         at = runs.filter((pl.col("kind") == kind) & (pl.col("level") == level))
-        entry: dict = {"fall_rate": {m: float(at.filter(pl.col("method") == m)["fell"].mean())
-                                     for m in (OPTIMISED, *params.robustness.baselines)}}
+        methods = (OPTIMISED, *params.robustness.baselines)
+        fell = {m: at.filter(pl.col("method") == m)["fell"].to_numpy() for m in methods}
+        entry: dict = {"fall_rate": {m: float(f.mean()) for m, f in fell.items()},
+                       "fall_rate_ci": {m: list(wilson(int(f.sum()), f.size)) for m, f in fell.items()}}
         for b in params.robustness.baselines:
             red = _reductions(at, b)
             ci = stats.grid_ci(red)
             entry[f"reduction_vs_{b}_pct"] = {"mean": ci.mean, "lo": ci.lo, "hi": ci.hi}
         out.setdefault(kind, {})[f"{level:g}"] = entry
     return out
+
+
+def wilson(k: int, n: int, z: float = 1.959964) -> tuple[float, float]:
+    """Wilson score 95 % interval of a rate of k events in n trials."""
+    if n == 0:
+        return (0.0, 1.0)
+    p = k / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return (float(max(0.0, centre - half)), float(min(1.0, centre + half)))
 
 
 def _reductions(at: pl.DataFrame, baseline: str):
@@ -113,15 +125,17 @@ def report(params: Params, cmp: pl.DataFrame, m: dict, figure: str) -> str:
              f"Tuned (optimised schedule at the command) vs {', '.join(r.baselines)}; {r.duration_s:g} s rollouts, "
              f"{r.seeds} paired seeds (initial joint noise {r.initial_joint_noise_rad:g} rad; pushes at "
              f"{params.sim.disturbance.push_time_s:g} s over {params.sim.disturbance.push_duration_s:g} s, direction "
-             f"drawn per seed). One kind at a time, the others off. Reduction: per-seed (baseline - tuned) / "
-             f"baseline, mean and 95 % paired bootstrap CI (quad.pipeline.stats).", "",
+             f"drawn per seed). One kind at a time, the others off. Fall rates with Wilson 95 % intervals. "
+             f"Reduction: per-seed (baseline - tuned) / baseline, mean and 95 % paired bootstrap CI "
+             f"(quad.pipeline.stats).", "",
              "## Per kind and level (over commands and seeds)", "",
              "| kind | level | fall rate " + " | fall rate ".join((OPTIMISED, *r.baselines)) + " | "
              + " | ".join(f"reduction vs {b} % [CI]" for b in r.baselines) + " |",
              "|" + "---|" * (2 + 1 + 2 * len(r.baselines))]
     for kind, per_level in m.items():
         for level, e in per_level.items():
-            cells = [kind, level] + [f"{e['fall_rate'][k]:.2f}" for k in (OPTIMISED, *r.baselines)]
+            cells = [kind, level] + [f"{e['fall_rate'][k]:.2f} [{e['fall_rate_ci'][k][0]:.2f}, "
+                                     f"{e['fall_rate_ci'][k][1]:.2f}]" for k in (OPTIMISED, *r.baselines)]
             for b in r.baselines:
                 c = e[f"reduction_vs_{b}_pct"]
                 cells.append(f"{c['mean']:+.1f} [{c['lo']:+.1f}, {c['hi']:+.1f}]")
