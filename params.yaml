@@ -14,6 +14,15 @@ sim:
   fall_height_m: 0.15               # trunk origin below this: fall
   fall_tilt_rad: 0.8                # |roll| or |pitch| above this: fall
   initial_joint_noise_rad: 0.0      # std of seeded noise on the initial joint angles
+  disturbance:                      # perturbations the MPC's model does not see (README); all off
+    payload_kg: 0.0                 # point mass on the trunk
+    payload_offset_B_m: [0.0, 0.0, 0.0]   # where, trunk frame, from the trunk origin
+    friction_coefficient: 0.0       # feet and floor sliding friction; 0: the MJCF's (0.8 at the feet)
+    push_impulse_Ns: 0.0            # horizontal impulse on the trunk
+    push_time_s: 1.0                # push start, s from t = 0
+    push_duration_s: 0.05           # window; force = impulse / window
+    push_direction_deg: 90.0        # world xy, from +x toward +y
+    push_random_direction: false    # true: direction ~ U[0, 360) deg from the rollout's seed
 
 control:
   stance: wbic                      # wbic: whole-body impulse control (default, README) | jtf: tau = J^T R^T f (eq. 14)
@@ -154,4 +163,26 @@ baselines:                          # stage `baselines`: tuners with the collect
   cmaes_sigma: 1.15                 # on ln Q: a quarter of the range (ln 1000 / 6)
   bo_startup_trials: 20
   batch: 8                          # evaluations asked per round by random and BO
+  workers: 0
+
+profiles:                           # stage `profiles`: the Q schedule under commands that change over time
+  names: [ramp, steps, figure8]     # built-ins of quad.sim.profile (README)
+  baselines: [manual, reference]
+  duration_s: 10.0
+  seeds: 8                          # paired across methods
+  seed: 0
+  initial_joint_noise_rad: 0.02     # what makes seeds differ
+  workers: 0
+
+robustness:                         # stage `robustness`: tuned Q vs baselines under sim.disturbance, one kind at a time
+  baselines: [manual, reference]
+  commands_vx_mps: [0.7, 0.0, 0.35, -0.35]   # the paper's two first
+  commands_vy_mps: [0.0, 0.2, 0.3, 0.0]
+  payload_kg: [0.0, 1.0, 2.5, 5.0]  # at sim.disturbance.payload_offset_B_m (0: the undisturbed reference)
+  friction_coefficient: [0.3, 0.45, 0.6, 1.0]
+  push_impulse_Ns: [5.0, 10.0, 20.0, 30.0]   # at sim.disturbance.push_time_s, direction ~ U[0, 360) deg per seed
+  duration_s: 3.0                   # push at 1 s, 2 s to recover
+  seeds: 6                          # paired across methods (bench/bench_robustness.py: <= 10 min on 2 cores)
+  seed: 0
+  initial_joint_noise_rad: 0.02
   workers: 0

@@ -22,6 +22,8 @@ from quad.config.study import (
     DatasetConfig,
     GridConfig,
     OptimiseConfig,
+    ProfilesConfig,
+    RobustnessConfig,
     TrainConfig,
     ValidateConfig,
 )
@@ -45,6 +47,8 @@ class Params:
     optimise: OptimiseConfig
     validate: ValidateConfig
     baselines: BaselinesConfig
+    profiles: ProfilesConfig
+    robustness: RobustnessConfig
 
     @property
     def ticks_per_mpc(self) -> int:
@@ -96,6 +100,7 @@ def check_cross_fields(p: Params) -> None:
         raise ConfigError(f"validate.paper_nodes_vy_mps: {len(p.validate.paper_nodes_vy_mps)} values for "
                           f"{len(p.validate.paper_nodes_vx_mps)} in validate.paper_nodes_vx_mps")
     check_baselines(p)
+    check_adaptation(p)
     if p.mpc.force_z_min_N >= p.mpc.force_z_max_N:
         raise ConfigError(
             f"mpc.force_z_min_N: {p.mpc.force_z_min_N!r} must be below mpc.force_z_max_N = {p.mpc.force_z_max_N!r}")
@@ -121,3 +126,14 @@ def check_baselines(p: Params) -> None:
             steps = (v - glo) / p.grid.step_mps
             if v < glo - 1e-9 or v > ghi + 1e-9 or abs(steps - round(steps)) > 1e-6:
                 raise ConfigError(f"{key}: {v!r} is not a grid node ([{glo!r}, {ghi!r}] every {p.grid.step_mps!r})")
+
+def check_adaptation(p: Params) -> None:
+    """Cross-section checks of the profiles and robustness sections."""
+    for key, names in (("profiles.baselines", p.profiles.baselines), ("robustness.baselines", p.robustness.baselines)):
+        for name in names:
+            if name not in p.mpc.q_sets:
+                raise ConfigError(f"{key}: {name!r} is not in mpc.q_sets ({sorted(p.mpc.q_sets)})")
+    r = p.robustness
+    if len(r.commands_vx_mps) != len(r.commands_vy_mps) or not r.commands_vx_mps:
+        raise ConfigError(f"robustness.commands_vy_mps: {len(r.commands_vy_mps)} values for "
+                          f"{len(r.commands_vx_mps)} in robustness.commands_vx_mps (need the same, at least one)")
