@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+from numba import vectorize
 
 from quad.config import GaitConfig
 
@@ -22,6 +23,15 @@ OFFSETS_OF_CYCLE: dict[str, tuple[float, float, float, float]] = {
     "bound": (0.0, 0.0, 0.5, 0.5),  # front pair, then rear pair
     "stand": (0.0, 0.0, 0.0, 0.0),
 }
+
+
+@vectorize(["int64(int64, int64, int64)"], cache=True)
+def phase_ticks(tick, offset_tick, cycle_ticks):
+    """The gait phase of a foot: ticks since its latest touchdown at or before ``tick``, for a foot
+    touching down at ``offset_tick`` of every ``cycle_ticks`` cycle (a numba ufunc: the compiled
+    tick calls it on scalars, :class:`Gait` on arrays). The foot is in stance while it is below
+    the stance ticks."""
+    return (tick - offset_tick) % cycle_ticks
 
 
 @dataclasses.dataclass(frozen=True)
@@ -62,7 +72,7 @@ class Gait:
 
     def _phase_ticks(self, tick: int | np.ndarray) -> np.ndarray:
         """Ticks since each foot's last touchdown, modulo the cycle: (..., 4) int."""
-        return (np.asarray(tick)[..., None] - self._offset_ticks) % self.cycle_ticks
+        return phase_ticks(np.asarray(tick, dtype=np.int64)[..., None], self._offset_ticks, self.cycle_ticks)
 
     def contact(self, tick: int | np.ndarray) -> np.ndarray:
         """Planned stance flags at a tick (or ticks (k,)): (4,) or (k, 4) bool."""

@@ -17,6 +17,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from quad.control.small_linalg import solve3
+from quad.control.swing import foothold_coordinate, raibert_offset
+
 
 @njit(cache=True)
 def _smoothstep(s: float) -> tuple[float, float]:
@@ -25,31 +28,36 @@ def _smoothstep(s: float) -> tuple[float, float]:
 
 
 @njit(cache=True)
-def leg_control(contact, p_foot_W, v_foot_W, p_hip_W, liftoff_W, since_touchdown, v_W, v_cmd_W, R_WB,
-                forces_W, J_leg_W, J_base_W, qd_measured, tau_bias, cycle_ticks, stance_ticks, tick_s,
-                raibert_gain_s, foothold_max_offset_m, apex_m, kp_B, kd_B, kd_stance, damping, torque_limit,
-                out_tau, out_p_des_W, out_v_des_W, out_foothold_W, out_qd_plan):
-    """Joint torques (12,) into ``out_tau``; foot targets (position, velocity) and footholds (4, 3)
-    and the planned joint velocities (12,) into the other outs.
+def leg_control(o, b, liftoff_W, lg, v_cmd_W):
+    """One tick's leg control: joint torques (12,) into b.tau_Nm; foot targets (position, velocity)
+    and footholds (4, 3) into b.p_foot_des_W, b.v_foot_des_W, b.foothold_W, the planned joint
+    velocities (12,) into b.qd_plan.
 
-    Array shapes as in :class:`quad.control.types.Observation`; contact (4,) bool,
-    since_touchdown (4,) int ticks, liftoff_W (4, 3), v_W and v_cmd_W (3,) COM velocity and command.
+    o: an observation record (quad.control.layout.OBSERVATION), b: the tick's (TICK: reads
+    state, contact, since_touchdown, forces_mpc_W), liftoff_W (4, 3), lg: the LEG_GAINS record
+    (quad.control.gains), v_cmd_W (3,) commanded COM velocity.
     """
+    contact, since_touchdown, forces_W, v_W = b.contact, b.since_touchdown, b.forces_mpc_W, b.state[9:12]
+    p_foot_W, v_foot_W, R_WB, J_leg_W, J_base_W = o.p_foot_W, o.v_foot_W, o.R_WB, o.J_leg_W, o.J_base_W
+    cycle_ticks, stance_ticks, tick_s = lg.cycle_ticks, lg.stance_ticks, lg.control_tick_s
+    kd_stance, damping = lg.kd_N_s_per_m, lg.joint_damping_Nms_per_rad
+    kp_B, kd_B, torque_limit = lg.kp_B_N_per_m, lg.kd_B_Ns_per_m, lg.torque_limit_Nm
     swing_ticks = cycle_ticks - stance_ticks
     stance_s = stance_ticks * tick_s
     swing_s = swing_ticks * tick_s
     # Raibert offset, the same for every leg.
     off = np.empty(2)
     for a in range(2):
-        o = v_cmd_W[a] * (stance_s / 2.0) + raibert_gain_s * (v_W[a] - v_cmd_W[a])
-        off[a] = min(max(o, -foothold_max_offset_m), foothold_max_offset_m)
+        off[a] = raibert_offset(v_W[a], v_cmd_W[a], stance_s, lg.raibert_gain_s, lg.foothold_max_offset_m)
+    out_tau, out_p_des_W, out_v_des_W, out_foothold_W = b.tau_Nm, b.p_foot_des_W, b.v_foot_des_W, b.foothold_W
+    out_qd_plan = b.qd_plan
     f_cmd = np.empty(3)
     v_plan = np.empty(3)
     for leg in range(4):
         to_td_s = ((cycle_ticks - since_touchdown[leg]) % cycle_ticks) * tick_s
         ground_z = p_foot_W[leg, 2] if contact[leg] else liftoff_W[leg, 2]
         for a in range(2):
-            out_foothold_W[leg, a] = p_hip_W[leg, a] + v_cmd_W[a] * to_td_s + off[a]
+            out_foothold_W[leg, a] = foothold_coordinate(o.p_hip_W[leg, a], v_cmd_W[a], to_td_s, off[a])
         out_foothold_W[leg, 2] = ground_z
         if contact[leg]:
             for a in range(3):
@@ -58,14 +66,14 @@ def leg_control(contact, p_foot_W, v_foot_W, p_hip_W, liftoff_W, since_touchdown
                 v_plan[a] = 0.0
         else:
             s = min(max(since_touchdown[leg] - stance_ticks, 0) / swing_ticks, 1.0) if swing_s > 0.0 else 0.0
-            b, db = _smoothstep(s)
+            sb, db = _smoothstep(s)
             p_des = np.empty(3)
             for a in range(3):
                 delta = out_foothold_W[leg, a] - liftoff_W[leg, a]
-                p_des[a] = liftoff_W[leg, a] + delta * b
+                p_des[a] = liftoff_W[leg, a] + delta * sb
                 v_plan[a] = delta * db / swing_s if swing_s > 0.0 else 0.0
             z0, z1 = liftoff_W[leg, 2], out_foothold_W[leg, 2]
-            apex = max(z0, z1) + apex_m
+            apex = max(z0, z1) + lg.apex_height_m
             if s < 0.5:
                 z_from, z_to, u = z0, apex, 2.0 * s
             else:
@@ -89,37 +97,12 @@ def leg_control(contact, p_foot_W, v_foot_W, p_hip_W, liftoff_W, since_touchdown
         for a in range(3):
             rhs[a] = v_plan[a] - (J_base_W[leg, a, 0] * v_cmd_W[0] + J_base_W[leg, a, 1] * v_cmd_W[1]
                                   + J_base_W[leg, a, 2] * v_cmd_W[2])
-        qd_plan = _solve3(J_leg_W[leg], rhs, qd_measured[3 * leg:3 * leg + 3])
+        qd_plan = solve3(J_leg_W[leg], rhs, o.qd[3 * leg:3 * leg + 3])
         for a in range(3):
             out_v_des_W[leg, a] = v_plan[a]
             out_qd_plan[3 * leg + a] = qd_plan[a]
         for j in range(3):
             t = J_leg_W[leg, 0, j] * f_cmd[0] + J_leg_W[leg, 1, j] * f_cmd[1] + J_leg_W[leg, 2, j] * f_cmd[2]
-            t += tau_bias[3 * leg + j] + damping * qd_plan[j]
+            t += o.tau_bias[3 * leg + j] + damping * qd_plan[j]
             lim = torque_limit[3 * leg + j]
             out_tau[3 * leg + j] = min(max(t, -lim), lim)
-
-
-@njit(cache=True)
-def _solve3(a, b, fallback):
-    """x with a x = b for a (3, 3) by Cramer's rule; ``fallback`` (3,) when a is singular."""
-    c0 = a[1, 1] * a[2, 2] - a[1, 2] * a[2, 1]
-    c1 = a[1, 2] * a[2, 0] - a[1, 0] * a[2, 2]
-    c2 = a[1, 0] * a[2, 1] - a[1, 1] * a[2, 0]
-    det = a[0, 0] * c0 + a[0, 1] * c1 + a[0, 2] * c2
-    x = np.empty(3)
-    if abs(det) < 1e-12:
-        for i in range(3):
-            x[i] = fallback[i]
-        return x
-    inv = np.empty((3, 3))
-    inv[0, 0], inv[1, 0], inv[2, 0] = c0, c1, c2
-    inv[0, 1] = a[0, 2] * a[2, 1] - a[0, 1] * a[2, 2]
-    inv[1, 1] = a[0, 0] * a[2, 2] - a[0, 2] * a[2, 0]
-    inv[2, 1] = a[0, 1] * a[2, 0] - a[0, 0] * a[2, 1]
-    inv[0, 2] = a[0, 1] * a[1, 2] - a[0, 2] * a[1, 1]
-    inv[1, 2] = a[0, 2] * a[1, 0] - a[0, 0] * a[1, 2]
-    inv[2, 2] = a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0]
-    for i in range(3):
-        x[i] = (inv[i, 0] * b[0] + inv[i, 1] * b[1] + inv[i, 2] * b[2]) / det
-    return x

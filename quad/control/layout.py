@@ -1,89 +1,99 @@
-"""One contiguous float64 buffer behind an Observation's arrays and one behind a TickBuffers'.
+"""Packed buffers declared once, as tables of (name, shape[, dtype]); everything else is derived.
 
-A compiled call costs about 90 ns per array argument just to unbox it (measured here), and a
-tick's kernels would take some 150. With the arrays carved out of one buffer each, a kernel
-takes the buffer and carves the same views itself (:func:`observation_views`,
-:func:`tick_views`: one layout, used by Python and by the kernels alike).
+A compiled call costs about 90 ns per array argument just to unbox it (measured here), so the
+arrays a tick passes around live in a few buffers, each one numpy structured record (a (1,)
+array of :func:`record_dtype`): its size, its Python views (:func:`views`) and the kernels'
+field access (``o = obs[0]; o.R_WB``: numba reads record fields by name, at the offsets of the
+same dtype) all come from the table below, so a field is added, resized or moved in one place.
+
+Shapes are tuples of ints and ``"nv"`` (the model's generalised velocities). dtype FLOAT by
+default; INT for ticks and indices; FLAG for a bool kept as 0/1 uint8 (numba's records hold no
+bool arrays; :func:`views` shows it as a bool array over the same bytes). Flags come last in
+every table so that no padding is needed.
 """
 
 from __future__ import annotations
 
-from numba import njit
+import math
+from collections.abc import Mapping
 
-OBSERVATION_FIELDS = ("rpy", "R_WB", "p_base_W", "v_base_W", "w_W", "q", "qd", "p_foot_W", "v_foot_W", "J_leg_W",
-                      "J_base_W", "qvel_base", "p_hip_W", "tau_bias", "M", "h", "J_foot_W", "qvel")
-TICK_FIELDS = ("state", "reference", "com_W", "tau_Nm", "forces_W", "forces_mpc_W", "p_foot_des_W", "v_foot_des_W",
-               "foothold_W", "qd_plan", "qdd")
+import numpy as np
 
+FLOAT, INT, FLAG = np.dtype(np.float64), np.dtype(np.int64), np.dtype(np.uint8)
 
-def observation_size(nv: int) -> int:
-    """Length of the buffer of :func:`observation_views` for nv generalised velocities."""
-    return 3 + 9 + 3 + 3 + 3 + 12 + 12 + 12 + 12 + 36 + 72 + 6 + 12 + 12 + nv * nv + nv + 12 * nv + nv
+Table = tuple[tuple, ...]
 
-
-def tick_size(nv: int) -> int:
-    """Length of the buffer of :func:`tick_views`."""
-    return 12 + 12 + 3 + 12 + 12 + 12 + 12 + 12 + 12 + 12 + nv
-
-
-@njit(cache=True)
-def observation_views(flat, nv):
-    """Views of ``flat`` (observation_size(nv),) in OBSERVATION_FIELDS order, shaped as in
-    :class:`quad.control.types.Observation`."""
-    o = 0
-    rpy = flat[o:o + 3]
-    o += 3
-    R_WB = flat[o:o + 9].reshape((3, 3))
-    o += 9
-    p_base_W = flat[o:o + 3]
-    o += 3
-    v_base_W = flat[o:o + 3]
-    o += 3
-    w_W = flat[o:o + 3]
-    o += 3
-    q = flat[o:o + 12]
-    o += 12
-    qd = flat[o:o + 12]
-    o += 12
-    p_foot_W = flat[o:o + 12].reshape((4, 3))
-    o += 12
-    v_foot_W = flat[o:o + 12].reshape((4, 3))
-    o += 12
-    J_leg_W = flat[o:o + 36].reshape((4, 3, 3))
-    o += 36
-    J_base_W = flat[o:o + 72].reshape((4, 3, 6))
-    o += 72
-    qvel_base = flat[o:o + 6]
-    o += 6
-    p_hip_W = flat[o:o + 12].reshape((4, 3))
-    o += 12
-    tau_bias = flat[o:o + 12]
-    o += 12
-    M = flat[o:o + nv * nv].reshape((nv, nv))
-    o += nv * nv
-    h = flat[o:o + nv]
-    o += nv
-    J_foot_W = flat[o:o + 12 * nv].reshape((4, 3, nv))
-    o += 12 * nv
-    qvel = flat[o:o + nv]
-    return (rpy, R_WB, p_base_W, v_base_W, w_W, q, qd, p_foot_W, v_foot_W, J_leg_W, J_base_W, qvel_base, p_hip_W,
-            tau_bias, M, h, J_foot_W, qvel)
+# What the controller reads each tick (quad.control.types.Observation, same names and shapes).
+OBSERVATION: Table = (
+    ("rpy", (3,)), ("R_WB", (3, 3)), ("p_base_W", (3,)), ("v_base_W", (3,)), ("w_W", (3,)), ("q", (12,)),
+    ("qd", (12,)), ("p_foot_W", (4, 3)), ("v_foot_W", (4, 3)), ("J_leg_W", (4, 3, 3)), ("J_base_W", (4, 3, 6)),
+    ("qvel_base", (6,)), ("p_hip_W", (4, 3)), ("tau_bias", (12,)), ("M", ("nv", "nv")), ("h", ("nv",)),
+    ("J_foot_W", (4, 3, "nv")), ("qvel", ("nv",)),
+)
+# One tick's outputs (quad.control.locomotion.TickBuffers).
+TICK: Table = (
+    ("state", (12,)), ("reference", (12,)), ("com_W", (3,)), ("tau_Nm", (12,)), ("forces_W", (4, 3)),
+    ("forces_mpc_W", (4, 3)), ("p_foot_des_W", (4, 3)), ("v_foot_des_W", (4, 3)), ("foothold_W", (4, 3)),
+    ("qd_plan", (12,)), ("qdd", ("nv",)), ("since_touchdown", (4,), INT), ("contact", (4,), FLAG),
+)
+# What the controller remembers between ticks (quad.control.locomotion.ControllerState).
+MEMORY: Table = (
+    ("p_xy_des_W", (2,)), ("yaw_des_rad", ()), ("forces_W", (4, 3)), ("liftoff_W", (4, 3)),
+    ("was_contact", (4,), FLAG),
+)
 
 
-@njit(cache=True)
-def tick_views(flat, nv):
-    """Views of ``flat`` (tick_size(nv),) in TICK_FIELDS order, shaped as in
-    :class:`quad.control.locomotion.TickBuffers`."""
-    state = flat[0:12]
-    reference = flat[12:24]
-    com_W = flat[24:27]
-    tau_Nm = flat[27:39]
-    forces_W = flat[39:51].reshape((4, 3))
-    forces_mpc_W = flat[51:63].reshape((4, 3))
-    p_foot_des_W = flat[63:75].reshape((4, 3))
-    v_foot_des_W = flat[75:87].reshape((4, 3))
-    foothold_W = flat[87:99].reshape((4, 3))
-    qd_plan = flat[99:111]
-    qdd = flat[111:111 + nv]
-    return (state, reference, com_W, tau_Nm, forces_W, forces_mpc_W, p_foot_des_W, v_foot_des_W, foothold_W, qd_plan,
-            qdd)
+def entries(table: Table) -> tuple[tuple[str, tuple, np.dtype], ...]:
+    """(name, shape, dtype) of every field, the dtype filled in."""
+    return tuple((e[0], tuple(e[1]), np.dtype(e[2]) if len(e) > 2 else FLOAT) for e in table)
+
+
+def names(table: Table) -> tuple[str, ...]:
+    return tuple(e[0] for e in table)
+
+
+def shape_of(shape: tuple, nv: int) -> tuple[int, ...]:
+    """A table shape with ``"nv"`` resolved."""
+    return tuple(nv if d == "nv" else int(d) for d in shape)
+
+
+def record_dtype(table: Table, nv: int = 0) -> np.dtype:
+    """The packed (C-ordered, unpadded) record of ``table`` for nv generalised velocities."""
+    return np.dtype([(name, dt, shape_of(shape, nv)) for name, shape, dt in entries(table)])
+
+
+def size_bytes(table: Table, nv: int = 0) -> int:
+    """Bytes of one record: the fields' sizes summed, in table order (no padding)."""
+    return sum(math.prod(shape_of(shape, nv)) * dt.itemsize for _, shape, dt in entries(table))
+
+
+def new_record(table: Table, nv: int = 0) -> np.ndarray:
+    """A zeroed (1,) structured array of :func:`record_dtype`: the buffer a kernel takes."""
+    return np.zeros(1, record_dtype(table, nv))
+
+
+def views(record: np.ndarray) -> dict[str, np.ndarray]:
+    """Every field of a (1,) record as a view of its memory, by name: shaped as in the table (a
+    scalar field 0-d), FLAG fields as bool."""
+    out = {}
+    for name in record.dtype.names:
+        field = record[name].reshape(record.dtype[name].shape)
+        out[name] = field.view(np.bool_) if field.dtype == FLAG else field
+    return out
+
+
+def filled(table: Table, values: Mapping[str, object], nv: int = 0) -> np.ndarray:
+    """A record of ``table`` holding ``values`` (every field by name, none other)."""
+    expected = set(names(table))
+    if set(values) != expected:
+        raise ValueError(f"layout: fields {sorted(expected ^ set(values))} missing or unknown")
+    record = new_record(table, nv)
+    for name, view in views(record).items():
+        view[...] = values[name]
+    return record
+
+
+def is_view_of(array: np.ndarray | None, field: np.ndarray) -> bool:
+    """Whether ``array`` is exactly ``field``'s memory (same start, shape and strides)."""
+    return (array is not None and array.shape == field.shape and array.strides == field.strides
+            and array.__array_interface__["data"][0] == field.__array_interface__["data"][0])

@@ -14,41 +14,63 @@ COM height, about 2 cm below the trunk origin.
 from __future__ import annotations
 
 import dataclasses
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from quad.config import Params
-from quad.control import layout, stance, swing, tick_kernel
+from quad.control import gains, layout, stance, swing, tick_kernel
 from quad.control.compiled import bind_kernel
 from quad.control.gait import Gait
 from quad.control.mpc import ConvexMpc
 from quad.control.types import ControlOutput, Observation
-from quad.control.wbic import Wbic, gain_arrays
+from quad.control.wbic import Wbic
+
+if TYPE_CHECKING:
+    from quad.robot.model import Robot
 
 STANDARD_GRAVITY_MPS2 = 9.81
 FLOATING_BASE_DOF = 6
 
 
-@dataclasses.dataclass
+def _memory_field(name: str) -> property:
+    def get(self):
+        value = self._views[name]
+        return float(value) if value.ndim == 0 else value
+
+    def set_(self, value) -> None:       # written into the record: a bound tick sees it
+        self._views[name][...] = value
+
+    return property(get, set_, doc=f"{name}: a view of the memory record's field (assigning writes into it)")
+
+
 class ControllerState:
     """Memory of the controller between ticks (all world frame).
 
-    p_xy_des_W (2,): desired COM xy, integrated from the command; yaw_des_rad; forces_W (4, 3):
-    forces of the latest plan's first step; liftoff_W (4, 3): each foot at its last lift-off;
-    was_contact (4,) bool; mpc_failures: failed solves so far; last_status: OSQP's last status and
-    last_ok whether that solve was usable;
-    last_solve_s: wall time of the last MPC build + solve.
+    The arrays the compiled tick reads and writes live in one record ``memory``
+    (quad.control.layout.MEMORY), shown as attributes: p_xy_des_W (2,) desired COM xy,
+    integrated from the command; yaw_des_rad; forces_W (4, 3) forces of the latest plan's first
+    step; liftoff_W (4, 3) each foot at its last lift-off; was_contact (4,) bool. Assigning one
+    writes into the record. Python-side counters: mpc_failures (failed solves so far),
+    last_status (OSQP's last status), last_ok (whether that solve was usable), last_solve_s
+    (wall time of the last MPC build + solve).
     """
 
-    p_xy_des_W: np.ndarray
-    yaw_des_rad: float
-    forces_W: np.ndarray
-    liftoff_W: np.ndarray
-    was_contact: np.ndarray
-    mpc_failures: int = 0
-    last_status: str = ""
-    last_ok: bool = True
-    last_solve_s: float = 0.0
+    p_xy_des_W = _memory_field("p_xy_des_W")
+    yaw_des_rad = _memory_field("yaw_des_rad")
+    forces_W = _memory_field("forces_W")
+    liftoff_W = _memory_field("liftoff_W")
+    was_contact = _memory_field("was_contact")
+
+    def __init__(self, *, p_xy_des_W: np.ndarray, yaw_des_rad: float, liftoff_W: np.ndarray):
+        self.memory = layout.new_record(layout.MEMORY)
+        self._views = layout.views(self.memory)
+        self.p_xy_des_W, self.yaw_des_rad, self.liftoff_W = p_xy_des_W, yaw_des_rad, liftoff_W
+        self.was_contact = True
+        self.mpc_failures = 0
+        self.last_status = ""
+        self.last_ok = True
+        self.last_solve_s = 0.0
 
 
 def body_state(obs: Observation, com_B: np.ndarray) -> np.ndarray:
@@ -62,12 +84,12 @@ def body_state(obs: Observation, com_B: np.ndarray) -> np.ndarray:
 
 @dataclasses.dataclass(frozen=True)
 class TickBuffers:
-    """Outputs of one :meth:`LocomotionController.step_into` (overwritten every tick).
+    """Outputs of one control tick (overwritten every tick): views of one record ``packed``
+    (quad.control.layout.TICK, where the shapes are declared).
 
-    state, reference (12,) eq. 6 order; com_W (3,) COM offset from the trunk origin; contact (4,)
-    bool; since_touchdown (4,) ticks; tau_Nm (12,); forces_W (4, 3) in use, forces_mpc_W (4, 3) the
-    MPC's; p_foot_des_W, v_foot_des_W, foothold_W (4, 3); qd_plan (12,); qdd (nv,) WBIC's. The
-    float arrays are views of ``flat`` (quad.control.layout.tick_views).
+    state, reference (12,) eq. 6 order; com_W (3,) COM offset from the trunk origin; tau_Nm (12,);
+    forces_W (4, 3) in use, forces_mpc_W (4, 3) the MPC's; p_foot_des_W, v_foot_des_W, foothold_W
+    (4, 3); qd_plan (12,); qdd (nv,) WBIC's; since_touchdown (4,) ticks; contact (4,) bool.
     """
 
     state: np.ndarray
@@ -81,37 +103,40 @@ class TickBuffers:
     foothold_W: np.ndarray
     qd_plan: np.ndarray
     qdd: np.ndarray
-    contact: np.ndarray
     since_touchdown: np.ndarray
-    flat: np.ndarray
+    contact: np.ndarray
+    packed: np.ndarray
 
     @classmethod
     def empty(cls, nv: int) -> TickBuffers:
-        flat = np.zeros(layout.tick_size(nv))
-        views = dict(zip(layout.TICK_FIELDS, layout.tick_views(flat, nv), strict=True))
-        return cls(**views, contact=np.zeros(4, dtype=bool), since_touchdown=np.zeros(4, dtype=np.int64), flat=flat)
+        packed = layout.new_record(layout.TICK, nv)
+        return cls(**layout.views(packed), packed=packed)
 
 
 class LocomotionController:
     """Composes the pieces; ``step`` maps (observation, command) to joint torques."""
 
-    def __init__(self, params: Params, *, q_diag: np.ndarray, torque_limit_Nm: np.ndarray):
+    def __init__(self, params: Params, *, q_diag: np.ndarray, robot: Robot):
+        """robot: the model's names resolved (quad.robot.model.Robot): its actuators' torque
+        limits and the dof columns of the whole-body quantities."""
         self.params = params
         self.set_q(q_diag)
-        self.torque_limit_Nm = np.asarray(torque_limit_Nm, dtype=float)
+        self.torque_limit_Nm = np.asarray(robot.torque_limit_Nm, dtype=float)
         self.ticks_per_mpc = params.ticks_per_mpc
         self.tick_s = params.sim.control_tick_s
         self.gait = Gait.from_config(params.gait, self.ticks_per_mpc)
-        self._gait_offset_ticks = self.gait.offset_ticks
         self.mpc = ConvexMpc(params.robot, params.mpc)
         self.com_B = np.asarray(params.robot.com_B_m)
         self.kp_B = np.asarray(params.swing.kp_B_N_per_m)
         self.kd_B = np.asarray(params.swing.kd_B_Ns_per_m)
-        self.wbic = (Wbic(params.stance.wbic, mu=params.mpc.friction_coefficient, fz_min=params.mpc.force_z_min_N,
-                          fz_max=params.mpc.force_z_max_N, torque_limit_Nm=self.torque_limit_Nm,
-                          damping_Nms_per_rad=params.robot.joint_damping_Nms_per_rad)
-                     if params.control.stance == "wbic" else None)
-        self._w_floating, self._kp_joint, self._kd_joint = gain_arrays(params.stance.wbic)
+        self.leg_gains = gains.leg_gains(params, cycle_ticks=self.gait.cycle_ticks,
+                                         stance_ticks=self.gait.stance_ticks, offset_ticks=self.gait.offset_ticks,
+                                         torque_limit_Nm=self.torque_limit_Nm)
+        wbic_args = dict(mu=params.mpc.friction_coefficient, fz_min=params.mpc.force_z_min_N,
+                         fz_max=params.mpc.force_z_max_N, damping_Nms_per_rad=params.robot.joint_damping_Nms_per_rad,
+                         torque_limit_Nm=self.torque_limit_Nm, free_dof=robot.free_dof, leg_dof=robot.dof_idx)
+        self.wbic_gains = gains.wbic_gains(params.stance.wbic, **wbic_args)
+        self.wbic = Wbic(params.stance.wbic, **wbic_args) if params.control.stance == "wbic" else None
         self.state: ControllerState | None = None
 
     def set_q(self, q_diag: np.ndarray) -> None:
@@ -124,9 +149,7 @@ class LocomotionController:
     def reset(self, obs: Observation) -> None:
         """Start from the robot as observed: desired xy and yaw where it is, every foot planted."""
         x = body_state(obs, self.com_B)
-        self.state = ControllerState(
-            p_xy_des_W=x[3:5].copy(), yaw_des_rad=float(obs.rpy[2]), forces_W=np.zeros((4, 3)),
-            liftoff_W=obs.p_foot_W.copy(), was_contact=np.ones(4, dtype=bool))
+        self.state = ControllerState(p_xy_des_W=x[3:5], yaw_des_rad=float(obs.rpy[2]), liftoff_W=obs.p_foot_W)
         self.mpc = ConvexMpc(self.params.robot, self.params.mpc)
 
     def step(self, obs: Observation, v_cmd_xy: np.ndarray) -> ControlOutput:
@@ -157,18 +180,16 @@ class LocomotionController:
                                stance_s=self.gait.stance_ticks * self.tick_s, gain_s=sw.raibert_gain_s,
                                max_offset_m=sw.foothold_max_offset_m, ground_z_m=ground_z)
 
-    def _solve_mpc(self, obs: Observation, tick: int, x: np.ndarray, v_cmd_W: np.ndarray, ref: np.ndarray) -> None:
-        st, cfg, p = self.state, self.params.mpc, self.params
+    def _solve_mpc(self, obs: Observation, tick: int, buf: TickBuffers, v_cmd_W: np.ndarray) -> None:
+        """Build (tick_kernel.mpc_problem, from the packed ``obs`` and ``buf``) and solve the MPC."""
+        st, cfg = self.state, self.params.mpc
         n = cfg.horizon_steps
         x0, x_ref = np.empty(13), np.empty((n, 12))
         r_W, contacts = np.empty((n, 4, 3)), np.empty((n, 4), dtype=bool)
-        tick_kernel.mpc_problem(
-            tick, x, v_cmd_W, ref, obs.p_foot_W, obs.p_hip_W, st.liftoff_W, self._gait_offset_ticks,
-            self.gait.cycle_ticks, self.gait.stance_ticks, self.ticks_per_mpc, self.tick_s, cfg.step_s,
-            self.gait.stance_ticks * self.tick_s, p.swing.raibert_gain_s, p.swing.foothold_max_offset_m,
-            cfg.position_error_clamp_m, STANDARD_GRAVITY_MPS2, x0, x_ref, r_W, contacts)
+        tick_kernel.mpc_problem(tick, obs.packed, buf.packed, st.memory, self.leg_gains, v_cmd_W, self.ticks_per_mpc,
+                                cfg.step_s, STANDARD_GRAVITY_MPS2, x0, x_ref, r_W, contacts)
         sol = self.mpc.solve(x0=x0, x_ref=x_ref, r_W=r_W, contacts=contacts, yaw=st.yaw_des_rad, q_diag=self.q_diag)
-        st.forces_W[:] = sol.forces_W[0]
+        st.forces_W = sol.forces_W[0]
         st.mpc_failures = self.mpc.failures
         st.last_status = sol.status
         st.last_ok = sol.ok
@@ -206,8 +227,8 @@ class BoundTick:
     ``bound(tick)`` runs the tick (two compiled calls, quad.control.tick_kernel, around the MPC
     solve of every ticks_per_mpc-th tick) and returns whether the MPC was solved at it.
 
-    In-place contract. Read at every call: the contents of ``obs``'s arrays (its buffer ``flat``
-    if they are views of it, else the arrays themselves, copied into a buffer of the runner's;
+    In-place contract. Read at every call: the contents of ``obs``'s arrays (its record ``packed``
+    if they are views of it, else the arrays themselves, copied into a record of the runner's;
     obs.tick is not read), of ``v_cmd_W`` (3,) (commanded COM velocity, world frame, m/s; z
     ignored: a caller may write a new command into it every tick), the controller's ``q_diag``
     (:meth:`LocomotionController.set_q`) and the arrays of its ControllerState. Written at every
@@ -224,76 +245,70 @@ class BoundTick:
             raise ValueError("control.stance = wbic needs observations with the mass matrix (observe(whole_body=True))")
         nv = buf.qdd.size
         if not _packed_buffers(buf):
-            raise ValueError("bind: buf must come from TickBuffers.empty (its arrays views of buf.flat)")
+            raise ValueError("bind: buf must come from TickBuffers.empty (its arrays views of buf.packed)")
         v_cmd_W = np.asarray(v_cmd_W)
         if v_cmd_W.shape != (3,) or v_cmd_W.dtype != np.float64:
             raise ValueError(f"bind: v_cmd_W must be a float64 array (3,), got {v_cmd_W!r}")
         self.controller, self.obs, self.buf, self.v_cmd_W = controller, obs, buf, v_cmd_W
         self._state = st = controller.state
-        self._copy_into = None if _packed_observation(obs, nv) else np.zeros(layout.observation_size(nv))
-        obs_flat = obs.flat if self._copy_into is None else self._copy_into
-        p, gait = controller.params, controller.gait
-        sw, wb = p.swing, p.stance.wbic
-        gains = np.array([controller.tick_s, sw.raibert_gain_s, sw.foothold_max_offset_m, sw.apex_height_m,
-                          p.stance.kd_N_s_per_m, p.robot.joint_damping_Nms_per_rad, p.mpc.position_error_clamp_m,
-                          wb.kp_orientation, wb.kd_orientation, wb.kp_position, wb.kd_position, wb.kp_swing,
-                          wb.kd_swing, wb.weight_reaction_force, wb.pinv_damping, p.mpc.friction_coefficient,
-                          p.mpc.force_z_min_N, p.mpc.force_z_max_N], dtype=float)
-        self._begin_args = (obs_flat, buf.flat, nv, buf.contact, buf.since_touchdown, controller.com_B, v_cmd_W,
-                            st.p_xy_des_W, st.yaw_des_rad, p.mpc.desired_height_m, controller._gait_offset_ticks,
-                            gait.cycle_ticks, gait.stance_ticks, st.liftoff_W, st.was_contact)
-        self._end_args = (controller.wbic is not None, obs_flat, buf.flat, nv, buf.contact, buf.since_touchdown,
-                          st.forces_W, v_cmd_W, st.p_xy_des_W, st.liftoff_W, gait.cycle_ticks, gait.stance_ticks,
-                          wb.max_qp_iterations, gains, controller.kp_B, controller.kd_B, controller.torque_limit_Nm,
-                          controller._w_floating, controller._kp_joint, controller._kd_joint)
-        self._begin = bind_kernel(tick_kernel.begin_tick_packed, (0, *self._begin_args), plain=plain_dispatch)
-        self._end = bind_kernel(tick_kernel.end_tick_packed, self._end_args, plain=plain_dispatch)
+        # The observation the kernels read: obs itself, or a packed copy refilled every call.
+        self._copy = None if _packed_observation(obs, nv) else _empty_observation(nv)
+        packed_obs = obs if self._copy is None else self._copy
+        self._packed_obs = packed_obs
+        self._begin_args = (packed_obs.packed, buf.packed, st.memory, controller.leg_gains, v_cmd_W)
+        self._end_args = (controller.wbic is not None, packed_obs.packed, buf.packed, st.memory, controller.leg_gains,
+                          controller.wbic_gains, v_cmd_W)
+        self._begin = bind_kernel(tick_kernel.begin_tick, (0, *self._begin_args), plain=plain_dispatch)
+        self._end = bind_kernel(tick_kernel.end_tick, self._end_args, plain=plain_dispatch)
 
     def __call__(self, tick: int) -> bool:
         controller = self.controller
         if controller.state is not self._state:
             raise RuntimeError("BoundTick: the controller was reset since bind(); bind again")
-        if self._copy_into is not None:
-            _copy_observation(self.obs, self._copy_into)
+        if self._copy is not None:
+            _copy_observation(self.obs, self._copy)
         self._begin(tick, *self._begin_args)
         solved = tick % controller.ticks_per_mpc == 0
         if solved:
-            controller._solve_mpc(self.obs, tick, self.buf.state, self.v_cmd_W, self.buf.reference)
+            controller._solve_mpc(self._packed_obs, tick, self.buf, self.v_cmd_W)
         if not self._end(*self._end_args):
             controller.wbic.qp_failures += 1
         return solved
 
 
+def _empty_observation(nv: int) -> Observation:
+    """An Observation of zeros, every field a view of one OBSERVATION record (``packed``)."""
+    packed = layout.new_record(layout.OBSERVATION, nv)
+    return Observation(tick=0, **layout.views(packed), packed=packed)
+
+
 def _packed_observation(obs: Observation, nv: int) -> bool:
-    """Whether every array of ``obs`` is the view of its ``flat`` buffer that quad.control.layout
+    """Whether every array of ``obs`` is the view of its ``packed`` record that quad.control.layout
     gives (not so after, say, dataclasses.replace of one field)."""
-    if obs.flat is None or obs.flat.size != layout.observation_size(nv):
+    if obs.packed is None or obs.packed.dtype != layout.record_dtype(layout.OBSERVATION, nv):
         return False
-    return _views_of(obs, layout.OBSERVATION_FIELDS, layout.observation_views(obs.flat, nv))
+    return _views_of(obs, obs.packed)
 
 
 def _packed_buffers(buf: TickBuffers) -> bool:
-    """Whether every float array of ``buf`` is the view of ``buf.flat`` of quad.control.layout."""
-    return _views_of(buf, layout.TICK_FIELDS, layout.tick_views(buf.flat, buf.qdd.size))
+    """Whether every array of ``buf`` is the view of ``buf.packed`` of quad.control.layout."""
+    return (buf.packed.dtype == layout.record_dtype(layout.TICK, buf.qdd.size)) and _views_of(buf, buf.packed)
 
 
-def _views_of(obj, names: tuple[str, ...], views: tuple[np.ndarray, ...]) -> bool:
-    return all(getattr(obj, name) is not None and getattr(obj, name).shape == view.shape
-               and getattr(obj, name).__array_interface__["data"][0] == view.__array_interface__["data"][0]
-               for name, view in zip(names, views, strict=True))
+def _views_of(obj, packed: np.ndarray) -> bool:
+    return all(layout.is_view_of(getattr(obj, name), view) for name, view in layout.views(packed).items())
 
 
 def _packed(obs: Observation, buf: TickBuffers) -> bool:
-    """Whether the kernels can take ``obs``'s and ``buf``'s buffers as they are (no copy)."""
+    """Whether the kernels can take ``obs``'s and ``buf``'s records as they are (no copy)."""
     return _packed_observation(obs, buf.qdd.size) and _packed_buffers(buf)
 
 
-def _copy_observation(obs: Observation, flat: np.ndarray) -> None:
-    """Write ``obs`` into ``flat`` in quad.control.layout's layout (fields that are None: zeros)."""
-    nv = FLOATING_BASE_DOF + obs.qd.size
-    for name, view in zip(layout.OBSERVATION_FIELDS, layout.observation_views(flat, nv), strict=True):
+def _copy_observation(obs: Observation, into: Observation) -> None:
+    """Write ``obs``'s arrays into the packed observation ``into`` (fields that are None: zeros)."""
+    for name in layout.names(layout.OBSERVATION):
         value = getattr(obs, name)
-        view[...] = 0.0 if value is None else value
+        getattr(into, name)[...] = 0.0 if value is None else value
 
 
 def reference_leg_control(controller: LocomotionController, obs: Observation, v_cmd_W: np.ndarray,

@@ -35,6 +35,7 @@ from numba import njit
 
 from quad.config import MpcConfig, RobotConfig
 from quad.control import srbd
+from quad.control.pyramid import project_force, pyramid_rows
 
 OK_STATUSES = ("solved", "solved inaccurate")
 OSQP_INFTY = osqp.constant("OSQP_INFTY")   # OSQP's infinity: bounds beyond it are clamped to it
@@ -374,13 +375,7 @@ def _accept(x, y, d, columns, contacts, mu, fz_min, fz_max, out_forces):
                 for j in range(5):
                     duals[k, leg, j] = y[5 * r + j] / d[3 * r]
                 r += 1
-                fz = min(max(out_forces[base + 2], fz_min), fz_max)
-            else:
-                fz = 0.0
-            limit = mu * fz
-            out_forces[base] = min(max(out_forces[base], -limit), limit)
-            out_forces[base + 1] = min(max(out_forces[base + 1], -limit), limit)
-            out_forces[base + 2] = fz
+            project_force(out_forces, base, contacts[k, leg], mu, fz_min, fz_max)
     return duals
 
 
@@ -390,21 +385,18 @@ def project_to_cone(forces: np.ndarray, mu: float, fz_min: float, fz_max: float,
 
     OSQP meets constraints to its tolerance (about eps_abs in scaled units); clipping f_z,
     then f_x, f_y to +-mu f_z, removes that residual so the forces sent to the robot satisfy
-    the friction cone to rounding. Swing feet stay exactly zero.
+    the friction cone to rounding (quad.control.pyramid.project_force). Swing feet stay exactly zero.
     """
-    f = forces.reshape(-1, 3).copy()
+    f = np.array(forces, dtype=float).ravel()
     on = np.asarray(contacts, dtype=bool).ravel()
-    fz = np.clip(f[:, 2], fz_min, fz_max) * on
-    limit = mu * fz
-    f[:, 0] = np.clip(f[:, 0], -limit, limit)
-    f[:, 1] = np.clip(f[:, 1], -limit, limit)
-    f[:, 2] = fz
-    return f.ravel()
+    for i in range(on.size):
+        project_force(f, 3 * i, on[i], mu, fz_min, fz_max)
+    return f
 
 
 def friction_matrix(n_forces: int, mu: float) -> sp.csc_matrix:
     """Rows (5n, 3n) per force: +-f_x - mu f_z <= 0, +-f_y - mu f_z <= 0, and f_z (bounded)."""
-    block = np.array([[1.0, 0.0, -mu], [-1.0, 0.0, -mu], [0.0, 1.0, -mu], [0.0, -1.0, -mu], [0.0, 0.0, 1.0]])
+    block = np.vstack([pyramid_rows(mu), [[0.0, 0.0, 1.0]]])   # quad.control.pyramid, then f_z
     return sp.kron(sp.eye(n_forces), sp.csc_matrix(block), format="csc")
 
 

@@ -1,11 +1,29 @@
 """Swing legs: Raibert-style footholds, a smooth swing trajectory and Cartesian PD.
 
-All functions are pure and vectorised over the four legs.
+All functions are pure and vectorised over the four legs. The foothold's two formulas are
+numba ufuncs (:func:`raibert_offset`, :func:`foothold_coordinate`) that the compiled tick
+(quad.control.kernels, tick_kernel) calls on scalars and :func:`footholds` on arrays.
 """
 
 from __future__ import annotations
 
 import numpy as np
+from numba import vectorize
+
+
+@vectorize(["float64(float64, float64, float64, float64, float64)"], cache=True)
+def raibert_offset(v, v_cmd, stance_s, gain_s, max_offset_m):
+    """Foothold offset from the carried-forward hip along one horizontal axis, m:
+    v_cmd T_stance / 2 + k (v - v_cmd), clamped to +-max_offset_m."""
+    o = v_cmd * (stance_s / 2.0) + gain_s * (v - v_cmd)
+    return min(max(o, -max_offset_m), max_offset_m)
+
+
+@vectorize(["float64(float64, float64, float64, float64)"], cache=True)
+def foothold_coordinate(p_hip, v_cmd, time_ahead_s, offset):
+    """One horizontal foothold coordinate, m: the hip carried forward at the command for
+    ``time_ahead_s``, plus the Raibert offset."""
+    return p_hip + v_cmd * time_ahead_s + offset
 
 
 def footholds(*, p_hip_W: np.ndarray, v_W: np.ndarray, v_cmd_W: np.ndarray, time_ahead_s: np.ndarray,
@@ -16,9 +34,8 @@ def footholds(*, p_hip_W: np.ndarray, v_W: np.ndarray, v_cmd_W: np.ndarray, time
     foot lands at  v_cmd T_stance / 2 + k (v - v_cmd)  from it, clamped to ``max_offset_m`` per
     axis; z is ``ground_z_m`` (..., 4). p_hip_W (4, 3), v_W and v_cmd_W (3,).
     """
-    offset = v_cmd_W[:2] * (stance_s / 2.0) + gain_s * (v_W[:2] - v_cmd_W[:2])
-    offset = np.clip(offset, -max_offset_m, max_offset_m)
-    xy = p_hip_W[..., :2] + v_cmd_W[:2] * np.asarray(time_ahead_s)[..., None] + offset
+    offset = raibert_offset(v_W[:2], v_cmd_W[:2], stance_s, gain_s, max_offset_m)
+    xy = foothold_coordinate(p_hip_W[..., :2], v_cmd_W[:2], np.asarray(time_ahead_s, dtype=float)[..., None], offset)
     return np.concatenate([xy, np.asarray(ground_z_m)[..., None]], axis=-1)
 
 

@@ -18,8 +18,8 @@ class Observation:
     world linear, body angular); qvel_base (6,); p_hip_W (4, 3) hip points (thigh-joint centres);
     tau_bias (12,) bias torques (gravity + Coriolis) of the leg joints. For whole-body control
     (filled only when asked): M (18, 18) joint-space mass matrix, h (18,) bias forces, J_foot_W
-    (4, 3, 18) full foot Jacobians, qvel (18,). flat: set by a simulator whose arrays are all views
-    of one buffer (quad.control.layout.observation_views), which compiled callers may pass instead.
+    (4, 3, 18) full foot Jacobians, qvel (18,). packed: set by a simulator whose arrays are all
+    views of one (1,) record of quad.control.layout.OBSERVATION, which compiled callers pass instead.
     """
 
     tick: int
@@ -41,7 +41,7 @@ class Observation:
     h: np.ndarray | None = None
     J_foot_W: np.ndarray | None = None
     qvel: np.ndarray | None = None
-    flat: np.ndarray | None = None
+    packed: np.ndarray | None = None
 
 
 @dataclasses.dataclass(frozen=True)

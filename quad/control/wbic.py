@@ -37,10 +37,8 @@ import osqp
 import scipy.sparse as sp
 
 from quad.config import WbicConfig
-from quad.control import wbic_kernel
+from quad.control import gains, layout, wbic_kernel
 from quad.control.mpc import OK_STATUSES, friction_matrix
-
-N_BASE = 6
 
 
 @dataclasses.dataclass(frozen=True)
@@ -119,25 +117,23 @@ def kinematic_pinv(J: np.ndarray, damping: float) -> np.ndarray:
     return J.T @ np.linalg.inv(J @ J.T + damping * np.eye(J.shape[0]))
 
 
-def gain_arrays(cfg: WbicConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The per-axis gains the kernel takes as arrays: floating-base weights (6,), joint Kp and
-    Kd per leg joint (3,)."""
-    return (np.asarray(cfg.weight_floating_base, dtype=float), np.asarray(cfg.kp_joint_Nm_per_rad, dtype=float),
-            np.asarray(cfg.kd_joint_Nms_per_rad, dtype=float))
-
-
 class Wbic:
     """Holds the config and one OSQP workspace per stance-foot count; ``solve`` is per tick."""
 
     def __init__(self, cfg: WbicConfig, *, mu: float, fz_min: float, fz_max: float,
-                 torque_limit_Nm: np.ndarray, damping_Nms_per_rad: float):
+                 torque_limit_Nm: np.ndarray, damping_Nms_per_rad: float, free_dof: int, leg_dof: np.ndarray):
+        """free_dof: the free joint's first dof (base: 3 linear, 3 angular); leg_dof (4, 3) or (12,)
+        the leg joints' dofs (quad.robot.model.Robot.free_dof, dof_idx)."""
         self.cfg = cfg
         self.mu, self.fz_min, self.fz_max = mu, fz_min, fz_max
         self.torque_limit_Nm = np.asarray(torque_limit_Nm, dtype=float)
         self.damping = damping_Nms_per_rad
         self._qp: dict[int, osqp.OSQP] = {}
         self._friction: dict[int, sp.csc_matrix] = {}
-        self._w_floating, self._kp_joint, self._kd_joint = gain_arrays(cfg)
+        self.base = np.arange(free_dof, free_dof + 6)
+        self.legs = np.asarray(leg_dof).ravel()
+        self.gains = gains.wbic_gains(cfg, mu=mu, fz_min=fz_min, fz_max=fz_max, damping_Nms_per_rad=damping_Nms_per_rad,
+                                      torque_limit_Nm=self.torque_limit_Nm, free_dof=free_dof, leg_dof=self.legs)
         self.qp_failures = 0
 
     def tasks(self, x: WbicInput) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
@@ -148,15 +144,15 @@ class Wbic:
         out = []
         # Body orientation: angular velocity w_W = R qd[3:6].
         J_ori = np.zeros((3, nv))
-        J_ori[:, 3:6] = x.R_WB
+        J_ori[:, self.base[3:]] = x.R_WB
         e_ori = orientation_error(rotation_from_rpy(x.rpy_des), x.R_WB)
         out.append((J_ori, cfg.kp_orientation * e_ori - cfg.kd_orientation * x.w_W, e_ori, np.zeros(3)))
         # Body (COM) position: v_com = v_base + w x c = v_base - [c]x R w_B.
         J_pos = np.zeros((3, nv))
-        J_pos[:, 0:3] = np.eye(3)
+        J_pos[:, self.base[:3]] = np.eye(3)
         c = x.com_W
         skew_c = np.array([[0.0, -c[2], c[1]], [c[2], 0.0, -c[0]], [-c[1], c[0], 0.0]])
-        J_pos[:, 3:6] = -skew_c @ x.R_WB
+        J_pos[:, self.base[3:]] = -skew_c @ x.R_WB
         e_pos = x.p_com_des_W - x.p_com_W
         out.append((J_pos, cfg.kp_position * e_pos + cfg.kd_position * (x.v_com_des_W - x.v_com_W), e_pos,
                     x.v_com_des_W))
@@ -169,18 +165,23 @@ class Wbic:
 
     def solve(self, x: WbicInput) -> WbicOutput:
         """One tick, compiled (quad.control.wbic_kernel); same result as :meth:`solve_reference`."""
-        cfg = self.cfg
-        tau, forces, qdd = np.empty(12), np.empty((4, 3)), np.empty(x.M.shape[0])
-        ok, _ = wbic_kernel.wbic(
-            x.M, x.h, x.J_foot, x.qd, x.R_WB, x.p_com_W, x.v_com_W, x.com_W, x.w_W, x.contact, x.forces_W,
-            x.rpy_des, x.p_com_des_W, x.v_com_des_W, x.p_foot_W, x.v_foot_W, x.p_foot_des_W, x.v_foot_des_W,
-            x.q_leg, x.qd_plan, cfg.kp_orientation, cfg.kd_orientation, cfg.kp_position, cfg.kd_position,
-            cfg.kp_swing, cfg.kd_swing, self._w_floating, cfg.weight_reaction_force, self._kp_joint, self._kd_joint,
-            cfg.pinv_damping, self.mu, self.fz_min, self.fz_max, self.damping, self.torque_limit_Nm,
-            cfg.max_qp_iterations, tau, forces, qdd)
+        nv = x.M.shape[0]
+        obs, buf = layout.new_record(layout.OBSERVATION, nv), layout.new_record(layout.TICK, nv)
+        o, b = layout.views(obs), layout.views(buf)
+        for name, value in (("M", x.M), ("h", x.h), ("J_foot_W", x.J_foot), ("qvel", x.qd), ("R_WB", x.R_WB),
+                            ("w_W", x.w_W), ("p_foot_W", x.p_foot_W), ("v_foot_W", x.v_foot_W), ("q", x.q_leg)):
+            o[name][...] = value
+        b["state"][3:6], b["state"][9:12] = x.p_com_W, x.v_com_W
+        b["reference"][0:3], b["reference"][9:12] = x.rpy_des, x.v_com_des_W
+        for name, value in (("com_W", x.com_W), ("contact", x.contact), ("forces_mpc_W", x.forces_W),
+                            ("p_foot_des_W", x.p_foot_des_W), ("v_foot_des_W", x.v_foot_des_W),
+                            ("qd_plan", x.qd_plan)):
+            b[name][...] = value
+        ok, _ = wbic_kernel.wbic_packed(obs, buf, np.asarray(x.p_com_des_W, dtype=float), self.gains)
         if not ok:
             self.qp_failures += 1
-        return WbicOutput(tau_Nm=tau, forces_W=forces, qdd=qdd, q_des=None, qd_des=None,
+        return WbicOutput(tau_Nm=b["tau_Nm"].copy(), forces_W=b["forces_W"].copy(), qdd=b["qdd"].copy(),
+                          q_des=None, qd_des=None,
                           qp_status="solved" if ok else "active set did not converge")
 
     def solve_reference(self, x: WbicInput) -> WbicOutput:
@@ -219,28 +220,28 @@ class Wbic:
         status = "no stance"
         d_r = np.zeros(f_mpc.size)
         if stance.size:
-            J_cf = J_c[:, :N_BASE]                         # (3 n_c, 6)
-            M_ff = x.M[:N_BASE, :N_BASE]
+            J_cf = J_c[:, self.base]                       # (3 n_c, 6)
+            M_ff = x.M[np.ix_(self.base, self.base)]
             A = np.linalg.solve(M_ff, J_cf.T)              # d_f = A (f_mpc + d_r) - b
-            b = np.linalg.solve(M_ff, residual[:N_BASE])
+            b = np.linalg.solve(M_ff, residual[self.base])
             bias = A @ f_mpc - b                           # d_f at d_r = 0
             W_f = np.asarray(cfg.weight_floating_base)
             H = np.diag(np.full(f_mpc.size, cfg.weight_reaction_force)) + A.T @ (W_f[:, None] * A)
             g = A.T @ (W_f * bias)
             d_r, status = self._relax(H, g, f_mpc)
         f_r = f_mpc + d_r
-        d_f = np.zeros(N_BASE)
+        d_f = np.zeros(6)
         if stance.size:
             d_f = A @ f_r - b
         qdd_final = qdd.copy()
-        qdd_final[:N_BASE] += d_f
+        qdd_final[self.base] += d_f
         tau_full = x.M @ qdd_final + x.h - J_c.T @ f_r
-        q_des = x.q_leg + dq[N_BASE:]
-        qd_des = qd_cmd[N_BASE:]
+        q_des = x.q_leg + dq[self.legs]
+        qd_des = qd_cmd[self.legs]
         kp_joint = np.tile(cfg.kp_joint_Nm_per_rad, 4)
         kd_joint = np.tile(cfg.kd_joint_Nms_per_rad, 4)
-        tau = (tau_full[N_BASE:] + self.damping * x.qd_plan + kp_joint * (q_des - x.q_leg)
-               + kd_joint * (qd_des - x.qd[N_BASE:]))
+        tau = (tau_full[self.legs] + self.damping * x.qd_plan + kp_joint * (q_des - x.q_leg)
+               + kd_joint * (qd_des - x.qd[self.legs]))
         forces = np.zeros((4, 3))
         forces[stance] = f_r.reshape(-1, 3)
         return WbicOutput(tau_Nm=np.clip(tau, -self.torque_limit_Nm, self.torque_limit_Nm), forces_W=forces,

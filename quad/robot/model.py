@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 from importlib import resources
 from pathlib import Path
@@ -11,6 +10,8 @@ import mujoco
 import numpy as np
 
 from quad.config import LEG_NAMES
+from quad.control import layout
+from quad.control.layout import INT
 
 JOINTS_PER_LEG = ("hip", "thigh", "calf")
 
@@ -32,27 +33,16 @@ def load_model(timestep_s: float) -> mujoco.MjModel:
     return model
 
 
-@dataclasses.dataclass(frozen=True)
-class ObserveIndex:
-    """Integer indices of a Go2 MjModel that the kernel needs (legs in LEG_NAMES order).
-
-    base_body, free_qpos, free_dof, root_body: ints; qpos_idx, dof_idx (12,) leg joints;
-    foot_site, shoulder_body (4,); foot_chain_dofs (4, k) the dofs of each foot's kinematic
-    chain (mj_jac's order, -1 padded); M_rownnz, M_rowadr, M_colind: the CSR layout of data.M.
-    """
-
-    base_body: int
-    free_qpos: int
-    free_dof: int
-    root_body: int
-    qpos_idx: np.ndarray
-    dof_idx: np.ndarray
-    foot_site: np.ndarray
-    shoulder_body: np.ndarray
-    foot_chain_dofs: np.ndarray
-    M_rownnz: np.ndarray
-    M_rowadr: np.ndarray
-    M_colind: np.ndarray
+def observe_index_table(chain_width: int, nv: int, nnz: int) -> tuple:
+    """The record (quad.control.layout) of a model's indices that the compiled observation reads
+    (legs in LEG_NAMES order): base_body, free_qpos, free_dof, root_body; qpos_idx, dof_idx (12,)
+    leg joints; foot_site, shoulder_body (4,); foot_chain_dofs (4, chain_width) the dofs of each
+    foot's kinematic chain (mj_jac's order, -1 padded); M_rownnz, M_rowadr (nv,), M_colind (nnz,):
+    the CSR layout of data.M."""
+    return (("base_body", (), INT), ("free_qpos", (), INT), ("free_dof", (), INT), ("root_body", (), INT),
+            ("qpos_idx", (12,), INT), ("dof_idx", (12,), INT), ("foot_site", (4,), INT), ("shoulder_body", (4,), INT),
+            ("foot_chain_dofs", (4, chain_width), INT), ("M_rownnz", (nv,), INT), ("M_rowadr", (nv,), INT),
+            ("M_colind", (nnz,), INT))
 
 
 class Robot:
@@ -79,8 +69,9 @@ class Robot:
         self.foot_radius_m = float(model.geom_size[self.foot_geom[0], 0])
 
     @functools.cached_property
-    def observe_index(self) -> ObserveIndex:
-        """The indices the compiled observation (quad.sim.observe_kernel) needs (foot dof chains as in mj_jac)."""
+    def observe_index(self) -> np.ndarray:
+        """The (1,) record of :func:`observe_index_table`: the indices the compiled observation
+        (quad.sim.observe_kernel) needs (foot dof chains as in mj_jac)."""
         model = self.model
         chains = []
         for site in self.foot_site:
@@ -97,13 +88,13 @@ class Robot:
         chain_dofs = np.full((4, width), -1, dtype=np.int64)
         for leg, chain in enumerate(chains):
             chain_dofs[leg, :len(chain)] = chain
-        return ObserveIndex(
-            base_body=self.base_body, free_qpos=self.free_qpos, free_dof=self.free_dof,
-            root_body=int(model.body_rootid[model.site_bodyid[self.foot_site[0]]]),
-            qpos_idx=self.qpos_idx.ravel().astype(np.int64), dof_idx=self.dof_idx.ravel().astype(np.int64),
-            foot_site=self.foot_site.astype(np.int64), shoulder_body=self.shoulder_body.astype(np.int64),
-            foot_chain_dofs=chain_dofs, M_rownnz=model.M_rownnz.astype(np.int64),
-            M_rowadr=model.M_rowadr.astype(np.int64), M_colind=model.M_colind.astype(np.int64))
+        table = observe_index_table(width, model.nv, model.M_colind.size)
+        return layout.filled(table, {
+            "base_body": self.base_body, "free_qpos": self.free_qpos, "free_dof": self.free_dof,
+            "root_body": int(model.body_rootid[model.site_bodyid[self.foot_site[0]]]),
+            "qpos_idx": self.qpos_idx.ravel(), "dof_idx": self.dof_idx.ravel(), "foot_site": self.foot_site,
+            "shoulder_body": self.shoulder_body, "foot_chain_dofs": chain_dofs, "M_rownnz": model.M_rownnz,
+            "M_rowadr": model.M_rowadr, "M_colind": model.M_colind})
 
     def foot_positions(self, data: mujoco.MjData) -> np.ndarray:
         """Foot centres (4, 3), world frame (a copy)."""

@@ -5,7 +5,8 @@ MuJoCo's own functions are the reference: the foot Jacobians are those of ``mj_j
 (per dof in the foot's chain, jacp = cdof_lin + cdof_ang x (p_site - subtree_com[root])) and
 the mass matrix that of ``mj_fullM`` (the CSR lower triangle of ``data.M``, mirrored); tests
 check both on random states. No MuJoCo import here: the caller passes the arrays (views of
-MjData, read after mj_forward or mj_step) and the model's indices (:class:`quad.robot.model.ObserveIndex`).
+MjData, read after mj_forward or mj_step) and the model's indices (the record of
+:func:`quad.robot.model.observe_index_table`).
 """
 
 from __future__ import annotations
@@ -15,18 +16,20 @@ import math
 import numpy as np
 from numba import njit
 
-from quad.control.layout import observation_views
-
 
 @njit(cache=True)
-def observe_into(qpos, qvel, xmat, xpos, site_xpos, cdof, subtree_com, M_csr, qfrc_bias,
-                 base_body, free_qpos, free_dof, root_body, qpos_idx, dof_idx, foot_site, shoulder_body,
-                 foot_chain_dofs, M_rownnz, M_rowadr, M_colind, flat):
-    """Fill an observation's buffer ``flat`` (quad.control.layout.observation_views: the arrays of
-    :class:`quad.control.types.Observation`, whole-body ones included) from MjData's arrays."""
+def observe_into(qpos, qvel, xmat, xpos, site_xpos, cdof, subtree_com, M_csr, qfrc_bias, index, obs):
+    """Fill an observation record ``obs`` ((1,), quad.control.layout.OBSERVATION: the arrays of
+    :class:`quad.control.types.Observation`, whole-body ones included) from MjData's arrays;
+    ``index`` (1,) the model's indices (quad.robot.model.Robot.observe_index)."""
     nv = qvel.size
-    (rpy, R_WB, p_base_W, v_base_W, w_W, q, qd, p_foot_W, v_foot_W, J_leg_W, J_base_W, qvel_base, p_hip_W,
-     tau_bias, M, h, J_foot_W, qvel_out) = observation_views(flat, nv)
+    o, ix = obs[0], index[0]
+    rpy, R_WB, p_base_W, v_base_W, w_W, q, qd = o.rpy, o.R_WB, o.p_base_W, o.v_base_W, o.w_W, o.q, o.qd
+    p_foot_W, v_foot_W, J_leg_W, J_base_W, qvel_base = o.p_foot_W, o.v_foot_W, o.J_leg_W, o.J_base_W, o.qvel_base
+    p_hip_W, tau_bias, M, h, J_foot_W, qvel_out = o.p_hip_W, o.tau_bias, o.M, o.h, o.J_foot_W, o.qvel
+    base_body, free_qpos, free_dof, root_body = ix.base_body, ix.free_qpos, ix.free_dof, ix.root_body
+    qpos_idx, dof_idx, foot_site, shoulder_body = ix.qpos_idx, ix.dof_idx, ix.foot_site, ix.shoulder_body
+    foot_chain_dofs, M_rownnz, M_rowadr, M_colind = ix.foot_chain_dofs, ix.M_rownnz, ix.M_rowadr, ix.M_colind
     for i in range(3):
         for j in range(3):
             R_WB[i, j] = xmat[base_body, 3 * i + j]

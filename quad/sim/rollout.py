@@ -23,7 +23,6 @@ from numba import njit
 from quad.config import Params
 from quad.control import layout
 from quad.control.compiled import bind_kernel
-from quad.control.layout import observation_views, tick_views
 from quad.control.locomotion import ControllerState, LocomotionController, TickBuffers
 from quad.control.types import Observation
 from quad.robot.model import Robot, load_model
@@ -88,18 +87,15 @@ def mj_views(data: mujoco.MjData) -> tuple[np.ndarray, ...]:
 
 def empty_observation(nv: int, tick: int = 0) -> Observation:
     """An Observation of zeros with every field allocated (whole-body ones included), all of them
-    views of one buffer (``flat``, quad.control.layout)."""
-    flat = np.zeros(layout.observation_size(nv))
-    views = layout.observation_views(flat, nv)
-    return Observation(tick=tick, **dict(zip(layout.OBSERVATION_FIELDS, views, strict=True)), flat=flat)
+    views of one record (``packed``, quad.control.layout.OBSERVATION)."""
+    packed = layout.new_record(layout.OBSERVATION, nv)
+    return Observation(tick=tick, **layout.views(packed), packed=packed)
 
 
 def observation_args(robot: Robot, views: tuple[np.ndarray, ...], obs: Observation) -> tuple:
     """Arguments of observe_kernel.observe_into that refill ``obs`` (from empty_observation) from
     MjData ``views``."""
-    ix = robot.observe_index
-    return (*views, ix.base_body, ix.free_qpos, ix.free_dof, ix.root_body, ix.qpos_idx, ix.dof_idx, ix.foot_site,
-            ix.shoulder_body, ix.foot_chain_dofs, ix.M_rownnz, ix.M_rowadr, ix.M_colind, obs.flat)
+    return (*views, robot.observe_index, obs.packed)
 
 
 def observe(robot: Robot, data: mujoco.MjData, tick: int, *, whole_body: bool = False) -> Observation:
@@ -110,7 +106,7 @@ def observe(robot: Robot, data: mujoco.MjData, tick: int, *, whole_body: bool = 
     """
     obs = empty_observation(robot.model.nv, tick)
     observe_kernel.observe_into(*observation_args(robot, mj_views(data), obs))
-    return obs if whole_body else dataclasses.replace(obs, M=None, h=None, J_foot_W=None, qvel=None, flat=None)
+    return obs if whole_body else dataclasses.replace(obs, M=None, h=None, J_foot_W=None, qvel=None, packed=None)
 
 
 def observe_reference(robot: Robot, data: mujoco.MjData, tick: int, *, whole_body: bool = False) -> Observation:
@@ -221,7 +217,7 @@ def rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[float, floa
     if sim.settle_s > 0:
         _settle(params, robot, data, q_diag, actuators)
 
-    controller = LocomotionController(params, q_diag=q_diag, torque_limit_Nm=robot.torque_limit_Nm)
+    controller = LocomotionController(params, q_diag=q_diag, robot=robot)
     n_ticks = rollout_ticks(params, duration_s)
     log = _Log(n_ticks, fall_height_m=sim.fall_height_m, fall_tilt_rad=sim.fall_tilt_rad)
     fell_at = None
@@ -255,7 +251,7 @@ def rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[float, floa
 def _settle(params: Params, robot: Robot, data: mujoco.MjData, q_diag: np.ndarray, actuators: np.ndarray) -> None:
     """Stand on all four feet under the same MPC for sim.settle_s, then zero the clock."""
     standing = dataclasses.replace(params, gait=dataclasses.replace(params.gait, kind="stand"))
-    controller = LocomotionController(standing, q_diag=q_diag, torque_limit_Nm=robot.torque_limit_Nm)
+    controller = LocomotionController(standing, q_diag=q_diag, robot=robot)
     n = round(params.sim.settle_s / params.sim.control_tick_s)
     for tick in range(n):
         out = controller.step(observe(robot, data, tick, whole_body=params.control.stance == "wbic"), np.zeros(2))
@@ -266,15 +262,16 @@ def _settle(params: Params, robot: Robot, data: mujoco.MjData, q_diag: np.ndarra
 
 @njit(cache=True)
 def _record(i, state, reference, forces, contact, tau, forces_mpc, foothold, base_pos, base_quat, q, qd, p_foot,
-            obs_flat, buf_flat, nv, c, quat, fall_height_m, fall_tilt_rad):
-    """Row i of each log array from this tick's observation and outputs (their buffers,
+            obs, buf, quat, fall_height_m, fall_tilt_rad):
+    """Row i of each log array from this tick's observation and outputs (their records,
     quad.control.layout), in one compiled call; returns whether the robot has fallen (trunk
     origin below ``fall_height_m``, |roll| or |pitch| above ``fall_tilt_rad``, or a non-finite value)."""
-    (_rpy, _R_WB, p, _v_base_W, _w_W, qq, qqd, pf, _v_foot_W, _J_leg_W, _J_base_W, _qvel_base, _p_hip_W,
-     _tau_bias, _M, _h, _J_foot_W, _qvel) = observation_views(obs_flat, nv)
-    (x, ref, _com_W, t, f, f_mpc, _p_des_W, _v_des_W, fh, _qd_plan, _qdd) = tick_views(buf_flat, nv)
-    state[i], reference[i], forces[i], contact[i], tau[i], forces_mpc[i] = x, ref, f, c, t, f_mpc
-    foothold[i], base_pos[i], base_quat[i], q[i], qd[i], p_foot[i] = fh, p, quat, qq, qqd, pf
+    o, b = obs[0], buf[0]
+    x, p = b.state, o.p_base_W
+    state[i], reference[i], forces[i], tau[i], forces_mpc[i] = x, b.reference, b.forces_W, b.tau_Nm, b.forces_mpc_W
+    foothold[i], base_pos[i], base_quat[i], q[i], qd[i], p_foot[i] = b.foothold_W, p, quat, o.q, o.qd, o.p_foot_W
+    for leg in range(4):
+        contact[i, leg] = b.contact[leg] != 0
     roll, pitch, yaw, height = x[0], x[1], x[2], p[2]
     return (height < fall_height_m or abs(roll) > fall_tilt_rad or abs(pitch) > fall_tilt_rad
             or not math.isfinite(roll + pitch + yaw + height))
@@ -314,9 +311,8 @@ class _Log:
         i = self.n
         if self._record is None:
             self._record_args = (self.state, self.reference, self.forces, self.contact, self.tau, self.forces_mpc,
-                                 self.foothold, self.base_pos, self.base_quat, self.q, self.qd, self.p_foot, obs.flat,
-                                 buf.flat, buf.qdd.size, buf.contact, base_quat_WB, self.fall_height_m,
-                                 self.fall_tilt_rad)
+                                 self.foothold, self.base_pos, self.base_quat, self.q, self.qd, self.p_foot,
+                                 obs.packed, buf.packed, base_quat_WB, self.fall_height_m, self.fall_tilt_rad)
             self._record = bind_kernel(_record, (i, *self._record_args))
         fallen = self._record(i, *self._record_args)
         if solved:
