@@ -48,14 +48,14 @@ def test_bound_tick_reads_the_command_in_place_and_refuses_a_reset(params):
     obs = observe(robot, data, 0, whole_body=True)
     outs = []
     for late_command in (False, True):
-        ctrl = LocomotionController(params, q_diag=q, torque_limit_Nm=robot.torque_limit_Nm)
+        ctrl = LocomotionController(params, q_diag=q, robot=robot)
         buf = TickBuffers.empty(robot.model.nv)
         v_cmd_W = np.array([0.0, 0.0, 0.0]) if late_command else np.array([0.4, 0.1, 0.0])
         tick = ctrl.bind(obs, buf, v_cmd_W)
         v_cmd_W[:2] = [0.4, 0.1]
         tick(0)
-        outs.append(buf.flat.copy())
-    np.testing.assert_array_equal(outs[0], outs[1])
+        outs.append(buf.packed.tobytes())
+    assert outs[0] == outs[1]
     ctrl.reset(obs)
     with pytest.raises(RuntimeError, match="reset"):
         tick(1)
@@ -105,7 +105,7 @@ def test_controller_step_is_deterministic_and_does_not_alias(params):
     obs = observe(robot, data, 0, whole_body=params.control.stance == "wbic")
     outs = []
     for _ in range(2):
-        ctrl = LocomotionController(params, q_diag=q, torque_limit_Nm=robot.torque_limit_Nm)
+        ctrl = LocomotionController(params, q_diag=q, robot=robot)
         outs.append(ctrl.step(obs, np.array([0.3, 0.1])))
     for field in dataclasses.fields(outs[0]):
         a, b = getattr(outs[0], field.name), getattr(outs[1], field.name)
@@ -190,7 +190,7 @@ def test_compiled_observation_matches_mujoco_functions(params):
             mujoco.mj_step(robot.model, data)
         fast, ref = observe(robot, data, 7, whole_body=True), observe_reference(robot, data, 7, whole_body=True)
         for field in dataclasses.fields(ref):
-            if field.name == "flat":   # the compiled observation's buffer, behind its other fields
+            if field.name == "packed":   # the compiled observation's record, behind its other fields
                 continue
             a, b = getattr(fast, field.name), getattr(ref, field.name)
             np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12, err_msg=field.name)
@@ -204,7 +204,7 @@ def test_rollout_loop_equals_the_step_api(params):
     q = np.array(q_from_set(params, "reference"))
     fast = rollout(params=params, q_diag=q, command_xy=(0.3, 0.2), duration_s=0.5)
     robot, data = standing_robot(params)
-    ctrl = LocomotionController(params, q_diag=q, torque_limit_Nm=robot.torque_limit_Nm)
+    ctrl = LocomotionController(params, q_diag=q, robot=robot)
     states, taus = [], []
     for tick in range(len(fast.time_s)):
         out = ctrl.step(observe(robot, data, tick, whole_body=True), np.array([0.3, 0.2]))
@@ -225,8 +225,8 @@ def test_compiled_mpc_problem_matches_the_numpy_reference(params):
     seen = []
     original = locomotion.LocomotionController._solve_mpc
 
-    def solve_mpc(self, obs, tick, x, v_cmd_W, ref):
-        expected = self.mpc_problem_reference(obs, tick, x, v_cmd_W, ref)
+    def solve_mpc(self, obs, tick, buf, v_cmd_W):
+        expected = self.mpc_problem_reference(obs, tick, buf.state, v_cmd_W, buf.reference)
         captured = {}
         real_solve = self.mpc.solve
 
@@ -236,7 +236,7 @@ def test_compiled_mpc_problem_matches_the_numpy_reference(params):
 
         self.mpc.solve = solve
         try:
-            original(self, obs, tick, x, v_cmd_W, ref)
+            original(self, obs, tick, buf, v_cmd_W)
         finally:
             del self.mpc.solve
         seen.append((expected, captured))
@@ -269,7 +269,7 @@ def test_packed_and_unpacked_controller_paths_agree(params):
     assert not _packed(loose, TickBuffers.empty(robot.model.nv))
     outs = []
     for obs in (packed, loose):
-        ctrl = LocomotionController(params, q_diag=q, torque_limit_Nm=robot.torque_limit_Nm)
+        ctrl = LocomotionController(params, q_diag=q, robot=robot)
         outs.append([ctrl.step(dataclasses.replace(obs, tick=t), np.array([0.3, -0.2])) for t in range(15)])
     for a, b in zip(*outs, strict=True):
         for field in dataclasses.fields(a):

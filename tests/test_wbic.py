@@ -16,7 +16,8 @@ def standing(params):
 def _wbic(params, robot):
     return Wbic(params.stance.wbic, mu=params.mpc.friction_coefficient, fz_min=params.mpc.force_z_min_N,
                 fz_max=params.mpc.force_z_max_N, torque_limit_Nm=robot.torque_limit_Nm,
-                damping_Nms_per_rad=params.robot.joint_damping_Nms_per_rad)
+                damping_Nms_per_rad=params.robot.joint_damping_Nms_per_rad, free_dof=robot.free_dof,
+                leg_dof=robot.dof_idx)
 
 
 def _input(params, robot, data, contact, forces, **over):
@@ -145,26 +146,30 @@ def test_square_stack_equals_the_prioritised_stack_and_hands_over_near_a_singula
     from tick_capture import capture_end_tick, clamped_com_target
 
     from quad.config import q_from_set
-    from quad.control import wbic_kernel as wk
+    from quad.control import wbic_stack as ws
 
     wb = params.stance.wbic
-    _, calls = capture_end_tick(params.with_stance("wbic"), q_diag=np.array(q_from_set(params, "reference")),
+    robot, _ = standing_robot(params)
+    leg_dof = robot.dof_idx.ravel()
+    ctrl, calls = capture_end_tick(params.with_stance("wbic"), q_diag=np.array(q_from_set(params, "reference")),
                                 command_xy=(0.5, 0.3), duration_s=0.6, every=9)
     assert len(calls) > 30
+    gains = ctrl.wbic_gains
     for c in calls:
         p_com_des = clamped_com_target(c, params.mpc.position_error_clamp_m)
-        xdd, err, xd = wk.task_targets(
+        xdd, err, xd = ws.task_targets(
             c["R_WB"], c["x"][3:6], c["x"][9:12], c["w_W"], c["contact"], c["ref"][0:3], p_com_des, c["ref"][9:12],
-            c["p_foot_W"], c["v_foot_W"], c["out_p_des_W"], c["out_v_des_W"], wb.kp_orientation, wb.kd_orientation,
-            wb.kp_position, wb.kd_position, wb.kp_swing, wb.kd_swing)
-        *square, regular = wk.square_stack(c["J_foot_W"], c["R_WB"], c["com_W"], xdd, err, xd, wk.MIN_LEG_CONDITIONING)
-        general = wk.general_stack(c["M"], c["J_foot_W"], c["R_WB"], c["com_W"], c["contact"], xdd, err, xd,
-                                  wb.pinv_damping)
+            c["p_foot_W"], c["v_foot_W"], c["out_p_des_W"], c["out_v_des_W"], gains[0])
+        *square, regular = ws.square_stack(c["J_foot_W"], c["R_WB"], c["com_W"], xdd, err, xd, robot.free_dof,
+                                           leg_dof, ws.MIN_LEG_CONDITIONING)
+        general = ws.general_stack(c["M"], c["J_foot_W"], c["R_WB"], c["com_W"], c["contact"], xdd, err, xd,
+                                   wb.pinv_damping, robot.free_dof)
         assert regular
         np.testing.assert_allclose(square[0], general[0], atol=1e-2 + 1e-4 * np.abs(general[0]).max())  # qdd
         np.testing.assert_allclose(square[1], general[1], atol=1e-4)                                   # dq
         np.testing.assert_allclose(square[2], general[2], atol=1e-2)                                   # qd_cmd
     J = calls[0]["J_foot_W"].copy()
-    J[1, :, 6 + 3 * 1 + 2] = J[1, :, 6 + 3 * 1 + 1]       # FR's calf column = its thigh column: singular
-    *_, regular = wk.square_stack(J, calls[0]["R_WB"], calls[0]["com_W"], xdd, err, xd, wk.MIN_LEG_CONDITIONING)
+    J[1, :, robot.dof_idx[1, 2]] = J[1, :, robot.dof_idx[1, 1]]   # FR's calf column = its thigh column: singular
+    *_, regular = ws.square_stack(J, calls[0]["R_WB"], calls[0]["com_W"], xdd, err, xd, robot.free_dof, leg_dof,
+                                  ws.MIN_LEG_CONDITIONING)
     assert not regular
