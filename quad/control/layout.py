@@ -8,8 +8,9 @@ same dtype) all come from the table below, so a field is added, resized or moved
 
 Shapes are tuples of ints and ``"nv"`` (the model's generalised velocities). dtype FLOAT by
 default; INT for ticks and indices; FLAG for a bool kept as 0/1 uint8 (numba's records hold no
-bool arrays; :func:`views` shows it as a bool array over the same bytes). Flags come last in
-every table so that no padding is needed.
+bool arrays; :func:`views` shows it as a bool array over the same bytes). Records are packed
+in table order without padding; flags come last in every table so that every float and int
+field stays 8-byte aligned.
 """
 
 from __future__ import annotations

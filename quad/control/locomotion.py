@@ -230,12 +230,14 @@ class BoundTick:
     In-place contract. Read at every call: the contents of ``obs``'s arrays (its record ``packed``
     if they are views of it, else the arrays themselves, copied into a record of the runner's;
     obs.tick is not read), of ``v_cmd_W`` (3,) (commanded COM velocity, world frame, m/s; z
-    ignored: a caller may write a new command into it every tick), the controller's ``q_diag``
-    (:meth:`LocomotionController.set_q`) and the arrays of its ControllerState. Written at every
-    call: every array of ``buf``, the ControllerState's arrays and counters, the WBIC's
-    qp_failures. The objects themselves are bound: replacing one (a new observation, buffer,
-    command array, or a reset() of the controller, which makes a new state) needs a new bind;
-    a call after a reset raises. The kernels' arguments, and their compiled entry points
+    ignored: a caller may write a new command into it before every call), the controller's
+    ``q_diag`` (:meth:`LocomotionController.set_q`) and its ControllerState's memory record
+    (desired xy and yaw, plan forces, lift-off points, last contacts). Written at every call:
+    every array of ``buf``, that memory record and the state's counters, the WBIC's
+    qp_failures. Gains are the controller's records, fixed at its construction. The objects
+    themselves are bound: replacing one (a new observation, buffer or command array, or a
+    reset() of the controller, which makes a new state) needs a new bind; a call after a reset
+    raises. The kernels' arguments, and their compiled entry points
     (quad.control.compiled.bind_kernel), are made here once.
     """
 
