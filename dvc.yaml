@@ -57,6 +57,10 @@ stages:
       - mpc.force_z_max_N
       - mpc.r_weight
       - mpc.position_error_clamp_m
+      - mpc.qp_solver
+      - mpc.daqp.primal_tol
+      - mpc.daqp.dual_tol
+      - mpc.daqp.iter_limit
       - mpc.osqp.eps_abs
       - mpc.osqp.eps_rel
       - mpc.osqp.rho
@@ -136,6 +140,10 @@ stages:
       - mpc.force_z_max_N
       - mpc.r_weight
       - mpc.position_error_clamp_m
+      - mpc.qp_solver
+      - mpc.daqp.primal_tol
+      - mpc.daqp.dual_tol
+      - mpc.daqp.iter_limit
       - mpc.osqp.eps_abs
       - mpc.osqp.eps_rel
       - mpc.osqp.rho
@@ -320,6 +328,10 @@ stages:
       - mpc.force_z_max_N
       - mpc.r_weight
       - mpc.position_error_clamp_m
+      - mpc.qp_solver
+      - mpc.daqp.primal_tol
+      - mpc.daqp.dual_tol
+      - mpc.daqp.iter_limit
       - mpc.osqp.eps_abs
       - mpc.osqp.eps_rel
       - mpc.osqp.rho

@@ -55,6 +55,11 @@ mpc:
   force_z_max_N: 150.0
   r_weight: 1.0e-5
   position_error_clamp_m: 0.1
+  qp_solver: daqp                   # daqp (dense dual active set, exact) | osqp (ADMM, the earlier solver)
+  daqp:                             # bench/bench_qp.py: the choice and its accuracy (README)
+    primal_tol: 1.0e-6
+    dual_tol: 1.0e-12
+    iter_limit: 1000
   osqp:
     eps_abs: 1.0e-3
     eps_rel: 1.0e-3

@@ -13,6 +13,7 @@ rejected rather than silently completed.
 
 from quad.config.controller import (
     ControlConfig,
+    DaqpConfig,
     GaitConfig,
     MpcConfig,
     OsqpConfig,
@@ -38,7 +39,7 @@ from quad.config.tree import Params
 
 __all__ = [
     "LEG_NAMES", "STATE_NAMES", "CollectConfig", "ConfigError", "ControlConfig", "ControllerReportConfig",
-    "DatasetConfig", "GaitConfig", "GridConfig", "MpcConfig", "OptimiseConfig", "OsqpConfig", "Params",
+    "DaqpConfig", "DatasetConfig", "GaitConfig", "GridConfig", "MpcConfig", "OptimiseConfig", "OsqpConfig", "Params",
     "RecordingConfig", "RobotConfig", "SimConfig", "StanceConfig", "SwingConfig", "TrainConfig", "ValidateConfig",
     "WbicConfig", "load_params", "param", "params_from_dict", "q_from_set",
 ]

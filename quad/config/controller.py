@@ -93,6 +93,13 @@ class OsqpConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class DaqpConfig:
+    primal_tol: float = param("-", 1e-12, 1e-2, "DAQP's primal feasibility tolerance (scaled QP)")
+    dual_tol: float = param("-", 1e-15, 1e-2, "DAQP's dual feasibility tolerance")
+    iter_limit: int = param("iterations", 1, 100000, "active-set changes before a solve counts as failed")
+
+
+@dataclasses.dataclass(frozen=True)
 class MpcConfig:
     horizon_steps: int = param("steps", 1, 100)
     step_s: float = param("s", 1e-3, 0.2)
@@ -102,6 +109,8 @@ class MpcConfig:
     force_z_max_N: float = param("N", 1.0, 2000.0)
     r_weight: float = param("1/N^2", 0.0, 1.0, "R = r_weight * I on the forces")
     position_error_clamp_m: float = param("m", 0.0, 10.0, "reference xy kept within this of the actual xy")
+    qp_solver: Literal["daqp", "osqp"] = param("-", doc="QP solver of the MPC (quad/control/qp.py)")
+    daqp: DaqpConfig
     osqp: OsqpConfig
     q_sets: dict[str, dict[str, float]] = param("-", 0.0, 1e6, "named Q diagonals keyed by state element")
 

@@ -1,4 +1,4 @@
-"""Convex MPC for ground-reaction forces (eq. 9-13), condensed and solved by OSQP.
+"""Convex MPC for ground-reaction forces (eq. 9-13), condensed and solved by a dense QP solver.
 
     min_U  sum_{k=0}^{N-1} ||x(k+1) - x_ref(k+1)||_Q^2 + ||u(k)||_R^2
     s.t.   x(k+1) = A_d x(k) + B_d(k) u(k)
@@ -13,11 +13,12 @@ forces are fixed to zero, so their columns are removed from B_qp: in a trot the 
 half the variables (90 at N = 15).
 
 The friction pyramid is in the world frame (flat ground), so the constraint
-matrix depends only on the number of stance forces in the horizon. One OSQP
-workspace is kept per such count and updated (Hessian values, gradient) on
-every solve, warm-started from the previous solution shifted by one step.
-OSQP's adaptive rho is set to a fixed iteration interval, not a fraction of
-the setup time, so that the same inputs give bit-identical forces.
+matrix depends only on the number of stance forces in the horizon. The QP
+solver (:mod:`quad.control.qp`, ``mpc.qp_solver``: DAQP by default, OSQP as
+the option) keeps one workspace per such count, updated (Hessian, gradient,
+bounds) on every solve and warm-started from the previous solution shifted by
+one step (primal and multipliers; DAQP reads its active set off the latter).
+Both solvers are deterministic: the same inputs give bit-identical forces.
 
 A time-varying B_d(k) carries the moment arms of each step (planned foot
 positions minus the reference COM); A_d uses the reference yaw.
@@ -29,15 +30,14 @@ import dataclasses
 import time
 
 import numpy as np
-import osqp
 import scipy.sparse as sp
 from numba import njit
 
 from quad.config import MpcConfig, RobotConfig
 from quad.control import srbd
+from quad.control.qp import NO_BOUND, OSQP_OK, QpSolver, make_solver
 
-OK_STATUSES = ("solved", "solved inaccurate")
-OSQP_INFTY = osqp.constant("OSQP_INFTY")   # OSQP's infinity: bounds beyond it are clamped to it
+OK_STATUSES = OSQP_OK   # OSQP's accepted statuses (the WBIC's OSQP reference reads them here)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -53,7 +53,7 @@ class MpcSolution:
 
 @dataclasses.dataclass(frozen=True)
 class CondensedQp:
-    """The QP in OSQP's form min 1/2 U'PU + q'U over the stance forces only.
+    """The QP min 1/2 U'PU + q'U over the stance forces only.
 
     P (n, n) dense symmetric, q (n,), columns (n,) int: index of each variable
     in the full (N * 12,) force vector.
@@ -221,41 +221,26 @@ def condense_reference(*, x0: np.ndarray, x_ref: np.ndarray, r_W: np.ndarray, co
 
 
 class ConvexMpc:
-    """Stateful solver wrapper: OSQP workspaces and the warm start live here, named.
+    """Stateful solver wrapper: the QP solver's workspaces and the warm start live here, named.
 
-    Before OSQP sees it, the QP is scaled per force: u = d z with one d per stance force
+    Before the solver sees it, the QP is scaled per force: u = d z with one d per stance force
     (1 / sqrt of the mean Hessian diagonal of its three components). Because every friction
     row involves one force only, the pyramid rows are unchanged in z and only the f_z bounds
-    (divided by d) vary, so OSQP's own (costly, per-update) Ruiz scaling can stay off.
+    (divided by d) vary, so no solver-side scaling is needed.
     """
 
-    def __init__(self, robot: RobotConfig, cfg: MpcConfig):
+    def __init__(self, robot: RobotConfig, cfg: MpcConfig, *, direct: bool = True):
         self.cfg = cfg
         self.mass_kg = robot.mass_kg
         self.inertia_B = np.diag(robot.inertia_B_kgm2)
-        self._solvers: dict[int, osqp.OSQP] = {}
+        self.qp: QpSolver = make_solver(cfg, self._rows, direct=direct)
         self.last_forces_W = np.zeros((cfg.horizon_steps, 4, 3))
         self.last_duals = np.zeros((cfg.horizon_steps, 4, 5))  # per force row, unscaled (force units)
         self.failures = 0
 
-    def _solver(self, n: int, p_upper_csc: np.ndarray, q: np.ndarray, lower: np.ndarray,
-                upper: np.ndarray) -> osqp.OSQP:
-        """The workspace for n variables, set up on first use, else updated with this QP's data."""
-        if n in self._solvers:
-            solver = self._solvers[n]
-            osqp_update(solver, p_upper_csc, q, lower, upper)
-            return solver
-        p_upper = sp.triu(sp.csc_matrix(np.ones((n, n))), format="csc")
-        p_upper.data[:] = p_upper_csc
-        o = self.cfg.osqp
-        solver = osqp.OSQP()
-        solver.setup(P=p_upper, q=q, A=friction_matrix(n // 3, self.cfg.friction_coefficient), l=lower, u=upper,
-                     verbose=False, eps_abs=o.eps_abs, eps_rel=o.eps_rel, rho=o.rho, max_iter=o.max_iter,
-                     polishing=False, warm_starting=True, adaptive_rho=True,
-                     adaptive_rho_interval=o.adaptive_rho_interval, scaling=o.scaling,
-                     check_termination=o.check_termination)
-        self._solvers[n] = solver
-        return solver
+    def _rows(self, n: int) -> np.ndarray:
+        """Dense constraint rows (5 n / 3, n) of a QP with n variables: :func:`friction_matrix`."""
+        return friction_matrix(n // 3, self.cfg.friction_coefficient).toarray()
 
     def solve(self, *, x0: np.ndarray, x_ref: np.ndarray, r_W: np.ndarray, contacts: np.ndarray, yaw: float,
               q_diag: np.ndarray) -> MpcSolution:
@@ -272,49 +257,26 @@ class ConvexMpc:
             self.last_forces_W = np.zeros((contacts.shape[0], 4, 3))
             self.last_duals = np.zeros((contacts.shape[0], 4, 5))
         forces = np.zeros(self.last_forces_W.size)
+        ok = True
         if qp.q.size == 0:  # every foot in the air over the whole horizon
             status, iterations = "no stance", 0
         else:
             cfg = self.cfg
-            d, p_upper_csc, q_scaled, lower, upper = _scaled_qp(qp.P, qp.q, cfg.force_z_min_N, cfg.force_z_max_N)
-            solver = self._solver(qp.q.size, p_upper_csc, q_scaled, lower, upper)
+            d, p_scaled, q_scaled, lower, upper = _scaled_qp(qp.P, qp.q, cfg.force_z_min_N, cfg.force_z_max_N)
             # Warm start: the previous plan (primal and dual) shifted by one step, last step repeated.
             x_warm, y_warm = _warm_start(self.last_forces_W, self.last_duals, contacts, qp.columns, d)
-            solver.warm_start(x=x_warm, y=y_warm)
-            status, iterations, x, y = osqp_solve(solver)
-            if status in OK_STATUSES and np.all(np.isfinite(x)):
-                self.last_duals = _accept(x, y, d, qp.columns, contacts, cfg.friction_coefficient,
+            res = self.qp.solve(p_scaled, q_scaled, lower, upper, x_warm, y_warm)
+            status, iterations, ok = res.status, res.iterations, res.ok and bool(np.all(np.isfinite(res.x)))
+            if ok:
+                self.last_duals = _accept(res.x, res.y, d, qp.columns, contacts, cfg.friction_coefficient,
                                           cfg.force_z_min_N, cfg.force_z_max_N, forces)
             else:
                 forces = _shifted(self.last_forces_W, contacts).ravel()
                 self.failures += 1
         forces = forces.reshape(self.last_forces_W.shape)
         self.last_forces_W = forces
-        return MpcSolution(forces_W=forces.copy(), status=status, ok=status in OK_STATUSES or status == "no stance",
-                           iterations=iterations, solve_s=time.perf_counter() - start)
-
-
-def osqp_update(solver: osqp.OSQP, p_upper_csc: np.ndarray, q: np.ndarray, lower: np.ndarray,
-                upper: np.ndarray) -> None:
-    """``solver.update(Px=, q=, l=, u=)`` straight to the extension (osqp is pinned, 1.1.3).
-
-    The public wrapper also clamps the bounds to +-OSQP_INFTY (a named-constant lookup costing
-    ~9 us, twice) and keeps copies for OSQP's derivatives, which are not used here: ~30 us of
-    Python a solve, 90 solves a rollout. Bounds must already lie within +-OSQP_INFTY
-    (:func:`_scaled_qp` writes -OSQP_INFTY for "no lower bound")."""
-    solver._solver.update_data_vec(q=q, l=lower, u=upper)
-    solver._solver.update_data_mat(P_x=p_upper_csc, P_i=None, A_x=None, A_i=None)
-
-
-def osqp_solve(solver: osqp.OSQP) -> tuple[str, int, np.ndarray, np.ndarray]:
-    """``solver.solve(raise_error=False)`` straight to the extension: (status, iterations, x, y).
-
-    The public wrapper copies every info field into a new namespace per solve; only the status
-    and the iteration count are read here. x and y are valid until the next solve."""
-    ext = solver._solver
-    ext.solve()
-    info = ext.info
-    return info.status, int(info.iter), ext.solution.x, ext.solution.y
+        return MpcSolution(forces_W=forces.copy(), status=status, ok=ok, iterations=iterations,
+                           solve_s=time.perf_counter() - start)
 
 
 @njit(cache=True)
@@ -332,7 +294,7 @@ def _shifted(forces_W, contacts):
 
 @njit(cache=True)
 def _warm_start(last_forces_W, last_duals, contacts, columns, d):
-    """OSQP's warm start in the scaled variables: x (n,) the previous plan shifted by one step
+    """The solver's warm start in the scaled variables: x (n,) the previous plan shifted by one step
     (the last step repeated) at this QP's columns, divided by d; y (5 n / 3,) its duals per stance
     force, in the same order, times d."""
     n_steps = last_forces_W.shape[0]
@@ -359,7 +321,7 @@ def _warm_start(last_forces_W, last_duals, contacts, columns, d):
 
 @njit(cache=True)
 def _accept(x, y, d, columns, contacts, mu, fz_min, fz_max, out_forces):
-    """Unscale OSQP's solution into out_forces (N * 12,), projected onto the bounds and the pyramid
+    """Unscale the solver's solution into out_forces (N * 12,), projected onto the bounds and the pyramid
     exactly (as :func:`project_to_cone`); returns the duals (N, 4, 5) in force units."""
     n_steps = contacts.shape[0]
     out_forces[:] = 0.0
@@ -410,10 +372,10 @@ def friction_matrix(n_forces: int, mu: float) -> sp.csc_matrix:
 
 @njit(cache=True)
 def _scaled_qp(P, q, fz_min, fz_max):
-    """Per-force scaling u = d z of the QP, in OSQP's input form.
+    """Per-force scaling u = d z of the QP.
 
-    Returns d (n,), the upper triangle of D P D in CSC order (n (n + 1) / 2,), D q (n,), and the
-    lower and upper bounds (5n/3,) of :func:`friction_matrix`'s rows in z (-OSQP_INFTY: none).
+    Returns d (n,), D P D (n, n), D q (n,), and the lower and upper bounds (5n/3,) of
+    :func:`friction_matrix`'s rows in z (-NO_BOUND: none).
     """
     n = q.size
     n_forces = n // 3
@@ -421,16 +383,14 @@ def _scaled_qp(P, q, fz_min, fz_max):
     for f in range(n_forces):
         mean_diag = (P[3 * f, 3 * f] + P[3 * f + 1, 3 * f + 1] + P[3 * f + 2, 3 * f + 2]) / 3.0
         d[3 * f] = d[3 * f + 1] = d[3 * f + 2] = 1.0 / np.sqrt(mean_diag)
-    p_upper = np.empty(n * (n + 1) // 2)
-    k = 0
-    for col in range(n):
-        for row in range(col + 1):
-            p_upper[k] = P[row, col] * d[row] * d[col]
-            k += 1
+    p_scaled = np.empty((n, n))
+    for row in range(n):
+        for col in range(n):
+            p_scaled[row, col] = P[row, col] * d[row] * d[col]
     q_scaled = q * d
-    lower = np.full(5 * n_forces, -OSQP_INFTY)
+    lower = np.full(5 * n_forces, -NO_BOUND)
     upper = np.zeros(5 * n_forces)
     for f in range(n_forces):
         lower[5 * f + 4] = fz_min / d[3 * f]
         upper[5 * f + 4] = fz_max / d[3 * f]
-    return d, p_upper, q_scaled, lower, upper
+    return d, p_scaled, q_scaled, lower, upper

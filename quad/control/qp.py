@@ -1,0 +1,205 @@
+"""The MPC's QP solver behind one small interface: DAQP (dense, exact) or OSQP (ADMM).
+
+Both solve the scaled condensed QP of :mod:`quad.control.mpc`:
+
+    min_z 1/2 z' P z + q' z   s.t.  lower <= A z <= upper,   A = rows(n)
+
+with n variables (three per stance force) and A (m, n) the constant constraint rows for that size,
+given by the caller (the MPC's friction pyramid, five rows per force); "no bound" is +-NO_BOUND.
+A solve takes the dense P (n, n), q (n,), the bounds (m,) and a warm start (x (n,), y (m,)); it returns a :class:`QpResult` whose y
+follows OSQP's sign convention (> 0: upper bound active, < 0: lower bound active, 0: inactive),
+which DAQP's multipliers share. The MPC shifts (x, y) by one step for the next solve.
+
+* :class:`DaqpSolver` (dual active set, exact to rounding): first the unconstrained optimum by
+  Cholesky, kept when it meets every row (most of the MPC's QPs); else DAQP's public ``daqp.solve``,
+  warm-started with the active set read off the signs of y. Deterministic: no time-based decisions.
+* :class:`OsqpSolver` (today's solver, ``mpc.qp_solver: osqp``): one workspace per size, updated
+  through OSQP's extension (``solver._solver``) when OSQP is the version that was checked
+  (:data:`OSQP_DIRECT_VERSION`), through the public ``update``/``solve`` otherwise.
+
+The private calls of either package live in this module only; ``direct=False`` forces the
+public API (the tests check both give the same bits).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from typing import Protocol
+
+import daqp
+import numpy as np
+import osqp
+import scipy.sparse as sp
+from numba import njit
+
+from quad.config import DaqpConfig, MpcConfig, OsqpConfig
+
+Rows = Callable[[int], np.ndarray]   # n variables -> the dense constraint rows (m, n) of a QP of that size
+OSQP_DIRECT_VERSION = "1.1.3"   # the version whose extension calls were checked against its public wrapper
+OSQP_INFTY = osqp.constant("OSQP_INFTY")
+NO_BOUND = OSQP_INFTY           # a bound at +-NO_BOUND is none (within DAQP's infinity too)
+OSQP_OK = ("solved", "solved inaccurate")
+DAQP_STATUS = {1: "solved", 2: "solved (soft)", -1: "primal infeasible", -2: "cycling", -3: "unbounded",
+               -4: "iteration limit", -5: "nonconvex", -6: "overdetermined initial active set"}
+DAQP_OK = (1, 2)                # optimal, soft optimal
+DAQP_OVERDETERMINED = -6        # the initial (warm-start) active set is linearly dependent
+_ACTIVE, _LOWER = 1, 2          # DAQP's constraint-state bits (sense)
+
+
+@dataclasses.dataclass(frozen=True)
+class QpResult:
+    """One QP solve. x (n,) primal, y (m,) row multipliers (OSQP signs); both valid until the next
+    solve of the same solver. ok: x is the solution to the solver's accuracy."""
+
+    status: str
+    ok: bool
+    iterations: int
+    x: np.ndarray
+    y: np.ndarray
+
+
+class QpSolver(Protocol):
+    """Solves the MPC's scaled QP (module docstring); keeps whatever workspaces it needs."""
+
+    def solve(self, P: np.ndarray, q: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+              x_warm: np.ndarray, y_warm: np.ndarray) -> QpResult: ...
+
+
+def make_solver(cfg: MpcConfig, rows: Rows, *, direct: bool = True) -> QpSolver:
+    """The solver named by ``cfg.qp_solver``, with its tolerances from params, for the rows ``rows``."""
+    if cfg.qp_solver == "daqp":
+        return DaqpSolver(cfg.daqp, rows)
+    if cfg.qp_solver == "osqp":
+        return OsqpSolver(cfg.osqp, rows, direct=direct)
+    raise ValueError(f"mpc.qp_solver: expected daqp or osqp, got {cfg.qp_solver!r}")
+
+
+class DaqpSolver:
+    """DAQP through its public ``daqp.solve``, after an exact unconstrained step (module docstring).
+
+    ``unconstrained_first``: z = -P^-1 q by Cholesky (:func:`unconstrained_step`); when it meets every
+    row to ``primal_tol`` it is the optimum (all multipliers zero) and DAQP is not called. Otherwise
+    DAQP solves the QP, warm-started (``warm``) with the active set read off the signs of y_warm; an
+    initial set it rejects as linearly dependent (exit -6) is retried cold, counted in ``cold_retries``.
+    (``daqp.Model``'s update recomputes the whole constraint factorisation, ~0.37 ms at n = 90, while
+    one-shot ``daqp.solve`` forms it only once a row is active: bench/bench_qp.py.)
+    """
+
+    def __init__(self, cfg: DaqpConfig, rows: Rows, *, warm: bool = True, unconstrained_first: bool = True):
+        self.cfg, self.rows, self.warm, self.unconstrained_first = cfg, rows, warm, unconstrained_first
+        self._rows: dict[int, np.ndarray] = {}
+        self.cold_retries = 0
+
+    def solve(self, P, q, lower, upper, x_warm, y_warm) -> QpResult:
+        n, c = q.size, self.cfg
+        A = self._rows.get(n)
+        if A is None:
+            A = self._rows[n] = np.ascontiguousarray(self.rows(n), dtype=float)
+        if self.unconstrained_first:
+            z = unconstrained_step(P, q)
+            if z is not None and _feasible(A, z, lower, upper, c.primal_tol):
+                return QpResult(status="solved", ok=True, iterations=0, x=z, y=np.zeros(lower.size))
+        sense = np.zeros(lower.size, dtype=np.int32)
+        if self.warm:
+            sense[y_warm > 0.0] = _ACTIVE
+            sense[y_warm < 0.0] = _ACTIVE | _LOWER
+        settings = dict(primal_tol=c.primal_tol, dual_tol=c.dual_tol, iter_limit=c.iter_limit)
+        x, _, exitflag, info = daqp.solve(P, q, A, upper, lower, sense, **settings)
+        if exitflag == DAQP_OVERDETERMINED and self.warm:
+            self.cold_retries += 1
+            x, _, exitflag, info = daqp.solve(P, q, A, upper, lower, **settings)
+        return QpResult(status=DAQP_STATUS.get(exitflag, f"daqp exit {exitflag}"), ok=exitflag in DAQP_OK,
+                        iterations=int(info["iterations"]), x=np.asarray(x), y=np.asarray(info["lam"]))
+
+
+def unconstrained_step(P: np.ndarray, q: np.ndarray) -> np.ndarray | None:
+    """argmin 1/2 z'Pz + q'z = -P^-1 q (n,) for P (n, n) symmetric positive definite; None if it is not."""
+    try:
+        return _cholesky_solve(P, q)
+    except np.linalg.LinAlgError:
+        return None
+
+
+@njit(cache=True)
+def _cholesky_solve(P, q):
+    """-P^-1 q by P = L L' (LAPACK) and two triangular substitutions."""
+    L = np.linalg.cholesky(P)
+    n = q.size
+    w = np.empty(n)
+    for i in range(n):
+        acc = -q[i]
+        for k in range(i):
+            acc -= L[i, k] * w[k]
+        w[i] = acc / L[i, i]
+    z = np.empty(n)
+    for i in range(n - 1, -1, -1):
+        acc = w[i]
+        for k in range(i + 1, n):
+            acc -= L[k, i] * z[k]
+        z[i] = acc / L[i, i]
+    return z
+
+
+@njit(cache=True)
+def _feasible(A, z, lower, upper, tol):
+    """Whether lower - tol <= A z <= upper + tol, row by row, A (m, n) dense."""
+    for r in range(A.shape[0]):
+        acc = 0.0
+        for k in range(A.shape[1]):
+            acc += A[r, k] * z[k]
+        if acc > upper[r] + tol or acc < lower[r] - tol:
+            return False
+    return True
+
+
+class OsqpSolver:
+    """OSQP with one workspace per problem size, updated with the upper triangle of P and warm-started
+    with (x, y). Its adaptive rho is tied to a fixed iteration interval, so solves are deterministic."""
+
+    def __init__(self, cfg: OsqpConfig, rows: Rows, *, direct: bool = True):
+        self.cfg, self.rows = cfg, rows
+        self.direct = direct and osqp.__version__ == OSQP_DIRECT_VERSION
+        self._solvers: dict[int, osqp.OSQP] = {}
+        self._upper_index: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+    def solve(self, P, q, lower, upper, x_warm, y_warm) -> QpResult:
+        n = q.size
+        if n not in self._upper_index:   # (row, col) of the upper triangle in CSC order
+            rows, cols = np.triu_indices(n)
+            order = np.lexsort((rows, cols))   # by column, then by row
+            self._upper_index[n] = (rows[order], cols[order])
+        r, c = self._upper_index[n]
+        p_upper = np.ascontiguousarray(P[r, c])
+        lower = np.maximum(lower, -OSQP_INFTY)
+        solver = self._solvers.get(n)
+        if solver is None:
+            solver = self._setup(n, p_upper, q, lower, upper)
+        elif self.direct:
+            solver._solver.update_data_vec(q=q, l=lower, u=upper)
+            solver._solver.update_data_mat(P_x=p_upper, P_i=None, A_x=None, A_i=None)
+        else:
+            solver.update(Px=p_upper, q=q, l=lower, u=upper)
+        solver.warm_start(x=x_warm, y=y_warm)
+        if self.direct:
+            ext = solver._solver
+            ext.solve()
+            status, iterations, x, y = ext.info.status, int(ext.info.iter), ext.solution.x, ext.solution.y
+        else:
+            res = solver.solve(raise_error=False)
+            status, iterations, x, y = res.info.status, int(res.info.iter), res.x, res.y
+        ok = status in OSQP_OK and bool(np.all(np.isfinite(x)))
+        return QpResult(status=status, ok=ok, iterations=iterations, x=x, y=y)
+
+    def _setup(self, n, p_upper, q, lower, upper) -> osqp.OSQP:
+        pattern = sp.triu(sp.csc_matrix(np.ones((n, n))), format="csc")
+        pattern.data[:] = p_upper
+        o = self.cfg
+        solver = osqp.OSQP()
+        solver.setup(P=pattern, q=q, A=sp.csc_matrix(self.rows(n)), l=lower, u=upper,
+                     verbose=False, eps_abs=o.eps_abs, eps_rel=o.eps_rel, rho=o.rho, max_iter=o.max_iter,
+                     polishing=False, warm_starting=True, adaptive_rho=True,
+                     adaptive_rho_interval=o.adaptive_rho_interval, scaling=o.scaling,
+                     check_termination=o.check_termination)
+        self._solvers[n] = solver
+        return solver
