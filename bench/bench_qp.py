@@ -288,11 +288,12 @@ def main() -> None:
     for name, s in solvers.items():
         results[name] = run_solver(s, built, refs)
     base = results["osqp (today: eps 1e-3, warm)"]["median"]
-    print(f"\n{'solver':32s} {'median ms':>9s} {'p90 ms':>7s} {'mean ms':>7s} {'x osqp':>6s} {'iters':>5s} {'fails':>5s} "
-          f"{'rel gap min..max':>21s} {'viol N':>8s} {'same AS':>7s}")
+    print(f"\n{'solver':32s} {'median ms':>9s} {'p90 ms':>7s} {'mean ms':>7s} {'x osqp':>6s} {'iters':>5s} "
+          f"{'fails':>5s} {'rel gap min..max':>21s} {'viol N':>8s} {'same AS':>7s}")
     for name, r in results.items():
-        print(f"{name:32s} {r['median']:9.4f} {r['p90']:7.4f} {r['mean']:7.4f} {r['median'] / base:6.2f} {r['iters']:5.0f} "
-              f"{r['fails']:5d} {r['gap_min']:10.1e}..{r['gap_max']:9.1e} {r['viol']:8.1e} {r['active']:7.1%}")
+        print(f"{name:32s} {r['median']:9.4f} {r['p90']:7.4f} {r['mean']:7.4f} {r['median'] / base:6.2f} "
+              f"{r['iters']:5.0f} {r['fails']:5d} {r['gap_min']:10.1e}..{r['gap_max']:9.1e} {r['viol']:8.1e} "
+              f"{r['active']:7.1%}")
     t_daqp, t_osqp = mpc_timing(params, seqs, "daqp"), mpc_timing(params, seqs, "osqp")
     tick = physics_tick_ms(params)
     print(f"\nConvexMpc.solve (build + solve) median at horizon {params.mpc.horizon_steps}: daqp {t_daqp:.3f} ms, "

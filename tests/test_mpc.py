@@ -8,6 +8,7 @@ import scipy.sparse as sp
 from quad.control import srbd
 from quad.control.gait import Gait
 from quad.control.mpc import ConvexMpc, condense, condense_reference
+from quad.control.qp import make_solver
 
 INERTIA = np.diag([0.19, 0.49, 0.53])
 FEET = np.array([[0.19, 0.14, 0.0], [0.19, -0.14, 0.0], [-0.19, 0.14, 0.0], [-0.19, -0.14, 0.0]])
@@ -26,10 +27,10 @@ def _problem(rng, n_steps, all_random_contacts=True):
                 q_diag=rng.uniform(0.1, 100, 12))
 
 
-def _strict(params):
-    """MPC config solved to high accuracy (for comparisons with a reference)."""
+def _strict(params, qp_solver="osqp"):
+    """MPC config solved to high accuracy (for comparisons with a reference): OSQP at 1e-9, or DAQP."""
     o = dataclasses.replace(params.mpc.osqp, eps_abs=1e-9, eps_rel=1e-9, max_iter=200000)
-    return dataclasses.replace(params.mpc, osqp=o)
+    return dataclasses.replace(params.mpc, osqp=o, qp_solver=qp_solver)
 
 
 @pytest.mark.parametrize("seed", range(6))
@@ -92,11 +93,12 @@ def _sparse_reference_forces(prob, mpc_cfg, mass, inertia):
     return res.x[n * nx:].reshape(n, 4, 3)
 
 
+@pytest.mark.parametrize("qp_solver", ["daqp", "osqp"])
 @pytest.mark.parametrize("seed", range(4))
-def test_condensed_solution_matches_sparse_formulation(params, seed):
+def test_condensed_solution_matches_sparse_formulation(params, seed, qp_solver):
     rng = np.random.default_rng(100 + seed)
     prob = _problem(rng, int(rng.integers(3, 8)))
-    cfg = _strict(params)
+    cfg = _strict(params, qp_solver)
     mpc = ConvexMpc(params.robot, cfg)
     sol = mpc.solve(**prob)
     assert sol.ok
@@ -104,11 +106,12 @@ def test_condensed_solution_matches_sparse_formulation(params, seed):
     np.testing.assert_allclose(sol.forces_W, ref, atol=1e-3 * max(1.0, np.abs(ref).max()))
 
 
-def test_solution_respects_cone_bounds_and_swing(params):
-    """Closed-loop-like problems at the default (loose) accuracy."""
+@pytest.mark.parametrize("qp_solver", ["daqp", "osqp"])
+def test_solution_respects_cone_bounds_and_swing(params, qp_solver):
+    """Closed-loop-like problems at the default accuracy (OSQP's is loose)."""
     rng = np.random.default_rng(7)
     gait = Gait.from_config(params.gait, params.ticks_per_mpc)
-    mpc = ConvexMpc(params.robot, params.mpc)
+    mpc = ConvexMpc(params.robot, dataclasses.replace(params.mpc, qp_solver=qp_solver))
     mu, fz_max = params.mpc.friction_coefficient, params.mpc.force_z_max_N
     for i in range(40):
         prob = _problem(rng, params.mpc.horizon_steps, all_random_contacts=False)
@@ -126,16 +129,17 @@ def test_solution_respects_cone_bounds_and_swing(params):
 
 
 def test_failed_solve_keeps_previous_forces_and_counts(params):
+    """OSQP stopped after one iteration (DAQP's infeasible case: tests/test_qp.py)."""
     rng = np.random.default_rng(9)
     prob = _problem(rng, params.mpc.horizon_steps, all_random_contacts=False)
     prob["contacts"] = np.ones((params.mpc.horizon_steps, 4), dtype=bool)
-    mpc = ConvexMpc(params.robot, params.mpc)
+    cfg = dataclasses.replace(params.mpc, qp_solver="osqp")
+    mpc = ConvexMpc(params.robot, cfg)
     good = mpc.solve(**prob)
     assert good.ok and mpc.failures == 0
-    starved = dataclasses.replace(params.mpc, osqp=dataclasses.replace(params.mpc.osqp, max_iter=1,
-                                                                         check_termination=1))
+    starved = dataclasses.replace(cfg, osqp=dataclasses.replace(params.mpc.osqp, max_iter=1, check_termination=1))
     mpc.cfg = starved
-    mpc._solvers.clear()
+    mpc.qp = make_solver(starved, mpc._rows)
     prob["x0"] = prob["x0"] + 0.05
     bad = mpc.solve(**prob)
     assert not bad.ok and mpc.failures == 1
@@ -171,16 +175,17 @@ def test_compiled_warm_start_and_unscaling_match_numpy():
         np.testing.assert_array_equal(duals, expected_duals)
 
 
-def test_direct_osqp_calls_equal_the_public_wrapper(params, monkeypatch):
-    """mpc.osqp_update / osqp_solve (straight to the extension) give the same solves, bit for bit,
-    as OSQP.update / OSQP.solve, along a gait's sequence of problems that reuses the workspaces
-    (the update path), a failed solve included."""
-    from quad.control import mpc as mpc_module
+def test_direct_osqp_calls_equal_the_public_wrapper(params):
+    """OsqpSolver straight to OSQP's extension (the pinned version) gives the same solves, bit for bit,
+    as its public update / solve (direct=False), along a gait's sequence of problems that reuses the
+    workspaces (the update path), a failed solve included."""
+    cfg = dataclasses.replace(params.mpc, qp_solver="osqp")
 
-    def run():
+    def run(direct):
         rng = np.random.default_rng(11)
         gait = Gait.from_config(params.gait, params.ticks_per_mpc)
-        mpc = ConvexMpc(params.robot, params.mpc)
+        mpc = ConvexMpc(params.robot, cfg, direct=direct)
+        assert mpc.qp.direct == direct
         out = []
         for i in range(30):
             prob = _problem(rng, params.mpc.horizon_steps, all_random_contacts=False)
@@ -191,17 +196,6 @@ def test_direct_osqp_calls_equal_the_public_wrapper(params, monkeypatch):
             out.append((sol.forces_W.tobytes(), sol.status, sol.iterations))
         return out, mpc.failures
 
-    direct = run()
-
-    def public_update(solver, p_upper_csc, q, lower, upper):
-        solver.update(Px=p_upper_csc, q=q, l=lower, u=upper)
-
-    def public_solve(solver):
-        result = solver.solve(raise_error=False)
-        return result.info.status, int(result.info.iter), result.x, result.y
-
-    monkeypatch.setattr(mpc_module, "osqp_update", public_update)
-    monkeypatch.setattr(mpc_module, "osqp_solve", public_solve)
-    public = run()
+    direct = run(True)
     assert direct[1] == 1
-    assert direct == public
+    assert direct == run(False)

@@ -6,9 +6,10 @@ Both solve the scaled condensed QP of :mod:`quad.control.mpc`:
 
 with n variables (three per stance force) and A (m, n) the constant constraint rows for that size,
 given by the caller (the MPC's friction pyramid, five rows per force); "no bound" is +-NO_BOUND.
-A solve takes the dense P (n, n), q (n,), the bounds (m,) and a warm start (x (n,), y (m,)); it returns a :class:`QpResult` whose y
-follows OSQP's sign convention (> 0: upper bound active, < 0: lower bound active, 0: inactive),
-which DAQP's multipliers share. The MPC shifts (x, y) by one step for the next solve.
+A solve takes the dense P (n, n), q (n,), the bounds (m,) and a warm start (x (n,), y (m,)); it
+returns a :class:`QpResult` whose y follows OSQP's sign convention (> 0: upper bound active,
+< 0: lower bound active, 0: inactive), which DAQP's multipliers share.
+The MPC shifts (x, y) by one step for the next solve.
 
 * :class:`DaqpSolver` (dual active set, exact to rounding): first the unconstrained optimum by
   Cholesky, kept when it meets every row (most of the MPC's QPs); else DAQP's public ``daqp.solve``,
@@ -17,8 +18,8 @@ which DAQP's multipliers share. The MPC shifts (x, y) by one step for the next s
   through OSQP's extension (``solver._solver``) when OSQP is the version that was checked
   (:data:`OSQP_DIRECT_VERSION`), through the public ``update``/``solve`` otherwise.
 
-The private calls of either package live in this module only; ``direct=False`` forces the
-public API (the tests check both give the same bits).
+The only private calls (OSQP's extension) live in this module; ``direct=False`` forces the
+public API (the tests check both give the same bits). DAQP is called through its public API only.
 """
 
 from __future__ import annotations
@@ -82,6 +83,7 @@ class DaqpSolver:
     row to ``primal_tol`` it is the optimum (all multipliers zero) and DAQP is not called. Otherwise
     DAQP solves the QP, warm-started (``warm``) with the active set read off the signs of y_warm; an
     initial set it rejects as linearly dependent (exit -6) is retried cold, counted in ``cold_retries``.
+    Bounds with lower > upper are reported infeasible without a solve (DAQP does not check them).
     (``daqp.Model``'s update recomputes the whole constraint factorisation, ~0.37 ms at n = 90, while
     one-shot ``daqp.solve`` forms it only once a row is active: bench/bench_qp.py.)
     """
@@ -96,6 +98,9 @@ class DaqpSolver:
         A = self._rows.get(n)
         if A is None:
             A = self._rows[n] = np.ascontiguousarray(self.rows(n), dtype=float)
+        if np.any(lower > upper):   # DAQP does not check this itself
+            return QpResult(status="primal infeasible", ok=False, iterations=0, x=np.full(n, np.nan),
+                            y=np.zeros(lower.size))
         if self.unconstrained_first:
             z = unconstrained_step(P, q)
             if z is not None and _feasible(A, z, lower, upper, c.primal_tol):
@@ -148,7 +153,7 @@ def _feasible(A, z, lower, upper, tol):
         acc = 0.0
         for k in range(A.shape[1]):
             acc += A[r, k] * z[k]
-        if acc > upper[r] + tol or acc < lower[r] - tol:
+        if not (acc <= upper[r] + tol and acc >= lower[r] - tol):   # NaN fails too
             return False
     return True
 
