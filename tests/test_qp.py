@@ -163,5 +163,5 @@ def test_make_solver_follows_params(params):
 
     assert isinstance(make_solver(params.mpc, rows), DaqpSolver)
     assert isinstance(make_solver(dataclasses.replace(params.mpc, qp_solver="osqp"), rows), OsqpSolver)
-    with pytest.raises(ValueError, match="mpc.qp_solver"):
+    with pytest.raises(ValueError, match=r"mpc\.qp_solver"):
         make_solver(dataclasses.replace(params.mpc, qp_solver="nope"), rows)
