@@ -61,6 +61,7 @@ stages:
       - mpc.daqp.primal_tol
       - mpc.daqp.dual_tol
       - mpc.daqp.iter_limit
+      - mpc.daqp.row_rounds
       - mpc.osqp.eps_abs
       - mpc.osqp.eps_rel
       - mpc.osqp.rho
@@ -144,6 +145,7 @@ stages:
       - mpc.daqp.primal_tol
       - mpc.daqp.dual_tol
       - mpc.daqp.iter_limit
+      - mpc.daqp.row_rounds
       - mpc.osqp.eps_abs
       - mpc.osqp.eps_rel
       - mpc.osqp.rho
@@ -332,6 +334,7 @@ stages:
       - mpc.daqp.primal_tol
       - mpc.daqp.dual_tol
       - mpc.daqp.iter_limit
+      - mpc.daqp.row_rounds
       - mpc.osqp.eps_abs
       - mpc.osqp.eps_rel
       - mpc.osqp.rho

@@ -60,6 +60,7 @@ mpc:
     primal_tol: 1.0e-6
     dual_tol: 1.0e-12
     iter_limit: 1000
+    row_rounds: 4                   # solves on the violated rows (growing) before one on all rows (qp.py)
   osqp:
     eps_abs: 1.0e-3
     eps_rel: 1.0e-3

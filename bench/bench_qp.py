@@ -275,8 +275,9 @@ def main() -> None:
 
     solvers = {
         "osqp (today: eps 1e-3, warm)": Wrapped(OsqpSolver(o, rows_of)),
-        "daqp: unconstrained step, warm": Wrapped(DaqpSolver(dq, rows_of)),
-        "daqp: unconstrained step, cold": Wrapped(DaqpSolver(dq, rows_of, warm=False)),
+        f"daqp: row rounds {dq.row_rounds}, warm": Wrapped(DaqpSolver(dq, rows_of)),
+        f"daqp: row rounds {dq.row_rounds}, cold": Wrapped(DaqpSolver(dq, rows_of, warm=False)),
+        "daqp: unconstrained step, warm": Wrapped(DaqpSolver(dataclasses.replace(dq, row_rounds=0), rows_of)),
         "daqp.solve only, warm": Wrapped(DaqpSolver(dq, rows_of, unconstrained_first=False)),
         "daqp.solve only, cold": Wrapped(DaqpSolver(dq, rows_of, warm=False, unconstrained_first=False)),
         "daqp.Model update, warm": DaqpModel(dq),

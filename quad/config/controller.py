@@ -97,6 +97,7 @@ class DaqpConfig:
     primal_tol: float = param("-", 1e-12, 1e-2, "DAQP's primal feasibility tolerance (scaled QP)")
     dual_tol: float = param("-", 1e-15, 1e-2, "DAQP's dual feasibility tolerance")
     iter_limit: int = param("iterations", 1, 100000, "active-set changes before a solve counts as failed")
+    row_rounds: int = param("-", 0, 1000, "DAQP solves on a growing subset of the rows before all of them")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -81,7 +81,10 @@ class DaqpSolver:
 
     ``unconstrained_first``: z = -P^-1 q by Cholesky (:func:`unconstrained_step`); when it meets every
     row to ``primal_tol`` it is the optimum (all multipliers zero) and DAQP is not called. Otherwise
-    DAQP solves the QP, warm-started (``warm``) with the active set read off the signs of y_warm; an
+    DAQP solves the QP on the rows z violates and those of the warm-start active set; rows its solution
+    violates are added and it solves again, at most ``cfg.row_rounds`` times (a relaxation whose optimum
+    meets every row is the optimum), then on every row. DAQP is warm-started (``warm``) with the active
+    set read off the signs of y_warm; an
     initial set it rejects as linearly dependent (exit -6) is retried cold, counted in ``cold_retries``.
     Bounds with lower > upper are reported infeasible without a solve (DAQP does not check them).
     (``daqp.Model``'s update recomputes the whole constraint factorisation, ~0.37 ms at n = 90, while
@@ -94,28 +97,49 @@ class DaqpSolver:
         self.cold_retries = 0
 
     def solve(self, P, q, lower, upper, x_warm, y_warm) -> QpResult:
-        n, c = q.size, self.cfg
+        n, m, c = q.size, lower.size, self.cfg
         A = self._rows.get(n)
         if A is None:
             A = self._rows[n] = np.ascontiguousarray(self.rows(n), dtype=float)
         if np.any(lower > upper):   # DAQP does not check this itself
             return QpResult(status="primal infeasible", ok=False, iterations=0, x=np.full(n, np.nan),
-                            y=np.zeros(lower.size))
-        if self.unconstrained_first:
-            z = unconstrained_step(P, q)
-            if z is not None and _feasible(A, z, lower, upper, c.primal_tol):
-                return QpResult(status="solved", ok=True, iterations=0, x=z, y=np.zeros(lower.size))
-        sense = np.zeros(lower.size, dtype=np.int32)
+                            y=np.zeros(m))
+        sense = np.zeros(m, dtype=np.int32)
         if self.warm:
             sense[y_warm > 0.0] = _ACTIVE
             sense[y_warm < 0.0] = _ACTIVE | _LOWER
         settings = dict(primal_tol=c.primal_tol, dual_tol=c.dual_tol, iter_limit=c.iter_limit)
+        iterations = 0
+        if self.unconstrained_first:
+            z = unconstrained_step(P, q)
+            if z is not None:
+                work = _violated(A, z, lower, upper, c.primal_tol)
+                if not work.any():
+                    return QpResult(status="solved", ok=True, iterations=0, x=z, y=np.zeros(m))
+                work |= sense != 0
+                for _ in range(c.row_rounds):   # DAQP on the rows that matter so far, until none else is violated
+                    rows = np.flatnonzero(work)
+                    x, exitflag, info = self._daqp(P, q, A[rows], upper[rows], lower[rows], sense[rows], settings)
+                    iterations += int(info["iterations"])
+                    if exitflag not in DAQP_OK:
+                        break
+                    more = _violated(A, x, lower, upper, c.primal_tol) & ~work
+                    if not more.any():
+                        y = np.zeros(m)
+                        y[rows] = info["lam"]
+                        return QpResult(status=DAQP_STATUS[exitflag], ok=True, iterations=iterations, x=x, y=y)
+                    work |= more
+        x, exitflag, info = self._daqp(P, q, A, upper, lower, sense, settings)
+        return QpResult(status=DAQP_STATUS.get(exitflag, f"daqp exit {exitflag}"), ok=exitflag in DAQP_OK,
+                        iterations=iterations + int(info["iterations"]), x=x, y=np.asarray(info["lam"]))
+
+    def _daqp(self, P, q, A, upper, lower, sense, settings):
+        """daqp.solve with the warm-start active set ``sense``, retried cold if DAQP rejects it."""
         x, _, exitflag, info = daqp.solve(P, q, A, upper, lower, sense, **settings)
-        if exitflag == DAQP_OVERDETERMINED and self.warm:
+        if exitflag == DAQP_OVERDETERMINED and np.any(sense):
             self.cold_retries += 1
             x, _, exitflag, info = daqp.solve(P, q, A, upper, lower, **settings)
-        return QpResult(status=DAQP_STATUS.get(exitflag, f"daqp exit {exitflag}"), ok=exitflag in DAQP_OK,
-                        iterations=int(info["iterations"]), x=np.asarray(x), y=np.asarray(info["lam"]))
+        return np.asarray(x), exitflag, info
 
 
 def unconstrained_step(P: np.ndarray, q: np.ndarray) -> np.ndarray | None:
@@ -147,15 +171,15 @@ def _cholesky_solve(P, q):
 
 
 @njit(cache=True)
-def _feasible(A, z, lower, upper, tol):
-    """Whether lower - tol <= A z <= upper + tol, row by row, A (m, n) dense."""
+def _violated(A, z, lower, upper, tol):
+    """Rows (m,) bool where A z leaves [lower - tol, upper + tol], A (m, n) dense (NaN counts as violated)."""
+    out = np.zeros(A.shape[0], dtype=np.bool_)
     for r in range(A.shape[0]):
         acc = 0.0
         for k in range(A.shape[1]):
             acc += A[r, k] * z[k]
-        if not (acc <= upper[r] + tol and acc >= lower[r] - tol):   # NaN fails too
-            return False
-    return True
+        out[r] = not (acc <= upper[r] + tol and acc >= lower[r] - tol)
+    return out
 
 
 class OsqpSolver:
