@@ -115,11 +115,14 @@ def test_daqp_matches_tight_osqp_on_captured_problems(params, captured):
 
 
 def test_unconstrained_step_warm_and_cold_give_the_same_solution(params, captured):
-    """DaqpSolver's paths: unconstrained step + warm DAQP, DAQP alone (warm and cold): one optimum."""
+    """DaqpSolver's paths: unconstrained step + DAQP on growing row subsets (the default), + DAQP on every
+    row, DAQP alone (warm and cold): one optimum."""
     def rows(n):
         return friction_matrix(n // 3, params.mpc.friction_coefficient).toarray()
 
-    paths = [DaqpSolver(params.mpc.daqp, rows), DaqpSolver(params.mpc.daqp, rows, unconstrained_first=False),
+    assert params.mpc.daqp.row_rounds > 0
+    paths = [DaqpSolver(params.mpc.daqp, rows), DaqpSolver(dataclasses.replace(params.mpc.daqp, row_rounds=0), rows),
+             DaqpSolver(params.mpc.daqp, rows, unconstrained_first=False),
              DaqpSolver(params.mpc.daqp, rows, warm=False, unconstrained_first=False)]
     y_prev = None
     for prob in captured:

@@ -12,8 +12,9 @@ returns a :class:`QpResult` whose y follows OSQP's sign convention (> 0: upper b
 The MPC shifts (x, y) by one step for the next solve.
 
 * :class:`DaqpSolver` (dual active set, exact to rounding): first the unconstrained optimum by
-  Cholesky, kept when it meets every row (most of the MPC's QPs); else DAQP's public ``daqp.solve``,
-  warm-started with the active set read off the signs of y. Deterministic: no time-based decisions.
+  Cholesky, kept when it meets every row (most of the MPC's QPs); else DAQP's public ``daqp.solve``
+  on the rows that matter (growing until none else is violated), warm-started with the active set
+  read off the signs of y. Deterministic: no time-based decisions.
 * :class:`OsqpSolver` (today's solver, ``mpc.qp_solver: osqp``): one workspace per size, updated
   through OSQP's extension (``solver._solver``) when OSQP is the version that was checked
   (:data:`OSQP_DIRECT_VERSION`), through the public ``update``/``solve`` otherwise.
