@@ -282,12 +282,12 @@ def main() -> None:
         "daqp.solve only, cold": Wrapped(DaqpSolver(dq, rows_of, warm=False, unconstrained_first=False)),
         "daqp.Model update, warm": DaqpModel(dq),
         "proxqp dense eps 1e-6 (warm)": ProxQp(1e-6, True),
-        "proxqp dense eps 1e-6 (cold)": ProxQp(1e-6, False),
         "piqp dense eps 1e-6": Piqp(1e-6),
     }
     results = {}
     for name, s in solvers.items():
         results[name] = run_solver(s, built, refs)
+        print(f"  {name}: done", flush=True)
     base = results["osqp (today: eps 1e-3, warm)"]["median"]
     print(f"\n{'solver':32s} {'median ms':>9s} {'p90 ms':>7s} {'mean ms':>7s} {'x osqp':>6s} {'iters':>5s} "
           f"{'fails':>5s} {'rel gap min..max':>21s} {'viol N':>8s} {'same AS':>7s}")
