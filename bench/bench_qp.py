@@ -11,7 +11,8 @@
    (mpc._warm_start), as in the controller. Timed: the solver call alone (update + warm start + solve).
 3. Accuracy against a tight reference (OSQP, eps 1e-10, polished, cold): objective gap relative to
    |J_ref|, worst constraint violation in N (friction rows and f_z bounds, unscaled), and the share of
-   QPs whose active set (rows with slack below 1e-6 N) equals the reference's.
+   QPs whose active set (rows with slack below 1e-6 N) equals the reference's. "AS>0 ms": median time
+   over the QPs whose reference active set is not empty.
 4. MPC build + solve through ConvexMpc (mpc.solve, as the controller calls it) for DAQP and OSQP, and
    open-loop physics ticks of the same run (the issue's target: build + solve <= 0.15 ms or <= 6 ticks).
 
@@ -47,9 +48,10 @@ def capture(params, n_rollouts: int, path: str) -> list[list[dict]]:
     """The inputs of every MPC solve of the rollouts, per rollout, in order (cached in ``path``)."""
     tag = f"{n_rollouts}-{params.collect.seed}-{params.mpc.horizon_steps}"
     if os.path.exists(path):
-        data = np.load(path)
+        with np.load(path) as npz:
+            data = {k: npz[k] for k in npz.files}   # each npz[k] decompresses its array: read once
         if str(data["tag"]) == tag:
-            return [[{k: data[f"{k}"][i] for k in KEYS} for i in np.flatnonzero(data["rollout"] == r)]
+            return [[{k: data[k][i] for k in KEYS} for i in np.flatnonzero(data["rollout"] == r)]
                     for r in range(int(data["rollout"].max()) + 1)]
     seqs: list[list[dict]] = []
     original = ConvexMpc.solve
@@ -201,7 +203,7 @@ def measures(b: Built, z: np.ndarray) -> tuple[float, float, np.ndarray]:
 
 def run_solver(solver, seqs_built, refs):
     """Solve every sequence in order, warm-started from this solver's shifted previous solution."""
-    times, gaps, viols, same_as, fails, iters = [], [], [], 0, 0, []
+    times, gaps, viols, same_as, fails, iters, constrained = [], [], [], 0, 0, [], []
     i = 0
     for seq in seqs_built:
         n_steps = seq[0].contacts.shape[0]
@@ -213,6 +215,7 @@ def run_solver(solver, seqs_built, refs):
             times.append(time.perf_counter() - start)
             iters.append(it)
             j_ref, _, act_ref = refs[i]
+            constrained.append(bool(act_ref.any()))
             i += 1
             if not ok or not np.all(np.isfinite(z)):
                 fails += 1
@@ -227,7 +230,8 @@ def run_solver(solver, seqs_built, refs):
             last_f = forces.reshape(n_steps, 4, 3)
     t = np.array(times) * 1e3
     g = np.array(gaps)
-    return dict(mean=t.mean(), median=np.median(t), p90=np.percentile(t, 90), iters=np.median(iters), fails=fails,
+    return dict(mean=t.mean(), constrained=np.median(t[np.array(constrained)]), median=np.median(t),
+                p90=np.percentile(t, 90), iters=np.median(iters), fails=fails,
                 gap_max=g.max(initial=0.0), gap_min=g.min(initial=0.0), viol=max(viols, default=0.0),
                 active=same_as / len(times))
 
@@ -289,10 +293,11 @@ def main() -> None:
         results[name] = run_solver(s, built, refs)
         print(f"  {name}: done", flush=True)
     base = results["osqp (today: eps 1e-3, warm)"]["median"]
-    print(f"\n{'solver':32s} {'median ms':>9s} {'p90 ms':>7s} {'mean ms':>7s} {'x osqp':>6s} {'iters':>5s} "
-          f"{'fails':>5s} {'rel gap min..max':>21s} {'viol N':>8s} {'same AS':>7s}")
+    print(f"\n{'solver':32s} {'median ms':>9s} {'p90 ms':>7s} {'mean ms':>7s} {'AS>0 ms':>7s} {'x osqp':>6s} "
+          f"{'iters':>5s} {'fails':>5s} {'rel gap min..max':>21s} {'viol N':>8s} {'same AS':>7s}")
     for name, r in results.items():
-        print(f"{name:32s} {r['median']:9.4f} {r['p90']:7.4f} {r['mean']:7.4f} {r['median'] / base:6.2f} "
+        print(f"{name:32s} {r['median']:9.4f} {r['p90']:7.4f} {r['mean']:7.4f} {r['constrained']:7.4f} "
+              f"{r['median'] / base:6.2f} "
               f"{r['iters']:5.0f} {r['fails']:5d} {r['gap_min']:10.1e}..{r['gap_max']:9.1e} {r['viol']:8.1e} "
               f"{r['active']:7.1%}")
     t_daqp, t_osqp = mpc_timing(params, seqs, "daqp"), mpc_timing(params, seqs, "osqp")
