@@ -74,6 +74,11 @@ stages:
       - mpc.force_z_max_N
       - mpc.r_weight
       - mpc.position_error_clamp_m
+      - mpc.qp_solver
+      - mpc.daqp.primal_tol
+      - mpc.daqp.dual_tol
+      - mpc.daqp.iter_limit
+      - mpc.daqp.row_rounds
       - mpc.osqp.eps_abs
       - mpc.osqp.eps_rel
       - mpc.osqp.rho
@@ -169,6 +174,11 @@ stages:
       - mpc.force_z_max_N
       - mpc.r_weight
       - mpc.position_error_clamp_m
+      - mpc.qp_solver
+      - mpc.daqp.primal_tol
+      - mpc.daqp.dual_tol
+      - mpc.daqp.iter_limit
+      - mpc.daqp.row_rounds
       - mpc.osqp.eps_abs
       - mpc.osqp.eps_rel
       - mpc.osqp.rho
@@ -362,6 +372,11 @@ stages:
       - mpc.force_z_max_N
       - mpc.r_weight
       - mpc.position_error_clamp_m
+      - mpc.qp_solver
+      - mpc.daqp.primal_tol
+      - mpc.daqp.dual_tol
+      - mpc.daqp.iter_limit
+      - mpc.daqp.row_rounds
       - mpc.osqp.eps_abs
       - mpc.osqp.eps_rel
       - mpc.osqp.rho
