@@ -8,7 +8,8 @@ rejected rather than silently completed.
 - ``controller``: the sections that define a rollout (robot, sim, control, gait, swing, stance, mpc,
   recording): what the collect stage depends on;
 - ``study``: the stage sections (controller_report, collect, dataset, train, grid, optimise, validate);
-- ``tree``: :class:`Params` and the checks across sections; ``load``: YAML -> Params.
+- ``tree``: :class:`Params` and the checks across sections; ``load``: YAML -> Params;
+- ``yaml_strict``: the YAML reader (no aliases, no duplicate keys, bounded size and depth, text only).
 """
 
 from quad.config.controller import (

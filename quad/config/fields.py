@@ -14,7 +14,23 @@ LEG_NAMES: tuple[str, ...] = ("FL", "FR", "RL", "RR")
 
 
 class ConfigError(ValueError):
-    """A params file that cannot be used; the message names the field and value."""
+    """A params file (or a command-line value) that cannot be used; the message names the field and value."""
+
+
+SHORT_CHARS = 60
+"""At most this many characters of an offending value appear in a message (a value may be huge)."""
+
+
+def short(value: Any, limit: int = SHORT_CHARS, *, quote: bool = True) -> str:
+    """``repr(value)`` (or ``str`` with quote=False), cut to ``limit`` characters with its full length noted."""
+    try:
+        text = repr(value) if quote else str(value)
+    except (ValueError, RecursionError):               # an int too long for repr, a self-referencing list
+        text = f"<{type(value).__name__}>"
+    text = text.replace("\n", " ")
+    if len(text) <= limit:
+        return text
+    return f"{text[:limit]}... ({len(text)} chars)"
 
 
 def param(unit: str, lo: float | None = None, hi: float | None = None,

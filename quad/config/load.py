@@ -1,8 +1,9 @@
 """Reading params.yaml: parse the YAML and build the typed tree, one clear message per problem.
 
-:func:`load_params` reads a YAML file and builds the tree; any problem (a malformed file, an unknown
-or missing key, a wrong type, a value out of range) raises :class:`ConfigError` with one message
-that names the field by its dotted path and shows the offending value.
+:func:`load_params` reads a YAML file (strictly: quad.config.yaml_strict) and builds the tree; any
+problem (a malformed, binary or oversized file, an alias, a duplicate key, an unknown or missing
+key, a wrong type, a value out of range) raises :class:`ConfigError` with one line that names the
+file and the field by its dotted path and shows at most a short excerpt of the offending value.
 """
 
 from __future__ import annotations
@@ -13,10 +14,9 @@ import typing
 from pathlib import Path
 from typing import Any, Literal, get_args, get_origin
 
-import yaml
-
-from quad.config.fields import STATE_NAMES, ConfigError
+from quad.config.fields import STATE_NAMES, ConfigError, short
 from quad.config.tree import Params, check_cross_fields
+from quad.config.yaml_strict import MAX_BYTES, parse_yaml
 
 # ----------------------------------------------------------------------------- loading
 
@@ -24,15 +24,17 @@ from quad.config.tree import Params, check_cross_fields
 def load_params(path: str | Path) -> Params:
     """Read and validate a params file. Raises ConfigError naming file, field and value."""
     path = Path(path)
+    if path.is_dir():
+        raise ConfigError(f"{path}: is a directory, not a params file")
     try:
-        text = path.read_text()
+        with open(path, "rb") as f:
+            data = f.read(MAX_BYTES + 1)
     except OSError as exc:
         raise ConfigError(f"{path}: cannot read params file ({exc.strerror})") from None
     try:
-        raw = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{path}: malformed YAML: {exc}") from None
-    try:
+        raw = parse_yaml(data)
+        if raw is None:
+            raise ConfigError("empty params file")
         return params_from_dict(raw)
     except ConfigError as exc:
         raise ConfigError(f"{path}: {exc}") from None
@@ -41,7 +43,7 @@ def load_params(path: str | Path) -> Params:
 def params_from_dict(raw: Any) -> Params:
     """Build and validate Params from a plain mapping (the parsed params.yaml)."""
     if not isinstance(raw, dict):
-        raise ConfigError(f"top level must be a mapping, got {type(raw).__name__}")
+        raise ConfigError(f"top level must be a mapping, got {type(raw).__name__} {short(raw)}")
     params = _build(Params, raw, "")
     check_cross_fields(params)
     return params
@@ -50,19 +52,20 @@ def params_from_dict(raw: Any) -> Params:
 def q_from_set(params: Params, name: str) -> list[float]:
     """The Q diagonal (eq. 6 order) of a named Q set in mpc.q_sets."""
     if name not in params.mpc.q_sets:
-        raise ConfigError(f"mpc.q_sets: no Q set named {name!r} (have {sorted(params.mpc.q_sets)})")
+        raise ConfigError(f"mpc.q_sets: no Q set named {short(name)} (have {short(sorted(params.mpc.q_sets), 120)})")
     q = params.mpc.q_sets[name]
     return [float(q[s]) for s in STATE_NAMES]
 
 
 def _build(cls: type, raw: Any, where: str) -> Any:
     if not isinstance(raw, dict):
-        raise ConfigError(f"{where or 'top level'}: expected a mapping, got {raw!r}")
+        raise ConfigError(f"{where or 'top level'}: expected a mapping, got {short(raw)}")
     hints = typing.get_type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls)}
-    unknown = sorted(set(raw) - set(fields))
+    unknown = sorted((k for k in raw if k not in fields), key=str)
     if unknown:
-        raise ConfigError(f"{_join(where, unknown[0])}: unknown key (allowed: {', '.join(fields)})")
+        raise ConfigError(f"{_join(where, short(unknown[0], quote=False))}: unknown key "
+                          f"(allowed: {', '.join(fields)})")
     values = {}
     for name, field in fields.items():
         key = _join(where, name)
@@ -83,15 +86,15 @@ def _leaf(tp: Any, meta: Any, value: Any, key: str) -> Any:
     if origin is Literal:
         allowed = get_args(tp)
         if value not in allowed:
-            raise ConfigError(f"{key}: {value!r} is not one of {list(allowed)}")
+            raise ConfigError(f"{key}: {short(value)} is not one of {list(allowed)}")
         return value
     if tp is str:
         if not isinstance(value, str):
-            raise ConfigError(f"{key}: expected a string, got {value!r}")
+            raise ConfigError(f"{key}: expected a string, got {short(value)}")
         return value
     if tp is bool:
         if not isinstance(value, bool):
-            raise ConfigError(f"{key}: expected true or false, got {value!r}")
+            raise ConfigError(f"{key}: expected true or false, got {short(value)}")
         return value
     if tp is float:
         return _number(value, meta, key, float)
@@ -99,13 +102,13 @@ def _leaf(tp: Any, meta: Any, value: Any, key: str) -> Any:
         return _number(value, meta, key, int)
     if origin is tuple:
         if not isinstance(value, list) or not value:
-            raise ConfigError(f"{key}: expected a non-empty list, got {value!r}")
+            raise ConfigError(f"{key}: expected a non-empty list, got {short(value)}")
         if meta.get("length") is not None and len(value) != meta["length"]:
-            raise ConfigError(f"{key}: expected {meta['length']} numbers, got {len(value)} ({value!r})")
+            raise ConfigError(f"{key}: expected {meta['length']} numbers, got {len(value)} ({short(value)})")
         if get_args(tp)[0] is str:
             bad = [v for v in value if not isinstance(v, str)]
             if bad:
-                raise ConfigError(f"{key}: expected names, got {bad[0]!r}")
+                raise ConfigError(f"{key}: expected names, got {short(bad[0])}")
             return tuple(value)
         return tuple(_number(v, meta, f"{key}[{i}]", float) for i, v in enumerate(value))
     if origin is dict:
@@ -115,28 +118,34 @@ def _leaf(tp: Any, meta: Any, value: Any, key: str) -> Any:
 
 def _number(value: Any, meta: Any, key: str, kind: type) -> float | int:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ConfigError(f"{key}: expected a {kind.__name__}, got {value!r}")
+        raise ConfigError(f"{key}: expected a {kind.__name__}, got {short(value)}")
     if kind is int and not isinstance(value, int):
-        raise ConfigError(f"{key}: expected an integer, got {value!r}")
-    if not math.isfinite(value):
-        raise ConfigError(f"{key}: must be finite, got {value!r}")
+        raise ConfigError(f"{key}: expected an integer, got {short(value)}")
     lo, hi, unit = meta.get("lo"), meta.get("hi"), meta.get("unit", "")
+    try:
+        finite = math.isfinite(value)
+    except OverflowError:                          # an integer beyond float range
+        raise ConfigError(f"{key}: {short(value)} is outside [{lo}, {hi}] {unit}".rstrip()) from None
+    if not finite:
+        raise ConfigError(f"{key}: must be finite, got {short(value)}")
     if (lo is not None and value < lo) or (hi is not None and value > hi):
-        raise ConfigError(f"{key}: {value!r} is outside [{lo}, {hi}] {unit}".rstrip())
+        raise ConfigError(f"{key}: {short(value)} is outside [{lo}, {hi}] {unit}".rstrip())
     return kind(value)
 
 
 def _q_sets(value: Any, meta: Any, key: str) -> dict[str, dict[str, float]]:
     if not isinstance(value, dict) or not value:
-        raise ConfigError(f"{key}: expected a mapping of named Q sets, got {value!r}")
+        raise ConfigError(f"{key}: expected a mapping of named Q sets, got {short(value)}")
     out = {}
     for set_name, q in value.items():
-        where = f"{key}.{set_name}"
+        if not isinstance(set_name, str):
+            raise ConfigError(f"{key}: a Q set's name must be a string, got {short(set_name)}")
+        where = f"{key}.{short(set_name, quote=False)}"
         if not isinstance(q, dict):
-            raise ConfigError(f"{where}: expected a mapping from state element to weight, got {q!r}")
-        unknown = sorted(set(q) - set(STATE_NAMES))
+            raise ConfigError(f"{where}: expected a mapping from state element to weight, got {short(q)}")
+        unknown = sorted((k for k in q if k not in STATE_NAMES), key=str)
         if unknown:
-            raise ConfigError(f"{where}.{unknown[0]}: unknown state element (allowed: {', '.join(STATE_NAMES)})")
+            raise ConfigError(f"{where}.{short(unknown[0], quote=False)}: unknown state element (allowed: {', '.join(STATE_NAMES)})")
         missing = [s for s in STATE_NAMES if s not in q]
         if missing:
             raise ConfigError(f"{where}.{missing[0]}: missing")

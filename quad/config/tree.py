@@ -14,7 +14,7 @@ from quad.config.controller import (
     StanceConfig,
     SwingConfig,
 )
-from quad.config.fields import ConfigError
+from quad.config.fields import ConfigError, short
 from quad.config.study import (
     CollectConfig,
     ControllerReportConfig,
@@ -65,10 +65,10 @@ def check_cross_fields(p: Params) -> None:
             f"gait.stance_segments: {p.gait.stance_segments} exceeds gait.cycle_segments = {p.gait.cycle_segments}")
     for name in p.controller_report.q_sets:
         if name not in p.mpc.q_sets:
-            raise ConfigError(f"controller_report.q_sets: {name!r} is not in mpc.q_sets ({sorted(p.mpc.q_sets)})")
+            raise ConfigError(f"controller_report.q_sets: {short(name)} is not in mpc.q_sets ({short(sorted(p.mpc.q_sets), 120)})")
     for kind in p.controller_report.stance_kinds:
         if kind not in ("jtf", "wbic"):
-            raise ConfigError(f"controller_report.stance_kinds: {kind!r} is not one of ['jtf', 'wbic']")
+            raise ConfigError(f"controller_report.stance_kinds: {short(kind)} is not one of ['jtf', 'wbic']")
     for key, (lo, hi) in (("collect.q_range", p.collect.q_range), ("collect.vx_range_mps", p.collect.vx_range_mps),
                           ("collect.vy_range_mps", p.collect.vy_range_mps), ("grid.vx_range_mps", p.grid.vx_range_mps),
                           ("grid.vy_range_mps", p.grid.vy_range_mps), ("optimise.q_range", p.optimise.q_range)):
@@ -89,7 +89,7 @@ def check_cross_fields(p: Params) -> None:
                                                                        (p.optimise.initial_q_set,))):
         for name in names:
             if name not in p.mpc.q_sets:
-                raise ConfigError(f"{key}: {name!r} is not in mpc.q_sets ({sorted(p.mpc.q_sets)})")
+                raise ConfigError(f"{key}: {short(name)} is not in mpc.q_sets ({short(sorted(p.mpc.q_sets), 120)})")
     if len(p.validate.paper_nodes_vx_mps) != len(p.validate.paper_nodes_vy_mps):
         raise ConfigError(f"validate.paper_nodes_vy_mps: {len(p.validate.paper_nodes_vy_mps)} values for "
                           f"{len(p.validate.paper_nodes_vx_mps)} in validate.paper_nodes_vx_mps")
