@@ -23,6 +23,7 @@ import torch
 from quad.config import STATE_NAMES, OptimiseConfig, Params, q_from_set
 from quad.pipeline.collect import Q_COLUMNS
 from quad.pipeline.dataset import NORM_COLUMNS, desired_state
+from quad.pipeline.q_table import check_q_table, read_q_table
 from quad.pipeline.surrogate import Surrogate
 
 
@@ -100,28 +101,19 @@ class QSchedule:
     table (node_vx, node_vy, q_*); ``schedule(command)`` with command (2,) gives Q (12,).
     """
 
-    def __init__(self, table: pl.DataFrame):
-        missing = [c for c in ("node_vx", "node_vy", *Q_COLUMNS) if c not in table.columns]
-        if missing:
-            raise ValueError(f"Q schedule table lacks columns {missing}")
+    def __init__(self, table: pl.DataFrame, where: str = "Q schedule"):
+        check_q_table(table, where)
         self.vx = np.unique(table["node_vx"].to_numpy())
         self.vy = np.unique(table["node_vy"].to_numpy())
-        if self.vx.size * self.vy.size != table.height:
-            raise ValueError(f"Q schedule: {table.height} rows do not form a {self.vx.size} x {self.vy.size} grid")
         self.log_q = np.full((self.vx.size, self.vy.size, 12), np.nan)
         ix = np.searchsorted(self.vx, table["node_vx"].to_numpy())
         iy = np.searchsorted(self.vy, table["node_vy"].to_numpy())
         q = table.select(Q_COLUMNS).to_numpy()
-        if np.any(q <= 0) or not np.all(np.isfinite(q)):
-            raise ValueError("Q schedule: weights must be finite and positive")
         self.log_q[ix, iy] = np.log(q)
 
     @staticmethod
     def load(path) -> QSchedule:
-        try:
-            return QSchedule(pl.read_parquet(path))
-        except (OSError, pl.exceptions.PolarsError) as exc:
-            raise ValueError(f"{path}: not a readable Q schedule ({exc})") from None
+        return QSchedule(read_q_table(path), str(path))
 
     def __call__(self, command: np.ndarray) -> np.ndarray:
         vx, vy = (float(v) for v in command)

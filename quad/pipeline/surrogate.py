@@ -11,7 +11,8 @@ Architecture: 24 inputs -> ``hidden_layers`` x ``hidden_units`` ReLU -> 13 sigmo
 
 File: one ``.npz`` (numpy's zip of arrays, read with ``allow_pickle=False``), holding every
 layer's weight and bias, the normalisation arrays, and a JSON header (architecture, column
-names) as bytes. Loading it runs no pickle and no code from the file.
+names) as bytes. Loading it runs no pickle and no code from the file, and checks it first
+(quad.pipeline.model_file: sizes before allocation, keys, shapes, finite values).
 """
 
 from __future__ import annotations
@@ -25,8 +26,9 @@ import torch
 from torch import nn
 
 from quad.pipeline.dataset import INPUT_COLUMNS, NORM_COLUMNS
+from quad.pipeline.io import atomic_path
+from quad.pipeline.model_file import FORMAT, check_member, read_arrays
 
-FORMAT = "quad-surrogate-1"
 N_LOG_INPUTS = 12                           # the first 12 inputs are Q weights, fed as log(Q)
 
 
@@ -104,30 +106,23 @@ class Surrogate:
         arrays = {f"param/{name}": t.detach().numpy() for name, t in self.network.state_dict().items()}
         arrays.update({f"norm/{f.name}": getattr(self.norm, f.name) for f in dataclasses.fields(Normalisation)})
         arrays["header"] = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
-        path = Path(path)
-        tmp = path.with_name(path.name + ".partial.npz")
-        np.savez(tmp, **arrays)
-        tmp.replace(path)
+        with atomic_path(path) as tmp, open(tmp, "wb") as f:
+            np.savez(f, **arrays)
 
     @staticmethod
     def load(path: str | Path) -> Surrogate:
-        path = Path(path)
-        try:
-            with np.load(path, allow_pickle=False) as z:
-                arrays = {k: z[k] for k in z.files}
-        except (OSError, ValueError) as exc:
-            raise ValueError(f"{path}: not a surrogate model file ({exc})") from None
-        try:
-            header = json.loads(arrays["header"].tobytes().decode())
-        except (KeyError, ValueError) as exc:
-            raise ValueError(f"{path}: no readable header ({exc})") from None
-        if header.get("format") != FORMAT:
-            raise ValueError(f"{path}: format {header.get('format')!r}, expected {FORMAT!r}")
-        if header["inputs"] != list(INPUT_COLUMNS) or header["outputs"] != list(NORM_COLUMNS):
-            raise ValueError(f"{path}: trained on other columns than this code's")
+        """Read and check a model file; ModelFileError (a ValueError) names the file and the problem."""
+        return Surrogate.from_arrays(read_arrays(path), str(path))
+
+    @staticmethod
+    def from_arrays(arrays: dict[str, np.ndarray], where: str, *, prefix: str = "") -> Surrogate:
+        """One network from checked arrays (keys under ``prefix``, for files holding several)."""
+        header = check_member(arrays, where, inputs=list(INPUT_COLUMNS), outputs=list(NORM_COLUMNS), prefix=prefix)
         network = build_network(len(INPUT_COLUMNS), len(NORM_COLUMNS), header["hidden_layers"],
                                 header["hidden_units"])
-        state = {k[len("param/"):]: torch.as_tensor(v) for k, v in arrays.items() if k.startswith("param/")}
-        network.load_state_dict(state)
-        norm = Normalisation(**{f.name: arrays[f"norm/{f.name}"] for f in dataclasses.fields(Normalisation)})
+        head = f"{prefix}param/"
+        network.load_state_dict({k[len(head):]: torch.as_tensor(v, dtype=torch.float32)
+                                 for k, v in arrays.items() if k.startswith(head)})
+        norm = Normalisation(**{f.name: arrays[f"{prefix}norm/{f.name}"].astype(float)
+                                for f in dataclasses.fields(Normalisation)})
         return Surrogate(network, norm, hidden_layers=header["hidden_layers"], hidden_units=header["hidden_units"])
