@@ -1,97 +1,168 @@
 """The `quad` command.
 
-    quad sim --vx VX --vy VY [--duration S] [--q manual|reference|Q1,...,Q12] [--params FILE] [--json]
-             [--mcap OUT.mcap] [--rrd OUT.rrd]
-    quad view LOG.mcap [--rollout ID] [--rrd OUT.rrd]
+    quad sim --vx VX --vy VY [--duration S] [--q manual|reference|Q1,...,Q12 | --q-schedule FILE]
+             [--params FILE] [--seed N] [--json] [--mcap OUT.mcap] [--rrd OUT.rrd] [--force]
+    quad view LOG.mcap [--rollout ID] [--rrd OUT.rrd] [--force] [--bind ADDR] [--port PORT]
 
-Bad input (a params file that does not validate, a malformed --q) is reported in
-one line on stderr, naming the field and value, with exit status 2.
+Bad input (a params file that does not validate, a malformed --q, a command or duration out of
+bounds, an output path that cannot be written or already exists) is reported in one line on
+stderr, naming the option and value, with exit status 2, before any simulation: every argument
+check of `quad sim` is in :func:`check_sim_args`, of its outputs in :func:`check_outputs`.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import hashlib
 import json
 import math
 import sys
+import tempfile
 from pathlib import Path
 
 import numpy as np
 
-from quad.config import STATE_NAMES, ConfigError, Params, load_params, q_from_set
+from quad.config import STATE_NAMES, CollectConfig, ConfigError, Params, load_params, q_from_set
+from quad.config.fields import short
+from quad.config.tree import check_stand_command
+from quad.pipeline.io import atomic_path
+
+_COLLECT = {f.name: f.metadata for f in dataclasses.fields(CollectConfig)}
+VELOCITY_BOUND_MPS = max(abs(_COLLECT["vx_range_mps"]["lo"]), abs(_COLLECT["vx_range_mps"]["hi"]))
+"""|--vx|, |--vy| at most this (m/s): the bound of collect's command ranges."""
+DURATION_BOUNDS_S = (_COLLECT["duration_s"]["lo"], _COLLECT["duration_s"]["hi"])
+"""--duration within these (s): the bounds of collect.duration_s."""
+SEED_BOUNDS = (_COLLECT["seed"]["lo"], _COLLECT["seed"]["hi"])
 
 
 def parse_q(text: str, params: Params) -> np.ndarray:
     """A named Q set of mpc.q_sets, or 12 comma-separated weights in eq. 6 order -> (12,)."""
+    if not text.strip():
+        raise ConfigError(f"--q: empty; give a Q set ({', '.join(sorted(params.mpc.q_sets))}) or 12 weights")
     if text in params.mpc.q_sets:
         return np.array(q_from_set(params, text))
     parts = text.split(",")
     if len(parts) != len(STATE_NAMES):
         raise ConfigError(
-            f"--q: {text!r} is neither a Q set ({', '.join(sorted(params.mpc.q_sets))}) nor 12 comma-separated "
+            f"--q: {short(text)} is neither a Q set ({', '.join(sorted(params.mpc.q_sets))}) nor 12 comma-separated "
             f"weights in the order {','.join(STATE_NAMES)}")
     try:
         q = np.array([float(v) for v in parts])
     except ValueError:
-        raise ConfigError(f"--q: {text!r} contains a value that is not a number") from None
+        raise ConfigError(f"--q: {short(text)} contains a value that is not a number") from None
     bad = [f"{n}={v!r}" for n, v in zip(STATE_NAMES, q, strict=True) if not (math.isfinite(v) and v >= 0)]
     if bad:
         raise ConfigError(f"--q: weights must be finite and >= 0, got {', '.join(bad)}")
     return q
 
 
-def _sim(args: argparse.Namespace) -> int:
-    from quad.sim.rollout import rollout
-    from quad.sim.summary import summarize
+def check_sim_args(args: argparse.Namespace, params: Params):
+    """Every check of `quad sim`'s arguments, before any work. Returns (q (12,) or None, schedule or None).
 
-    params = load_params(args.params)
-    schedule = None
-    if args.q_schedule is not None:
-        from quad.pipeline.optimise import QSchedule
-
-        if args.q is not None:
-            raise ConfigError("--q and --q-schedule: give one of them, not both")
-        try:
-            schedule = QSchedule.load(args.q_schedule)
-        except ValueError as exc:
-            raise ConfigError(f"--q-schedule: {exc}") from None
-    q = parse_q(args.q or "reference", params) if schedule is None else None
+    Raises ConfigError (one line); prints a warning for a command outside collect's (trained) ranges.
+    """
     for name in ("vx", "vy", "duration"):
         value = getattr(args, name)
         if not math.isfinite(value):
             raise ConfigError(f"--{name}: must be finite, got {value!r}")
-    if args.duration <= 0:
-        raise ConfigError(f"--duration: must be positive, got {args.duration!r}")
-    for name in ("mcap", "rrd"):
-        out = getattr(args, name)
-        if out and Path(out).exists():
-            raise ConfigError(f"--{name}: {out} exists; choose a new file (logs are never overwritten)")
+    for name in ("vx", "vy"):
+        if abs(getattr(args, name)) > VELOCITY_BOUND_MPS:
+            raise ConfigError(f"--{name}: {getattr(args, name)!r} m/s is outside [-{VELOCITY_BOUND_MPS:g}, "
+                              f"{VELOCITY_BOUND_MPS:g}] m/s")
+    lo, hi = DURATION_BOUNDS_S
+    if not lo <= args.duration <= hi:
+        raise ConfigError(f"--duration: {args.duration!r} s is outside [{lo:g}, {hi:g}] s")
+    if not SEED_BOUNDS[0] <= args.seed <= SEED_BOUNDS[1]:
+        raise ConfigError(f"--seed: {args.seed} is outside [{SEED_BOUNDS[0]}, {SEED_BOUNDS[1]}]")
+    check_stand_command(params, [(args.vx, args.vy)], "--vx/--vy")
+    check_outputs({"--mcap": args.mcap, "--rrd": args.rrd}, inputs=(args.params, args.q_schedule), force=args.force)
+    if args.q is not None and args.q_schedule is not None:
+        raise ConfigError("--q and --q-schedule: give one of them, not both")
+    schedule = None
+    if args.q_schedule is not None:
+        from quad.pipeline.optimise import QSchedule
+
+        try:
+            schedule = QSchedule.load(args.q_schedule)
+        except ValueError as exc:
+            raise ConfigError(f"--q-schedule: {exc}") from None
+    q = parse_q("reference" if args.q is None else args.q, params) if schedule is None else None
+    for name, value, (a, b) in (("vx", args.vx, params.collect.vx_range_mps),
+                                ("vy", args.vy, params.collect.vy_range_mps)):
+        if not a <= value <= b:
+            print(f"quad sim: warning: --{name} {value:g} m/s is outside the trained range collect.{name}_range_mps "
+                  f"[{a:g}, {b:g}] m/s (the tuned Q and the network saw no such command)", file=sys.stderr)
+    return q, schedule
+
+
+def check_outputs(outputs: dict[str, str | None], *, inputs: tuple[str | None, ...], force: bool) -> None:
+    """Each output path: distinct from the others and from the inputs, not a folder, in a folder this
+    process can write, and not an existing file unless ``force``. Raises ConfigError (one line)."""
+    seen: dict[str, str] = {}
+    given = {Path(p).resolve(): p for p in inputs if p}
+    for option, out in outputs.items():
+        if out is None:
+            continue
+        if not out:
+            raise ConfigError(f"{option}: empty path")
+        path = Path(out)
+        real = str(path.resolve())
+        if real in seen:
+            raise ConfigError(f"{option}: {short(out)} is also the {seen[real]} path; give each output its own file")
+        seen[real] = option
+        if path.resolve() in given:
+            raise ConfigError(f"{option}: {short(out)} is an input of this run")
+        if path.is_dir():
+            raise ConfigError(f"{option}: {short(out)} is a directory")
+        if (path.exists() or path.is_symlink()) and not force:
+            raise ConfigError(f"{option}: {short(out)} exists; choose a new file or pass --force to replace it")
+        folder = path.parent
+        if not folder.is_dir():
+            raise ConfigError(f"{option}: folder {short(str(folder))} does not exist")
+        try:
+            with tempfile.TemporaryFile(dir=folder):
+                pass
+        except OSError as exc:
+            raise ConfigError(f"{option}: cannot write in {short(str(folder))} ({exc.strerror or exc})") from None
+
+
+def _sim(args: argparse.Namespace) -> int:
+    params = load_params(args.params)
+    q, schedule = check_sim_args(args, params)
+    from quad.sim.rollout import rollout
+    from quad.sim.summary import summarize
+
     if schedule is not None:
         q = schedule(np.array([args.vx, args.vy]))  # settling Q; the schedule then sets Q at every MPC step
     result = rollout(params=params, q_diag=q, command_xy=(args.vx, args.vy), duration_s=args.duration,
                      seed=args.seed, q_schedule=schedule)
     summary = summarize(result, params)
     if args.mcap or args.rrd:
-        from quad.recording.mcap_log import ShardWriter, from_result
-
-        meta = {"q": [float(v) for v in q], "command": [args.vx, args.vy], "seed": args.seed,
-                "status": "fell" if result.fell else "ok", "fell": bool(result.fell),
-                "params_hash": params_hash(args.params), "q_schedule": args.q_schedule}
-        log = from_result(result, every_ticks=params.recording.single_run_every_ticks, meta=meta)
-        if args.mcap:
-            with ShardWriter(args.mcap) as writer:
-                writer.add(0, log)
-        if args.rrd:
-            from quad.recording.rerun_log import write_rrd
-
-            recording_id = f"quad-sim-{params_hash(args.params)[:8]}-{args.vx:+.2f}-{args.vy:+.2f}"
-            write_rrd(log, args.rrd, recording_id=recording_id, tick_s=params.sim.control_tick_s)
+        _write_logs(args, params, result, q)
     if args.json:
         print(json.dumps(summary))
     else:
         _print_human(summary, (args.vx, args.vy))
     return 0
+
+
+def _write_logs(args: argparse.Namespace, params: Params, result, q: np.ndarray) -> None:
+    from quad.recording.mcap_log import ShardWriter, from_result
+
+    meta = {"q": [float(v) for v in q], "command": [args.vx, args.vy], "seed": args.seed,
+            "status": "fell" if result.fell else "ok", "fell": bool(result.fell),
+            "params_hash": params_hash(args.params), "q_schedule": args.q_schedule}
+    log = from_result(result, every_ticks=params.recording.single_run_every_ticks, meta=meta)
+    if args.mcap:
+        with atomic_path(args.mcap, overwrite=args.force) as tmp, ShardWriter(tmp) as writer:
+            writer.add(0, log)
+    if args.rrd:
+        from quad.recording.rerun_log import write_rrd
+
+        recording_id = f"quad-sim-{params_hash(args.params)[:8]}-{args.vx:+.2f}-{args.vy:+.2f}"
+        with atomic_path(args.rrd, overwrite=args.force) as tmp:
+            write_rrd(log, tmp, recording_id=recording_id, tick_s=params.sim.control_tick_s)
 
 
 def params_hash(path: str) -> str:
@@ -100,6 +171,13 @@ def params_hash(path: str) -> str:
 
 
 def _view(args: argparse.Namespace) -> int:
+    log_path = Path(args.log)
+    if log_path.is_dir():
+        raise ConfigError(f"{short(args.log)}: is a directory; give one MCAP file (a shard or a quad sim --mcap log)")
+    if not log_path.is_file():
+        raise ConfigError(f"{short(args.log)}: no such file")
+    if args.rrd is not None:
+        check_outputs({"--rrd": args.rrd}, inputs=(args.log,), force=args.force)
     from quad.recording.mcap_log import RecordingError, list_rollouts, read_rollout
     from quad.recording.rerun_log import write_rrd
 
@@ -111,25 +189,29 @@ def _view(args: argparse.Namespace) -> int:
         log = read_rollout(args.log, rollout_id)
     except RecordingError as exc:
         raise ConfigError(str(exc)) from None
-    recording_id = f"quad-{Path(args.log).stem}-rollout-{rollout_id}"
+    recording_id = f"quad-{log_path.stem}-rollout-{rollout_id}"
     if args.rrd:
-        if Path(args.rrd).exists():
-            raise ConfigError(f"--rrd: {args.rrd} exists; choose a new file")
-        write_rrd(log, args.rrd, recording_id=recording_id)
+        with atomic_path(args.rrd, overwrite=args.force) as tmp:
+            write_rrd(log, tmp, recording_id=recording_id)
         print(f"wrote {args.rrd} (rollout {rollout_id} of {args.log}); open it with: rerun {args.rrd}")
         return 0
     import rerun as rr
 
     from quad.recording.rerun_log import blueprint, log_to
+    from quad.viewer import ViewerError, start_viewer
 
-    rec = rr.RecordingStream("quad", recording_id=recording_id)
+    if not 1 <= args.port <= 65535:
+        raise ConfigError(f"--port: {args.port} is not a port number (1 to 65535)")
     try:
-        rec.spawn()
-    except Exception as exc:  # no viewer on this machine
+        url = start_viewer(bind=args.bind, port=args.port)
+    except ViewerError as exc:
         raise ConfigError(f"cannot open a Rerun viewer here ({exc}); use --rrd OUT.rrd") from None
+    rec = rr.RecordingStream("quad", recording_id=recording_id)
+    rec.connect_grpc(url)
     rec.send_blueprint(blueprint())
     log_to(rec, log)
-    rec.flush()
+    rec.flush(timeout_sec=30.0)
+    print(f"sent rollout {rollout_id} of {args.log} to the viewer at {url}")
     return 0
 
 
@@ -145,13 +227,22 @@ def _print_human(s: dict, command: tuple[float, float]) -> None:
     print(f"  wall time                 {s['wall_s']:.2f} s")
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with a one-line error (exit 2), like every other error of the command."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {short(message, 200, quote=False)} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="quad", description="Convex-MPC Go2 study: simulate, collect, tune.")
+    ap = _Parser(prog="quad", description="Convex-MPC Go2 study: simulate, collect, tune.")
     sub = ap.add_subparsers(dest="command", required=True)
+    vb, (dlo, dhi) = VELOCITY_BOUND_MPS, DURATION_BOUNDS_S
     sim = sub.add_parser("sim", help="simulate one closed-loop rollout and print its summary")
-    sim.add_argument("--vx", type=float, required=True, help="commanded COM velocity x, m/s (world)")
-    sim.add_argument("--vy", type=float, required=True, help="commanded COM velocity y, m/s (world)")
-    sim.add_argument("--duration", type=float, default=10.0, help="seconds, rounded to whole gait cycles")
+    sim.add_argument("--vx", type=float, required=True, help=f"commanded COM velocity x, m/s (world), |vx| <= {vb:g}")
+    sim.add_argument("--vy", type=float, required=True, help=f"commanded COM velocity y, m/s (world), |vy| <= {vb:g}")
+    sim.add_argument("--duration", type=float, default=10.0,
+                     help=f"seconds in [{dlo:g}, {dhi:g}], rounded to whole gait cycles")
     sim.add_argument("--q", default=None, help="Q set name, or 12 weights in eq. 6 order (default: reference)")
     sim.add_argument("--q-schedule", default=None, metavar="FILE",
                      help="Q from the optimise stage's table (data/optimised_q.parquet), interpolated at the command")
@@ -160,11 +251,15 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--json", action="store_true", help="print exactly one JSON object")
     sim.add_argument("--mcap", default=None, help="also log the rollout (every tick) to this MCAP file")
     sim.add_argument("--rrd", default=None, help="also write a Rerun recording of the rollout")
+    sim.add_argument("--force", action="store_true", help="replace existing --mcap/--rrd files")
     sim.set_defaults(func=_sim)
     view = sub.add_parser("view", help="open a logged rollout in Rerun (or write it as .rrd)")
     view.add_argument("log", help="an MCAP log or shard written by quad")
     view.add_argument("--rollout", type=int, default=None, help="rollout id (default: the first)")
     view.add_argument("--rrd", default=None, help="write this .rrd instead of opening the viewer")
+    view.add_argument("--force", action="store_true", help="replace an existing --rrd file")
+    view.add_argument("--bind", default="127.0.0.1", help="address the viewer listens on (default loopback only)")
+    view.add_argument("--port", type=int, default=9876, help="the viewer's port (default 9876, rerun's)")
     view.set_defaults(func=_view)
     return ap
 
@@ -175,6 +270,9 @@ def main(argv: list[str] | None = None) -> int:
         return args.func(args)
     except ConfigError as exc:
         print(f"quad {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # e.g. the disk filled while writing a log
+        print(f"quad {args.command}: error: {short(str(exc), 200, quote=False)}", file=sys.stderr)
         return 2
 
 

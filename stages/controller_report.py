@@ -5,19 +5,17 @@
 
 import json
 import sys
-from pathlib import Path
 
 from quad.pipeline.controller_report import report
+from quad.pipeline.io import write_text_atomic
+from quad.pipeline.stage import run_stage
 
 
 def main(params_path: str, report_md: str, metrics_json: str) -> None:
     md, metrics = report(params_path)
-    for path, text in ((report_md, md), (metrics_json, json.dumps(metrics, indent=2))):
-        tmp = Path(path).with_suffix(Path(path).suffix + ".tmp")
-        tmp.parent.mkdir(parents=True, exist_ok=True)
-        tmp.write_text(text + "\n")
-        tmp.replace(path)
+    write_text_atomic(report_md, md + "\n")
+    write_text_atomic(metrics_json, json.dumps(metrics, indent=2) + "\n")
 
 
 if __name__ == "__main__":
-    main(*sys.argv[1:])
+    sys.exit(run_stage("controller_report", main, __doc__))

@@ -145,7 +145,8 @@ def _q_sets(value: Any, meta: Any, key: str) -> dict[str, dict[str, float]]:
             raise ConfigError(f"{where}: expected a mapping from state element to weight, got {short(q)}")
         unknown = sorted((k for k in q if k not in STATE_NAMES), key=str)
         if unknown:
-            raise ConfigError(f"{where}.{short(unknown[0], quote=False)}: unknown state element (allowed: {', '.join(STATE_NAMES)})")
+            raise ConfigError(f"{where}.{short(unknown[0], quote=False)}: unknown state element "
+                              f"(allowed: {', '.join(STATE_NAMES)})")
         missing = [s for s in STATE_NAMES if s not in q]
         if missing:
             raise ConfigError(f"{where}.{missing[0]}: missing")

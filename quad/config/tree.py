@@ -65,7 +65,8 @@ def check_cross_fields(p: Params) -> None:
             f"gait.stance_segments: {p.gait.stance_segments} exceeds gait.cycle_segments = {p.gait.cycle_segments}")
     for name in p.controller_report.q_sets:
         if name not in p.mpc.q_sets:
-            raise ConfigError(f"controller_report.q_sets: {short(name)} is not in mpc.q_sets ({short(sorted(p.mpc.q_sets), 120)})")
+            raise ConfigError(f"controller_report.q_sets: {short(name)} is not in mpc.q_sets "
+                              f"({short(sorted(p.mpc.q_sets), 120)})")
     for kind in p.controller_report.stance_kinds:
         if kind not in ("jtf", "wbic"):
             raise ConfigError(f"controller_report.stance_kinds: {short(kind)} is not one of ['jtf', 'wbic']")
@@ -97,3 +98,15 @@ def check_cross_fields(p: Params) -> None:
         raise ConfigError(
             f"mpc.force_z_min_N: {p.mpc.force_z_min_N!r} must be below mpc.force_z_max_N = {p.mpc.force_z_max_N!r}")
 
+
+def check_stand_command(p: Params, commands: list[tuple[float, float]], where: str) -> None:
+    """gait.kind stand keeps every foot on the ground: it cannot follow a non-zero velocity command.
+
+    Measured: the robot slides and falls. Every place that takes a command from the user (quad sim,
+    the controller_report grid) refuses the combination with this one line.
+    """
+    moving = [c for c in commands if c[0] != 0.0 or c[1] != 0.0]
+    if p.gait.kind == "stand" and moving:
+        raise ConfigError(f"{where}: gait.kind is stand (every foot always on the ground), which cannot follow the "
+                          f"non-zero command ({moving[0][0]:g}, {moving[0][1]:g}) m/s: command (0, 0) or choose a "
+                          "walking gait")

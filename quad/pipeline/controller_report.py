@@ -15,6 +15,7 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 
 from quad.config import Params, load_params, q_from_set
+from quad.config.tree import check_stand_command
 from quad.sim.rollout import rollout
 from quad.sim.summary import summarize, walks
 
@@ -66,6 +67,7 @@ def report(params_path: str) -> tuple[str, dict]:
     params = load_params(params_path)
     cfg = params.controller_report
     commands = [(vx, vy) for vx in cfg.vx_mps for vy in cfg.vy_mps]
+    check_stand_command(params, commands, "controller_report.vx_mps/vy_mps")
     jobs = [(q, s, c) for q in cfg.q_sets for s in cfg.stance_kinds for c in commands]
     rows = walk_grid(params_path, jobs, cfg.duration_s, cfg.workers)
     blocks: dict[tuple[str, str], list[WalkRow]] = {}
