@@ -81,12 +81,15 @@ def check_sim_args(args: argparse.Namespace, params: Params):
         raise ConfigError("--q and --q-schedule: give one of them, not both")
     schedule = None
     if args.q_schedule is not None:
-        from quad.pipeline.optimise import QSchedule
+        from quad.pipeline.q_table import read_q_table
 
         try:
-            schedule = QSchedule.load(args.q_schedule)
+            table = read_q_table(args.q_schedule)  # checked before torch is imported (for QSchedule)
         except ValueError as exc:
             raise ConfigError(f"--q-schedule: {exc}") from None
+        from quad.pipeline.optimise import QSchedule
+
+        schedule = QSchedule(table, args.q_schedule)
     q = parse_q("reference" if args.q is None else args.q, params) if schedule is None else None
     for name, value, (a, b) in (("vx", args.vx, params.collect.vx_range_mps),
                                 ("vy", args.vy, params.collect.vy_range_mps)):
@@ -118,6 +121,8 @@ def check_outputs(outputs: dict[str, str | None], *, inputs: tuple[str | None, .
         if (path.exists() or path.is_symlink()) and not force:
             raise ConfigError(f"{option}: {short(out)} exists; choose a new file or pass --force to replace it")
         folder = path.parent
+        if folder.exists() and not folder.is_dir():
+            raise ConfigError(f"{option}: {short(str(folder))} is not a folder")
         if not folder.is_dir():
             raise ConfigError(f"{option}: folder {short(str(folder))} does not exist")
         try:

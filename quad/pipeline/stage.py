@@ -59,8 +59,8 @@ def run_stage(name: str, main: Callable[..., object], usage: str, argv: list[str
     names = [p.name.upper() for p in inspect.signature(main).parameters.values()
              if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)]
     if len(args) != len(names):
-        print(f"{name}: expected {len(names)} arguments ({' '.join(names)}), got {len(args)}; "
-              f"usage: {usage_line(usage)}", file=sys.stderr)
+        print(f"{name}: expected {len(names)} arguments, got {len(args)}; usage: {usage_line(usage)}",
+              file=sys.stderr)
         return 2
     empty = [n for n, a in zip(names, args, strict=True) if not a.strip()]
     if empty:
