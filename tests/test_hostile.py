@@ -8,6 +8,7 @@ None of them simulates: every check happens before any work.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import io
 import json
@@ -338,7 +339,8 @@ CASES: list[tuple[str, tuple[str, ...], str]] = [
     ("view-rrd-exists", (*CLI, "view", "old.mcap", "--rrd", "old.rrd"), "old.rrd' exists"),
     ("view-rrd-is-log", (*CLI, "view", "old.mcap", "--rrd", "old.mcap", "--force"), "is an input of this run"),
     # stages: argument counts, missing and bad inputs
-    *[(f"stage-{s}-argc{k}", (stage(s), *(["x"] * k)), f"{s}: expected {n} arguments, got {k}; usage: python stages/{s}.py")
+    *[(f"stage-{s}-argc{k}", (stage(s), *(["x"] * k)),
+       f"{s}: expected {n} arguments, got {k}; usage: python stages/{s}.py")
       for s, n, k in [("controller_report", 3, 0), ("controller_report", 3, 4), ("dataset", 3, 1), ("grid", 4, 2),
                       ("train", 5, 0), ("optimise", 5, 6), ("validate", 7, 3)]],
     ("stage-empty-arg", (stage("controller_report"), "params.yaml", "", "out/m.json"), "REPORT_MD is empty"),
@@ -475,10 +477,8 @@ def _kill_recorded(folder: Path) -> None:
     path = folder / "args.json"
     if path.exists():
         pid = json.loads(path.read_text())[0]
-        try:
+        with contextlib.suppress(ProcessLookupError):
             os.kill(pid, 9)
-        except ProcessLookupError:
-            pass
 
 
 def test_viewer_binds_loopback_unless_told(tmp_path, monkeypatch):

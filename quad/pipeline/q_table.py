@@ -64,4 +64,5 @@ def check_q_table(table: pl.DataFrame, where: str) -> None:
     ok = np.isfinite(q) & (q > 0)
     if not ok.all():
         i, j = (int(v[0]) for v in np.nonzero(~ok))
-        raise ValueError(f"{where}: Q weights must be finite and positive, row {i} has {Q_COLUMNS[j]} = {float(q[i, j])!r}")
+        raise ValueError(f"{where}: Q weights must be finite and positive, "
+                         f"row {i} has {Q_COLUMNS[j]} = {float(q[i, j])!r}")
