@@ -112,3 +112,65 @@ def test_cli_json_prints_one_object(params_path):
         assert key in out, key
     assert set(out["error_norms"]) == set(STATE_NAMES)
     assert isinstance(out["fell"], bool) and len(out["mean_velocity"]) == 2
+
+
+# ----------------------------------------------------------------------------- strict YAML (in process)
+
+
+def test_duplicate_keys_name_the_key_and_both_lines(tmp_path, params_path):
+    text = params_path.read_text()
+    line = next(i for i, ln in enumerate(text.splitlines(), 1) if ln.startswith("  mass_kg:"))
+    bad = tmp_path / "dup.yaml"
+    bad.write_text(text.replace("  mass_kg:", "  mass_kg: 1.0\n  mass_kg:", 1))
+    with pytest.raises(ConfigError, match=rf"'mass_kg': duplicate key \(lines {line} and {line + 1}\)"):
+        load_params(bad)
+
+
+def test_same_key_in_two_mappings_is_fine():
+    from quad.config.yaml_strict import parse_yaml
+
+    assert parse_yaml(b"a: {x: 1}\nb: {x: 2}\n") == {"a": {"x": 1}, "b": {"x": 2}}
+
+
+@pytest.mark.parametrize("text, needle", [
+    (b"a: &x 1\nb: 2\n", "YAML anchor 'x' refused"),
+    (b"a: *x\n", "YAML alias 'x' refused"),
+    (b"a: [1, &y [2]]\n", "line 1: YAML anchor 'y'"),
+    (b"a:\n  b:\n    <<: *base\n", "line 3: YAML alias 'base'"),
+    (b"x" * ((1 << 20) + 1), "at most 1048576"),
+    (b"a: 1\n\0", "NUL byte at offset 5"),
+    (b"a: \xff\n", "byte 0xff at offset 3"),
+    (b"a: " + b"[" * 40 + b"]" * 40, "nested deeper than 32"),
+    (b"a: [1, 2\n", "malformed YAML: line 2"),
+])
+def test_strict_yaml_refuses(text, needle):
+    from quad.config.yaml_strict import parse_yaml
+
+    with pytest.raises(ConfigError) as err:
+        parse_yaml(text)
+    assert needle in str(err.value) and "\n" not in str(err.value)
+
+
+def test_messages_show_a_short_excerpt_of_a_huge_value(tmp_path, params_path):
+    from quad.config.fields import short
+
+    assert short("x" * 10) == repr("x" * 10)
+    assert short("x" * 1000) == repr("x" * 1000)[:60] + "... (1002 chars)"
+    assert short(10 ** 5000).startswith("<int>")  # too long for repr: named by type
+    bad = tmp_path / "long.yaml"
+    bad.write_text(params_path.read_text().replace("  kind: trot", "  kind: [" + "1, " * 100_000 + "1]", 1))
+    with pytest.raises(ConfigError) as err:
+        load_params(bad)
+    assert str(err.value).startswith(f"{bad}: gait.kind: [1, 1") and len(str(err.value)) < 300
+
+
+def test_stand_refuses_a_moving_command(params):
+    import dataclasses
+
+    from quad.config.tree import check_stand_command
+
+    stand = dataclasses.replace(params, gait=dataclasses.replace(params.gait, kind="stand"))
+    check_stand_command(stand, [(0.0, 0.0)], "--vx/--vy")
+    check_stand_command(params, [(0.5, 0.2)], "--vx/--vy")
+    with pytest.raises(ConfigError, match=r"--vx/--vy: gait.kind is stand .* \(0.5, 0\) m/s"):
+        check_stand_command(stand, [(0.0, 0.0), (0.5, 0.0)], "--vx/--vy")
