@@ -11,11 +11,15 @@ stages:
       - quad/config/fields.py
       - quad/config/controller.py
       - quad/config/load.py
+      - quad/config/yaml_strict.py
+      - quad/config/tree.py
       - quad/control
       - quad/robot
       - quad/sim
       - quad/metrics.py
       - quad/pipeline/controller_report.py
+      - quad/pipeline/io.py
+      - quad/pipeline/stage.py
     params:
       - robot.mass_kg
       - robot.com_B_m
@@ -87,6 +91,7 @@ stages:
       - quad/config/fields.py
       - quad/config/controller.py
       - quad/config/load.py
+      - quad/config/yaml_strict.py
       - quad/control
       - quad/robot
       - quad/sim
@@ -189,6 +194,8 @@ stages:
       - stages/train.py
       - quad/config
       - quad/pipeline/surrogate.py
+      - quad/pipeline/model_file.py
+      - quad/pipeline/io.py
       - quad/pipeline/train.py
       - quad/pipeline/stage.py
       - data/dataset.parquet
@@ -237,6 +244,9 @@ stages:
       - quad/config
       - quad/pipeline/optimise.py
       - quad/pipeline/surrogate.py
+      - quad/pipeline/model_file.py
+      - quad/pipeline/q_table.py
+      - quad/pipeline/io.py
       - quad/pipeline/collect.py
       - quad/pipeline/stage.py
       - data/grid.parquet
@@ -274,6 +284,9 @@ stages:
       - quad/pipeline/grid.py
       - quad/pipeline/optimise.py
       - quad/pipeline/surrogate.py
+      - quad/pipeline/model_file.py
+      - quad/pipeline/q_table.py
+      - quad/pipeline/io.py
       - quad/pipeline/validate.py
       - quad/pipeline/collect.py
       - quad/pipeline/stage.py
