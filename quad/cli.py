@@ -179,8 +179,10 @@ def _view(args: argparse.Namespace) -> int:
     log_path = Path(args.log)
     if log_path.is_dir():
         raise ConfigError(f"{short(args.log)}: is a directory; give one MCAP file (a shard or a quad sim --mcap log)")
-    if not log_path.is_file():
+    if not log_path.exists():
         raise ConfigError(f"{short(args.log)}: no such file")
+    if not log_path.is_file():
+        raise ConfigError(f"{short(args.log)}: not a regular file; give one MCAP file")
     if args.rrd is not None:
         check_outputs({"--rrd": args.rrd}, inputs=(args.log,), force=args.force)
     from quad.recording.mcap_log import RecordingError, list_rollouts, read_rollout

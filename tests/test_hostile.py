@@ -275,6 +275,7 @@ CASES: list[tuple[str, tuple[str, ...], str]] = [
         ("wrong_type.yaml", "robot.mass_kg: expected a float"),
         ("adir", "is a directory"),
         ("no_such.yaml", "cannot read params file"),
+        ("/dev/zero", "binary file"),
     ]],
     # quad sim arguments
     ("sim-vx-absurd", (*CLI, "sim", "--vx", "1e6", "--vy", "0"), "--vx: 1000000.0 m/s is outside"),
@@ -328,10 +329,12 @@ CASES: list[tuple[str, tuple[str, ...], str]] = [
         ("q_empty.parquet", "not a readable Q schedule"),
         ("adir", "is a directory"),
         ("no_such.parquet", "cannot read Q schedule"),
+        ("/dev/zero", "not a regular file"),
     ]],
     # quad view
     ("view-dir", (*CLI, "view", "adir"), "is a directory"),
     ("view-missing", (*CLI, "view", "no_such.mcap"), "no such file"),
+    ("view-device", (*CLI, "view", "/dev/zero"), "not a regular file"),
     ("view-not-mcap", (*CLI, "view", "params.yaml"), "params.yaml"),
     ("view-no-viewer", (*CLI, "view", "log.mcap"), "cannot open a Rerun viewer here (no display"),
     ("view-no-rollout", (*CLI, "view", "log.mcap", "--rollout", "7"), "no rollout 7"),
@@ -361,6 +364,7 @@ CASES: list[tuple[str, tuple[str, ...], str]] = [
       ("m_empty.npz", "m_truncated.npz", "m_absurd_units.npz", "m_absurd_npy_shape.npz", "m_nan_weight.npz",
        "m_wrong_shape.npz")],  # every model row runs in process below too (the stage's import costs seconds)
     ("model-missing", _OPT("no_such.npz"), "no_such.npz: cannot read model file"),
+    ("model-device", _OPT("/dev/zero"), "not a regular file"),
     # Q schedules, through the validate stage
     ("validate-nan", _VAL("q_nan_weight.parquet"), "q_roll = nan"),
 ]

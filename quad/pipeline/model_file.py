@@ -41,6 +41,8 @@ def read_arrays(path: str | Path) -> dict[str, np.ndarray]:
     path = Path(path)
     if path.is_dir():
         raise ModelFileError(f"{path}: is a directory, not a model file")
+    if path.exists() and not path.is_file():
+        raise ModelFileError(f"{path}: not a regular file, not a model file")
     try:
         size = path.stat().st_size
         if size == 0:

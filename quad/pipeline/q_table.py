@@ -18,6 +18,7 @@ from quad.config.fields import short
 from quad.pipeline.collect import Q_COLUMNS
 
 NODE_COLUMNS = ("node_vx", "node_vy")
+MAX_BYTES = 1 << 28       # a Q schedule is one row per grid node: kilobytes
 
 
 def read_q_table(path: str | Path) -> pl.DataFrame:
@@ -25,11 +26,16 @@ def read_q_table(path: str | Path) -> pl.DataFrame:
     path = Path(path)
     if path.is_dir():
         raise ValueError(f"{path}: is a directory, not a Q schedule (Parquet file)")
+    if path.exists() and not path.is_file():
+        raise ValueError(f"{path}: not a regular file, not a Q schedule (Parquet file)")
     try:
+        size = path.stat().st_size
+        if size > MAX_BYTES:
+            raise ValueError(f"{path}: {size} bytes; a Q schedule holds at most {MAX_BYTES}")
         table = pl.read_parquet(path)
     except OSError as exc:
         raise ValueError(f"{path}: cannot read Q schedule ({exc.strerror or exc})") from None
-    except (pl.exceptions.PolarsError, ValueError) as exc:
+    except pl.exceptions.PolarsError as exc:
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise ValueError(f"{path}: not a readable Q schedule ({short(first, 100, quote=False)})") from None
     check_q_table(table, str(path))
