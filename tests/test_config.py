@@ -137,7 +137,7 @@ def test_same_key_in_two_mappings_is_fine():
     (b"a: *x\n", "YAML alias 'x' refused"),
     (b"a: [1, &y [2]]\n", "line 1: YAML anchor 'y'"),
     (b"a:\n  b:\n    <<: *base\n", "line 3: YAML alias 'base'"),
-    (b"x" * ((1 << 20) + 1), "at most 1048576"),
+    (b"x" * ((1 << 20) + 1), "at most 1048576 bytes"),
     (b"a: 1\n\0", "NUL byte at offset 5"),
     (b"a: \xff\n", "byte 0xff at offset 3"),
     (b"a: " + b"[" * 40 + b"]" * 40, "nested deeper than 32"),

@@ -275,7 +275,7 @@ CASES: list[tuple[str, tuple[str, ...], str]] = [
         ("wrong_type.yaml", "robot.mass_kg: expected a float"),
         ("adir", "is a directory"),
         ("no_such.yaml", "cannot read params file"),
-        ("/dev/zero", "binary file"),
+        ("/dev/zero", "too large: a params file may hold at most"),
     ]],
     # quad sim arguments
     ("sim-vx-absurd", (*CLI, "sim", "--vx", "1e6", "--vy", "0"), "--vx: 1000000.0 m/s is outside"),

@@ -60,7 +60,7 @@ class StrictLoader(yaml.SafeLoader):
 def parse_yaml(data: bytes) -> object:
     """The parsed document of a params file's bytes. Raises ConfigError (one line, no file name)."""
     if len(data) > MAX_BYTES:
-        raise ConfigError(f"{len(data)} bytes; a params file may hold at most {MAX_BYTES}")
+        raise ConfigError(f"too large: a params file may hold at most {MAX_BYTES} bytes")
     nul = data.find(b"\0")
     if nul >= 0:
         raise ConfigError(f"binary file (a NUL byte at offset {nul}), not YAML text")
