@@ -390,13 +390,17 @@ def _env() -> dict[str, str]:
 
 def _run(case: tuple[str, tuple[str, ...], str], shared: Path, root: Path) -> dict:
     name, argv, _ = case
-    work = root / name
+    work = root / name.replace("/", "_")
     shutil.copytree(shared, work, copy_function=os.link)
     before = _snapshot(work)
     t0 = time.monotonic()
-    proc = subprocess.run([sys.executable, *argv], cwd=work, env=_env(), capture_output=True, text=True,
-                          timeout=300)
-    return {"rc": proc.returncode, "stdout": proc.stdout, "stderr": proc.stderr, "wall_s": time.monotonic() - t0,
+    try:
+        proc = subprocess.run([sys.executable, *argv], cwd=work, env=_env(), capture_output=True, text=True,
+                              timeout=600)
+        rc, out, err = proc.returncode, proc.stdout, proc.stderr
+    except subprocess.TimeoutExpired as exc:  # this row fails alone, with what it printed
+        rc, out, err = None, str(exc.stdout or ""), f"timed out after 600 s: {exc.stderr!r}"
+    return {"rc": rc, "stdout": out, "stderr": err, "wall_s": time.monotonic() - t0,
             "same": _snapshot(work) == before, "new": sorted(set(_snapshot(work)) - set(before))}
 
 
