@@ -20,11 +20,15 @@ stages:
       - quad/config/fields.py
       - quad/config/controller.py
       - quad/config/load.py
+      - quad/config/yaml_strict.py
+      - quad/config/tree.py
       - quad/control
       - quad/robot
       - quad/sim
       - quad/metrics.py
       - quad/pipeline/controller_report.py
+      - quad/pipeline/io.py
+      - quad/pipeline/stage.py
     params:
       - robot.mass_kg
       - robot.com_B_m
@@ -110,6 +114,7 @@ stages:
       - quad/config/fields.py
       - quad/config/controller.py
       - quad/config/load.py
+      - quad/config/yaml_strict.py
       - quad/robot
       - quad/control
       - quad/sim
@@ -236,6 +241,8 @@ stages:
       - quad/config
       - quad/pipeline/surrogate.py
       - quad/pipeline/ensemble.py
+      - quad/pipeline/model_file.py
+      - quad/pipeline/io.py
       - quad/pipeline/train.py
       - quad/pipeline/stage.py
       - data/dataset.parquet
@@ -287,6 +294,9 @@ stages:
       - quad/pipeline/optimise.py
       - quad/pipeline/surrogate.py
       - quad/pipeline/ensemble.py
+      - quad/pipeline/model_file.py
+      - quad/pipeline/q_table.py
+      - quad/pipeline/io.py
       - quad/pipeline/collect.py
       - quad/pipeline/stage.py
       - data/grid.parquet
@@ -435,6 +445,9 @@ stages:
       - quad/pipeline/optimise.py
       - quad/pipeline/surrogate.py
       - quad/pipeline/ensemble.py
+      - quad/pipeline/model_file.py
+      - quad/pipeline/q_table.py
+      - quad/pipeline/io.py
       - quad/pipeline/validate.py
       - quad/pipeline/validate_report.py
       - quad/pipeline/stats.py
