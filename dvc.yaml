@@ -109,7 +109,7 @@ stages:
     # rollout is, quad.pipeline.collect.work_key), which keeps every simulated shard across experiments
     # and interruptions; data/rollouts itself is an ordinary cached output (restored by dvc checkout).
     cmd: python stages/collect.py params.yaml data/rollouts data/.collect-work reports/collect.json reports/collect_run.json
-    deps:  # = quad.sources.COLLECT_DEPS (tests/test_sources.py)
+    deps:  # = quad.sources.COLLECT_DEPS (tests/test_store.py)
       - stages/collect.py
       - quad/config/fields.py
       - quad/config/controller.py

@@ -23,8 +23,8 @@ def source_digest(rel_paths: tuple[str, ...], *, package: Path = PACKAGE, suffix
 # What a collected rollout's content depends on (paths relative to the quad package; a folder
 # means every .py/.xml file in it): the config of what a rollout is, the robot, the controller,
 # the simulation and the MCAP format. Its hash is in every rollout's fingerprint.
-ROLLOUT_SOURCES = ("config/fields.py", "config/controller.py", "config/load.py", "robot", "control", "sim",
-                   "recording/mcap_log.py", "recording/schema.py", "pipeline/rollout_jobs.py")
+ROLLOUT_SOURCES = ("config/fields.py", "config/controller.py", "config/load.py", "config/yaml_strict.py", "robot",
+                   "control", "sim", "recording/mcap_log.py", "recording/schema.py", "pipeline/rollout_jobs.py")
 # What the collect stage runs besides: the sampling, the executors and the shard driver. These do
 # not change a rollout of a given job; they decide which jobs there are and how they are stored.
 COLLECT_DRIVER_SOURCES = ("__init__.py", "sources.py", "sampling.py", "parallel.py", "pipeline/io.py",

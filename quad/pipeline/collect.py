@@ -37,6 +37,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from quad.config import Params
+from quad.config.tree import check_stand_command
 from quad.parallel import ExecutorSpec
 from quad.pipeline.lock import DirectoryLock
 from quad.pipeline.rollout_jobs import INDEX_SCHEMA, Q_COLUMNS, RolloutJob, derive_seed, rollout_fingerprint
@@ -119,6 +120,8 @@ def collect(params: Params, out_dir: str | Path, *, work_root: str | Path | None
     """
     log = log or (lambda line: print(line, file=sys.stderr, flush=True))
     c = params.collect
+    check_stand_command(params, [(vx, vy) for vx in c.vx_range_mps for vy in c.vy_range_mps],
+                        "collect.vx_range_mps/vy_range_mps")
     out_dir = Path(out_dir)
     work_dir = out_dir if work_root is None else Path(work_root) / work_key(params)
     spec = ExecutorSpec(kind=c.executor, workers=c.workers, ray_address=c.ray_address,
