@@ -33,7 +33,8 @@ import polars as pl
 from quad.config import Params
 from quad.metrics import composite_norm
 from quad.parallel import ExecutorSpec, run_tasks
-from quad.pipeline.collect import Q_COLUMNS, code_fingerprint
+from quad.pipeline.collect import Q_COLUMNS
+from quad.pipeline.rollout_jobs import code_fingerprint
 from quad.pipeline.dataset import held_norms
 from quad.pipeline.io import write_parquet_atomic, write_text_atomic
 from quad.pipeline.tuners import Tuner, make_tuner
