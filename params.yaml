@@ -153,3 +153,20 @@ baselines:                          # stage `baselines`: tuners with the collect
   bo_startup_trials: 20
   batch: 8                          # evaluations asked per round by random and BO
   workers: 0
+
+refine:                             # stage `refine`: model-based refinement of the surrogate (README)
+  rounds: 3
+  per_node: 8                       # 195 nodes x 8 x 3 rounds = 4,680 rollouts
+  kappa: 1.0                        # LCB: mean - kappa x ensemble std of the predicted composite
+  objective: match_best             # match_best | composite (measured: README)
+  ensemble: 5                       # members: the train stage's network + 4 bootstrap warm starts of it
+  random_starts: 6                  # per node, besides the tuned Q and the node's best seen
+  iterations: 200                   # Adam steps on ln Q per proposal round
+  learning_rate: 0.05
+  trust_radius: 1.0                 # ln Q: a proposal stays within a factor e of its start, per element
+  min_distance: 0.5                 # ln Q (Euclidean): proposals of a node kept apart
+  epochs: 4                         # warm-start epochs per member and round (bench/bench_refine.py)
+  train_learning_rate: 3.0e-4
+  seed: 0
+  shard_size: 250
+  workers: 0

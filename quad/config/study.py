@@ -119,3 +119,25 @@ class BaselinesConfig:
     workers: int = param("processes", 0, 4096, "0: one per core")
 
 
+
+
+@dataclasses.dataclass(frozen=True)
+class RefineConfig:
+    """Stage `refine`: rounds of model-based refinement (propose with the ensemble, simulate, retrain, re-optimise)."""
+
+    rounds: int = param("rounds", 1, 100, "propose / simulate / retrain / re-optimise rounds")
+    per_node: int = param("rollouts", 1, 1000, "Q proposed and simulated per grid node and round")
+    kappa: float = param("-", 0.0, 100.0, "lower confidence bound: mean - kappa x members' std of the composite")
+    objective: Literal["match_best", "composite"] = param(
+        "-", doc="objective of the re-optimised schedule (optimise.objective's choices)")
+    ensemble: int = param("members", 1, 64, "networks in the ensemble (the train stage's model is member 0)")
+    random_starts: int = param("starts", 0, 1000, "random starts per node besides the tuned Q and the best seen")
+    iterations: int = param("steps", 1, 100_000, "Adam steps on log Q per proposal round")
+    learning_rate: float = param("-", 1e-6, 10.0, "Adam step size on log Q (proposals)")
+    trust_radius: float = param("ln Q", 0.01, 10.0, "a proposal moves at most this far from its start, per ln Q")
+    min_distance: float = param("ln Q", 0.0, 100.0, "proposals of a node at least this far apart (Euclidean, ln Q)")
+    epochs: int = param("epochs", 1, 10_000, "warm-start epochs per member and round")
+    train_learning_rate: float = param("-", 1e-7, 1.0, "Adam step size of the warm-start retraining")
+    seed: int = param("-", 0, 2**31 - 1, "random starts, bootstrap resamples, rollout seeds (seed, round, node, k)")
+    shard_size: int = param("rollouts", 1, 100_000, "rollouts per MCAP shard of the refinement's rollouts")
+    workers: int = param("processes", 0, 4096, "0: one per core")

@@ -22,6 +22,7 @@ from quad.config.study import (
     DatasetConfig,
     GridConfig,
     OptimiseConfig,
+    RefineConfig,
     TrainConfig,
     ValidateConfig,
 )
@@ -45,6 +46,7 @@ class Params:
     optimise: OptimiseConfig
     validate: ValidateConfig
     baselines: BaselinesConfig
+    refine: RefineConfig
 
     @property
     def ticks_per_mpc(self) -> int:
