@@ -160,8 +160,8 @@ refine:                             # stage `refine`: model-based refinement of 
   kappa: 1.0                        # LCB: mean - kappa x ensemble std of the predicted composite
   objective: match_best             # match_best | composite (measured: README)
   ensemble: 5                       # members: the train stage's network + 4 bootstrap warm starts of it
-  random_starts: 6                  # per node, besides the tuned Q and the node's best seen
-  iterations: 200                   # Adam steps on ln Q per proposal round
+  random_starts: 10                 # per node, besides the tuned Q and the best seen (12 candidates, 8 kept)
+  iterations: 100                   # Adam steps on ln Q per proposal round
   learning_rate: 0.05
   trust_radius: 1.0                 # ln Q: a proposal stays within a factor e of its start, per element
   min_distance: 0.5                 # ln Q (Euclidean): proposals of a node kept apart

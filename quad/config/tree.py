@@ -98,6 +98,7 @@ def check_cross_fields(p: Params) -> None:
         raise ConfigError(f"validate.paper_nodes_vy_mps: {len(p.validate.paper_nodes_vy_mps)} values for "
                           f"{len(p.validate.paper_nodes_vx_mps)} in validate.paper_nodes_vx_mps")
     check_baselines(p)
+    check_refine(p)
     if p.mpc.force_z_min_N >= p.mpc.force_z_max_N:
         raise ConfigError(
             f"mpc.force_z_min_N: {p.mpc.force_z_min_N!r} must be below mpc.force_z_max_N = {p.mpc.force_z_max_N!r}")
@@ -123,3 +124,11 @@ def check_baselines(p: Params) -> None:
             steps = (v - glo) / p.grid.step_mps
             if v < glo - 1e-9 or v > ghi + 1e-9 or abs(steps - round(steps)) > 1e-6:
                 raise ConfigError(f"{key}: {v!r} is not a grid node ([{glo!r}, {ghi!r}] every {p.grid.step_mps!r})")
+
+
+def check_refine(p: Params) -> None:
+    """refine: enough candidates per node for the batch it keeps."""
+    r = p.refine
+    if r.random_starts + 2 < r.per_node:
+        raise ConfigError(f"refine.per_node: {r.per_node} exceeds the {r.random_starts + 2} candidates per node "
+                          "(refine.random_starts + the tuned Q + the best seen)")

@@ -34,9 +34,9 @@ from quad.config import Params
 from quad.metrics import composite_norm
 from quad.parallel import ExecutorSpec, run_tasks
 from quad.pipeline.collect import Q_COLUMNS
-from quad.pipeline.rollout_jobs import code_fingerprint
 from quad.pipeline.dataset import held_norms
 from quad.pipeline.io import write_parquet_atomic, write_text_atomic
+from quad.pipeline.rollout_jobs import code_fingerprint
 from quad.pipeline.tuners import Tuner, make_tuner
 from quad.pipeline.validate import paper_node_commands, validation_params
 from quad.sim.rollout import rollout

@@ -1,0 +1,146 @@
+"""The refinement's surrogate: an ensemble of networks sharing one normalisation, and its warm-start retraining.
+
+:class:`Ensemble` has the interface of :class:`~quad.pipeline.surrogate.Surrogate` that the optimise
+stage uses (``scaled_from_log_q`` gives the members' mean, ``scale``, ``unscale``, ``network``,
+``predict``), so :func:`quad.pipeline.optimise.optimise` re-optimises the schedule through the
+ensemble mean unchanged, plus :meth:`Ensemble.composite_stats`: the mean and the members' standard
+deviation of the predicted composite (the exploration term of the proposals).
+
+Members (:func:`bootstrap_members`): member 0 is the train stage's network as it is; members 1..M-1
+are copies of it warm-started on bootstrap resamples of the training rows (a bootstrap ensemble:
+Efron's resampling, as in Osband et al.'s bootstrapped networks, rather than M trainings from
+scratch, which at paper scale would cost M train stages). Every round every member is retrained
+from its own weights (:func:`fine_tune`) on its own bootstrap resample of the grown data, for
+``refine.epochs`` epochs at ``refine.train_learning_rate``: the resample, the minibatch order and
+nothing else are drawn from a generator seeded by (refine.seed, round, member); torch runs with a
+fixed thread count and deterministic kernels, as in the train stage, so the same data give the same
+weights byte for byte.
+
+Members are any ``torch.nn.Module`` mapping normalised inputs (n, 24) to scaled outputs (n, 13)
+(tests use a small polynomial model); :meth:`Ensemble.save_state` / :meth:`Ensemble.with_state`
+store and restore their weights (npz, no pickle).
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from quad.pipeline.io import write_bytes_atomic
+from quad.pipeline.surrogate import N_LOG_INPUTS, Normalisation, Surrogate, transform_inputs
+
+
+class Ensemble:
+    """Members (nn.Module: normalised inputs (n, 24) -> scaled outputs (n, 13)) under one Normalisation."""
+
+    def __init__(self, members: Sequence[nn.Module], norm: Normalisation):
+        self.members = [m.eval() for m in members]
+        self.network = nn.ModuleList(self.members)
+        self.norm = norm
+        self._mean = torch.as_tensor(norm.input_mean, dtype=torch.float32)
+        self._std = torch.as_tensor(norm.input_std, dtype=torch.float32)
+        self._min = torch.as_tensor(norm.target_min, dtype=torch.float32)
+        self._scale = torch.as_tensor(norm.target_scale, dtype=torch.float32)
+
+    def normalised(self, log_q: torch.Tensor, desired: torch.Tensor) -> torch.Tensor:
+        return (torch.cat([log_q, desired], dim=-1) - self._mean) / self._std
+
+    def member_scaled(self, log_q: torch.Tensor, desired: torch.Tensor) -> torch.Tensor:
+        """log Q (n, 12), desired state (n, 12) -> every member's scaled outputs (M, n, 13)."""
+        x = self.normalised(log_q, desired)
+        return torch.stack([m(x) for m in self.members])
+
+    def scaled_from_log_q(self, log_q: torch.Tensor, desired: torch.Tensor) -> torch.Tensor:
+        """The members' mean (n, 13) (what the optimise stage optimises through)."""
+        return self.member_scaled(log_q, desired).mean(dim=0)
+
+    def composite_stats(self, log_q: torch.Tensor, desired: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Differentiable (mean, std over members) of the predicted composite in its units, each (n,)."""
+        c = self.member_scaled(log_q, desired)[..., -1] * self._scale[-1] + self._min[-1]
+        std = c.std(dim=0, unbiased=False) if len(self.members) > 1 else torch.zeros_like(c[0])
+        return c.mean(dim=0), std
+
+    def unscale(self, scaled: torch.Tensor) -> torch.Tensor:
+        return scaled * self._scale + self._min
+
+    def scale(self, norms: np.ndarray) -> np.ndarray:
+        return (np.asarray(norms, dtype=float) - self.norm.target_min) / self.norm.target_scale
+
+    def predict(self, inputs: np.ndarray) -> np.ndarray:
+        """Raw inputs (n, 24) (Q, desired state) -> the members' mean norms (n, 13)."""
+        x = torch.as_tensor(transform_inputs(inputs), dtype=torch.float32)
+        with torch.no_grad():
+            out = self.unscale(self.scaled_from_log_q(x[:, :N_LOG_INPUTS], x[:, N_LOG_INPUTS:]))
+        return out.numpy().astype(float)
+
+    def save_state(self, path: str | Path) -> None:
+        """Every member's weights as one npz (atomic)."""
+        arrays = {f"m{i:03d}/{k}": v.detach().numpy() for i, m in enumerate(self.members)
+                  for k, v in m.state_dict().items()}
+        import io
+
+        buf = io.BytesIO()
+        np.savez(buf, **arrays)
+        write_bytes_atomic(path, buf.getvalue())
+
+    def with_state(self, path: str | Path) -> Ensemble:
+        """A copy of this ensemble with the weights of a save_state file (same members' shapes)."""
+        with np.load(path, allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+        members = copy.deepcopy(self.members)
+        for i, m in enumerate(members):
+            prefix = f"m{i:03d}/"
+            m.load_state_dict({k[len(prefix):]: torch.as_tensor(v) for k, v in arrays.items()
+                               if k.startswith(prefix)})
+        return Ensemble(members, self.norm)
+
+
+def _generator(seed: int, round_index: int, member: int) -> torch.Generator:
+    entropy = int(np.random.SeedSequence([seed, round_index + 1, member, 0xE25]).generate_state(1)[0])
+    return torch.Generator().manual_seed(entropy)
+
+
+def fine_tune(ensemble: Ensemble, inputs: np.ndarray, targets: np.ndarray, *, epochs: int, learning_rate: float,
+              batch_size: int, seed: int, round_index: int, threads: int, members: Sequence[int] | None = None
+              ) -> Ensemble:
+    """A new ensemble: each member (or those listed) trained further from its weights on a bootstrap resample
+    of (inputs (N, 24) raw, targets (N, 13) norms), MSE of the scaled outputs, Adam; the others copied."""
+    torch.set_num_threads(threads)
+    torch.use_deterministic_algorithms(True)
+    x = torch.as_tensor(transform_inputs(inputs), dtype=torch.float32)
+    y = torch.as_tensor(ensemble.scale(targets), dtype=torch.float32)
+    xn = (x - ensemble._mean) / ensemble._std
+    chosen = range(len(ensemble.members)) if members is None else members
+    out = copy.deepcopy(ensemble.members)
+    loss_fn = nn.MSELoss()
+    for i in chosen:
+        net = out[i].train()
+        for p in net.parameters():
+            p.requires_grad_(True)
+        gen = _generator(seed, round_index, i)
+        sample = torch.randint(len(x), (len(x),), generator=gen)
+        optimiser = torch.optim.Adam(net.parameters(), lr=learning_rate)
+        for _ in range(epochs):
+            order = sample[torch.randperm(len(sample), generator=gen)]
+            for start in range(0, len(order), batch_size):
+                batch = order[start:start + batch_size]
+                optimiser.zero_grad()
+                loss_fn(net(xn[batch]), y[batch]).backward()
+                optimiser.step()
+        net.eval()
+    return Ensemble(out, ensemble.norm)
+
+
+def bootstrap_members(model: Surrogate, members: int, inputs: np.ndarray, targets: np.ndarray, *, epochs: int,
+                      learning_rate: float, batch_size: int, seed: int, threads: int) -> Ensemble:
+    """The initial ensemble: the train stage's network and members - 1 bootstrap warm starts of it."""
+    start = Ensemble([copy.deepcopy(model.network) for _ in range(members)], model.norm)
+    if members == 1:
+        return start
+    return fine_tune(start, inputs, targets, epochs=epochs, learning_rate=learning_rate, batch_size=batch_size,
+                     seed=seed, round_index=-1, threads=threads, members=range(1, members))
