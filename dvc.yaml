@@ -6,6 +6,10 @@ plots:
       x: rollouts
       y: best_so_far_mean
       title: Tuners' best composite so far (mean over nodes) against rollouts used
+  - reports/refine_curves.csv:
+      x: rollouts
+      y: best_so_far_mean
+      title: Refined method's best composite so far (mean over the baselines' nodes) against total rollouts per grid node
   - reports/validation_reductions.csv:
       template: scatter
       x: node_vx
@@ -371,11 +375,137 @@ stages:
       - reports/baselines_curves.csv:
           cache: false
 
+  refine:
+    cmd: >-
+      python stages/refine.py params.yaml data/dataset.parquet data/grid.parquet data/model.npz
+      data/optimised_q.parquet data/refined data/refined_q.parquet reports/refine.json reports/refine_curves.csv
+    deps:
+      - stages/refine.py
+      - quad/__init__.py
+      - quad/sources.py
+      - quad/config
+      - quad/control
+      - quad/robot
+      - quad/sim
+      - quad/recording
+      - quad/metrics.py
+      - quad/parallel.py
+      - quad/pipeline/refine.py
+      - quad/pipeline/refine_propose.py
+      - quad/pipeline/refine_ensemble.py
+      - quad/pipeline/refine_rollouts.py
+      - quad/pipeline/rollout_jobs.py
+      - quad/pipeline/shards.py
+      - quad/pipeline/lock.py
+      - quad/pipeline/dataset.py
+      - quad/pipeline/optimise.py
+      - quad/pipeline/surrogate.py
+      - quad/pipeline/baselines.py
+      - quad/pipeline/collect.py
+      - quad/pipeline/io.py
+      - quad/pipeline/stage.py
+      - data/dataset.parquet
+      - data/grid.parquet
+      - data/model.npz
+      - data/optimised_q.parquet
+    params:
+      - robot.mass_kg
+      - robot.com_B_m
+      - robot.inertia_B_kgm2
+      - robot.joint_damping_Nms_per_rad
+      - sim.control_tick_s
+      - sim.physics_steps_per_tick
+      - sim.settle_s
+      - sim.fall_height_m
+      - sim.fall_tilt_rad
+      - sim.initial_joint_noise_rad
+      - control.stance
+      - gait.kind
+      - gait.cycle_segments
+      - gait.stance_segments
+      - swing.apex_height_m
+      - swing.raibert_gain_s
+      - swing.foothold_max_offset_m
+      - swing.kp_B_N_per_m
+      - swing.kd_B_Ns_per_m
+      - stance.kd_N_s_per_m
+      - stance.wbic.kp_orientation
+      - stance.wbic.kd_orientation
+      - stance.wbic.kp_position
+      - stance.wbic.kd_position
+      - stance.wbic.kp_swing
+      - stance.wbic.kd_swing
+      - stance.wbic.weight_floating_base
+      - stance.wbic.weight_reaction_force
+      - stance.wbic.kp_joint_Nm_per_rad
+      - stance.wbic.kd_joint_Nms_per_rad
+      - stance.wbic.pinv_damping
+      - stance.wbic.max_qp_iterations
+      - mpc.horizon_steps
+      - mpc.step_s
+      - mpc.desired_height_m
+      - mpc.friction_coefficient
+      - mpc.force_z_min_N
+      - mpc.force_z_max_N
+      - mpc.r_weight
+      - mpc.position_error_clamp_m
+      - mpc.osqp.eps_abs
+      - mpc.osqp.eps_rel
+      - mpc.osqp.rho
+      - mpc.osqp.max_iter
+      - mpc.osqp.adaptive_rho_interval
+      - mpc.osqp.scaling
+      - mpc.osqp.check_termination
+      - mpc.q_sets
+      - recording.collection_every_ticks
+      - recording.foxglove_in_collections
+      - collect.rollouts
+      - collect.duration_s
+      - train.batch_size
+      - train.threads
+      - train.include_fallen
+      - optimise.initial_q_set
+      - optimise.iterations
+      - optimise.learning_rate
+      - optimise.smoothness_weight
+      - optimise.q_range
+      - validate.paper_nodes_vx_mps
+      - validate.paper_nodes_vy_mps
+      - baselines.nodes_vx_mps
+      - baselines.nodes_vy_mps
+      - grid.step_mps
+      - grid.vx_range_mps
+      - grid.vy_range_mps
+      - refine.rounds
+      - refine.per_node
+      - refine.kappa
+      - refine.objective
+      - refine.ensemble
+      - refine.random_starts
+      - refine.iterations
+      - refine.learning_rate
+      - refine.trust_radius
+      - refine.min_distance
+      - refine.epochs
+      - refine.train_learning_rate
+      - refine.seed
+      - refine.shard_size
+    outs:
+      - data/refined:
+          persist: true
+      - data/refined_q.parquet
+    metrics:
+      - reports/refine.json:
+          cache: false
+    plots:
+      - reports/refine_curves.csv:
+          cache: false
+
   validate:
     cmd: >-
       python stages/validate.py params.yaml data/optimised_q.parquet data/model.npz data/baselines/tuned_q.parquet
       data/baselines/curves.parquet data/validation reports/validation.md reports/validation.json
-      reports/figures/validation reports/validation_reductions.csv
+      reports/figures/validation reports/validation_reductions.csv data/refined_q.parquet data/refined/curves.parquet
     deps:
       - stages/validate.py
       - quad/__init__.py
@@ -400,6 +530,8 @@ stages:
       - data/model.npz
       - data/baselines/tuned_q.parquet
       - data/baselines/curves.parquet
+      - data/refined_q.parquet
+      - data/refined/curves.parquet
     params:
       - robot.mass_kg
       - robot.com_B_m
@@ -458,6 +590,8 @@ stages:
       - validate.seeds
       - validate.seed
       - validate.initial_joint_noise_rad
+      - refine.rounds
+      - refine.per_node
     outs:
       - data/validation
       - reports/validation_reductions.csv:

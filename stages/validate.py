@@ -1,7 +1,10 @@
 """DVC stage `validate`: optimised Q against the baselines in simulation; report, figures, metrics, recordings.
 
     python stages/validate.py PARAMS OPTIMISED_Q_PARQUET MODEL_NPZ TUNED_Q_PARQUET CURVES_PARQUET OUT_DIR
-        REPORT_MD METRICS_JSON FIGURE_DIR REDUCTIONS_CSV
+        REPORT_MD METRICS_JSON FIGURE_DIR REDUCTIONS_CSV REFINED_Q_PARQUET REFINE_CURVES_PARQUET
+
+REFINED_Q_PARQUET, REFINE_CURVES_PARQUET: the refine stage's schedule and curves (method ``refined``);
+``-`` for both: no refined method.
 """
 
 import json
@@ -20,6 +23,7 @@ from quad.pipeline.surrogate import Surrogate
 from quad.pipeline.validate import (
     FIGURE_GROUPS,
     OPTIMISED,
+    REFINED,
     improvement_frame,
     metrics,
     paper_node_commands,
@@ -31,11 +35,15 @@ from quad.recording.rerun_log import write_rrd
 
 
 def main(params_path: str, optimised_parquet: str, model_npz: str, tuned_parquet: str, curves_parquet: str,
-         out_dir: str, report_md: str, metrics_json: str, figure_dir: str, reductions_csv: str) -> None:
+         out_dir: str, report_md: str, metrics_json: str, figure_dir: str, reductions_csv: str, refined_parquet: str,
+         refine_curves_parquet: str) -> None:
     params = load_params(params_path)
     optimised = pl.read_parquet(optimised_parquet)
     tuned, curves = pl.read_parquet(tuned_parquet), pl.read_parquet(curves_parquet)
-    table, kept = run_validation(params, optimised, Surrogate.load(model_npz), tuned=tuned,
+    refined = None if refined_parquet == "-" else pl.read_parquet(refined_parquet)
+    if refine_curves_parquet != "-":
+        curves = pl.concat([curves, pl.read_parquet(refine_curves_parquet)])
+    table, kept = run_validation(params, optimised, Surrogate.load(model_npz), tuned=tuned, refined=refined,
                                  log=lambda line: print(line, file=sys.stderr, flush=True))
     out, figs = Path(out_dir), Path(figure_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -45,6 +53,8 @@ def main(params_path: str, optimised_parquet: str, model_npz: str, tuned_parquet
     for name in tuned["tuner"].unique(maintain_order=True).to_list():
         used = int(tuned.filter(pl.col("tuner") == name)["rollouts_used"].sum())
         rollouts[name] = params.collect.rollouts + used if name == "dataset_best" else used
+    if refined is not None:
+        rollouts[REFINED] = params.collect.rollouts + params.refine.rounds * params.refine.per_node * refined.height
     m = metrics(params, table, rollouts=rollouts)
     figures: dict[str, str] = {}
     rel = Path(os.path.relpath(figs, Path(report_md).parent))

@@ -40,6 +40,7 @@ from quad.config.tree import Params
 __all__ = [
     "LEG_NAMES", "STATE_NAMES", "CollectConfig", "ConfigError", "ControlConfig", "ControllerReportConfig",
     "DatasetConfig", "GaitConfig", "GridConfig", "MpcConfig", "OptimiseConfig", "OsqpConfig", "Params",
-    "RecordingConfig", "RefineConfig", "RobotConfig", "SimConfig", "StanceConfig", "SwingConfig", "TrainConfig", "ValidateConfig",
+    "RecordingConfig", "RefineConfig", "RobotConfig", "SimConfig", "StanceConfig", "SwingConfig", "TrainConfig",
+    "ValidateConfig",
     "WbicConfig", "load_params", "param", "params_from_dict", "q_from_set",
 ]

@@ -47,6 +47,7 @@ from quad.pipeline.optimise import QSchedule
 from quad.sim.rollout import RolloutResult, rollout
 
 OPTIMISED = "optimised"
+REFINED = "refined"  # the refine stage's schedule (quad.pipeline.refine), evaluated like optimised
 PAPER_FCNN = "paper_fcnn"
 BEST_TUNER = "best_tuner"
 
@@ -148,11 +149,14 @@ def _methods_at(params: Params, schedule: QSchedule, command: tuple[float, float
     return methods
 
 
-def jobs_for(params: Params, optimised: pl.DataFrame, tuned: pl.DataFrame | None = None) -> list[Job]:
+def jobs_for(params: Params, optimised: pl.DataFrame, tuned: pl.DataFrame | None = None,
+             refined: pl.DataFrame | None = None) -> list[Job]:
     """Every validation rollout: grid nodes x methods x seeds, then the paper's nodes x methods (+ paper_fcnn)
     x seeds. Methods at a node: optimised, validate.baselines, and the tuners that tuned that node."""
     schedule = QSchedule(optimised)
     by_node = tuned_q(tuned)
+    if refined is not None:
+        by_node = _with_refined(by_node, QSchedule(refined), optimised, params)
     seeds = range(params.validate.seeds)
     jobs = []
     for vx, vy in optimised.select("node_vx", "node_vy").iter_rows():
@@ -169,15 +173,24 @@ def jobs_for(params: Params, optimised: pl.DataFrame, tuned: pl.DataFrame | None
     return jobs
 
 
+def _with_refined(by_node: dict, refined: QSchedule, optimised: pl.DataFrame, params: Params) -> dict:
+    """by_node with the refined schedule's Q at every grid node and paper node (method REFINED)."""
+    out = {k: dict(v) for k, v in by_node.items()}
+    commands = [(float(x), float(y)) for x, y in optimised.select("node_vx", "node_vy").iter_rows()]
+    for command in commands + paper_node_commands(params):
+        out.setdefault(_key(command), {})[REFINED] = tuple(refined(np.array(command)).tolist())
+    return out
+
+
 def _key(command: tuple[float, float]) -> tuple[float, float]:
     return (round(command[0], 6) + 0.0, round(command[1], 6) + 0.0)
 
 
 def run_validation(params: Params, optimised: pl.DataFrame, model, *, tuned: pl.DataFrame | None = None,
-                   log=print) -> tuple[pl.DataFrame, list[Outcome]]:
+                   refined: pl.DataFrame | None = None, log=print) -> tuple[pl.DataFrame, list[Outcome]]:
     """Simulate every job; (table of all rollouts, outcomes of the paper's nodes at seed 0).
     model: anything with ``predict(inputs (n, 24)) -> (n, 13)`` (a Surrogate or an ensemble)."""
-    jobs = jobs_for(params, optimised, tuned)
+    jobs = jobs_for(params, optimised, tuned, refined)
     outcomes: dict[int, Outcome] = {}
 
     def done(i: int, outcome: Outcome) -> None:
@@ -275,7 +288,7 @@ def metrics(params: Params, table: pl.DataFrame, *, rollouts: Mapping[str, int] 
     network's prediction error on the validation rollouts. rollouts: method -> rollouts it simulated to get
     its Q (shared data counted once)."""
     methods = table["method"].unique(maintain_order=True).to_list()
-    tuners = tuple(m for m in methods if m not in (OPTIMISED, PAPER_FCNN, *params.validate.baselines))
+    tuners = tuple(m for m in methods if m not in (OPTIMISED, REFINED, PAPER_FCNN, *params.validate.baselines))
     full = pl.concat([table, best_tuner_table(table, tuners)]) if tuners else table
     against = (*params.validate.baselines, *((BEST_TUNER,) if tuners else ()))
     out: dict = {"seeds": params.validate.seeds, "initial_joint_noise_rad": params.validate.initial_joint_noise_rad,
