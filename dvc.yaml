@@ -488,6 +488,7 @@ stages:
       - refine.min_distance
       - refine.epochs
       - refine.train_learning_rate
+      - refine.replay_rows
       - refine.seed
       - refine.shard_size
     outs:

@@ -161,12 +161,13 @@ refine:                             # stage `refine`: model-based refinement of 
   objective: match_best             # match_best | composite (measured: README)
   ensemble: 5                       # members: the train stage's network + 4 bootstrap warm starts of it
   random_starts: 10                 # per node, besides the tuned Q and the best seen (12 candidates, 8 kept)
-  iterations: 100                   # Adam steps on ln Q per proposal round
+  iterations: 30                    # Adam steps on ln Q per proposal round (0.05 x 30 crosses the trust region)
   learning_rate: 0.05
   trust_radius: 1.0                 # ln Q: a proposal stays within a factor e of its start, per element
   min_distance: 0.5                 # ln Q (Euclidean): proposals of a node kept apart
   epochs: 4                         # warm-start epochs per member and round (bench/bench_refine.py)
   train_learning_rate: 3.0e-4
+  replay_rows: 8000                 # collection rows replayed per member and round, with every refinement row
   seed: 0
   shard_size: 250
   workers: 0

@@ -138,6 +138,8 @@ class RefineConfig:
     min_distance: float = param("ln Q", 0.0, 100.0, "proposals of a node at least this far apart (Euclidean, ln Q)")
     epochs: int = param("epochs", 1, 10_000, "warm-start epochs per member and round")
     train_learning_rate: float = param("-", 1e-7, 1.0, "Adam step size of the warm-start retraining")
+    replay_rows: int = param("rows", 0, 100_000_000, "collection rows resampled per member and round besides "
+                             "every refinement row (0: all)")
     seed: int = param("-", 0, 2**31 - 1, "random starts, bootstrap resamples, rollout seeds (seed, round, node, k)")
     shard_size: int = param("rollouts", 1, 100_000, "rollouts per MCAP shard of the refinement's rollouts")
     workers: int = param("processes", 0, 4096, "0: one per core")

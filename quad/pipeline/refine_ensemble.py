@@ -106,10 +106,14 @@ def _generator(seed: int, round_index: int, member: int) -> torch.Generator:
 
 
 def fine_tune(ensemble: Ensemble, inputs: np.ndarray, targets: np.ndarray, *, epochs: int, learning_rate: float,
-              batch_size: int, seed: int, round_index: int, threads: int, members: Sequence[int] | None = None
-              ) -> Ensemble:
+              batch_size: int, seed: int, round_index: int, threads: int, members: Sequence[int] | None = None,
+              new_rows: int = 0, replay_rows: int = 0) -> Ensemble:
     """A new ensemble: each member (or those listed) trained further from its weights on a bootstrap resample
-    of (inputs (N, 24) raw, targets (N, 13) norms), MSE of the scaled outputs, Adam; the others copied."""
+    of (inputs (N, 24) raw, targets (N, 13) norms), MSE of the scaled outputs, Adam; the others copied.
+
+    The resample: the last ``new_rows`` rows (the refinement's) resampled in full, plus ``replay_rows`` drawn
+    from the others (a replay sample of the collection, so that a warm start does not forget it and costs a
+    fraction of an epoch on the whole dataset); replay_rows 0 (or >= the others): all of them resampled."""
     torch.set_num_threads(threads)
     torch.use_deterministic_algorithms(True)
     x = torch.as_tensor(transform_inputs(inputs), dtype=torch.float32)
@@ -123,7 +127,10 @@ def fine_tune(ensemble: Ensemble, inputs: np.ndarray, targets: np.ndarray, *, ep
         for p in net.parameters():
             p.requires_grad_(True)
         gen = _generator(seed, round_index, i)
-        sample = torch.randint(len(x), (len(x),), generator=gen)
+        old = len(x) - new_rows
+        draw = old if replay_rows <= 0 or replay_rows >= old else replay_rows
+        sample = torch.cat([torch.randint(old, (draw,), generator=gen),
+                            old + torch.randint(max(new_rows, 1), (new_rows,), generator=gen)])
         optimiser = torch.optim.Adam(net.parameters(), lr=learning_rate)
         for _ in range(epochs):
             order = sample[torch.randperm(len(sample), generator=gen)]
@@ -137,10 +144,11 @@ def fine_tune(ensemble: Ensemble, inputs: np.ndarray, targets: np.ndarray, *, ep
 
 
 def bootstrap_members(model: Surrogate, members: int, inputs: np.ndarray, targets: np.ndarray, *, epochs: int,
-                      learning_rate: float, batch_size: int, seed: int, threads: int) -> Ensemble:
+                      learning_rate: float, batch_size: int, seed: int, threads: int, replay_rows: int = 0
+                      ) -> Ensemble:
     """The initial ensemble: the train stage's network and members - 1 bootstrap warm starts of it."""
     start = Ensemble([copy.deepcopy(model.network) for _ in range(members)], model.norm)
     if members == 1:
         return start
     return fine_tune(start, inputs, targets, epochs=epochs, learning_rate=learning_rate, batch_size=batch_size,
-                     seed=seed, round_index=-1, threads=threads, members=range(1, members))
+                     seed=seed, round_index=-1, threads=threads, members=range(1, members), replay_rows=replay_rows)

@@ -98,12 +98,13 @@ def run_refine(params: Params, dataset: pl.DataFrame, grid: pl.DataFrame, model:
     desired = np.stack([desired_state(params, vx, vy) for vx, vy in commands])
     initial = bootstrap_members(model, r.ensemble, inputs, targets, epochs=r.epochs,
                                 learning_rate=r.train_learning_rate, batch_size=t.batch_size, seed=r.seed,
-                                threads=t.threads)
+                                threads=t.threads, replay_rows=r.replay_rows)
     opt_cfg = dataclasses.replace(params.optimise, objective=r.objective)
 
     def retrain(ensemble, x, y, round_index):
         return fine_tune(ensemble, x, y, epochs=r.epochs, learning_rate=r.train_learning_rate,
-                         batch_size=t.batch_size, seed=r.seed, round_index=round_index, threads=t.threads)
+                         batch_size=t.batch_size, seed=r.seed, round_index=round_index, threads=t.threads,
+                         new_rows=len(x) - len(inputs), replay_rows=r.replay_rows)
 
     def reoptimise(ensemble, g):
         table, _ = optimise(params, g, ensemble, opt_cfg, log=lambda line: None)
