@@ -19,7 +19,7 @@ from quad.pipeline.collect import INDEX_SCHEMA
 from quad.pipeline.dataset import INPUT_COLUMNS, NORM_COLUMNS
 from quad.pipeline.surrogate import Surrogate
 
-STAGES = ["controller_report", "collect", "dataset", "train", "grid", "optimise", "baselines", "validate"]
+STAGES = ["controller_report", "collect", "dataset", "train", "grid", "optimise", "baselines", "refine", "validate"]
 
 
 def _dvc(repo: Path, *args: str) -> subprocess.CompletedProcess:
@@ -82,15 +82,22 @@ def test_dvc_repro_end_to_end(repo: Path):
     assert pl.read_csv(repo / "reports/baselines_curves.csv").columns == ["tuner", "rollouts", "best_so_far_mean",
                                                                           "nodes"]
     nodes = pl.read_parquet(repo / "data/validation/nodes.parquet")
-    assert set(nodes["method"].unique().to_list()) == {"optimised", "manual", "reference", "paper_fcnn",
+    refined = pl.read_parquet(repo / "data/refined_q.parquet")
+    assert refined.height == 9 and refined.columns == optimised.columns
+    refine = json.loads((repo / "reports/refine.json").read_text())
+    assert refine["rollouts_refinement"] == 2 * 2 * 9 and refine["rollouts_total"] == 12 + 36
+    assert pl.read_parquet(repo / "data/refined/evaluations.parquet").height == 36
+    assert set(nodes["method"].unique().to_list()) == {"optimised", "refined", "manual", "reference", "paper_fcnn",
                                                         *tuned["tuner"].to_list()}
     seeds = 2
-    assert nodes.filter(~pl.col("paper_node")).height == (9 * 3 + tuned.height) * seeds
+    assert nodes.filter(~pl.col("paper_node")).height == (9 * 4 + tuned.height) * seeds
     metrics = json.loads((repo / "reports/validation.json").read_text())
     assert {"vx+0.70_vy+0.00", "vx+0.00_vy+0.20"} == set(metrics["paper_nodes"])
     assert "reduction_vs_manual_pct_mean" in metrics["grid"]
     assert "vs_best_tuner" in metrics["methods"]["optimised"]["grid"]
     assert metrics["methods"]["random"]["rollouts"] == 8 and metrics["methods"]["optimised"]["rollouts"] == 12
+    assert metrics["methods"]["refined"]["rollouts"] == 12 + 36
+    assert "vs_best_tuner" in metrics["methods"]["refined"]["grid"]
     report = (repo / "reports/validation.md").read_text()
     assert "Table III" in report and "Table V" in report and "5.71" in report and "## Verdict" in report
     assert len(list((repo / "reports/figures/validation").glob("*.png"))) == 2 * 4 + 2 + 1
@@ -104,4 +111,4 @@ def test_dvc_repro_end_to_end(repo: Path):
     raw["train"]["learning_rate"] = 2e-3
     (repo / "params.yaml").write_text(yaml.safe_dump(raw, sort_keys=False))
     third = _dvc(repo, "repro")
-    assert _ran(third.stdout) == ["train", "optimise", "validate"], third.stdout
+    assert _ran(third.stdout) == ["train", "optimise", "refine", "validate"], third.stdout

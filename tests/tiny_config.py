@@ -23,6 +23,8 @@ def tiny_raw(**collect) -> dict:
     raw["validate"].update(duration_s=0.3, workers=1, seeds=2)
     raw["baselines"].update(budget=4, nodes_vx_mps=[0.0, 0.6], nodes_vy_mps=[0.0], bo_nodes=1, bo_startup_trials=2,
                             batch=2, cmaes_population=4, workers=1)
+    raw["refine"].update(rounds=2, per_node=2, random_starts=1, iterations=5, epochs=1, ensemble=2, workers=1,
+                         shard_size=8, replay_rows=0)
     return raw
 
 
