@@ -24,6 +24,7 @@ store and restore their weights (npz, no pickle).
 from __future__ import annotations
 
 import copy
+import io
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -82,8 +83,6 @@ class Ensemble:
         """Every member's weights as one npz (atomic)."""
         arrays = {f"m{i:03d}/{k}": v.detach().numpy() for i, m in enumerate(self.members)
                   for k, v in m.state_dict().items()}
-        import io
-
         buf = io.BytesIO()
         np.savez(buf, **arrays)
         write_bytes_atomic(path, buf.getvalue())
