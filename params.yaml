@@ -158,7 +158,7 @@ refine:                             # stage `refine`: model-based refinement of 
   rounds: 3
   per_node: 8                       # 195 nodes x 8 x 3 rounds = 4,680 rollouts
   kappa: 1.0                        # LCB: mean - kappa x ensemble std of the predicted composite
-  objective: match_best             # match_best | composite (measured: README)
+  objective: composite              # composite | match_best: composite won on a small configuration (README)
   ensemble: 5                       # members: the train stage's network + 4 bootstrap warm starts of it
   random_starts: 10                 # per node, besides the tuned Q and the best seen (12 candidates, 8 kept)
   iterations: 30                    # Adam steps on ln Q per proposal round (0.05 x 30 crosses the trust region)
