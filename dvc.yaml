@@ -207,11 +207,13 @@ stages:
       - data/dataset.parquet
 
   train:
-    cmd: python stages/train.py params.yaml data/dataset.parquet data/model.npz reports/train.json reports/train_loss.csv
+    cmd: python stages/train.py params.yaml data/dataset.parquet data/model.npz data/ensemble reports/train.json
+      reports/train_loss.csv
     deps:
       - stages/train.py
       - quad/config
       - quad/pipeline/surrogate.py
+      - quad/pipeline/ensemble.py
       - quad/pipeline/train.py
       - quad/pipeline/stage.py
       - data/dataset.parquet
@@ -226,8 +228,10 @@ stages:
       - train.seed
       - train.threads
       - train.include_fallen
+      - train.ensemble
     outs:
       - data/model.npz
+      - data/ensemble
     metrics:
       - reports/train.json:
           cache: false
@@ -254,16 +258,17 @@ stages:
           cache: false
 
   optimise:
-    cmd: python stages/optimise.py params.yaml data/grid.parquet data/model.npz data/optimised_q.parquet reports/optimise.json
+    cmd: python stages/optimise.py params.yaml data/grid.parquet data/ensemble data/optimised_q.parquet reports/optimise.json
     deps:
       - stages/optimise.py
       - quad/config
       - quad/pipeline/optimise.py
       - quad/pipeline/surrogate.py
+      - quad/pipeline/ensemble.py
       - quad/pipeline/collect.py
       - quad/pipeline/stage.py
       - data/grid.parquet
-      - data/model.npz
+      - data/ensemble
     params:
       - optimise.objective
       - optimise.initial_q_set
@@ -271,6 +276,7 @@ stages:
       - optimise.learning_rate
       - optimise.smoothness_weight
       - optimise.q_range
+      - optimise.uncertainty_weight
       - mpc.q_sets
       - mpc.desired_height_m
     outs:
@@ -294,6 +300,11 @@ stages:
       - quad/pipeline/baselines.py
       - quad/pipeline/tuners.py
       - quad/pipeline/validate.py
+      - quad/pipeline/shards.py
+      - quad/pipeline/rollout_jobs.py
+      - quad/pipeline/lock.py
+      - quad/pipeline/io.py
+      - quad/recording
       - quad/pipeline/dataset.py
       - quad/pipeline/collect.py
       - quad/pipeline/stage.py
@@ -354,6 +365,8 @@ stages:
       - validate.seeds
       - validate.seed
       - validate.initial_joint_noise_rad
+      - recording.collection_every_ticks
+      - recording.foxglove_in_collections
       - baselines.tuners
       - baselines.budget
       - baselines.nodes_vx_mps
@@ -377,7 +390,7 @@ stages:
 
   refine:
     cmd: >-
-      python stages/refine.py params.yaml data/dataset.parquet data/grid.parquet data/model.npz
+      python stages/refine.py params.yaml data/dataset.parquet data/grid.parquet data/ensemble
       data/optimised_q.parquet data/refined data/refined_q.parquet reports/refine.json reports/refine_curves.csv
     deps:
       - stages/refine.py
@@ -406,7 +419,8 @@ stages:
       - quad/pipeline/stage.py
       - data/dataset.parquet
       - data/grid.parquet
-      - data/model.npz
+      - data/ensemble
+      - quad/pipeline/ensemble.py
       - data/optimised_q.parquet
     params:
       - robot.mass_kg
@@ -504,7 +518,7 @@ stages:
 
   validate:
     cmd: >-
-      python stages/validate.py params.yaml data/optimised_q.parquet data/model.npz data/baselines/tuned_q.parquet
+      python stages/validate.py params.yaml data/optimised_q.parquet data/ensemble data/baselines/tuned_q.parquet
       data/baselines/curves.parquet data/validation reports/validation.md reports/validation.json
       reports/figures/validation reports/validation_reductions.csv data/refined_q.parquet data/refined/curves.parquet
     deps:
@@ -521,6 +535,7 @@ stages:
       - quad/pipeline/grid.py
       - quad/pipeline/optimise.py
       - quad/pipeline/surrogate.py
+      - quad/pipeline/ensemble.py
       - quad/pipeline/validate.py
       - quad/pipeline/validate_report.py
       - quad/pipeline/stats.py
@@ -528,7 +543,7 @@ stages:
       - quad/pipeline/collect.py
       - quad/pipeline/stage.py
       - data/optimised_q.parquet
-      - data/model.npz
+      - data/ensemble
       - data/baselines/tuned_q.parquet
       - data/baselines/curves.parquet
       - data/refined_q.parquet

@@ -116,6 +116,7 @@ train:                              # stage `train`: §III-A, §IV-C (24 -> 4 x 
   seed: 0
   threads: 2
   include_fallen: true
+  ensemble: 5                       # networks, member k with seed train.seed + k (member 0: data/model.npz)
 
 grid:                               # stage `grid`: §IV-D
   step_mps: 0.1
@@ -129,6 +130,7 @@ optimise:                           # stage `optimise`: §IV-E
   learning_rate: 0.02
   smoothness_weight: 0.01
   q_range: [0.1, 100.0]
+  uncertainty_weight: 0.0           # pessimism x the ensemble members' std (scaled composite); not yet measured
 
 validate:                           # stage `validate`: §IV-F
   duration_s: 2.0
@@ -145,7 +147,7 @@ baselines:                          # stage `baselines`: tuners with the collect
   budget: 231                       # rollouts per node and tuner: 45,000 / 195 nodes, rounded
   nodes_vx_mps: [-0.7, -0.3, 0.0, 0.3, 0.7]   # 5 x 5 nodes, the paper's (0.7, 0) and (0, 0.2) among them
   nodes_vy_mps: [-0.6, -0.2, 0.0, 0.2, 0.6]
-  bo_nodes: 2                       # BO at the first 2 nodes of the list order below (the paper's two)
+  bo_nodes: 2                       # BO only at the first 2 tuned nodes: the paper's (0.7, 0), (0, 0.2) (its GP is slow)
   seed: 0
   q_range: [0.1, 100.0]
   cmaes_population: 11              # 4 + 3 ln 12, the default for 12 dimensions
@@ -159,7 +161,7 @@ refine:                             # stage `refine`: model-based refinement of 
   per_node: 8                       # 195 nodes x 8 x 3 rounds = 4,680 rollouts
   kappa: 1.0                        # LCB: mean - kappa x ensemble std of the predicted composite
   objective: composite              # composite | match_best: composite won on a small configuration (README)
-  ensemble: 5                       # members: the train stage's network + 4 bootstrap warm starts of it
+  ensemble: 5                       # members: the train stage's ensemble (more: bootstrap warm starts of it)
   random_starts: 10                 # per node, besides the tuned Q and the best seen (12 candidates, 8 kept)
   iterations: 30                    # Adam steps on ln Q per proposal round (0.05 x 30 crosses the trust region)
   learning_rate: 0.05

@@ -1,6 +1,6 @@
 """DVC stage `refine`: model-based refinement of the surrogate; the refined schedule, its rollouts, the budget.
 
-    python stages/refine.py PARAMS DATASET_PARQUET GRID_PARQUET MODEL_NPZ OPTIMISED_Q_PARQUET OUT_DIR
+    python stages/refine.py PARAMS DATASET_PARQUET GRID_PARQUET ENSEMBLE_DIR OPTIMISED_Q_PARQUET OUT_DIR
         REFINED_Q_PARQUET METRICS_JSON CURVES_CSV
 """
 
@@ -12,21 +12,22 @@ import polars as pl
 
 from quad.config import load_params
 from quad.pipeline.baselines import mean_curves, nodes_for
+from quad.pipeline.ensemble import Ensemble
 from quad.pipeline.io import write_parquet_atomic, write_text_atomic
 from quad.pipeline.refine import tuner_curves
 from quad.pipeline.refine_rollouts import fingerprint, run_refine
 from quad.pipeline.stage import run_stage
-from quad.pipeline.surrogate import Surrogate
 
 
-def main(params_path: str, dataset_parquet: str, grid_parquet: str, model_npz: str, optimised_parquet: str,
+def main(params_path: str, dataset_parquet: str, grid_parquet: str, ensemble_dir: str, optimised_parquet: str,
          out_dir: str, refined_parquet: str, metrics_json: str, curves_csv: str) -> None:
     params = load_params(params_path)
     grid = pl.read_parquet(grid_parquet)
-    result = run_refine(params, pl.read_parquet(dataset_parquet), grid, Surrogate.load(model_npz),
+    members = Ensemble.load(ensemble_dir).members
+    result = run_refine(params, pl.read_parquet(dataset_parquet), grid, members,
                         pl.read_parquet(optimised_parquet), out_dir,
-                        fingerprint_of=fingerprint(params, dataset_parquet, grid_parquet, model_npz,
-                                                   optimised_parquet),
+                        fingerprint_of=fingerprint(params, dataset_parquet, grid_parquet, optimised_parquet,
+                                                   *sorted(Path(ensemble_dir).glob("member-*.npz"))),
                         log=lambda line: print(line, file=sys.stderr, flush=True))
     out = Path(out_dir)
     curves = tuner_curves(result, nodes_for(params), grid.height)

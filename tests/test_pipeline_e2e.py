@@ -17,6 +17,7 @@ from tiny_config import REPO, write_tiny
 from quad.config.tree import TUNERS
 from quad.pipeline.collect import INDEX_SCHEMA
 from quad.pipeline.dataset import INPUT_COLUMNS, NORM_COLUMNS
+from quad.pipeline.ensemble import Ensemble
 from quad.pipeline.surrogate import Surrogate
 
 STAGES = ["controller_report", "collect", "dataset", "train", "grid", "optimise", "baselines", "refine", "validate"]
@@ -67,6 +68,8 @@ def test_dvc_repro_end_to_end(repo: Path):
     assert set(dataset["split"].unique().to_list()) <= {"train", "val", "test"}
     model = Surrogate.load(repo / "data/model.npz")
     assert model.hidden_layers == 2 and model.hidden_units == 16
+    ensemble = Ensemble.load(repo / "data/ensemble")
+    assert len(ensemble.members) == 2 and ensemble.seeds == [0, 1]
     train = json.loads((repo / "reports/train.json").read_text())
     assert {"val_mse", "test_mse"} <= set(train) and len(train["test_r2"]) == 13
     assert pl.read_csv(repo / "reports/train_loss.csv").columns[:3] == ["epoch", "train_loss", "val_loss"]
@@ -78,7 +81,8 @@ def test_dvc_repro_end_to_end(repo: Path):
     tuned = pl.read_parquet(repo / "data/baselines/tuned_q.parquet")
     assert {"random", "cmaes", "bo"} <= set(tuned["tuner"]) and set(tuned["tuner"]) <= set(TUNERS)
     assert tuned.filter(pl.col("tuner") != "dataset_best")["rollouts_used"].to_list() == [4] * 5
-    assert len(list((repo / "data/baselines/evaluations").glob("round-*.parquet"))) >= 2
+    assert len(list((repo / "data/baselines/evaluations").glob("round-*/index.parquet"))) >= 2
+    assert list((repo / "data/baselines/evaluations").glob("round-00000/shard-*.mcap"))
     assert pl.read_csv(repo / "reports/baselines_curves.csv").columns == ["tuner", "rollouts", "best_so_far_mean",
                                                                           "nodes"]
     nodes = pl.read_parquet(repo / "data/validation/nodes.parquet")

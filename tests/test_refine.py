@@ -230,7 +230,9 @@ def tiny_inputs(tmp_path_factory) -> Path:
     dataset = build_dataset(params, tmp / "rollouts", workers=1)
     dataset.write_parquet(tmp / "dataset.parquet")
     model, _, _ = train(dataset, params.train, log=lambda line: None)
-    model.save(tmp / "model.npz")
+    from quad.pipeline.ensemble import Ensemble as TrainedEnsemble
+
+    TrainedEnsemble([model], [params.train.seed]).save(tmp / "ensemble")
     grid = best_per_node(dataset, params.grid)
     grid.write_parquet(tmp / "grid.parquet")
     optimise(params, grid, model, params.optimise, log=lambda line: None)[0].write_parquet(tmp / "optimised.parquet")
@@ -243,7 +245,7 @@ def _run(inputs: Path, where: Path, workers: int, background: bool = False):
     where.mkdir(parents=True, exist_ok=True)
     (where / "params.yaml").write_text(yaml.safe_dump(raw, sort_keys=False))
     return _stage(where, "params.yaml", str(inputs / "dataset.parquet"), str(inputs / "grid.parquet"),
-                  str(inputs / "model.npz"), str(inputs / "optimised.parquet"), "out", "refined_q.parquet",
+                  str(inputs / "ensemble"), str(inputs / "optimised.parquet"), "out", "refined_q.parquet",
                   "refine.json", "curves.csv", background=background)
 
 

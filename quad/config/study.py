@@ -63,6 +63,7 @@ class TrainConfig:
     seed: int = param("-", 0, 2**31 - 1, "initial weights and minibatch order")
     threads: int = param("threads", 1, 256, "torch CPU threads (fixed, so that the weights are reproducible)")
     include_fallen: bool = param("-", doc="train on fallen rollouts too (their norms hold the last state)")
+    ensemble: int = param("networks", 1, 100, "ensemble members, member k trained with seed train.seed + k")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -85,6 +86,7 @@ class OptimiseConfig:
     learning_rate: float = param("-", 1e-6, 10.0, "Adam step size on log Q")
     smoothness_weight: float = param("-", 0.0, 1e6, "penalty on squared log-Q differences of neighbouring nodes")
     q_range: tuple[float, ...] = param("-", 1e-6, 1e6, "Q kept inside [lo, hi] (the sampled domain)", length=2)
+    uncertainty_weight: float = param("-", 0.0, 1e3, "pessimism: + weight x the members' std of the scaled composite")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -130,7 +132,7 @@ class RefineConfig:
     kappa: float = param("-", 0.0, 100.0, "lower confidence bound: mean - kappa x members' std of the composite")
     objective: Literal["match_best", "composite"] = param(
         "-", doc="objective of the re-optimised schedule (optimise.objective's choices)")
-    ensemble: int = param("members", 1, 64, "networks in the ensemble (the train stage's model is member 0)")
+    ensemble: int = param("members", 1, 64, "networks (the train stage's members; more: bootstrap warm starts)")
     random_starts: int = param("starts", 0, 1000, "random starts per node besides the tuned Q and the best seen")
     iterations: int = param("steps", 1, 100_000, "Adam steps on log Q per proposal round")
     learning_rate: float = param("-", 1e-6, 10.0, "Adam step size on log Q (proposals)")

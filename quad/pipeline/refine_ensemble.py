@@ -6,10 +6,10 @@ stage uses (``scaled_from_log_q`` gives the members' mean, ``scale``, ``unscale`
 ensemble mean unchanged, plus :meth:`Ensemble.composite_stats`: the mean and the members' standard
 deviation of the predicted composite (the exploration term of the proposals).
 
-Members (:func:`bootstrap_members`): member 0 is the train stage's network as it is; members 1..M-1
-are copies of it warm-started on bootstrap resamples of the training rows (a bootstrap ensemble:
-Efron's resampling, as in Osband et al.'s bootstrapped networks, rather than M trainings from
-scratch, which at paper scale would cost M train stages). Every round every member is retrained
+Members (:func:`bootstrap_members`): the train stage's ensemble members (quad.pipeline.ensemble:
+seeds train.seed + k) as they are, the first ``refine.ensemble`` of them; if refine.ensemble asks for
+more, the extra members are copies of them warm-started on bootstrap resamples of the training rows
+(a bootstrap ensemble, as in Osband et al.'s bootstrapped networks). Every round every member is retrained
 from its own weights (:func:`fine_tune`) on its own bootstrap resample of the grown data, for
 ``refine.epochs`` epochs at ``refine.train_learning_rate``: the resample, the minibatch order and
 nothing else are drawn from a generator seeded by (refine.seed, round, member); torch runs with a
@@ -51,18 +51,18 @@ class Ensemble:
     def normalised(self, log_q: torch.Tensor, desired: torch.Tensor) -> torch.Tensor:
         return (torch.cat([log_q, desired], dim=-1) - self._mean) / self._std
 
-    def member_scaled(self, log_q: torch.Tensor, desired: torch.Tensor) -> torch.Tensor:
+    def scaled_members(self, log_q: torch.Tensor, desired: torch.Tensor) -> torch.Tensor:
         """log Q (n, 12), desired state (n, 12) -> every member's scaled outputs (M, n, 13)."""
         x = self.normalised(log_q, desired)
         return torch.stack([m(x) for m in self.members])
 
     def scaled_from_log_q(self, log_q: torch.Tensor, desired: torch.Tensor) -> torch.Tensor:
         """The members' mean (n, 13) (what the optimise stage optimises through)."""
-        return self.member_scaled(log_q, desired).mean(dim=0)
+        return self.scaled_members(log_q, desired).mean(dim=0)
 
     def composite_stats(self, log_q: torch.Tensor, desired: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Differentiable (mean, std over members) of the predicted composite in its units, each (n,)."""
-        c = self.member_scaled(log_q, desired)[..., -1] * self._scale[-1] + self._min[-1]
+        c = self.scaled_members(log_q, desired)[..., -1] * self._scale[-1] + self._min[-1]
         std = c.std(dim=0, unbiased=False) if len(self.members) > 1 else torch.zeros_like(c[0])
         return c.mean(dim=0), std
 
@@ -142,12 +142,15 @@ def fine_tune(ensemble: Ensemble, inputs: np.ndarray, targets: np.ndarray, *, ep
     return Ensemble(out, ensemble.norm)
 
 
-def bootstrap_members(model: Surrogate, members: int, inputs: np.ndarray, targets: np.ndarray, *, epochs: int,
+def bootstrap_members(models: Sequence[Surrogate], members: int, inputs: np.ndarray, targets: np.ndarray, *,
+                      epochs: int,
                       learning_rate: float, batch_size: int, seed: int, threads: int, replay_rows: int = 0
                       ) -> Ensemble:
-    """The initial ensemble: the train stage's network and members - 1 bootstrap warm starts of it."""
-    start = Ensemble([copy.deepcopy(model.network) for _ in range(members)], model.norm)
-    if members == 1:
+    """The initial ensemble: the train stage's members (the first ``members``), and bootstrap warm starts of
+    them (member i a copy of member i mod len(models)) where more are asked."""
+    start = Ensemble([copy.deepcopy(models[i % len(models)].network) for i in range(members)], models[0].norm)
+    if members <= len(models):
         return start
     return fine_tune(start, inputs, targets, epochs=epochs, learning_rate=learning_rate, batch_size=batch_size,
-                     seed=seed, round_index=-1, threads=threads, members=range(1, members), replay_rows=replay_rows)
+                     seed=seed, round_index=-1, threads=threads, members=range(len(models), members),
+                     replay_rows=replay_rows)
