@@ -105,7 +105,7 @@ def test_dvc_repro_end_to_end(repo: Path):
     report = (repo / "reports/validation.md").read_text()
     assert "Table III" in report and "Table V" in report and "5.71" in report and "## Verdict" in report
     assert len(list((repo / "reports/figures/validation").glob("*.png"))) == 2 * 4 + 2 + 1
-    assert len(list((repo / "data/validation").glob("*.rrd"))) == 2 * 3
+    assert len(list((repo / "data/validation").glob("*.rrd"))) == 2 * 4          # manual, reference, optimised, refined
     assert (repo / "reports/figures/fig1_best_composite.png").stat().st_size > 0
 
     second = _dvc(repo, "repro")
