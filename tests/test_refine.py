@@ -200,7 +200,7 @@ def _stage(tmp: Path, *args: str, **kw) -> subprocess.Popen | subprocess.Complet
     return subprocess.run(cmd, cwd=tmp, env=env, capture_output=True, text=True, timeout=600)
 
 
-@pytest.mark.parametrize(("field", "value"), [("rounds", 0), ("per_node", 0), ("kappa", -1.0)])
+@pytest.mark.parametrize(("field", "value"), [("rounds", 0), ("per_node", 0), ("kappa", -1.0), ("per_node", 40)])
 def test_bad_refine_params_name_the_field_and_exit_2(tmp_path, field, value):
     raw = tiny_raw()
     raw["refine"][field] = value
