@@ -483,6 +483,7 @@ stages:
       - optimise.learning_rate
       - optimise.smoothness_weight
       - optimise.q_range
+      - optimise.uncertainty_weight
       - validate.paper_nodes_vx_mps
       - validate.paper_nodes_vy_mps
       - baselines.nodes_vx_mps
