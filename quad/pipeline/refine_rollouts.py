@@ -4,7 +4,8 @@
   ``n * per_node + k``, Q the proposal, the node's exact command, the collection's duration and
   initial condition (so the new rows are like the dataset's), and simulator seed
   derive_seed(refine.seed, r, n, k); simulated by quad.pipeline.shards.simulate_jobs into
-  ``OUT/rollouts/round-RRR`` (MCAP shards + index, resumable, locked, verified), and its norms read
+  ``OUT/rounds/round-RRR/rollouts`` (MCAP shards + index, resumable, locked, verified; inside the loop's
+  fingerprinted round folder, so that other params or inputs start afresh), and its norms read
   back from the shards as the dataset stage reads them (quad.pipeline.dataset.shard_rows).
 - the trainer: every member warm-started (quad.pipeline.refine_ensemble.fine_tune), with the train
   stage's batch size and thread count;
@@ -42,7 +43,7 @@ from quad.sim.rollout import rollout
 class RolloutEvaluator:
     params: Params
     commands: np.ndarray          # (N, 2) vx, vy in m/s
-    folder: Path                  # OUT/rollouts
+    folder: Path                  # the loop's work folder (OUT/rounds)
     rollout_fn: object = rollout
     log: object = print
 
@@ -52,7 +53,7 @@ class RolloutEvaluator:
         jobs = [RolloutJob(node * k + j, tuple(q[node, j].tolist()), float(self.commands[node, 0]),
                            float(self.commands[node, 1]), derive_seed(r.seed, round_index, node, j, 0x2EF),
                            p.collect.duration_s) for node in range(n) for j in range(k)]
-        out = self.folder / f"round-{round_index:03d}"
+        out = self.folder / f"round-{round_index:03d}" / "rollouts"
         done = simulate_jobs(p, jobs, out, spec=ExecutorSpec(kind="local", workers=r.workers),
                              shard_size=r.shard_size, rollout_fn=self.rollout_fn, log=self.log, stage="refine")
         index = done.index
@@ -110,7 +111,7 @@ def run_refine(params: Params, dataset: pl.DataFrame, grid: pl.DataFrame, models
         table, _ = optimise(params, g, ensemble, opt_cfg, log=lambda line: None)
         return table
 
-    evaluator = RolloutEvaluator(params, commands, out_dir / "rollouts", rollout_fn=rollout_fn, log=log)
+    evaluator = RolloutEvaluator(params, commands, out_dir / "rounds", rollout_fn=rollout_fn, log=log)
     return refine_loop(cfg=r, grid=grid, desired=desired, ensemble=initial, schedule=optimised.select(
         "node_vx", "node_vy", "ix", "iy", *Q_COLUMNS), inputs=inputs, targets=targets, evaluate=evaluator,
         retrain=retrain, reoptimise=reoptimise, q_range=params.optimise.q_range, work_dir=out_dir / "rounds",
