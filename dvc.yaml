@@ -476,7 +476,6 @@ stages:
       - collect.rollouts
       - collect.duration_s
       - train.batch_size
-      - train.threads
       - train.include_fallen
       - optimise.initial_q_set
       - optimise.iterations
@@ -506,6 +505,7 @@ stages:
       - refine.replay_rows
       - refine.seed
       - refine.shard_size
+      - refine.threads
     outs:
       - data/refined:
           persist: true

@@ -172,4 +172,5 @@ refine:                             # stage `refine`: model-based refinement of 
   replay_rows: 8000                 # collection rows replayed per member and round, with every refinement row
   seed: 0
   shard_size: 250
+  threads: 1                        # torch threads: 2 ran 100x slower than 1 on this loaded 2-core machine
   workers: 0

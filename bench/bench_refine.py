@@ -41,7 +41,7 @@ def main() -> None:
     args = ap.parse_args()
     params = load_params("params.yaml")
     r, t = params.refine, params.train
-    torch.set_num_threads(t.threads)
+    torch.set_num_threads(r.threads)
     norm = Normalisation(np.zeros(24), np.ones(24), np.zeros(13), np.ones(13))
     torch.manual_seed(0)
     ens = Ensemble([build_network(24, 13, t.hidden_layers, t.hidden_units) for _ in range(r.ensemble)], norm)
@@ -65,7 +65,7 @@ def main() -> None:
     x = np.concatenate([np.exp(np.random.default_rng(1).uniform(-2.3, 4.6, (rows, 12))), np.zeros((rows, 12))], 1)
     y = np.random.default_rng(2).uniform(0, 1, (rows, 13))
     epoch = _time(lambda: fine_tune(ens, x, y, epochs=1, learning_rate=1e-4, batch_size=t.batch_size, seed=0,
-                                    round_index=0, threads=t.threads, members=[0]), repeat=2)
+                                    round_index=0, threads=r.threads, members=[0]), repeat=2)
     per_round_new = args.nodes * r.per_node
     replay = args.train_rows if r.replay_rows <= 0 else min(r.replay_rows, args.train_rows)
     train_s = sum(epoch * (replay + k * per_round_new) / rows * r.epochs * r.ensemble for k in range(1, r.rounds + 1))

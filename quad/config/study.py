@@ -144,4 +144,5 @@ class RefineConfig:
                              "every refinement row (0: all)")
     seed: int = param("-", 0, 2**31 - 1, "random starts, bootstrap resamples, rollout seeds (seed, round, node, k)")
     shard_size: int = param("rollouts", 1, 100_000, "rollouts per MCAP shard of the refinement's rollouts")
+    threads: int = param("threads", 1, 256, "torch CPU threads of the proposals, retraining and re-optimisation")
     workers: int = param("processes", 0, 4096, "0: one per core")

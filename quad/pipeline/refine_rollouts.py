@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 import polars as pl
+import torch
 
 from quad.config import Params
 from quad.parallel import ExecutorSpec
@@ -89,6 +90,7 @@ def run_refine(params: Params, dataset: pl.DataFrame, grid: pl.DataFrame, models
                log=print) -> RefineResult:
     """The stage (module docstring); fingerprint_of: the caller's hash of params and inputs."""
     r, t = params.refine, params.train
+    torch.set_num_threads(r.threads)
     out_dir = Path(out_dir)
     inputs, targets = training_rows(params, dataset)
     if len(inputs) == 0:
@@ -99,12 +101,12 @@ def run_refine(params: Params, dataset: pl.DataFrame, grid: pl.DataFrame, models
     desired = np.stack([desired_state(params, vx, vy) for vx, vy in commands])
     initial = bootstrap_members(models, r.ensemble, inputs, targets, epochs=r.epochs,
                                 learning_rate=r.train_learning_rate, batch_size=t.batch_size, seed=r.seed,
-                                threads=t.threads, replay_rows=r.replay_rows)
+                                threads=r.threads, replay_rows=r.replay_rows)
     opt_cfg = dataclasses.replace(params.optimise, objective=r.objective)
 
     def retrain(ensemble, x, y, round_index):
         return fine_tune(ensemble, x, y, epochs=r.epochs, learning_rate=r.train_learning_rate,
-                         batch_size=t.batch_size, seed=r.seed, round_index=round_index, threads=t.threads,
+                         batch_size=t.batch_size, seed=r.seed, round_index=round_index, threads=r.threads,
                          new_rows=len(x) - len(inputs), replay_rows=r.replay_rows)
 
     def reoptimise(ensemble, g):
