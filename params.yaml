@@ -192,3 +192,22 @@ robustness:                         # stage `robustness`: tuned Q vs baselines u
   seed: 0
   initial_joint_noise_rad: 0.02
   workers: 0
+
+refine:                             # stage `refine`: model-based refinement of the surrogate (README)
+  rounds: 3
+  per_node: 8                       # 195 nodes x 8 x 3 rounds = 4,680 rollouts
+  kappa: 1.0                        # LCB: mean - kappa x ensemble std of the predicted composite
+  objective: composite              # composite | match_best: composite won on a small configuration (README)
+  ensemble: 5                       # members: the train stage's ensemble (more: bootstrap warm starts of it)
+  random_starts: 10                 # per node, besides the tuned Q and the best seen (12 candidates, 8 kept)
+  iterations: 30                    # Adam steps on ln Q per proposal round (0.05 x 30 crosses the trust region)
+  learning_rate: 0.05
+  trust_radius: 1.0                 # ln Q: a proposal stays within a factor e of its start, per element
+  min_distance: 0.5                 # ln Q (Euclidean): proposals of a node kept apart
+  epochs: 4                         # warm-start epochs per member and round (bench/bench_refine.py)
+  train_learning_rate: 3.0e-4
+  replay_rows: 8000                 # collection rows replayed per member and round, with every refinement row
+  seed: 0
+  shard_size: 250
+  threads: 1                        # torch threads: 2 ran 100x slower than 1 on this loaded 2-core machine
+  workers: 0

@@ -23,6 +23,7 @@ from quad.config.study import (
     GridConfig,
     OptimiseConfig,
     ProfilesConfig,
+    RefineConfig,
     RobustnessConfig,
     TrainConfig,
     ValidateConfig,
@@ -49,6 +50,7 @@ class Params:
     baselines: BaselinesConfig
     profiles: ProfilesConfig
     robustness: RobustnessConfig
+    refine: RefineConfig
 
     @property
     def ticks_per_mpc(self) -> int:
@@ -102,6 +104,7 @@ def check_cross_fields(p: Params) -> None:
                           f"{len(p.validate.paper_nodes_vx_mps)} in validate.paper_nodes_vx_mps")
     check_baselines(p)
     check_adaptation(p)
+    check_refine(p)
     if p.mpc.force_z_min_N >= p.mpc.force_z_max_N:
         raise ConfigError(
             f"mpc.force_z_min_N: {p.mpc.force_z_min_N!r} must be below mpc.force_z_max_N = {p.mpc.force_z_max_N!r}")
@@ -151,3 +154,12 @@ def check_stand_command(p: Params, commands: list[tuple[float, float]], where: s
         raise ConfigError(f"{where}: gait.kind is stand (every foot always on the ground), which cannot follow the "
                           f"non-zero command ({moving[0][0]:g}, {moving[0][1]:g}) m/s: command (0, 0) or choose a "
                           "walking gait")
+
+
+
+def check_refine(p: Params) -> None:
+    """refine: enough candidates per node for the batch it keeps."""
+    r = p.refine
+    if r.random_starts + 2 < r.per_node:
+        raise ConfigError(f"refine.per_node: {r.per_node} exceeds the {r.random_starts + 2} candidates per node "
+                          "(refine.random_starts + the tuned Q + the best seen)")
