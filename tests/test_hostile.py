@@ -283,7 +283,7 @@ CASES: list[tuple[str, tuple[str, ...], str]] = [
     ("sim-vx-nan", (*CLI, "sim", "--vx", "nan", "--vy", "0"), "--vx: must be finite"),
     ("sim-vy-inf", (*CLI, "sim", "--vx", "0", "--vy", "inf"), "--vy: must be finite"),
     ("sim-vx-text", (*CLI, "sim", "--vx", "fast", "--vy", "0"), "invalid float value: 'fast'"),
-    ("sim-no-vy", (*CLI, "sim", "--vx", "0.1"), "the following arguments are required: --vy"),
+    ("sim-no-vy", (*CLI, "sim", "--vx", "0.1"), "--vx and --vy (a constant command) or --profile"),
     ("sim-duration-zero", (*SIM, "--duration", "0"), "--duration: 0.0 s is outside"),
     ("sim-duration-negative", (*SIM, "--duration", "-5"), "--duration: -5.0 s is outside"),
     ("sim-duration-absurd", (*SIM, "--duration", "1e12"), "--duration: 1000000000000.0 s is outside"),
