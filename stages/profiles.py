@@ -8,18 +8,17 @@ import os
 import sys
 from pathlib import Path
 
-import polars as pl
-
 from quad.config import load_params
 from quad.pipeline.io import write_parquet_atomic, write_text_atomic
 from quad.pipeline.profiles import comparison, metrics, plot_velocity, report, run_profiles
+from quad.pipeline.q_table import read_q_table
 from quad.pipeline.stage import run_stage
 
 
 def main(params_path: str, optimised_parquet: str, out_dir: str, report_md: str, metrics_json: str,
          figure_dir: str) -> None:
     params = load_params(params_path)
-    optimised = pl.read_parquet(optimised_parquet)
+    optimised = read_q_table(optimised_parquet)
     runs, traced = run_profiles(params, optimised, log=lambda line: print(line, file=sys.stderr, flush=True))
     out, figs = Path(out_dir), Path(figure_dir)
     figs.mkdir(parents=True, exist_ok=True)

@@ -14,6 +14,7 @@ from quad.config import load_params
 from quad.pipeline.baselines import mean_curves, nodes_for
 from quad.pipeline.ensemble import Ensemble
 from quad.pipeline.io import write_parquet_atomic, write_text_atomic
+from quad.pipeline.q_table import read_q_table
 from quad.pipeline.refine import tuner_curves
 from quad.pipeline.refine_rollouts import fingerprint, run_refine
 from quad.pipeline.stage import run_stage
@@ -24,8 +25,9 @@ def main(params_path: str, dataset_parquet: str, grid_parquet: str, ensemble_dir
     params = load_params(params_path)
     grid = pl.read_parquet(grid_parquet)
     members = Ensemble.load(ensemble_dir).members
+    optimised = read_q_table(optimised_parquet)
     result = run_refine(params, pl.read_parquet(dataset_parquet), grid, members,
-                        pl.read_parquet(optimised_parquet), out_dir,
+                        optimised, out_dir,
                         fingerprint_of=fingerprint(params, dataset_parquet, grid_parquet, optimised_parquet,
                                                    *sorted(Path(ensemble_dir).glob("member-*.npz"))),
                         log=lambda line: print(line, file=sys.stderr, flush=True))

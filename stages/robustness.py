@@ -8,10 +8,9 @@ import os
 import sys
 from pathlib import Path
 
-import polars as pl
-
 from quad.config import load_params
 from quad.pipeline.io import write_parquet_atomic, write_text_atomic
+from quad.pipeline.q_table import read_q_table
 from quad.pipeline.robustness import comparison, metrics, plot, report, run_robustness
 from quad.pipeline.stage import run_stage
 
@@ -19,7 +18,7 @@ from quad.pipeline.stage import run_stage
 def main(params_path: str, optimised_parquet: str, out_dir: str, report_md: str, metrics_json: str,
          figure_png: str) -> None:
     params = load_params(params_path)
-    optimised = pl.read_parquet(optimised_parquet)
+    optimised = read_q_table(optimised_parquet)
     runs = run_robustness(params, optimised, log=lambda line: print(line, file=sys.stderr, flush=True))
     out = Path(out_dir)
     write_parquet_atomic(runs, out / "runs.parquet")

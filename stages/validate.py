@@ -19,6 +19,7 @@ from quad.pipeline.baselines import plot_curves
 from quad.pipeline.ensemble import Ensemble
 from quad.pipeline.grid import plot_heatmap
 from quad.pipeline.io import write_parquet_atomic, write_text_atomic
+from quad.pipeline.q_table import read_q_table
 from quad.pipeline.stage import run_stage
 from quad.pipeline.validate import (
     FIGURE_GROUPS,
@@ -38,7 +39,7 @@ def main(params_path: str, optimised_parquet: str, model_dir: str, tuned_parquet
          out_dir: str, report_md: str, metrics_json: str, figure_dir: str, reductions_csv: str, refined_parquet: str,
          refine_curves_parquet: str) -> None:
     params = load_params(params_path)
-    optimised = pl.read_parquet(optimised_parquet)
+    optimised = read_q_table(optimised_parquet)
     tuned, curves = pl.read_parquet(tuned_parquet), pl.read_parquet(curves_parquet)
     refined = None if refined_parquet == "-" else pl.read_parquet(refined_parquet)
     if refine_curves_parquet != "-":

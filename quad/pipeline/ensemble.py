@@ -18,6 +18,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from quad.config.fields import short
 from quad.pipeline.io import write_text_atomic
 from quad.pipeline.surrogate import N_LOG_INPUTS, Surrogate, transform_inputs
 
@@ -75,12 +76,38 @@ class Ensemble:
 
     @staticmethod
     def load(folder: str | Path) -> Ensemble:
+        """The ensemble of a folder; ValueError (one line) names the folder or file and the problem."""
         folder = Path(folder)
+        path = folder / "ensemble.json"
+        if not folder.is_dir():
+            raise ValueError(f"{folder}: not an ensemble folder (not a directory)")
         try:
-            header = json.loads((folder / "ensemble.json").read_text())
+            text = path.read_text()
         except (OSError, ValueError) as exc:
-            raise ValueError(f"{folder}: not an ensemble folder ({exc})") from None
+            why = getattr(exc, "strerror", None) or exc
+            raise ValueError(f"{folder}: not an ensemble folder (cannot read ensemble.json: {why})") from None
+        try:
+            header = json.loads(text)
+        except ValueError as exc:
+            raise ValueError(f"{path}: not JSON ({short(exc, 100, quote=False)})") from None
+        if not isinstance(header, dict):
+            raise ValueError(f"{path}: not a JSON object")
         if header.get("format") != FORMAT:
-            raise ValueError(f"{folder}/ensemble.json: format {header.get('format')!r}, expected {FORMAT!r}")
-        members = [Surrogate.load(folder / f"member-{k:02d}.npz") for k in range(int(header["members"]))]
-        return Ensemble(members, list(header["seeds"]))
+            raise ValueError(f"{path}: format {short(header.get('format'))}, expected {FORMAT!r}")
+        n, seeds = header.get("members"), header.get("seeds")
+        if type(n) is not int or n < 1:
+            raise ValueError(f"{path}: members {short(n)}, expected a count >= 1")
+        if not isinstance(seeds, list) or len(seeds) != n or any(type(s) is not int for s in seeds):
+            raise ValueError(f"{path}: seeds {short(seeds)}, expected a list of {n} integers")
+        names = [f"member-{k:02d}.npz" for k in range(n)]
+        for name in names:
+            if not (folder / name).exists() and not (folder / name).is_symlink():
+                raise ValueError(f"{folder / name}: missing; {path.name} declares {n} members")
+        extra = sorted(p.name for p in folder.glob("member-*.npz") if p.name not in names)
+        if extra:
+            raise ValueError(f"{path}: declares {n} members, the folder also holds {short(extra)}")
+        members = [Surrogate.load(folder / name) for name in names]
+        try:
+            return Ensemble(members, seeds)
+        except ValueError as exc:
+            raise ValueError(f"{folder}: {exc}") from None
