@@ -29,6 +29,7 @@ import torch
 from numpy.lib import format as npy_format
 
 from quad.config import STATE_NAMES
+from quad.pipeline.ensemble import Ensemble
 from quad.pipeline.model_file import ModelFileError
 from quad.pipeline.surrogate import Normalisation, Surrogate, build_network
 
@@ -217,6 +218,39 @@ def _write_log(path: Path) -> None:
         writer.add(0, LoggedRollout(**arrays, meta={"id": 0, "q": [1.0] * 12, "command": [0.0, 0.0]}))
 
 
+_HEADER = {"format": "quad-ensemble-1", "members": 1, "seeds": [0]}
+ENSEMBLE_FOLDERS: dict[str, dict[str, bytes | None]] = {  # None: a good member file
+    "ens_no_json": {"ensemble.json": b"", "member-00.npz": None},   # "" here: no ensemble.json at all
+    "ens_bad_json": {"ensemble.json": b"{nope", "member-00.npz": None},
+    "ens_json_list": {"ensemble.json": b"[1, 2]", "member-00.npz": None},
+    "ens_format": {"ensemble.json": json.dumps({**_HEADER, "format": "y" * 5000}).encode(), "member-00.npz": None},
+    "ens_zero_members": {"ensemble.json": json.dumps({**_HEADER, "members": 0, "seeds": []}).encode()},
+    "ens_members_text": {"ensemble.json": json.dumps({**_HEADER, "members": "two"}).encode(), "member-00.npz": None},
+    "ens_seed_count": {"ensemble.json": json.dumps({**_HEADER, "seeds": [0, 1]}).encode(), "member-00.npz": None},
+    "ens_member_missing": {"ensemble.json": json.dumps({**_HEADER, "members": 2, "seeds": [0, 1]}).encode(),
+                           "member-00.npz": None},
+    "ens_extra_member": {"ensemble.json": json.dumps(_HEADER).encode(), "member-00.npz": None,
+                         "member-01.npz": None},
+}
+ENSEMBLE_PROBLEMS = {
+    "ens_no_json": "ens_no_json: not an ensemble folder (cannot read ensemble.json",
+    "ens_bad_json": "ens_bad_json/ensemble.json: not json", "ens_json_list": "ensemble.json: not a json object",
+    "ens_format": "ensemble.json: format 'yyy", "ens_zero_members": "ensemble.json: members 0, expected a count",
+    "ens_members_text": "ensemble.json: members 'two'", "ens_seed_count": "seeds [0, 1], expected a list of 1",
+    "ens_member_missing": "ens_member_missing/member-01.npz: missing; ensemble.json declares 2 members",
+    "ens_extra_member": "declares 1 members, the folder also holds ['member-01.npz']",
+}
+
+
+def _ensemble_folder(folder: Path, files: dict[str, bytes]) -> None:
+    """An ensemble folder: a one-member ensemble.json (unless ``files`` gives one; b"": none) and ``files``."""
+    folder.mkdir()
+    files = {"ensemble.json": json.dumps(_HEADER).encode(), **files}
+    for name, data in files.items():
+        if name != "ensemble.json" or data:
+            (folder / name).write_bytes(data)
+
+
 @pytest.fixture(scope="module")
 def shared(tmp_path_factory) -> Path:
     """The inputs every row may use (each row gets hard links of them in its own folder)."""
@@ -231,8 +265,15 @@ def shared(tmp_path_factory) -> Path:
             table.write_parquet(d / name)
     _q_table().write_parquet(d / "q_good.parquet")
     _good_model().save(d / "model.npz")
+    Ensemble([_good_model()], [0]).save(d / "ens_good")
     for name, data in model_files((d / "model.npz").read_bytes()).items():
         (d / name).write_bytes(data)
+        _ensemble_folder(d / f"ens_{Path(name).stem}", {"member-00.npz": data})
+    _ensemble_folder(d / "ens_device", {})
+    (d / "ens_device" / "member-00.npz").symlink_to("/dev/zero")
+    member = (d / "model.npz").read_bytes()
+    for name, files in ENSEMBLE_FOLDERS.items():
+        _ensemble_folder(d / name, {k: member if v is None else v for k, v in files.items()})
     _write_log(d / "log.mcap")
     (d / "old.mcap").write_bytes(b"an earlier log: keep me")
     (d / "old.rrd").write_bytes(b"an earlier recording: keep me")
@@ -245,8 +286,10 @@ def shared(tmp_path_factory) -> Path:
 
 # ----------------------------------------------------------------------------- the table
 
-_OPT = lambda model: (stage("optimise"), "params.yaml", "q_good.parquet", model, "out/q.parquet", "out/m.json")  # noqa: E731
-_VAL = lambda q: (stage("validate"), "params.yaml", q, "model.npz", "out/v", "out/v.md", "out/v.json", "out/figs")  # noqa: E731
+_OPT = lambda ens: (stage("optimise"), "params.yaml", "q_good.parquet", ens, "out/q.parquet", "out/m.json")  # noqa: E731
+_VAL = lambda q: (stage("validate"), "params.yaml", q, "ens_good", "q_good.parquet", "q_good.parquet", "out/v",  # noqa: E731
+                  "out/v.md", "out/v.json", "out/figs", "out/r.csv", "-", "-")
+_OUT3 = ("out/d", "out/r.md", "out/m.json")
 
 CASES: list[tuple[str, tuple[str, ...], str]] = [
     # params files, through quad sim --params
@@ -345,7 +388,11 @@ CASES: list[tuple[str, tuple[str, ...], str]] = [
     *[(f"stage-{s}-argc{k}", (stage(s), *(["x"] * k)),
        f"{s}: expected {n} arguments, got {k}; usage: python stages/{s}.py")
       for s, n, k in [("controller_report", 3, 0), ("controller_report", 3, 4), ("dataset", 3, 1), ("grid", 4, 2),
-                      ("train", 5, 0), ("optimise", 5, 6), ("validate", 7, 3)]],
+                      ("train", 6, 0), ("optimise", 5, 6), ("validate", 12, 3),
+                      ("collect", 5, 1), ("collect", 5, 3), ("baselines", 4, 3), ("refine", 9, 0),
+                      ("profiles", 6, 7), ("robustness", 6, 5)]],
+    ("stage-collect-missing-params", (stage("collect"), "no_such.yaml", "out/r", "out/w", "out/s.json", "out/c.json"),
+     "no_such.yaml: cannot read params"),
     ("stage-empty-arg", (stage("controller_report"), "params.yaml", "", "out/m.json"), "REPORT_MD is empty"),
     ("stage-report-missing-params", (stage("controller_report"), "no_such.yaml", "old_report.md", "out/m.json"),
      "no_such.yaml: cannot read params file"),
@@ -359,20 +406,29 @@ CASES: list[tuple[str, tuple[str, ...], str]] = [
      "no_such.parquet"),
     ("stage-grid-not-parquet", (stage("grid"), "params.yaml", "binary.yaml", "out/g.parquet", "out/g.png"),
      "parquet"),
-    # model files, through the optimise stage
-    *[(f"model-{n}", _OPT(n), MODEL_PROBLEMS[n]) for n in
+    # model files, as the member of an ensemble folder, through the optimise stage
+    *[(f"model-{n}", _OPT(f"ens_{Path(n).stem}"), f"ens_{Path(n).stem}/member-00.npz: ") for n in
       ("m_empty.npz", "m_truncated.npz", "m_absurd_units.npz", "m_absurd_npy_shape.npz", "m_nan_weight.npz",
        "m_wrong_shape.npz")],  # every model row runs in process below too (the stage's import costs seconds)
-    ("model-missing", _OPT("no_such.npz"), "no_such.npz: cannot read model file"),
-    ("model-device", _OPT("/dev/zero"), "not a regular file"),
-    # Q schedules, through the validate stage
-    ("validate-nan", _VAL("q_nan_weight.parquet"), "q_roll = nan"),
+    *[(f"model-{n}-problem", _OPT(f"ens_{Path(n).stem}"), MODEL_PROBLEMS[n]) for n in
+      ("m_empty.npz", "m_nan_weight.npz")],   # the same runs' line also holds the model file's problem
+    ("model-device", _OPT("ens_device"), "ens_device/member-00.npz: not a regular file"),
+    # ensemble folders, through the optimise stage
+    ("ensemble-is-a-file", _OPT("model.npz"), "model.npz: not an ensemble folder"),
+    ("ensemble-missing", _OPT("no_such_dir"), "no_such_dir: not an ensemble folder"),
+    *[(f"ensemble-{n}", _OPT(n), ENSEMBLE_PROBLEMS[n]) for n in ENSEMBLE_FOLDERS],
+    # Q tables, through the stages that read the optimised schedule
+    ("validate-nan", _VAL("q_nan_weight.parquet"),
+     "q_nan_weight.parquet: Q weights must be finite and positive, row 3 has q_roll = nan"),
+    ("refine-nan", (stage("refine"), "params.yaml", "q_good.parquet", "q_good.parquet", "ens_good",
+                    "q_nan_weight.parquet", "out/r", "out/r.parquet", "out/m.json", "out/c.csv"),
+     "q_nan_weight.parquet: Q weights must be finite and positive, row 3 has q_roll = nan"),
+    ("profiles-hole", (stage("profiles"), "params.yaml", "q_hole.parquet", *_OUT3, "out/figs"),
+     "q_hole.parquet: 5 rows do not form a 3 x 2 grid"),
+    ("robustness-missing", (stage("robustness"), "params.yaml", "no_such.parquet", *_OUT3, "out/f.png"),
+     "no_such.parquet: cannot read Q schedule"),
 ]
 
-COLLECT_CASES = [
-    ("stage-collect-argc", (stage("collect"), "params.yaml"), "collect: expected 3 arguments, got 1"),
-    ("stage-collect-missing-params", (stage("collect"), "no_such.yaml", "out/r", "out/c.json"), "cannot read params"),
-]
 
 
 def _snapshot(folder: Path) -> dict[str, str]:
@@ -391,7 +447,7 @@ def _env() -> dict[str, str]:
 def _run(case: tuple[str, tuple[str, ...], str], shared: Path, root: Path) -> dict:
     name, argv, _ = case
     work = root / name.replace("/", "_")
-    shutil.copytree(shared, work, copy_function=os.link)
+    shutil.copytree(shared, work, symlinks=True, copy_function=os.link)
     before = _snapshot(work)
     t0 = time.monotonic()
     try:
@@ -407,10 +463,10 @@ def _run(case: tuple[str, tuple[str, ...], str], shared: Path, root: Path) -> di
 @pytest.fixture(scope="module")
 def results(shared, tmp_path_factory) -> dict[str, dict]:
     root = tmp_path_factory.mktemp("hostile_runs")
-    cases = CASES + (COLLECT_CASES if "run_stage" in Path(stage("collect")).read_text() else [])
+    cases = list({c[1]: c for c in CASES}.values())     # rows that differ only in the problem run once
     with ThreadPoolExecutor(2) as pool:
-        done = dict(zip([c[0] for c in cases], pool.map(lambda c: _run(c, shared, root), cases), strict=True))
-    return done
+        by_argv = dict(zip([c[1] for c in cases], pool.map(lambda c: _run(c, shared, root), cases), strict=True))
+    return {c[0]: by_argv[c[1]] for c in CASES}
 
 
 def _check(r: dict, problem: str) -> None:
@@ -426,13 +482,6 @@ def _check(r: dict, problem: str) -> None:
 
 @pytest.mark.parametrize("case", CASES, ids=[c[0] for c in CASES])
 def test_hostile_input_is_one_line_exit_2_nothing_written(case, results):
-    _check(results[case[0]], case[2])
-
-
-@pytest.mark.parametrize("case", COLLECT_CASES, ids=[c[0] for c in COLLECT_CASES])
-def test_collect_stage_goes_through_run_stage(case, results):
-    if case[0] not in results:
-        pytest.skip("stages/collect.py does not use run_stage on this branch yet")
     _check(results[case[0]], case[2])
 
 
