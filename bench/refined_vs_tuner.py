@@ -1,0 +1,53 @@
+"""Per-node comparison of two validated methods (default: refined against cmaes) on the committed validation.
+
+    .venv/bin/python bench/refined_vs_tuner.py [--method refined] [--against cmaes] [--nodes data/validation/nodes.parquet]
+
+Reads data/validation/nodes.parquet (the validate stage's paired seeds), takes the nodes where both
+methods ran (not the paper-node repeats), and prints per node the mean composite reduction of
+``method`` against ``against`` with its 95 % bootstrap CI (quad.pipeline.stats), the count of nodes
+whose CI lies above / below / across 0, and the grid mean with its two-stage CI.
+"""
+
+import argparse
+
+import numpy as np
+import polars as pl
+
+from quad.pipeline import stats
+
+
+def paired(table: pl.DataFrame, method: str, against: str) -> tuple[list[tuple[float, float]], np.ndarray]:
+    """Nodes where both ran, and the per-seed reductions (n_nodes, n_seeds) in % (positive: method better)."""
+    rows = table.filter(~pl.col("paper_node") & pl.col("method").is_in([method, against]))
+    nodes, diffs = [], []
+    for (vx, vy), group in rows.group_by(["node_vx", "node_vy"], maintain_order=True):
+        a = group.filter(pl.col("method") == method).sort("seed_index")["e_composite"].to_numpy()
+        b = group.filter(pl.col("method") == against).sort("seed_index")["e_composite"].to_numpy()
+        if a.size and a.size == b.size:
+            nodes.append((vx, vy))
+            diffs.append(stats.reduction_pct(b, a))
+    return nodes, np.array(diffs)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--method", default="refined")
+    ap.add_argument("--against", default="cmaes")
+    ap.add_argument("--nodes", default="data/validation/nodes.parquet")
+    args = ap.parse_args()
+    nodes, d = paired(pl.read_parquet(args.nodes), args.method, args.against)
+    if not nodes:
+        raise SystemExit(f"no node has both {args.method} and {args.against}")
+    per_node = stats.node_ci(d)
+    print(f"{args.method} against {args.against}: composite reduction per node (%, 95 % CI over {d.shape[1]} seeds)")
+    for (vx, vy), m, lo, hi in zip(nodes, per_node.mean, per_node.lo, per_node.hi, strict=True):
+        print(f"  ({vx:+.1f}, {vy:+.1f})  {m:+6.1f} [{lo:+6.1f}, {hi:+6.1f}]")
+    counts = stats.ci_counts(per_node)
+    grid = stats.grid_ci(d)
+    print(f"nodes: {len(nodes)}; CI above 0: {counts['above']}, below 0: {counts['below']}, "
+          f"across 0: {counts['straddling']}; not worse: {counts['above'] + counts['straddling']}")
+    print(f"grid mean {grid.mean:+.1f} % [{grid.lo:+.1f}, {grid.hi:+.1f}]")
+
+
+if __name__ == "__main__":
+    main()
