@@ -249,7 +249,7 @@ def mpc_timing(params, seqs, kind: str) -> float:
 
 def physics_tick_ms(params) -> float:
     """Open-loop physics per control tick (bench_controller.replay of a short rollout), ms."""
-    from bench.bench_controller import replay
+    from bench_controller import replay  # bench/ is on sys.path when this script runs
     res = rollout(params=params, q_diag=np.array(q_from_set(params, "reference")), command_xy=(0.5, 0.3),
                   duration_s=2.0)
     walls = [replay(params, res.tau_Nm)[0] for _ in range(3)]
