@@ -2,8 +2,8 @@
 
     .venv/bin/python bench/refined_vs_tuner.py [--method refined] [--against cmaes] [--nodes NODES_PARQUET]
 
-Reads NODES_PARQUET (default data/validation/nodes.parquet: the validate stage's paired seeds), takes the nodes where both
-methods ran (not the paper-node repeats), and prints per node the mean composite reduction of
+Reads NODES_PARQUET (default data/validation/nodes.parquet: the validate stage's paired seeds), takes the nodes
+where both methods ran (not the paper-node repeats), and prints per node the mean composite reduction of
 ``method`` against ``against`` with its 95 % bootstrap CI (quad.pipeline.stats), the count of nodes
 whose CI lies above / below / across 0, and the grid mean with its two-stage CI.
 """
