@@ -10,47 +10,22 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
-import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 import yaml
 from test_pipeline_e2e import _ran
-from tiny_config import REPO, write_tiny
+from tiny_config import copy_tiny_repo, run_dvc
 
 
 @pytest.fixture()
 def repo(tmp_path) -> Path:
-    """A copy of the tracked files, tiny params, a dvc.yaml of the collect and dataset stages only
-    (the stages under test: exp apply checks out every stage's outputs), its own git repo."""
-    files = subprocess.run(["git", "ls-files", "-co", "--exclude-standard"], cwd=REPO, capture_output=True,
-                           text=True, check=True).stdout.split()
-    for name in files:
-        if name == "dvc.lock" or name.startswith("reports/") or not (REPO / name).is_file():
-            continue
-        (tmp_path / name).parent.mkdir(parents=True, exist_ok=True)
-        shutil.copy2(REPO / name, tmp_path / name)
-    write_tiny(tmp_path / "params.yaml")
-    pipeline = yaml.safe_load((REPO / "dvc.yaml").read_text())
-    pipeline = {"stages": {name: pipeline["stages"][name] for name in ("collect", "dataset")}}
-    (tmp_path / "dvc.yaml").write_text(yaml.safe_dump(pipeline, sort_keys=False))
-    for cmd in (["git", "init", "-q"], ["git", "add", "-A"],
-                ["git", "-c", "user.email=t@t", "-c", "user.name=t", "commit", "-qm", "tiny"]):
-        subprocess.run(cmd, cwd=tmp_path, check=True, capture_output=True)
-    return tmp_path
+    """A tiny copy with the collect and dataset stages only (the stages under test: exp apply checks
+    out every stage's outputs)."""
+    return copy_tiny_repo(tmp_path, stages=("collect", "dataset"))
 
 
-def _dvc(repo: Path, *args: str) -> subprocess.CompletedProcess:
-    """dvc in the copy, its stages importing the copy's quad (not an installed one)."""
-    env = {**os.environ, "DVC_NO_ANALYTICS": "1", "RAY_USAGE_STATS_ENABLED": "0", "PYTHONPATH": str(repo),
-           "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}"}
-    done = subprocess.run([sys.executable, "-m", "dvc", *args], cwd=repo, env=env, capture_output=True, text=True,
-                          timeout=900)
-    assert done.returncode == 0, f"dvc {' '.join(args)} failed:\n{done.stdout}\n{done.stderr}"
-    return done
+_dvc = run_dvc
 
 
 def _digest(directory: Path) -> dict[str, str]:

@@ -3,16 +3,12 @@
 from __future__ import annotations
 
 import json
-import os
-import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import polars as pl
 import pytest
 import yaml
-from tiny_config import REPO, write_tiny
+from tiny_config import copy_tiny_repo, run_dvc
 
 from quad.config.tree import TUNERS
 from quad.pipeline.collect import INDEX_SCHEMA
@@ -23,14 +19,7 @@ from quad.pipeline.surrogate import Surrogate
 STAGES = ["controller_report", "collect", "dataset", "train", "grid", "optimise", "baselines", "refine", "validate"]
 
 
-def _dvc(repo: Path, *args: str) -> subprocess.CompletedProcess:
-    env = {**os.environ, "DVC_NO_ANALYTICS": "1", "RAY_USAGE_STATS_ENABLED": "0",
-           "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}"}
-    env["PYTHONPATH"] = str(repo)           # the copy's code, not whichever checkout the venv has installed
-    done = subprocess.run([sys.executable, "-m", "dvc", *args], cwd=repo, env=env, capture_output=True, text=True,
-                          timeout=900)
-    assert done.returncode == 0, f"dvc {' '.join(args)} failed:\n{done.stdout}\n{done.stderr}"
-    return done
+_dvc = run_dvc
 
 
 def _ran(output: str) -> list[str]:
@@ -40,19 +29,7 @@ def _ran(output: str) -> list[str]:
 @pytest.fixture(scope="module")
 def repo(tmp_path_factory) -> Path:
     """A copy of the tracked files (no data, no lock), tiny params, its own git repo."""
-    dst = tmp_path_factory.mktemp("repo")
-    files = subprocess.run(["git", "ls-files", "-co", "--exclude-standard"], cwd=REPO, capture_output=True,
-                           text=True, check=True).stdout.split()
-    for name in files:
-        if name == "dvc.lock" or name.startswith("reports/") or not (REPO / name).is_file():
-            continue
-        (dst / name).parent.mkdir(parents=True, exist_ok=True)
-        shutil.copy2(REPO / name, dst / name)
-    write_tiny(dst / "params.yaml")
-    for cmd in (["git", "init", "-q"], ["git", "add", "-A"],
-                ["git", "-c", "user.email=t@t", "-c", "user.name=t", "commit", "-qm", "tiny"]):
-        subprocess.run(cmd, cwd=dst, check=True, capture_output=True)
-    return dst
+    return copy_tiny_repo(tmp_path_factory.mktemp("repo"))
 
 
 @pytest.mark.slow

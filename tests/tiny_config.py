@@ -3,6 +3,10 @@
 from __future__ import annotations
 
 import copy
+import os
+import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import yaml
@@ -31,3 +35,34 @@ def tiny_raw(**collect) -> dict:
 def write_tiny(path: Path, **collect) -> Path:
     path.write_text(yaml.safe_dump(tiny_raw(**collect), sort_keys=False))
     return path
+
+
+def copy_tiny_repo(dst: Path, *, stages: tuple[str, ...] | None = None) -> Path:
+    """A copy of the tracked files in ``dst`` (no data, no lock, no reports), tiny params, its own git
+    repo; ``stages``: keep only those stages of dvc.yaml."""
+    files = subprocess.run(["git", "ls-files", "-co", "--exclude-standard"], cwd=REPO, capture_output=True,
+                           text=True, check=True).stdout.split()
+    for name in files:
+        if name == "dvc.lock" or name.startswith("reports/") or not (REPO / name).is_file():
+            continue
+        (dst / name).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(REPO / name, dst / name)
+    write_tiny(dst / "params.yaml")
+    if stages is not None:
+        pipeline = yaml.safe_load((REPO / "dvc.yaml").read_text())
+        pipeline = {"stages": {name: pipeline["stages"][name] for name in stages}}
+        (dst / "dvc.yaml").write_text(yaml.safe_dump(pipeline, sort_keys=False))
+    for cmd in (["git", "init", "-q"], ["git", "add", "-A"],
+                ["git", "-c", "user.email=t@t", "-c", "user.name=t", "commit", "-qm", "tiny"]):
+        subprocess.run(cmd, cwd=dst, check=True, capture_output=True)
+    return dst
+
+
+def run_dvc(repo: Path, *args: str) -> subprocess.CompletedProcess:
+    """dvc in a copy made by copy_tiny_repo, its stages importing the copy's quad (not an installed one)."""
+    env = {**os.environ, "DVC_NO_ANALYTICS": "1", "RAY_USAGE_STATS_ENABLED": "0", "PYTHONPATH": str(repo),
+           "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}"}
+    done = subprocess.run([sys.executable, "-m", "dvc", *args], cwd=repo, env=env, capture_output=True, text=True,
+                          timeout=900)
+    assert done.returncode == 0, f"dvc {' '.join(args)} failed:\n{done.stdout}\n{done.stderr}"
+    return done
