@@ -242,6 +242,7 @@ stages:
       reports/train_loss.csv
     deps:
       - stages/train.py
+      - quad/pipeline/lock.py
       - quad/config
       - quad/pipeline/surrogate.py
       - quad/pipeline/ensemble.py
@@ -565,6 +566,7 @@ stages:
       reports/figures/validation reports/validation_reductions.csv data/refined_q.parquet data/refined/curves.parquet
     deps:
       - stages/validate.py
+      - quad/pipeline/lock.py
       - quad/__init__.py
       - quad/config
       - quad/control
@@ -679,6 +681,7 @@ stages:
       reports/profiles.md reports/profiles.json reports/figures/profiles
     deps:
       - stages/profiles.py
+      - quad/pipeline/lock.py
       - quad/__init__.py
       - quad/config
       - quad/control
@@ -775,6 +778,7 @@ stages:
       reports/robustness.md reports/robustness.json reports/figures/robustness.png
     deps:
       - stages/robustness.py
+      - quad/pipeline/lock.py
       - quad/__init__.py
       - quad/config
       - quad/control

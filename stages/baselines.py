@@ -11,17 +11,19 @@ import polars as pl
 from quad.config import load_params
 from quad.pipeline.baselines import mean_curves, run_baselines
 from quad.pipeline.io import write_parquet_atomic, write_text_atomic
+from quad.pipeline.lock import DirectoryLock
 from quad.pipeline.stage import run_stage
 
 
 def main(params_path: str, grid_parquet: str, out_dir: str, curves_csv: str) -> None:
-    params = load_params(params_path)
-    grid = pl.read_parquet(grid_parquet)
-    table, curves = run_baselines(params, grid, out_dir, log=lambda line: print(line, file=sys.stderr, flush=True))
-    out = Path(out_dir)
-    write_parquet_atomic(table, out / "tuned_q.parquet")
-    write_parquet_atomic(curves, out / "curves.parquet")
-    write_text_atomic(curves_csv, mean_curves(curves).write_csv())
+    with DirectoryLock(out_dir, stage="baselines"):    # one owner of out_dir for the run (quad.pipeline.lock)
+        params = load_params(params_path)
+        grid = pl.read_parquet(grid_parquet)
+        table, curves = run_baselines(params, grid, out_dir, log=lambda line: print(line, file=sys.stderr, flush=True))
+        out = Path(out_dir)
+        write_parquet_atomic(table, out / "tuned_q.parquet")
+        write_parquet_atomic(curves, out / "curves.parquet")
+        write_text_atomic(curves_csv, mean_curves(curves).write_csv())
 
 
 if __name__ == "__main__":

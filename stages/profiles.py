@@ -10,6 +10,7 @@ from pathlib import Path
 
 from quad.config import load_params
 from quad.pipeline.io import write_parquet_atomic, write_text_atomic
+from quad.pipeline.lock import DirectoryLock
 from quad.pipeline.profiles import comparison, metrics, plot_velocity, report, run_profiles
 from quad.pipeline.q_table import read_q_table
 from quad.pipeline.stage import run_stage
@@ -17,22 +18,23 @@ from quad.pipeline.stage import run_stage
 
 def main(params_path: str, optimised_parquet: str, out_dir: str, report_md: str, metrics_json: str,
          figure_dir: str) -> None:
-    params = load_params(params_path)
-    optimised = read_q_table(optimised_parquet)
-    runs, traced = run_profiles(params, optimised, log=lambda line: print(line, file=sys.stderr, flush=True))
-    out, figs = Path(out_dir), Path(figure_dir)
-    figs.mkdir(parents=True, exist_ok=True)
-    write_parquet_atomic(runs, out / "runs.parquet")
-    cmp = comparison(params, runs)
-    write_parquet_atomic(cmp, out / "comparison.parquet")
-    rel = Path(os.path.relpath(figs, Path(report_md).parent))
-    figures = {}
-    for name in params.profiles.names:
-        png = f"{Path(name).stem}_velocity.png"
-        plot_velocity(traced, name, figs / png)
-        figures[name] = str(rel / png)
-    write_text_atomic(report_md, report(params, cmp, figures) + "\n")
-    write_text_atomic(metrics_json, json.dumps(metrics(cmp), indent=2) + "\n")
+    with DirectoryLock(out_dir, stage="profiles"):    # one owner of out_dir for the run (quad.pipeline.lock)
+        params = load_params(params_path)
+        optimised = read_q_table(optimised_parquet)
+        runs, traced = run_profiles(params, optimised, log=lambda line: print(line, file=sys.stderr, flush=True))
+        out, figs = Path(out_dir), Path(figure_dir)
+        figs.mkdir(parents=True, exist_ok=True)
+        write_parquet_atomic(runs, out / "runs.parquet")
+        cmp = comparison(params, runs)
+        write_parquet_atomic(cmp, out / "comparison.parquet")
+        rel = Path(os.path.relpath(figs, Path(report_md).parent))
+        figures = {}
+        for name in params.profiles.names:
+            png = f"{Path(name).stem}_velocity.png"
+            plot_velocity(traced, name, figs / png)
+            figures[name] = str(rel / png)
+        write_text_atomic(report_md, report(params, cmp, figures) + "\n")
+        write_text_atomic(metrics_json, json.dumps(metrics(cmp), indent=2) + "\n")
 
 
 if __name__ == "__main__":

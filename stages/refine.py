@@ -14,6 +14,7 @@ from quad.config import load_params
 from quad.pipeline.baselines import mean_curves, nodes_for
 from quad.pipeline.ensemble import Ensemble
 from quad.pipeline.io import write_parquet_atomic, write_text_atomic
+from quad.pipeline.lock import DirectoryLock
 from quad.pipeline.q_table import read_q_table
 from quad.pipeline.refine import tuner_curves
 from quad.pipeline.refine_rollouts import fingerprint, run_refine
@@ -22,28 +23,29 @@ from quad.pipeline.stage import run_stage
 
 def main(params_path: str, dataset_parquet: str, grid_parquet: str, ensemble_dir: str, optimised_parquet: str,
          out_dir: str, refined_parquet: str, metrics_json: str, curves_csv: str) -> None:
-    params = load_params(params_path)
-    grid = pl.read_parquet(grid_parquet)
-    members = Ensemble.load(ensemble_dir).members
-    optimised = read_q_table(optimised_parquet)
-    result = run_refine(params, pl.read_parquet(dataset_parquet), grid, members,
-                        optimised, out_dir,
-                        fingerprint_of=fingerprint(params, dataset_parquet, grid_parquet, optimised_parquet,
-                                                   *sorted(Path(ensemble_dir).glob("member-*.npz"))),
-                        log=lambda line: print(line, file=sys.stderr, flush=True))
-    out = Path(out_dir)
-    curves = tuner_curves(result, nodes_for(params), grid.height)
-    write_parquet_atomic(result.evaluations, out / "evaluations.parquet")
-    write_parquet_atomic(curves, out / "curves.parquet")
-    write_parquet_atomic(result.schedule, refined_parquet)
-    per_round = result.curves.group_by("round").agg(pl.col("best_so_far").mean()).sort("round")
-    metrics = {"objective": params.refine.objective, "rollouts_collection": params.collect.rollouts,
-               "rollouts_refinement": result.rollouts, "rollouts_total": params.collect.rollouts + result.rollouts,
-               "best_seen_mean_per_round": per_round["best_so_far"].to_list(),
-               "falls": int(result.evaluations["fell"].sum()),
-               "pred_composite_refined_mean": float(result.schedule["pred_e_composite"].mean())}
-    write_text_atomic(metrics_json, json.dumps(metrics, indent=2) + "\n")
-    write_text_atomic(curves_csv, mean_curves(curves).write_csv())
+    with DirectoryLock(out_dir, stage="refine"):    # one owner of out_dir for the run (quad.pipeline.lock)
+        params = load_params(params_path)
+        grid = pl.read_parquet(grid_parquet)
+        members = Ensemble.load(ensemble_dir).members
+        optimised = read_q_table(optimised_parquet)
+        result = run_refine(params, pl.read_parquet(dataset_parquet), grid, members,
+                            optimised, out_dir,
+                            fingerprint_of=fingerprint(params, dataset_parquet, grid_parquet, optimised_parquet,
+                                                       *sorted(Path(ensemble_dir).glob("member-*.npz"))),
+                            log=lambda line: print(line, file=sys.stderr, flush=True))
+        out = Path(out_dir)
+        curves = tuner_curves(result, nodes_for(params), grid.height)
+        write_parquet_atomic(result.evaluations, out / "evaluations.parquet")
+        write_parquet_atomic(curves, out / "curves.parquet")
+        write_parquet_atomic(result.schedule, refined_parquet)
+        per_round = result.curves.group_by("round").agg(pl.col("best_so_far").mean()).sort("round")
+        metrics = {"objective": params.refine.objective, "rollouts_collection": params.collect.rollouts,
+                   "rollouts_refinement": result.rollouts, "rollouts_total": params.collect.rollouts + result.rollouts,
+                   "best_seen_mean_per_round": per_round["best_so_far"].to_list(),
+                   "falls": int(result.evaluations["fell"].sum()),
+                   "pred_composite_refined_mean": float(result.schedule["pred_e_composite"].mean())}
+        write_text_atomic(metrics_json, json.dumps(metrics, indent=2) + "\n")
+        write_text_atomic(curves_csv, mean_curves(curves).write_csv())
 
 
 if __name__ == "__main__":

@@ -12,19 +12,21 @@ import polars as pl
 
 from quad.config import load_params
 from quad.pipeline.io import write_text_atomic
+from quad.pipeline.lock import DirectoryLock
 from quad.pipeline.stage import run_stage
 from quad.pipeline.train import train_ensemble
 
 
 def main(params_path: str, dataset_parquet: str, model_npz: str, ensemble_dir: str, metrics_json: str,
          loss_csv: str) -> None:
-    cfg = load_params(params_path).train
-    ensemble, history, metrics = train_ensemble(pl.read_parquet(dataset_parquet), cfg,
-                                                log=lambda line: print(line, file=sys.stderr, flush=True))
-    ensemble.members[0].save(model_npz)
-    ensemble.save(ensemble_dir)
-    write_text_atomic(metrics_json, json.dumps(metrics, indent=2) + "\n")
-    write_text_atomic(loss_csv, pl.DataFrame(history).write_csv())
+    with DirectoryLock(ensemble_dir, stage="train"):    # one owner of ensemble_dir for the run (quad.pipeline.lock)
+        cfg = load_params(params_path).train
+        ensemble, history, metrics = train_ensemble(pl.read_parquet(dataset_parquet), cfg,
+                                                    log=lambda line: print(line, file=sys.stderr, flush=True))
+        ensemble.members[0].save(model_npz)
+        ensemble.save(ensemble_dir)
+        write_text_atomic(metrics_json, json.dumps(metrics, indent=2) + "\n")
+        write_text_atomic(loss_csv, pl.DataFrame(history).write_csv())
 
 
 if __name__ == "__main__":

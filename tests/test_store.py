@@ -209,3 +209,32 @@ def test_second_collect_on_a_directory_fails_at_once_naming_the_holder(tmp_path)
         os.killpg(first.pid, signal.SIGKILL)
         first.wait()
     assert not (tmp_path / "c.json").exists() or first.returncode == 0
+
+
+# (stage script, its arguments with OUT for the directory it owns): the inputs need not exist, the
+# lock is taken before anything is read.
+DIRECTORY_OWNERS = {
+    "train": ["P", "ds.parquet", "model.npz", "OUT", "m.json", "loss.csv"],
+    "baselines": ["P", "grid.parquet", "OUT", "curves.csv"],
+    "refine": ["P", "ds.parquet", "grid.parquet", "ens", "opt.parquet", "OUT", "ref.parquet", "m.json", "c.csv"],
+    "validate": ["P", "opt.parquet", "ens", "tuned.parquet", "curves.parquet", "OUT", "r.md", "m.json", "figs",
+                 "red.csv", "-", "-"],
+    "profiles": ["P", "opt.parquet", "OUT", "r.md", "m.json", "figs"],
+    "robustness": ["P", "opt.parquet", "OUT", "r.md", "m.json", "fig.png"],
+}
+
+
+@pytest.mark.parametrize("stage", sorted(DIRECTORY_OWNERS))
+def test_every_stage_that_writes_a_directory_refuses_one_in_use(tmp_path, stage):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "kept.txt").write_text("earlier output\n")
+    args = [str(out) if a == "OUT" else str(tmp_path / a) for a in DIRECTORY_OWNERS[stage]]
+    with DirectoryLock(out, stage=stage):
+        done = subprocess.run([sys.executable, str(REPO / f"stages/{stage}.py"), *args], capture_output=True,
+                              text=True, timeout=120)
+    assert done.returncode == 2 and "Traceback" not in done.stderr, done.stderr
+    line, = done.stderr.strip().splitlines()
+    assert f"in use by another {stage} run (pid {os.getpid()} on " in line
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]          # no output written beside
+    assert _files(out) == {"kept.txt": b"earlier output\n"}
