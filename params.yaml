@@ -145,7 +145,7 @@ optimise:                           # stage `optimise`: §IV-E
   learning_rate: 0.02
   smoothness_weight: 0.01
   q_range: [0.1, 100.0]
-  uncertainty_weight: 0.0           # pessimism x the ensemble members' std (scaled composite); not yet measured
+  uncertainty_weight: 0.0           # pessimism x the members' std: 0 validated best of 0-4 (bench/uncertainty_weight.py, README)
 
 validate:                           # stage `validate`: §IV-F
   duration_s: 2.0
