@@ -679,6 +679,7 @@ stages:
     cmd: >-
       python stages/profiles.py params.yaml data/optimised_q.parquet data/profiles
       reports/profiles.md reports/profiles.json reports/figures/profiles
+      data/refined_q.parquet data/baselines/tuned_q.parquet
     deps:
       - stages/profiles.py
       - quad/pipeline/lock.py
@@ -700,6 +701,10 @@ stages:
       - quad/pipeline/io.py
       - quad/pipeline/stage.py
       - data/optimised_q.parquet
+      - data/refined_q.parquet
+      - data/baselines/tuned_q.parquet
+      - quad/pipeline/schedules.py
+      - quad/pipeline/q_table.py
     params:
       - robot.mass_kg
       - robot.com_B_m
@@ -758,6 +763,11 @@ stages:
       - mpc.q_sets
       - profiles.names
       - profiles.baselines
+      - profiles.schedules
+      - baselines.tuners
+      - baselines.nodes_vx_mps
+      - baselines.nodes_vy_mps
+      - baselines.bo_nodes
       - profiles.duration_s
       - profiles.seeds
       - profiles.seed
@@ -776,6 +786,7 @@ stages:
     cmd: >-
       python stages/robustness.py params.yaml data/optimised_q.parquet data/robustness
       reports/robustness.md reports/robustness.json reports/figures/robustness.png
+      data/refined_q.parquet data/baselines/tuned_q.parquet
     deps:
       - stages/robustness.py
       - quad/pipeline/lock.py
@@ -797,6 +808,10 @@ stages:
       - quad/pipeline/io.py
       - quad/pipeline/stage.py
       - data/optimised_q.parquet
+      - data/refined_q.parquet
+      - data/baselines/tuned_q.parquet
+      - quad/pipeline/schedules.py
+      - quad/pipeline/q_table.py
     params:
       - robot.mass_kg
       - robot.com_B_m
@@ -854,6 +869,11 @@ stages:
       - mpc.osqp.check_termination
       - mpc.q_sets
       - robustness.baselines
+      - robustness.schedules
+      - baselines.tuners
+      - baselines.nodes_vx_mps
+      - baselines.nodes_vy_mps
+      - baselines.bo_nodes
       - robustness.commands_vx_mps
       - robustness.commands_vy_mps
       - robustness.payload_kg

@@ -174,6 +174,7 @@ baselines:                          # stage `baselines`: tuners with the collect
 profiles:                           # stage `profiles`: the Q schedule under commands that change over time
   names: [ramp, steps, figure8]     # built-ins of quad.sim.profile (README)
   baselines: [manual, reference]
+  schedules: [refined, cmaes]       # run beside the optimised schedule: refined or a tuner of baselines.tuners (README)
   duration_s: 10.0
   seeds: 8                          # paired across methods
   seed: 0
@@ -182,6 +183,7 @@ profiles:                           # stage `profiles`: the Q schedule under com
 
 robustness:                         # stage `robustness`: tuned Q vs baselines under sim.disturbance, one kind at a time
   baselines: [manual, reference]
+  schedules: [refined, cmaes]       # as profiles.schedules: Q of these schedules at the command
   commands_vx_mps: [0.7, 0.0, 0.35, -0.35]   # the paper's two first
   commands_vy_mps: [0.0, 0.2, 0.3, 0.0]
   payload_kg: [0.0, 1.0, 2.5, 5.0]  # at sim.disturbance.payload_offset_B_m (0: the undisturbed reference)

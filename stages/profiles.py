@@ -1,6 +1,10 @@
-"""DVC stage `profiles`: the optimised Q schedule against the baselines under command profiles.
+"""DVC stage `profiles`: the Q schedules against the baselines under command profiles.
 
     python stages/profiles.py PARAMS OPTIMISED_Q_PARQUET OUT_DIR REPORT_MD METRICS_JSON FIGURE_DIR
+        REFINED_Q_PARQUET TUNED_Q_PARQUET
+
+REFINED_Q_PARQUET: the refine stage's schedule (method ``refined``); TUNED_Q_PARQUET: the baselines
+stage's tuned Q (a schedule per tuner named in profiles.schedules); ``-``: none (its methods left out).
 """
 
 import json
@@ -13,19 +17,23 @@ from quad.pipeline.io import write_parquet_atomic, write_text_atomic
 from quad.pipeline.lock import DirectoryLock
 from quad.pipeline.profiles import comparison, metrics, plot_velocity, report, run_profiles
 from quad.pipeline.q_table import read_q_table
+from quad.pipeline.schedules import read_optional_q_table, read_tuned, schedules_for
 from quad.pipeline.stage import run_stage
 
 
 def main(params_path: str, optimised_parquet: str, out_dir: str, report_md: str, metrics_json: str,
-         figure_dir: str) -> None:
+         figure_dir: str, refined_q_parquet: str, tuned_q_parquet: str) -> None:
     with DirectoryLock(out_dir, stage="profiles"):    # one owner of out_dir for the run (quad.pipeline.lock)
         params = load_params(params_path)
-        optimised = read_q_table(optimised_parquet)
-        runs, traced = run_profiles(params, optimised, log=lambda line: print(line, file=sys.stderr, flush=True))
+        log = lambda line: print(line, file=sys.stderr, flush=True)  # noqa: E731
+        schedules = schedules_for(params, "profiles.schedules", params.profiles.schedules,
+                                  read_q_table(optimised_parquet), read_optional_q_table(refined_q_parquet),
+                                  read_tuned(tuned_q_parquet))
+        runs, traced = run_profiles(params, schedules, log=log)
         out, figs = Path(out_dir), Path(figure_dir)
         figs.mkdir(parents=True, exist_ok=True)
         write_parquet_atomic(runs, out / "runs.parquet")
-        cmp = comparison(params, runs)
+        cmp = comparison(runs, list(schedules), list(params.profiles.baselines))
         write_parquet_atomic(cmp, out / "comparison.parquet")
         rel = Path(os.path.relpath(figs, Path(report_md).parent))
         figures = {}

@@ -1,6 +1,10 @@
-"""DVC stage `robustness`: the tuned Q against the baselines under payloads, friction and pushes.
+"""DVC stage `robustness`: the Q schedules against the baselines under payloads, friction and pushes.
 
     python stages/robustness.py PARAMS OPTIMISED_Q_PARQUET OUT_DIR REPORT_MD METRICS_JSON FIGURE_PNG
+        REFINED_Q_PARQUET TUNED_Q_PARQUET
+
+REFINED_Q_PARQUET: the refine stage's schedule (method ``refined``); TUNED_Q_PARQUET: the baselines
+stage's tuned Q (a schedule per tuner named in robustness.schedules); ``-``: none (its methods left out).
 """
 
 import json
@@ -13,20 +17,24 @@ from quad.pipeline.io import write_parquet_atomic, write_text_atomic
 from quad.pipeline.lock import DirectoryLock
 from quad.pipeline.q_table import read_q_table
 from quad.pipeline.robustness import comparison, metrics, plot, report, run_robustness
+from quad.pipeline.schedules import read_optional_q_table, read_tuned, schedules_for
 from quad.pipeline.stage import run_stage
 
 
 def main(params_path: str, optimised_parquet: str, out_dir: str, report_md: str, metrics_json: str,
-         figure_png: str) -> None:
+         figure_png: str, refined_q_parquet: str, tuned_q_parquet: str) -> None:
     with DirectoryLock(out_dir, stage="robustness"):    # one owner of out_dir for the run (quad.pipeline.lock)
         params = load_params(params_path)
-        optimised = read_q_table(optimised_parquet)
-        runs = run_robustness(params, optimised, log=lambda line: print(line, file=sys.stderr, flush=True))
+        log = lambda line: print(line, file=sys.stderr, flush=True)  # noqa: E731
+        schedules = schedules_for(params, "robustness.schedules", params.robustness.schedules,
+                                  read_q_table(optimised_parquet), read_optional_q_table(refined_q_parquet),
+                                  read_tuned(tuned_q_parquet))
+        runs = run_robustness(params, schedules, log=log)
         out = Path(out_dir)
         write_parquet_atomic(runs, out / "runs.parquet")
-        cmp = comparison(params, runs)
+        cmp = comparison(runs, list(schedules), list(params.robustness.baselines))
         write_parquet_atomic(cmp, out / "comparison.parquet")
-        m = metrics(params, runs)
+        m = metrics(params, runs, list(schedules))
         Path(figure_png).parent.mkdir(parents=True, exist_ok=True)
         plot(params, runs, figure_png)
         rel = os.path.relpath(figure_png, Path(report_md).parent)

@@ -390,7 +390,7 @@ CASES: list[tuple[str, tuple[str, ...], str]] = [
       for s, n, k in [("controller_report", 3, 0), ("controller_report", 3, 4), ("dataset", 3, 1), ("grid", 4, 2),
                       ("train", 6, 0), ("optimise", 5, 6), ("validate", 12, 3),
                       ("collect", 5, 1), ("collect", 5, 3), ("baselines", 4, 3), ("refine", 9, 0),
-                      ("profiles", 6, 7), ("robustness", 6, 5)]],
+                      ("profiles", 8, 7), ("robustness", 8, 5)]],
     ("stage-collect-missing-params", (stage("collect"), "no_such.yaml", "out/r", "out/w", "out/s.json", "out/c.json"),
      "no_such.yaml: cannot read params"),
     ("stage-empty-arg", (stage("controller_report"), "params.yaml", "", "out/m.json"), "REPORT_MD is empty"),
@@ -423,9 +423,9 @@ CASES: list[tuple[str, tuple[str, ...], str]] = [
     ("refine-nan", (stage("refine"), "params.yaml", "q_good.parquet", "q_good.parquet", "ens_good",
                     "q_nan_weight.parquet", "out/r", "out/r.parquet", "out/m.json", "out/c.csv"),
      "q_nan_weight.parquet: Q weights must be finite and positive, row 3 has q_roll = nan"),
-    ("profiles-hole", (stage("profiles"), "params.yaml", "q_hole.parquet", *_OUT3, "out/figs"),
+    ("profiles-hole", (stage("profiles"), "params.yaml", "q_hole.parquet", *_OUT3, "out/figs", "-", "-"),
      "q_hole.parquet: 5 rows do not form a 3 x 2 grid"),
-    ("robustness-missing", (stage("robustness"), "params.yaml", "no_such.parquet", *_OUT3, "out/f.png"),
+    ("robustness-missing", (stage("robustness"), "params.yaml", "no_such.parquet", *_OUT3, "out/f.png", "-", "-"),
      "no_such.parquet: cannot read Q schedule"),
 ]
 

@@ -12,12 +12,14 @@ import polars as pl
 import pytest
 import yaml
 
-from quad.config import params_from_dict, q_from_set
+from quad.config import ConfigError, params_from_dict, q_from_set
 from quad.pipeline.collect import Q_COLUMNS
-from quad.pipeline.optimise import QSchedule
-from quad.pipeline.paired_runs import OPTIMISED, compare
+from quad.pipeline.paired_runs import OPTIMISED, compare, compare_all
 from quad.pipeline.robustness import runs_for
+from quad.pipeline.schedules import REFINED, schedules_for, tuner_schedule
 from tests.tiny_config import REPO, tiny_raw
+
+METHODS = {OPTIMISED, REFINED, "cmaes", "manual"}     # the schedules of [refined, cmaes] and the baseline
 
 
 def _raw(tmp_path):
@@ -37,6 +39,15 @@ def _optimised(params) -> pl.DataFrame:
                          for vx in (0.0, 0.7) for vy in (0.0, 0.2)])
 
 
+def _tuned(params) -> pl.DataFrame:
+    """The baselines' table: cmaes at both tuned nodes (0, 0) and (0.6, 0), bo at the first only."""
+    q = np.array(q_from_set(params, "manual"))
+    rows = [{"node_vx": vx, "node_vy": 0.0, "tuner": "cmaes", **dict(zip(Q_COLUMNS, (q * (1 + vx)).tolist(),
+                                                                             strict=True))} for vx in (0.0, 0.6)]
+    rows.append({**rows[0], "tuner": "bo"})
+    return pl.DataFrame(rows).with_columns(best_composite_seen=pl.lit(1.0), rollouts_used=pl.lit(4))
+
+
 @pytest.fixture(scope="module")
 def tiny(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("adapt")
@@ -44,13 +55,19 @@ def tiny(tmp_path_factory):
     (tmp / "params.yaml").write_text(yaml.safe_dump(raw, sort_keys=False))
     params = params_from_dict(raw)
     _optimised(params).write_parquet(tmp / "optimised_q.parquet")
+    _optimised(params).with_columns(pl.col(c) * 1.5 for c in Q_COLUMNS).write_parquet(tmp / "refined_q.parquet")
+    _tuned(params).write_parquet(tmp / "tuned_q.parquet")
     return tmp, params
 
 
 def test_runs_are_paired_and_disturbed_one_kind_at_a_time(tiny):
     _, params = tiny
-    runs = runs_for(params, QSchedule(_optimised(params)))
-    assert len(runs) == 4 * 1 * 2 * 2                       # levels x commands x seeds x methods
+    opt = _optimised(params)
+    schedules = schedules_for(params, "robustness.schedules", params.robustness.schedules, opt,
+                              opt.with_columns(pl.col(c) * 1.5 for c in Q_COLUMNS), _tuned(params))
+    assert list(schedules) == [OPTIMISED, REFINED, "cmaes"]
+    runs = runs_for(params, schedules)
+    assert len(runs) == 4 * 1 * 2 * 4                       # levels x commands x seeds x methods
     for r in runs:
         d = r.params.sim.disturbance
         on = [d.payload_kg > 0, d.friction_coefficient > 0, d.push_impulse_Ns > 0]
@@ -64,7 +81,7 @@ def test_runs_are_paired_and_disturbed_one_kind_at_a_time(tiny):
     for r in runs:
         by_key.setdefault((r.labels, r.seed_index), set()).add((r.method, r.seed))
     for methods in by_key.values():                     # every method on the same simulator seed
-        assert {m for m, _ in methods} == {OPTIMISED, "manual"} and len({s for _, s in methods}) == 1
+        assert {m for m, _ in methods} == METHODS and len({s for _, s in methods}) == 1
 
 
 def test_compare_refuses_unpaired_seeds():
@@ -74,9 +91,84 @@ def test_compare_refuses_unpaired_seeds():
         compare(frame, ["g"], "manual")
 
 
-def _stage(name, tmp, *outs, params="params.yaml"):
+def test_a_tuner_schedule_is_bilinear_in_log_q_and_clamped_at_the_edges(tiny):
+    _, params = tiny
+    q = np.array(q_from_set(params, "manual"))
+    factors = {(0.0, -0.6): 1.0, (0.0, 0.6): 4.0, (0.6, -0.6): 9.0, (0.6, 0.6): 36.0}   # a 2 x 2 table
+    raw = _raw_for_nodes([0.0, 0.6], [-0.6, 0.6])
+    table = pl.DataFrame([{"node_vx": vx, "node_vy": vy, "tuner": "cmaes", **dict(zip(Q_COLUMNS, (q * f).tolist(),
+                                                                                        strict=True))}
+                          for (vx, vy), f in factors.items()])
+    s = tuner_schedule(params_from_dict(raw), table, "cmaes", "profiles.schedules")
+    for (vx, vy), f in factors.items():
+        np.testing.assert_allclose(s(np.array([vx, vy])), q * f, rtol=1e-12)
+    np.testing.assert_allclose(s(np.array([0.3, 0.0])), q * 6.0, rtol=1e-12)    # (1*4*9*36)^(1/4); linear: 12.5
+    np.testing.assert_allclose(s(np.array([0.3, -0.6])), q * 3.0, rtol=1e-12)   # midway on an edge: sqrt(1*9)
+    np.testing.assert_allclose(s(np.array([0.15, -0.6])), q * 3.0 ** 0.5, rtol=1e-12)   # 1/4 of the way: 9^(1/4)
+    np.testing.assert_allclose(s(np.array([-2.0, 3.0])), q * 4.0, rtol=1e-12)   # outside: the nearest corner
+
+
+def _raw_for_nodes(vx, vy, **baselines):
+    raw = tiny_raw()
+    raw["baselines"].update(nodes_vx_mps=vx, nodes_vy_mps=vy, **baselines)
+    return raw
+
+
+def test_a_tuner_that_did_not_tune_every_node_is_refused_naming_the_field(tiny):
+    _, params = tiny
+    with pytest.raises(ConfigError) as exc:
+        tuner_schedule(params, _tuned(params), "bo", "robustness.schedules")
+    line = str(exc.value)
+    assert "\n" not in line and line.startswith("robustness.schedules: tuner 'bo' has Q at 1 of the 2 tuned nodes")
+    with pytest.raises(ConfigError, match=r"^profiles.schedules: tuner 'random' has Q at 0 of the 2"):
+        tuner_schedule(params, _tuned(params), "random", "profiles.schedules")
+    raw = tiny_raw()                                    # bo_nodes = 1 of the 2 tuned nodes: refused at load
+    raw["robustness"]["schedules"] = ["bo"]
+    with pytest.raises(ConfigError, match=r"^robustness.schedules: 'bo' tunes only the first 1 of the 2 tuned "):
+        params_from_dict(raw)
+    raw["baselines"]["bo_nodes"] = 0                    # 0: BO at every node, a full grid
+    assert params_from_dict(raw).robustness.schedules == ("bo",)
+
+
+@pytest.mark.parametrize(("field", "value", "problem"), [
+    ("profiles", ["nelder_mead"], "profiles.schedules: 'nelder_mead' is neither refined nor a tuner"),
+    ("robustness", [OPTIMISED], "robustness.schedules: 'optimised' is neither refined nor a tuner"),
+    ("profiles", ["refined", "refined"], "profiles.schedules: ['refined', 'refined'] names a schedule twice"),
+    ("robustness", "refined", "robustness.schedules: expected a list"),
+])
+def test_bad_schedules_are_one_line_naming_the_field(field, value, problem):
+    raw = tiny_raw()
+    raw[field]["schedules"] = value
+    with pytest.raises(ConfigError) as exc:
+        params_from_dict(raw)
+    assert str(exc.value).startswith(problem) and "\n" not in str(exc.value)
+
+
+def test_a_tuner_not_in_baselines_tuners_is_refused():
+    raw = _raw_for_nodes([0.0, 0.6], [0.0], tuners=["random"])
+    raw["profiles"]["schedules"] = ["cmaes"]
+    with pytest.raises(ConfigError, match=r"^profiles.schedules: 'cmaes' is neither refined nor a tuner of "
+                                          r"baselines.tuners \(\['random'\]\)"):
+        params_from_dict(raw)
+    raw["profiles"]["schedules"] = raw["robustness"]["schedules"] = []   # []: the optimised schedule alone
+    assert params_from_dict(raw).profiles.schedules == ()
+
+
+def test_compare_all_has_fixed_columns_and_one_row_per_group_method_baseline():
+    frame = pl.DataFrame({"g": ["a"] * 6, "method": [OPTIMISED, OPTIMISED, "x", "x", "manual", "manual"],
+                          "seed_index": [0, 1] * 3, "fell": [False] * 5 + [True],
+                          "e_composite": [1.0, 2.0, 3.0, 2.0, 2.0, 4.0]})
+    cmp = compare_all(frame, ["g"], [OPTIMISED, "x"], ["manual"])
+    assert cmp["method"].to_list() == [OPTIMISED, "x"] and cmp["baseline"].to_list() == ["manual"] * 2
+    assert cmp["composite_method"].to_list() == [1.5, 2.5] and cmp["falls_baseline"].to_list() == [1, 1]
+    assert cmp["reduction_pct"].to_list() == pytest.approx([50.0, 0.0])   # mean per seed: (50, 50), (-50, 50)
+    assert compare(frame, ["g"], "manual", "x").columns == cmp.columns        # concatenable across methods
+
+
+def _stage(name, tmp, *outs, params="params.yaml", inputs=("refined_q.parquet", "tuned_q.parquet")):
     cmd = [sys.executable, str(REPO / "stages" / f"{name}.py"), str(tmp / params),
-           str(tmp / "optimised_q.parquet"), *[str(tmp / o) for o in outs]]
+           str(tmp / "optimised_q.parquet"), *[str(tmp / o) for o in outs],
+           *[i if i == "-" else str(tmp / i) for i in inputs]]
     env = {**os.environ, "PYTHONPATH": str(REPO)}
     return subprocess.run(cmd, capture_output=True, text=True, cwd=REPO, env=env, timeout=300)
 
@@ -86,15 +178,22 @@ def test_robustness_stage_writes_table_report_metrics_and_plot(tiny):
     done = _stage("robustness", tmp, "rob", "rob.md", "rob.json", "figs/rob.png")
     assert done.returncode == 0, done.stderr
     runs = pl.read_parquet(tmp / "rob" / "runs.parquet")
-    assert runs.height == 16 and set(runs["kind"]) == {"payload_kg", "friction_coefficient", "push_impulse_Ns"}
+    assert runs.height == 32 and set(runs["kind"]) == {"payload_kg", "friction_coefficient", "push_impulse_Ns"}
     assert runs["e_composite"].is_finite().all()
+    for _, at in runs.group_by(["kind", "level", "seed_index"]):          # every method on every seed
+        assert sorted(at["method"]) == sorted(METHODS)
+    cmp = pl.read_parquet(tmp / "rob" / "comparison.parquet")
+    assert cmp.height == 4 * 3 and set(cmp["method"]) == METHODS - {"manual"} and set(cmp["seeds"]) == {2}
     m = json.loads((tmp / "rob.json").read_text())
     entry = m["payload_kg"]["5"]
-    assert set(entry["fall_rate"]) == {OPTIMISED, "manual"}
-    ci = entry["reduction_vs_manual_pct"]
-    assert ci["lo"] <= ci["mean"] <= ci["hi"]
+    assert set(entry["fall_rate"]) == METHODS
+    assert set(entry["reduction_pct"]) == METHODS - {"manual"}
+    for method in METHODS - {"manual"}:
+        ci = entry["reduction_pct"][method]["vs_manual"]
+        assert ci["lo"] <= ci["mean"] <= ci["hi"]
     report = (tmp / "rob.md").read_text()
-    assert "| payload_kg | 5 |" in report and "figs/rob.png" in report
+    assert "| payload_kg | 5 | refined |" in report and "| payload_kg | 5 | manual |" in report
+    assert "figs/rob.png" in report
     assert (tmp / "figs" / "rob.png").stat().st_size > 0
     # A push moves the robot: the pushed runs differ from the undisturbed ones at the same seed.
     base = runs.filter((pl.col("kind") == "payload_kg") & (pl.col("level") == 0.0)).sort("method", "seed_index")
@@ -102,22 +201,50 @@ def test_robustness_stage_writes_table_report_metrics_and_plot(tiny):
     assert np.all(push["e_composite"].to_numpy() > base["e_composite"].to_numpy())
 
 
-def test_profiles_stage_writes_comparison_and_velocity_figures(tiny):
+def test_profiles_stage_runs_every_schedule_on_the_same_seeds(tiny):
     tmp, _ = tiny
     done = _stage("profiles", tmp, "prof", "prof.md", "prof.json", "pfigs")
     assert done.returncode == 0, done.stderr
     runs = pl.read_parquet(tmp / "prof" / "runs.parquet")
-    assert runs.height == 4 and sorted(runs["method"].unique()) == ["manual", OPTIMISED]
+    assert runs.height == 8 and set(runs["method"]) == METHODS
+    for _, at in runs.group_by("seed_index"):
+        assert sorted(at["method"]) == sorted(METHODS)
     m = json.loads((tmp / "prof.json").read_text())
     (name,) = m
-    assert m[name]["vs_manual"]["seeds"] == 2
+    assert set(m[name]) == METHODS - {"manual"}
+    assert {m[name][k]["vs_manual"]["seeds"] for k in m[name]} == {2}
+    report = (tmp / "prof.md").read_text()
+    assert all(f"| {name} | {k} | manual |" in report for k in m[name])
     assert list((tmp / "pfigs").glob("*_velocity.png"))
+
+
+def test_profiles_stage_with_no_refined_or_tuned_table_runs_as_before(tiny):
+    tmp, _ = tiny
+    done = _stage("profiles", tmp, "prof0", "prof0.md", "prof0.json", "pfigs0", inputs=("-", "-"))
+    assert done.returncode == 0, done.stderr
+    runs = pl.read_parquet(tmp / "prof0" / "runs.parquet")
+    assert runs.height == 4 and sorted(runs["method"].unique()) == ["manual", OPTIMISED]
+    m = json.loads((tmp / "prof0.json").read_text())
+    (name,) = m
+    assert list(m[name]) == [OPTIMISED] and m[name][OPTIMISED]["vs_manual"]["seeds"] == 2
     bad = dict(_raw(tmp))
     bad["profiles"] = {**bad["profiles"], "names": ["zigzag"]}
     (tmp / "bad.yaml").write_text(yaml.safe_dump(bad, sort_keys=False))
-    done = _stage("profiles", tmp, "p2", "p2.md", "p2.json", "f2", params="bad.yaml")
+    done = _stage("profiles", tmp, "p2", "p2.md", "p2.json", "f2", params="bad.yaml", inputs=("-", "-"))
     assert done.returncode == 2 and done.stderr.count("\n") == 1 and "profiles.names" in done.stderr
     assert not (tmp / "p2.md").exists()
+
+
+def test_a_stage_refuses_a_tuner_schedule_with_a_hole_in_one_line(tiny):
+    tmp, _ = tiny
+    raw = _raw(tmp)
+    raw["baselines"]["bo_nodes"] = 0                    # the params allow bo, the table has it at 1 of 2 nodes
+    raw["robustness"]["schedules"] = ["bo"]
+    (tmp / "bo.yaml").write_text(yaml.safe_dump(raw, sort_keys=False))
+    done = _stage("robustness", tmp, "r3", "r3.md", "r3.json", "r3.png", params="bo.yaml")
+    assert done.returncode == 2 and done.stderr.count("\n") == 1, done.stderr
+    assert done.stderr.startswith("robustness: robustness.schedules: tuner 'bo' has Q at 1 of the 2 tuned nodes")
+    assert not (tmp / "r3.md").exists() and not (tmp / "r3" / "runs.parquet").exists()
 
 
 def test_wilson_interval():

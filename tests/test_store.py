@@ -219,8 +219,8 @@ DIRECTORY_OWNERS = {
     "refine": ["P", "ds.parquet", "grid.parquet", "ens", "opt.parquet", "OUT", "ref.parquet", "m.json", "c.csv"],
     "validate": ["P", "opt.parquet", "ens", "tuned.parquet", "curves.parquet", "OUT", "r.md", "m.json", "figs",
                  "red.csv", "-", "-"],
-    "profiles": ["P", "opt.parquet", "OUT", "r.md", "m.json", "figs"],
-    "robustness": ["P", "opt.parquet", "OUT", "r.md", "m.json", "fig.png"],
+    "profiles": ["P", "opt.parquet", "OUT", "r.md", "m.json", "figs", "refined.parquet", "tuned.parquet"],
+    "robustness": ["P", "opt.parquet", "OUT", "r.md", "m.json", "fig.png", "refined.parquet", "tuned.parquet"],
 }
 
 

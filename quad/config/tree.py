@@ -137,10 +137,30 @@ def check_adaptation(p: Params) -> None:
         for name in names:
             if name not in p.mpc.q_sets:
                 raise ConfigError(f"{key}: {name!r} is not in mpc.q_sets ({sorted(p.mpc.q_sets)})")
+    for key, names in (("profiles.schedules", p.profiles.schedules), ("robustness.schedules", p.robustness.schedules)):
+        check_schedules(p, key, names)
     r = p.robustness
     if len(r.commands_vx_mps) != len(r.commands_vy_mps) or not r.commands_vx_mps:
         raise ConfigError(f"robustness.commands_vy_mps: {len(r.commands_vy_mps)} values for "
                           f"{len(r.commands_vx_mps)} in robustness.commands_vx_mps (need the same, at least one)")
+
+
+SCHEDULES = ("refined",)
+"""Q schedules by name besides the tuners of baselines.tuners (the optimised one always runs)."""
+
+
+def check_schedules(p: Params, key: str, names: tuple[str, ...]) -> None:
+    """Each name refined or a tuner of baselines.tuners that tunes every node (BO with bo_nodes does not)."""
+    nodes = len(p.baselines.nodes_vx_mps) * len(p.baselines.nodes_vy_mps)
+    for name in names:
+        if name not in SCHEDULES and name not in p.baselines.tuners:
+            raise ConfigError(f"{key}: {short(name)} is neither refined nor a tuner of baselines.tuners "
+                              f"({short(list(p.baselines.tuners), 120)}); the optimised schedule always runs")
+        if name == "bo" and 0 < p.baselines.bo_nodes < nodes:
+            raise ConfigError(f"{key}: 'bo' tunes only the first {p.baselines.bo_nodes} of the {nodes} tuned nodes "
+                              "(baselines.bo_nodes), not a full grid to interpolate a schedule between")
+    if len(set(names)) != len(names):
+        raise ConfigError(f"{key}: {short(list(names), 120)} names a schedule twice")
 
 
 def check_stand_command(p: Params, commands: list[tuple[float, float]], where: str) -> None:

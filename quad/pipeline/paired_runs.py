@@ -1,9 +1,9 @@
 """Paired closed-loop runs of several Q methods, and their comparison with bootstrap CIs over seeds.
 
-Shared by the `profiles` and `robustness` stages. A :class:`Run` is one rollout: a method (the
-optimised Q schedule, or a constant named Q set), a command (constant, or a profile of
-quad.sim.profile), a seed, and the params it runs under (the disturbance already in
-``params.sim.disturbance``). Every method of a comparison runs on the same seeds (the same
+Shared by the `profiles` and `robustness` stages. A :class:`Run` is one rollout: a method (a Q
+schedule: optimised, refined, a tuner's (quad.pipeline.schedules); or a constant named Q set), a
+command (constant, or a profile of quad.sim.profile), a seed, and the params it runs under (the
+disturbance already in ``params.sim.disturbance``). Every method of a comparison runs on the same seeds (the same
 initial joint noise and, for pushes, the same direction), so differences are taken per seed
 (DESIGN.md, "Comparing methods") and given with the paired bootstrap CIs of quad.pipeline.stats.
 
@@ -50,7 +50,7 @@ def with_disturbance(params: Params, **fields) -> Params:
 
 @dataclasses.dataclass(frozen=True)
 class Run:
-    """One rollout. schedule (the optimised method) or q (a constant Q (12,)); command (vx, vy) or
+    """One rollout. schedule (a schedule method) or q (a constant Q (12,)); command (vx, vy) or
     profile (a built-in name or file); labels: the columns that identify its comparison group."""
 
     params: Params
@@ -124,39 +124,52 @@ def table(outcomes: list[RunOutcome]) -> pl.DataFrame:
 def compare(frame: pl.DataFrame, groups: list[str], baseline: str, method: str = OPTIMISED) -> pl.DataFrame:
     """Per group: mean composite of method and baseline, falls of each, and the paired per-seed
     composite difference (baseline - method) and reduction (%) with their bootstrap CIs
-    (positive: method better)."""
+    (positive: method better). Columns: groups, method, baseline, seeds, composite_method,
+    composite_baseline, falls_method, falls_baseline, diff(_lo, _hi), reduction_pct, reduction_lo/hi
+    (the same for every method: frames of several methods concatenate)."""
+    return compare_all(frame, groups, [method], [baseline])
+
+
+def compare_all(frame: pl.DataFrame, groups: list[str], methods: list[str], baselines: list[str]) -> pl.DataFrame:
+    """:func:`compare` of every method against every baseline: one row per (group, method, baseline),
+    in the order of the groups' first appearance, then methods, then baselines."""
     keys = frame.select(groups).unique(maintain_order=True)
     rows = []
     for key in keys.iter_rows(named=True):
         at = frame
         for col, value in key.items():
             at = at.filter(pl.col(col) == value)
-        m = at.filter(pl.col("method") == method).sort("seed_index")
-        b = at.filter(pl.col("method") == baseline).sort("seed_index")
-        if m["seed_index"].to_list() != b["seed_index"].to_list():
-            raise ValueError(f"{key}: {method} and {baseline} ran on different seeds (not paired)")
-        cm, cb = m["e_composite"].to_numpy(), b["e_composite"].to_numpy()
-        diff = stats.node_ci(cb - cm)
-        red = stats.node_ci(stats.reduction_pct(cb, cm))
-        rows.append({**key, "baseline": baseline, "seeds": int(cm.size),
-                     f"composite_{method}": float(cm.mean()), "composite_baseline": float(cb.mean()),
-                     f"falls_{method}": int(m["fell"].sum()), "falls_baseline": int(b["fell"].sum()),
-                     "diff": float(diff.mean[0]), "diff_lo": float(diff.lo[0]), "diff_hi": float(diff.hi[0]),
-                     "reduction_pct": float(red.mean[0]), "reduction_lo": float(red.lo[0]),
-                     "reduction_hi": float(red.hi[0])})
+        for method in methods:
+            for baseline in baselines:
+                rows.append({**key, **_paired(at, key, method, baseline)})
     return pl.DataFrame(rows)
 
 
-def markdown(cmp: pl.DataFrame, groups: list[str], method: str = OPTIMISED) -> str:
-    """A Markdown table of :func:`compare`'s rows (one per group and baseline)."""
-    head = [*groups, "baseline", f"composite {method}", "composite baseline", "reduction % [95 % CI]",
-            f"falls {method}/baseline", "seeds"]
+def _paired(at: pl.DataFrame, key: dict, method: str, baseline: str) -> dict:
+    m = at.filter(pl.col("method") == method).sort("seed_index")
+    b = at.filter(pl.col("method") == baseline).sort("seed_index")
+    if m["seed_index"].to_list() != b["seed_index"].to_list():
+        raise ValueError(f"{key}: {method} and {baseline} ran on different seeds (not paired)")
+    cm, cb = m["e_composite"].to_numpy(), b["e_composite"].to_numpy()
+    diff = stats.node_ci(cb - cm)
+    red = stats.node_ci(stats.reduction_pct(cb, cm))
+    return {"method": method, "baseline": baseline, "seeds": int(cm.size),
+            "composite_method": float(cm.mean()), "composite_baseline": float(cb.mean()),
+            "falls_method": int(m["fell"].sum()), "falls_baseline": int(b["fell"].sum()),
+            "diff": float(diff.mean[0]), "diff_lo": float(diff.lo[0]), "diff_hi": float(diff.hi[0]),
+            "reduction_pct": float(red.mean[0]), "reduction_lo": float(red.lo[0]), "reduction_hi": float(red.hi[0])}
+
+
+def markdown(cmp: pl.DataFrame, groups: list[str]) -> str:
+    """A Markdown table of :func:`compare_all`'s rows (one per group, method and baseline)."""
+    head = [*groups, "method", "baseline", "composite method", "composite baseline", "reduction % [95 % CI]",
+            "falls method/baseline", "seeds"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in cmp.iter_rows(named=True):
         cells = [_cell(r[g]) for g in groups]
-        cells += [r["baseline"], f"{r[f'composite_{method}']:.3f}", f"{r['composite_baseline']:.3f}",
+        cells += [r["method"], r["baseline"], f"{r['composite_method']:.3f}", f"{r['composite_baseline']:.3f}",
                   f"{r['reduction_pct']:+.1f} [{r['reduction_lo']:+.1f}, {r['reduction_hi']:+.1f}]",
-                  f"{r[f'falls_{method}']}/{r['falls_baseline']}", str(r["seeds"])]
+                  f"{r['falls_method']}/{r['falls_baseline']}", str(r["seeds"])]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
