@@ -8,7 +8,8 @@ over kinds, levels, commands and methods on the stage's worker pool, and prints 
 time of all of them (sample wall time x runs / sample); ``--full`` runs the whole set and prints
 the actual time beside the projection (target: <= 10 min on the project's 2-core machine). Without
 an optimised table (before `optimise` has run) the reference Q stands in for the schedule: the
-cost of a rollout does not depend on which Q it runs much.
+cost of a rollout does not depend on which Q it runs much. The schedule also stands in for each
+method of robustness.schedules (refined, tuners): the same number of runs as the stage.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from quad.config import load_params, q_from_set
 from quad.parallel import local_workers
 from quad.pipeline.collect import Q_COLUMNS
 from quad.pipeline.optimise import QSchedule
-from quad.pipeline.paired_runs import run_all, simulate
+from quad.pipeline.paired_runs import OPTIMISED, run_all, simulate
 from quad.pipeline.robustness import runs_for
 
 
@@ -43,7 +44,8 @@ def main() -> None:
     ap.add_argument("--full", action="store_true")
     args = ap.parse_args()
     params = load_params(args.params)
-    runs = runs_for(params, schedule_or_stand_in(params, args.optimised))
+    schedule = schedule_or_stand_in(params, args.optimised)
+    runs = runs_for(params, {name: schedule for name in (OPTIMISED, *params.robustness.schedules)})
     workers = min(local_workers(params.robustness.workers), len(runs))
     pick = np.linspace(0, len(runs) - 1, min(args.sample, len(runs))).round().astype(int)
     simulate(runs[0])              # compile in this process: the forked workers inherit it (as in the stage, once)

@@ -427,6 +427,12 @@ CASES: list[tuple[str, tuple[str, ...], str]] = [
      "q_hole.parquet: 5 rows do not form a 3 x 2 grid"),
     ("robustness-missing", (stage("robustness"), "params.yaml", "no_such.parquet", *_OUT3, "out/f.png", "-", "-"),
      "no_such.parquet: cannot read Q schedule"),
+    ("profiles-tuned-missing", (stage("profiles"), "params.yaml", "q_good.parquet", *_OUT3, "out/figs", "-",
+                                "no_such.parquet"), "no_such.parquet: cannot read the baselines' tuned Q table"),
+    ("profiles-tuned-not-tuned", (stage("profiles"), "params.yaml", "q_good.parquet", *_OUT3, "out/figs", "-",
+                                  "q_good.parquet"), "q_good.parquet: the baselines' tuned Q table lacks columns"),
+    ("robustness-refined-hole", (stage("robustness"), "params.yaml", "q_good.parquet", *_OUT3, "out/f.png",
+                                 "q_hole.parquet", "-"), "q_hole.parquet: 5 rows do not form a 3 x 2 grid"),
 ]
 
 

@@ -21,6 +21,7 @@ from pathlib import Path
 import polars as pl
 
 from quad.config import ConfigError, Params
+from quad.config.fields import short
 from quad.pipeline.collect import Q_COLUMNS
 from quad.pipeline.optimise import QSchedule
 from quad.pipeline.paired_runs import OPTIMISED
@@ -45,6 +46,9 @@ def read_tuned(path: str) -> pl.DataFrame | None:
         table = pl.read_parquet(path)
     except OSError as exc:
         raise ValueError(f"{path}: cannot read the baselines' tuned Q table ({exc.strerror or exc})") from None
+    except pl.exceptions.PolarsError as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise ValueError(f"{path}: not a readable tuned Q table ({short(first, 100, quote=False)})") from None
     missing = [c for c in (*NODE_COLUMNS, "tuner", *Q_COLUMNS) if c not in table.columns]
     if missing:
         raise ValueError(f"{path}: the baselines' tuned Q table lacks columns {missing}")
