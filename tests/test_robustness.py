@@ -144,6 +144,14 @@ def test_bad_schedules_are_one_line_naming_the_field(field, value, problem):
     assert str(exc.value).startswith(problem) and "\n" not in str(exc.value)
 
 
+def test_a_schedule_named_like_a_baseline_is_refused():
+    raw = tiny_raw()
+    raw["mpc"]["q_sets"]["cmaes"] = dict(raw["mpc"]["q_sets"]["manual"])
+    raw["robustness"]["baselines"] = ["manual", "cmaes"]
+    with pytest.raises(ConfigError, match=r"^robustness.schedules: 'cmaes' is also a baseline Q set"):
+        params_from_dict(raw)
+
+
 def test_a_tuner_not_in_baselines_tuners_is_refused():
     raw = _raw_for_nodes([0.0, 0.6], [0.0], tuners=["random"])
     raw["profiles"]["schedules"] = ["cmaes"]

@@ -125,7 +125,8 @@ class BaselinesConfig:
 
 @dataclasses.dataclass(frozen=True)
 class ProfilesConfig:
-    """Stage `profiles`: the optimised Q schedule against the baselines under time-varying commands."""
+    """Stage `profiles`: the Q schedules (optimised, and those of schedules) against the baselines under
+    time-varying commands."""
 
     names: tuple[str, ...] = param("-", doc="built-in command profiles (quad.sim.profile: ramp, steps, figure8)")
     baselines: tuple[str, ...] = param("-", doc="constant Q sets (mpc.q_sets) run beside the schedule")
@@ -142,7 +143,7 @@ class ProfilesConfig:
 
 @dataclasses.dataclass(frozen=True)
 class RobustnessConfig:
-    """Stage `robustness`: tuned Q vs the baselines under payloads, friction and pushes (sim.disturbance).
+    """Stage `robustness`: the Q schedules vs the baselines under payloads, friction and pushes (sim.disturbance).
 
     Each disturbance is varied alone (the others off) over its levels, at every command."""
 

@@ -137,8 +137,12 @@ def check_adaptation(p: Params) -> None:
         for name in names:
             if name not in p.mpc.q_sets:
                 raise ConfigError(f"{key}: {name!r} is not in mpc.q_sets ({sorted(p.mpc.q_sets)})")
-    for key, names in (("profiles.schedules", p.profiles.schedules), ("robustness.schedules", p.robustness.schedules)):
+    for key, names, constant in (("profiles.schedules", p.profiles.schedules, p.profiles.baselines),
+                                 ("robustness.schedules", p.robustness.schedules, p.robustness.baselines)):
         check_schedules(p, key, names)
+        same = [n for n in names if n in constant]
+        if same:
+            raise ConfigError(f"{key}: {short(same[0])} is also a baseline Q set of the section (a method name twice)")
     r = p.robustness
     if len(r.commands_vx_mps) != len(r.commands_vy_mps) or not r.commands_vx_mps:
         raise ConfigError(f"robustness.commands_vy_mps: {len(r.commands_vy_mps)} values for "
