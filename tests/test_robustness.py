@@ -134,7 +134,7 @@ def test_a_tuner_that_did_not_tune_every_node_is_refused_naming_the_field(tiny):
     ("profiles", ["nelder_mead"], "profiles.schedules: 'nelder_mead' is neither refined nor a tuner"),
     ("robustness", [OPTIMISED], "robustness.schedules: 'optimised' is neither refined nor a tuner"),
     ("profiles", ["refined", "refined"], "profiles.schedules: ['refined', 'refined'] names a schedule twice"),
-    ("robustness", "refined", "robustness.schedules: expected a list"),
+    ("robustness", "refined", "robustness.schedules: expected a non-empty list"),
 ])
 def test_bad_schedules_are_one_line_naming_the_field(field, value, problem):
     raw = tiny_raw()
@@ -158,8 +158,9 @@ def test_a_tuner_not_in_baselines_tuners_is_refused():
     with pytest.raises(ConfigError, match=r"^profiles.schedules: 'cmaes' is neither refined nor a tuner of "
                                           r"baselines.tuners \(\['random'\]\)"):
         params_from_dict(raw)
-    raw["profiles"]["schedules"] = raw["robustness"]["schedules"] = []   # []: the optimised schedule alone
-    assert params_from_dict(raw).profiles.schedules == ()
+    raw["profiles"]["schedules"] = []     # the optimised schedule alone: `-` for the stage's inputs, not []
+    with pytest.raises(ConfigError, match=r"^profiles.schedules: expected a non-empty list"):
+        params_from_dict(raw)
 
 
 def test_compare_all_has_fixed_columns_and_one_row_per_group_method_baseline():

@@ -34,9 +34,8 @@ def short(value: Any, limit: int = SHORT_CHARS, *, quote: bool = True) -> str:
 
 
 def param(unit: str, lo: float | None = None, hi: float | None = None,
-          doc: str = "", length: int | None = None, empty: bool = False) -> Any:
-    """Declare a config leaf with its unit, inclusive bounds and (for lists) length; ``empty``: a list may be []."""
-    return dataclasses.field(metadata={"unit": unit, "lo": lo, "hi": hi, "doc": doc, "length": length,
-                                       "empty": empty})
+          doc: str = "", length: int | None = None) -> Any:
+    """Declare a config leaf with its unit, inclusive bounds and (for lists) length."""
+    return dataclasses.field(metadata={"unit": unit, "lo": lo, "hi": hi, "doc": doc, "length": length})
 
 

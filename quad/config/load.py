@@ -101,9 +101,8 @@ def _leaf(tp: Any, meta: Any, value: Any, key: str) -> Any:
     if tp is int:
         return _number(value, meta, key, int)
     if origin is tuple:
-        if not isinstance(value, list) or (not value and not meta.get("empty")):
-            what = "a list" if meta.get("empty") else "a non-empty list"
-            raise ConfigError(f"{key}: expected {what}, got {short(value)}")
+        if not isinstance(value, list) or not value:
+            raise ConfigError(f"{key}: expected a non-empty list, got {short(value)}")
         if meta.get("length") is not None and len(value) != meta["length"]:
             raise ConfigError(f"{key}: expected {meta['length']} numbers, got {len(value)} ({short(value)})")
         if get_args(tp)[0] is str:

@@ -132,7 +132,7 @@ class ProfilesConfig:
     baselines: tuple[str, ...] = param("-", doc="constant Q sets (mpc.q_sets) run beside the schedule")
     schedules: tuple[str, ...] = param("-", doc="Q schedules run beside the optimised one: refined (the refine "
                                        "stage's) or a tuner of baselines.tuners (log-Q bilinear between its tuned "
-                                       "nodes, clamped at the edges); [] for none", empty=True)
+                                       "nodes, clamped at the edges); at least one")
     duration_s: float = param("s", 0.5, 120.0, "rollout length (the built-ins span 10 s)")
     seeds: int = param("seeds", 1, 10_000, "paired seeds per (profile, method)")
     seed: int = param("-", 0, 2**31 - 1, "seed j of a run is derived from (seed, j)")
@@ -149,7 +149,7 @@ class RobustnessConfig:
 
     baselines: tuple[str, ...] = param("-", doc="constant Q sets (mpc.q_sets) run beside the tuned Q")
     schedules: tuple[str, ...] = param("-", doc="Q schedules run beside the optimised one (profiles.schedules' "
-                                       "choices); [] for none", empty=True)
+                                       "choices)")
     commands_vx_mps: tuple[float, ...] = param("m/s", -3.0, 3.0, "vx of the commands (the paper's two first)")
     commands_vy_mps: tuple[float, ...] = param("m/s", -3.0, 3.0, "vy of the commands")
     payload_kg: tuple[float, ...] = param("kg", 0.0, 50.0, "payload levels (at sim.disturbance.payload_offset_B_m)")
