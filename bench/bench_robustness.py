@@ -4,7 +4,7 @@
                                                [--sample 8] [--full]
 
 Builds the stage's runs (quad.pipeline.robustness.runs_for), simulates ``--sample`` of them spread
-over kinds, levels, commands and methods on the stage's worker pool, and prints the projected wall
+over kinds, levels, commands and methods on the stage's executor, and prints the projected wall
 time of all of them (sample wall time x runs / sample); ``--full`` runs the whole set and prints
 the actual time beside the projection (target: <= 10 min on the project's 2-core machine). Without
 an optimised table (before `optimise` has run) the reference Q stands in for the schedule: the
@@ -22,7 +22,7 @@ import numpy as np
 import polars as pl
 
 from quad.config import load_params, q_from_set
-from quad.parallel import local_workers
+from quad.parallel import executor_spec, local_workers
 from quad.pipeline.collect import Q_COLUMNS
 from quad.pipeline.optimise import QSchedule
 from quad.pipeline.paired_runs import OPTIMISED, run_all, simulate
@@ -47,10 +47,11 @@ def main() -> None:
     schedule = schedule_or_stand_in(params, args.optimised)
     runs = runs_for(params, {name: schedule for name in (OPTIMISED, *params.robustness.schedules)})
     workers = min(local_workers(params.robustness.workers), len(runs))
+    spec = executor_spec(params.collect, workers)          # the stage's executor
     pick = np.linspace(0, len(runs) - 1, min(args.sample, len(runs))).round().astype(int)
     simulate(runs[0])              # compile in this process: the forked workers inherit it (as in the stage, once)
     start = time.perf_counter()
-    sample = run_all([runs[i] for i in pick], workers, log=lambda _: None)
+    sample = run_all([runs[i] for i in pick], spec, log=lambda _: None)
     sample_s = time.perf_counter() - start
     projected = sample_s * len(runs) / len(pick)
     r = params.robustness
@@ -60,7 +61,7 @@ def main() -> None:
           f"in a worker); projected total {projected:.0f} s = {projected / 60:.1f} min (target <= 10 min)")
     if args.full:
         start = time.perf_counter()
-        run_all(runs, workers, log=lambda _: None)
+        run_all(runs, spec, log=lambda _: None)
         actual = time.perf_counter() - start
         print(f"  full run: {actual:.0f} s = {actual / 60:.1f} min (projection {projected / actual:.2f} x actual)")
 

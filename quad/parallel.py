@@ -15,18 +15,20 @@ the task, not of the machine, and is raised in the driver; tasks that can fail p
   the routable one (services.resolve_ip_for_localhost) and its GCS and raylet listen on all
   interfaces; token authentication (``RAY_AUTH_MODE=token``) is what guards them (README).
   Results travel back through Ray's object store, so workers need no shared filesystem. Usage
-  statistics are switched off. A task whose worker or whole node died
+  statistics are switched off. :func:`ray_session` is the one place Ray is started (and stopped,
+  if it started it); a stage with several run_tasks calls holds one around them. A task whose worker or whole node died
   (WorkerCrashedError, NodeDiedError, ObjectLostError, ...) is resubmitted, to any node.
 """
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import dataclasses
 import multiprocessing
 import os
 import signal
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any, Literal
@@ -128,13 +130,25 @@ def _worker_init() -> None:
         pass
 
 
-def _run_ray(fn, tasks, spec: ExecutorSpec, on_done) -> RunStats:
+def executor_spec(collect, workers: int) -> ExecutorSpec:
+    """The collection's executor (collect.executor, ray_address, max_in_flight_per_worker,
+    max_retries: a quad.config CollectConfig) with a stage's own worker count."""
+    return ExecutorSpec(kind=collect.executor, workers=workers, ray_address=collect.ray_address,
+                        max_in_flight_per_worker=collect.max_in_flight_per_worker, max_retries=collect.max_retries)
+
+
+@contextlib.contextmanager
+def ray_session(spec: ExecutorSpec) -> Iterator[None]:
+    """Hold one Ray session for the block: nothing for ``local``; for ``ray``, ``ray.init`` unless Ray
+    is initialised already (spec.ray_address, or a local Ray with ``workers`` CPUs and no dashboard;
+    usage statistics off), and ``ray.shutdown`` at the end only if this call started it. Every
+    :func:`run_tasks` on Ray runs inside one; a stage that calls run_tasks several times (rounds)
+    wraps them all in one, so Ray starts once."""
+    if spec.kind != "ray":
+        yield
+        return
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
     import ray
-    from ray import exceptions as rex
-
-    lost_errors = (rex.WorkerCrashedError, rex.RayActorError, rex.NodeDiedError, rex.LocalRayletDiedError,
-                   rex.ObjectLostError, rex.OwnerDiedError)
 
     started_here = not ray.is_initialized()
     if started_here:
@@ -143,13 +157,31 @@ def _run_ray(fn, tasks, spec: ExecutorSpec, on_done) -> RunStats:
         else:
             ray.init(num_cpus=local_workers(spec.workers), include_dashboard=False, log_to_driver=False)
     try:
+        yield
+    finally:
+        if started_here:
+            ray.shutdown()
+
+
+def _run_ray(fn, tasks, spec: ExecutorSpec, on_done) -> RunStats:
+    with ray_session(spec):
+        return _submit_ray(fn, tasks, spec, on_done)
+
+
+def _submit_ray(fn, tasks, spec: ExecutorSpec, on_done) -> RunStats:
+    import ray
+    from ray import exceptions as rex
+
+    lost_errors = (rex.WorkerCrashedError, rex.RayActorError, rex.NodeDiedError, rex.LocalRayletDiedError,
+                   rex.ObjectLostError, rex.OwnerDiedError)
+    in_flight: dict[Any, int] = {}
+    try:
         cpus = int(ray.cluster_resources().get("CPU", 1))
         workers = min(spec.workers or cpus, cpus)
         remote = ray.remote(num_cpus=1, max_retries=0)(fn)
         stats = RunStats()
         pending = list(range(len(tasks)))[::-1]
         attempts = [0] * len(tasks)
-        in_flight: dict[Any, int] = {}
         while pending or in_flight:
             while pending and len(in_flight) < workers * spec.max_in_flight_per_worker:
                 i = pending.pop()
@@ -171,9 +203,6 @@ def _run_ray(fn, tasks, spec: ExecutorSpec, on_done) -> RunStats:
                 stats.done += 1
         return stats
     except BaseException:
-        for ref in list(locals().get("in_flight", {})):
+        for ref in list(in_flight):
             ray.cancel(ref, force=True)
         raise
-    finally:
-        if started_here:
-            ray.shutdown()

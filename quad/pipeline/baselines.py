@@ -24,11 +24,9 @@ A rollout that errors (no steps) is told ERROR_COMPOSITE.
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import hashlib
 import math
-import os
 import shutil
 from pathlib import Path
 
@@ -36,7 +34,7 @@ import numpy as np
 import polars as pl
 
 from quad.config import Params
-from quad.parallel import ExecutorSpec, local_workers
+from quad.parallel import ExecutorSpec, executor_spec, ray_session
 from quad.pipeline.dataset import ShardJob, shard_rows
 from quad.pipeline.io import write_text_atomic
 from quad.pipeline.rollout_jobs import Q_COLUMNS, RolloutJob, code_fingerprint, rollout_fingerprint
@@ -133,34 +131,9 @@ def run_baselines(params: Params, grid: pl.DataFrame, out_dir: str | Path, *, lo
     _prepare(folder, params)
     nodes = nodes_for(params)
     tuners = _tuners_for(params, len(nodes))
-    b = params.baselines
-    c = params.collect
-    spec = ExecutorSpec(kind=c.executor, workers=b.workers, ray_address=c.ray_address,
-                        max_in_flight_per_worker=c.max_in_flight_per_worker, max_retries=c.max_retries)
-    with _ray_session(spec):
+    spec = executor_spec(params.collect, params.baselines.workers)
+    with ray_session(spec):                        # one Ray session for all rounds
         return _tune(params, grid, nodes, tuners, folder, spec, log)
-
-
-@contextlib.contextmanager
-def _ray_session(spec: ExecutorSpec):
-    """One Ray session for all rounds (quad.parallel starts and stops one per call otherwise)."""
-    if spec.kind != "ray":
-        yield
-        return
-    os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
-    import ray
-
-    started = not ray.is_initialized()
-    if started:
-        if spec.ray_address:
-            ray.init(address=spec.ray_address, log_to_driver=False)
-        else:
-            ray.init(num_cpus=local_workers(spec.workers), include_dashboard=False, log_to_driver=False)
-    try:
-        yield
-    finally:
-        if started:
-            ray.shutdown()
 
 
 def _tune(params: Params, grid: pl.DataFrame, nodes: list[tuple[float, float]], tuners: dict[tuple[int, str], Tuner],

@@ -21,7 +21,7 @@ import polars as pl
 
 from quad.config import STATE_NAMES, Params
 from quad.metrics import composite_norm
-from quad.parallel import ExecutorSpec, run_tasks
+from quad.parallel import ExecutorSpec, ray_session, run_tasks
 from quad.pipeline import stats
 from quad.pipeline.dataset import held_norms
 from quad.pipeline.optimise import QSchedule
@@ -95,9 +95,10 @@ def simulate(run: Run) -> RunOutcome:
     return RunOutcome(run, bool(result.fell), result.fall_time_s, norms, composite_norm(norms), result.wall_s, trace)
 
 
-def run_all(runs: list[Run], workers: int, *, log: Callable[[str], None] = print, name: str = "runs"
+def run_all(runs: list[Run], spec: ExecutorSpec, *, log: Callable[[str], None] = print, name: str = "runs"
             ) -> list[RunOutcome]:
-    """Simulate every run on the local process pool (quad.parallel); outcomes in the order of runs."""
+    """Simulate every run on spec's executor (quad.parallel.executor_spec: the collection's, with the
+    stage's workers); outcomes in the order of runs, the same for any executor."""
     outcomes: dict[int, RunOutcome] = {}
 
     def done(i: int, outcome: RunOutcome) -> None:
@@ -105,7 +106,8 @@ def run_all(runs: list[Run], workers: int, *, log: Callable[[str], None] = print
         if len(outcomes) % max(1, len(runs) // 10) == 0 or len(outcomes) == len(runs):
             log(f"{name}: {len(outcomes)}/{len(runs)} rollouts")
 
-    run_tasks(simulate, runs, ExecutorSpec(kind="local", workers=workers), done)
+    with ray_session(spec):
+        run_tasks(simulate, runs, spec, done)
     return [outcomes[i] for i in range(len(runs))]
 
 

@@ -18,6 +18,7 @@ from pathlib import Path
 import polars as pl
 
 from quad.config import ConfigError, Params, q_from_set
+from quad.parallel import executor_spec
 from quad.pipeline.optimise import QSchedule
 from quad.pipeline.paired_runs import Run, RunOutcome, compare_all, markdown, run_all, seed_of, table, with_noise
 from quad.sim.profile import ProfileError, resolve
@@ -47,7 +48,8 @@ def run_profiles(params: Params, schedules: dict[str, QSchedule], *, log=print
                  ) -> tuple[pl.DataFrame, list[RunOutcome]]:
     """(one row per rollout, the outcomes with a velocity trace); schedules: {method: schedule}
     (quad.pipeline.schedules.schedules_for)."""
-    outcomes = run_all(runs_for(params, schedules), params.profiles.workers, log=log, name="profiles")
+    spec = executor_spec(params.collect, params.profiles.workers)
+    outcomes = run_all(runs_for(params, schedules), spec, log=log, name="profiles")
     return table(outcomes), [o for o in outcomes if o.trace is not None]
 
 

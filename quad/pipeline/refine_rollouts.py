@@ -3,7 +3,8 @@
 - :class:`RolloutEvaluator`: round r's proposal k at node n is the rollout job with id
   ``n * per_node + k``, Q the proposal, the node's exact command, the collection's duration and
   initial condition (so the new rows are like the dataset's), and simulator seed
-  derive_seed(refine.seed, r, n, k); simulated by quad.pipeline.shards.simulate_jobs into
+  derive_seed(refine.seed, r, n, k); simulated on the collection's executor (collect.executor,
+  refine.workers; one Ray session for all rounds) by quad.pipeline.shards.simulate_jobs into
   ``OUT/rounds/round-RRR/rollouts`` (MCAP shards + index, resumable, locked, verified; inside the loop's
   fingerprinted round folder, so that other params or inputs start afresh), and its norms read
   back from the shards as the dataset stage reads them (quad.pipeline.dataset.shard_rows).
@@ -28,7 +29,7 @@ import polars as pl
 import torch
 
 from quad.config import Params
-from quad.parallel import ExecutorSpec
+from quad.parallel import executor_spec, ray_session
 from quad.pipeline.collect import Q_COLUMNS
 from quad.pipeline.dataset import INPUT_COLUMNS, NORM_COLUMNS, ShardJob, desired_state, shard_rows
 from quad.pipeline.optimise import optimise
@@ -55,7 +56,7 @@ class RolloutEvaluator:
                            float(self.commands[node, 1]), derive_seed(r.seed, round_index, node, j, 0x2EF),
                            p.collect.duration_s) for node in range(n) for j in range(k)]
         out = self.folder / f"round-{round_index:03d}" / "rollouts"
-        done = simulate_jobs(p, jobs, out, spec=ExecutorSpec(kind="local", workers=r.workers),
+        done = simulate_jobs(p, jobs, out, spec=executor_spec(p.collect, r.workers),
                              shard_size=r.shard_size, rollout_fn=self.rollout_fn, log=self.log, stage="refine")
         index = done.index
         norms = np.full((n * k, 13), np.nan)
@@ -114,7 +115,9 @@ def run_refine(params: Params, dataset: pl.DataFrame, grid: pl.DataFrame, models
         return table
 
     evaluator = RolloutEvaluator(params, commands, out_dir / "rounds", rollout_fn=rollout_fn, log=log)
-    return refine_loop(cfg=r, grid=grid, desired=desired, ensemble=initial, schedule=optimised.select(
-        "node_vx", "node_vy", "ix", "iy", *Q_COLUMNS), inputs=inputs, targets=targets, evaluate=evaluator,
-        retrain=retrain, reoptimise=reoptimise, q_range=params.optimise.q_range, work_dir=out_dir / "rounds",
-        fingerprint=fingerprint_of, total_before=params.collect.rollouts, log=log)
+    schedule = optimised.select("node_vx", "node_vy", "ix", "iy", *Q_COLUMNS)
+    with ray_session(executor_spec(params.collect, r.workers)):     # one Ray session for all rounds
+        return refine_loop(cfg=r, grid=grid, desired=desired, ensemble=initial, schedule=schedule, inputs=inputs,
+                           targets=targets, evaluate=evaluator, retrain=retrain, reoptimise=reoptimise,
+                           q_range=params.optimise.q_range, work_dir=out_dir / "rounds", fingerprint=fingerprint_of,
+                           total_before=params.collect.rollouts, log=log)

@@ -21,6 +21,7 @@ import numpy as np
 import polars as pl
 
 from quad.config import Params, q_from_set
+from quad.parallel import executor_spec
 from quad.pipeline import stats
 from quad.pipeline.optimise import QSchedule
 from quad.pipeline.paired_runs import (
@@ -76,7 +77,8 @@ def runs_for(params: Params, schedules: dict[str, QSchedule]) -> list[Run]:
 def run_robustness(params: Params, schedules: dict[str, QSchedule], *, log=print) -> pl.DataFrame:
     """One row per rollout (kind, level, vx, vy, method, seed_index, fell, norms, composite);
     schedules: {method: schedule} (quad.pipeline.schedules.schedules_for)."""
-    outcomes = run_all(runs_for(params, schedules), params.robustness.workers, log=log, name="robustness")
+    spec = executor_spec(params.collect, params.robustness.workers)
+    outcomes = run_all(runs_for(params, schedules), spec, log=log, name="robustness")
     return table(outcomes)
 
 

@@ -39,7 +39,7 @@ import polars as pl
 
 from quad.config import Params, q_from_set
 from quad.metrics import composite_norm
-from quad.parallel import ExecutorSpec, run_tasks
+from quad.parallel import executor_spec, ray_session, run_tasks
 from quad.pipeline import stats
 from quad.pipeline.collect import Q_COLUMNS
 from quad.pipeline.dataset import NORM_COLUMNS, desired_state, held_norms
@@ -188,7 +188,8 @@ def _key(command: tuple[float, float]) -> tuple[float, float]:
 
 def run_validation(params: Params, optimised: pl.DataFrame, model, *, tuned: pl.DataFrame | None = None,
                    refined: pl.DataFrame | None = None, log=print) -> tuple[pl.DataFrame, list[Outcome]]:
-    """Simulate every job; (table of all rollouts, outcomes of the paper's nodes at seed 0).
+    """Simulate every job on the collection's executor (collect.executor, validate.workers); (table of
+    all rollouts in job order, outcomes of the paper's nodes at seed 0): the same for any executor.
     model: anything with ``predict(inputs (n, 24)) -> (n, 13)`` (a Surrogate or an ensemble)."""
     jobs = jobs_for(params, optimised, tuned, refined)
     outcomes: dict[int, Outcome] = {}
@@ -198,7 +199,9 @@ def run_validation(params: Params, optimised: pl.DataFrame, model, *, tuned: pl.
         if len(outcomes) % max(1, len(jobs) // 10) == 0 or len(outcomes) == len(jobs):
             log(f"validate: {len(outcomes)}/{len(jobs)} rollouts")
 
-    run_tasks(simulate, jobs, ExecutorSpec(kind="local", workers=params.validate.workers), done)
+    spec = executor_spec(params.collect, params.validate.workers)  # the collection's executor
+    with ray_session(spec):
+        run_tasks(simulate, jobs, spec, done)
     ordered = [outcomes[i] for i in range(len(jobs))]
     inputs = np.array([[*o.job.q, *desired_state(params, *o.job.command)] for o in ordered])
     predicted = model.predict(inputs)
