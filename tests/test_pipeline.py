@@ -287,16 +287,22 @@ class _OnesModel:
         return np.ones((len(inputs), 13))
 
 
-def test_validation_seeds_spread_and_same_tables_and_cis_with_one_and_two_workers(tiny):
-    from quad.pipeline.validate import metrics
-
+@pytest.fixture(scope="module")
+def validated_one_worker(tiny):
+    """(params with 3 seeds and no paper nodes, the optimised table, run_validation's table with 1 worker)."""
     manual = q_from_set(tiny, "manual")
     table = pl.DataFrame([{"node_vx": vx, "node_vy": vy, **dict(zip(Q_COLUMNS, manual, strict=True))}
                           for vx in (0.0, 0.6) for vy in (0.0,)])
     p1 = dataclasses.replace(tiny, validate=dataclasses.replace(tiny.validate, paper_nodes_vx_mps=(),
                                                                 paper_nodes_vy_mps=(), seeds=3))
+    return p1, table, run_validation(p1, table, _OnesModel(), log=lambda line: None)[0]
+
+
+def test_validation_seeds_spread_and_same_tables_and_cis_with_one_and_two_workers(validated_one_worker):
+    from quad.pipeline.validate import metrics
+
+    p1, table, a = validated_one_worker
     p2 = dataclasses.replace(p1, validate=dataclasses.replace(p1.validate, workers=2))
-    a, _ = run_validation(p1, table, _OnesModel(), log=lambda line: None)
     b, _ = run_validation(p2, table, _OnesModel(), log=lambda line: None)
     assert a.equals(b) and metrics(p1, a) == metrics(p2, b)
     at = a.filter((pl.col("method") == "manual") & (pl.col("node_vx") == 0.6))["e_composite"].to_numpy()
@@ -304,3 +310,15 @@ def test_validation_seeds_spread_and_same_tables_and_cis_with_one_and_two_worker
     still = dataclasses.replace(p1, validate=dataclasses.replace(p1.validate, initial_joint_noise_rad=0.0))
     c, _ = run_validation(still, table.head(1), _OnesModel(), log=lambda line: None)
     assert c.filter(pl.col("method") == "manual")["e_composite"].n_unique() == 1
+
+
+def test_validation_on_ray_gives_the_local_table_and_cis(validated_one_worker):
+    pytest.importorskip("ray")
+    from quad.pipeline.validate import grid_reduction, metrics
+
+    p1, table, a = validated_one_worker
+    on_ray = dataclasses.replace(p1, collect=dataclasses.replace(p1.collect, executor="ray"),
+                                 validate=dataclasses.replace(p1.validate, workers=2))
+    b, _ = run_validation(on_ray, table, _OnesModel(), log=lambda line: None)
+    assert a.equals(b) and metrics(p1, a) == metrics(on_ray, b)
+    assert grid_reduction(a, OPTIMISED, "manual") == grid_reduction(b, OPTIMISED, "manual")

@@ -263,3 +263,22 @@ def test_wilson_interval():
     assert lo == 0.0 and 0.25 < hi < 0.35           # 0/10: [0, 0.28]
     lo, hi = wilson(5, 10)
     assert lo == pytest.approx(0.2366, abs=1e-3) and hi == pytest.approx(0.7634, abs=1e-3)
+
+
+def test_paired_runs_give_the_same_table_and_cis_with_one_and_two_workers_and_ray(tiny):
+    pytest.importorskip("ray")
+    from quad.parallel import ExecutorSpec
+    from quad.pipeline.optimise import QSchedule
+    from quad.pipeline.paired_runs import run_all, table
+    from quad.pipeline.robustness import GROUPS
+
+    _, params = tiny
+    runs = runs_for(params, {OPTIMISED: QSchedule(_optimised(params))})[:4]     # one group: 2 seeds x 2 methods
+    assert {r.method for r in runs} == {OPTIMISED, "manual"} and len({r.labels for r in runs}) == 1
+    frames = []
+    for spec in (ExecutorSpec("local", 1), ExecutorSpec("local", 2), ExecutorSpec("ray", 2)):
+        frames.append(table(run_all(runs, spec, log=lambda line: None)).drop("wall_s"))
+    cis = [compare_all(f, GROUPS, [OPTIMISED], ["manual"]) for f in frames]
+    assert frames[0]["e_composite"].n_unique() == 4                 # seeds and methods differ
+    for f, c in zip(frames[1:], cis[1:], strict=True):
+        assert f.equals(frames[0]) and c.equals(cis[0])
