@@ -14,7 +14,7 @@ import yaml
 
 from quad.config import ConfigError, params_from_dict, q_from_set
 from quad.pipeline.collect import Q_COLUMNS
-from quad.pipeline.paired_runs import OPTIMISED, compare, compare_all
+from quad.pipeline.paired_runs import OPTIMISED, Run, RunOutcome, compare, compare_all, table
 from quad.pipeline.robustness import runs_for
 from quad.pipeline.schedules import REFINED, schedules_for, tuner_schedule
 from tests.tiny_config import REPO, tiny_raw
@@ -82,6 +82,17 @@ def test_runs_are_paired_and_disturbed_one_kind_at_a_time(tiny):
         by_key.setdefault((r.labels, r.seed_index), set()).add((r.method, r.seed))
     for methods in by_key.values():                     # every method on the same simulator seed
         assert {m for m, _ in methods} == METHODS and len({s for _, s in methods}) == 1
+
+
+def test_a_first_fall_late_in_the_runs_is_a_float_fall_time():
+    """polars infers types from the first 100 rows: a fall at row 150 must not fail the table."""
+    outcomes = [RunOutcome(Run(params=None, method="m", seed_index=i, seed=i, duration_s=3.0, labels=(("kind", "x"),)),
+                           fell=i == 150, fall_time_s=2.94 if i == 150 else None, norms=np.ones(12), composite=1.0,
+                           wall_s=0.1, trace=None) for i in range(160)]
+    frame = table(outcomes)
+    assert frame.schema["fall_time_s"] == pl.Float64
+    assert frame["fall_time_s"].to_list() == [None] * 150 + [2.94] + [None] * 9
+    assert table(outcomes[:3]).schema["fall_time_s"] == pl.Float64          # no fall: still a float column
 
 
 def test_compare_refuses_unpaired_seeds():

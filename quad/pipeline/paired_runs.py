@@ -120,7 +120,13 @@ def table(outcomes: list[RunOutcome]) -> pl.DataFrame:
         row.update({f"e_{n}": float(v) for n, v in zip(STATE_NAMES, o.norms, strict=True)})
         row.update(e_composite=o.composite, wall_s=o.wall_s)
         rows.append(row)
-    return pl.DataFrame(rows)
+    return rows_frame(rows)
+
+
+def rows_frame(rows: list[dict]) -> pl.DataFrame:
+    """A frame of result rows, every row read for the types (a first fall after row 100 is a float
+    among Nones) and fall_time_s always Float64 (null when the run did not fall)."""
+    return pl.DataFrame(rows, infer_schema_length=None, schema_overrides={"fall_time_s": pl.Float64})
 
 
 def compare(frame: pl.DataFrame, groups: list[str], baseline: str, method: str = OPTIMISED) -> pl.DataFrame:

@@ -215,7 +215,8 @@ def run_validation(params: Params, optimised: pl.DataFrame, model, *, tuned: pl.
         row["e_composite"] = o.composite
         row["pred_e_composite"] = float(pred[-1])
         rows.append(row)
-    return pl.DataFrame(rows), [o for o in ordered if o.job.keep]
+    frame = pl.DataFrame(rows, infer_schema_length=None, schema_overrides={"fall_time_s": pl.Float64})
+    return frame, [o for o in ordered if o.job.keep]
 
 
 # ----------------------------------------------------------------------------- summaries
