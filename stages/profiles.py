@@ -16,8 +16,7 @@ from quad.config import load_params
 from quad.pipeline.io import write_parquet_atomic, write_text_atomic
 from quad.pipeline.lock import DirectoryLock
 from quad.pipeline.profiles import comparison, metrics, plot_velocity, report, run_profiles
-from quad.pipeline.q_table import read_q_table
-from quad.pipeline.schedules import read_optional_q_table, read_tuned, schedules_for
+from quad.pipeline.schedules import load_schedules
 from quad.pipeline.stage import run_stage
 
 
@@ -26,9 +25,8 @@ def main(params_path: str, optimised_parquet: str, out_dir: str, report_md: str,
     with DirectoryLock(out_dir, stage="profiles"):    # one owner of out_dir for the run (quad.pipeline.lock)
         params = load_params(params_path)
         log = lambda line: print(line, file=sys.stderr, flush=True)  # noqa: E731
-        schedules = schedules_for(params, "profiles.schedules", params.profiles.schedules,
-                                  read_q_table(optimised_parquet), read_optional_q_table(refined_q_parquet),
-                                  read_tuned(tuned_q_parquet))
+        schedules = load_schedules(params, "profiles.schedules", params.profiles.schedules, optimised_parquet,
+                                   refined_q_parquet, tuned_q_parquet)
         runs, traced = run_profiles(params, schedules, log=log)
         out, figs = Path(out_dir), Path(figure_dir)
         figs.mkdir(parents=True, exist_ok=True)

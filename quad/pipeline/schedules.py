@@ -87,3 +87,10 @@ def schedules_for(params: Params, field: str, names: tuple[str, ...], optimised:
         elif tuned is not None:
             out[name] = tuner_schedule(params, tuned, name, field)
     return out
+
+
+def load_schedules(params: Params, field: str, names: tuple[str, ...], optimised_path: str, refined_path: str,
+                   tuned_path: str) -> dict[str, QSchedule]:
+    """:func:`schedules_for` from the files a stage is given (``-`` for the refined or tuned table: none)."""
+    return schedules_for(params, field, names, read_q_table(optimised_path), read_optional_q_table(refined_path),
+                         read_tuned(tuned_path))
