@@ -129,7 +129,7 @@ train:                              # stage `train`: §III-A, §IV-C (24 -> 4 x 
   max_epochs: 300
   patience: 20
   seed: 0
-  threads: 2
+  threads: 2                        # members train min(threads, ensemble) at a time, one process each (quad.pipeline.train)
   include_fallen: true
   ensemble: 5                       # networks, member k with seed train.seed + k (member 0: data/model.npz)
 

@@ -53,6 +53,21 @@ def test_members_differ_same_seed_same_bytes_and_files_roundtrip(tmp_path):
         Ensemble.load(tmp_path / "e")
 
 
+def test_members_in_processes_equal_members_in_this_process():
+    """threads 2: two spawned one-thread processes; threads 1: one after another here. Same bytes,
+    and every member's log lines reach the caller."""
+    cfg = dataclasses.replace(params_from_dict(tiny_raw()).train, ensemble=3, max_epochs=4, patience=4)
+    frame = _frame()
+    here, _, m_here = train_ensemble(frame, dataclasses.replace(cfg, threads=1), log=lambda line: None)
+    lines: list[str] = []
+    pooled, _, m_pooled = train_ensemble(frame, dataclasses.replace(cfg, threads=2), log=lines.append)
+    x = frame.filter(pl.col("split") == "test").select(INPUT_COLUMNS).to_numpy()
+    assert np.array_equal(here.predict_members(x), pooled.predict_members(x))
+    assert m_here == m_pooled
+    assert {line.split("]")[0] for line in lines} == {"[member 0", "[member 1", "[member 2"}
+    assert sum("epoch 1:" in line for line in lines) == 3
+
+
 def test_uncertainty_weight_changes_the_optimised_q():
     params = params_from_dict(tiny_raw())
     cfg = dataclasses.replace(params.train, ensemble=2, max_epochs=3)

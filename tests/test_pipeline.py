@@ -120,6 +120,43 @@ def test_training_learns_and_is_deterministic(trained):
         assert torch.equal(a, b)
 
 
+def _plain_training(frame: pl.DataFrame, cfg, epochs: int) -> dict[str, torch.Tensor]:
+    """The reference: per-tensor Adam and standardisation per minibatch, through Surrogate's forward."""
+    from quad.pipeline.surrogate import Normalisation, build_network, transform_inputs
+
+    part = frame.filter(pl.col("split") == "train")
+    x, y = part.select(INPUT_COLUMNS).to_numpy(), part.select(NORM_COLUMNS).to_numpy()
+    torch.manual_seed(cfg.seed)
+    network = build_network(24, 13, cfg.hidden_layers, cfg.hidden_units)
+    model = Surrogate(network, Normalisation.fit(x, y), hidden_layers=cfg.hidden_layers,
+                      hidden_units=cfg.hidden_units)
+    xt = torch.as_tensor(transform_inputs(x), dtype=torch.float32)
+    yt = torch.as_tensor(model.scale(y), dtype=torch.float32)
+    optimiser = torch.optim.Adam(network.parameters(), lr=cfg.learning_rate, foreach=False)
+    generator = torch.Generator().manual_seed(cfg.seed)
+    for _ in range(epochs):
+        network.train()
+        order = torch.randperm(len(xt), generator=generator)
+        for i in range(0, len(xt), cfg.batch_size):
+            batch = order[i:i + cfg.batch_size]
+            optimiser.zero_grad()
+            loss = torch.nn.functional.mse_loss(model.scaled_from_log_q(xt[batch, :12], xt[batch, 12:]), yt[batch])
+            loss.backward()
+            optimiser.step()
+    return network.state_dict()
+
+
+def test_training_equals_the_plain_loop_bit_for_bit(tiny):
+    """train's fast path (inputs standardised once, foreach Adam) gives the plain loop's weights."""
+    cfg = dataclasses.replace(tiny.train, hidden_layers=2, hidden_units=32, max_epochs=5, patience=100,
+                              batch_size=32, learning_rate=3e-3)
+    frame = _synthetic_frame()
+    model, _, metrics = train(frame, cfg, log=lambda line: None)
+    reference = _plain_training(frame, cfg, epochs=metrics["best_epoch"])  # train keeps its best epoch
+    for name, a in model.network.state_dict().items():
+        assert torch.equal(a, reference[name]), name
+
+
 def test_model_file_round_trips_without_pickle(tmp_path, trained):
     _, model, _, _ = trained
     model.save(tmp_path / "m.npz")

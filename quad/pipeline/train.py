@@ -11,10 +11,14 @@ Metrics (DVC): validation and test MSE (scaled outputs), R^2 per output on the t
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import dataclasses
+import multiprocessing
+import queue
 import time
 from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 import polars as pl
@@ -23,7 +27,7 @@ import torch
 from quad.config import TrainConfig
 from quad.pipeline.dataset import INPUT_COLUMNS, NORM_COLUMNS
 from quad.pipeline.ensemble import Ensemble
-from quad.pipeline.surrogate import N_LOG_INPUTS, Normalisation, Surrogate, build_network, transform_inputs
+from quad.pipeline.surrogate import Normalisation, Surrogate, build_network, transform_inputs
 
 
 def _arrays(frame: pl.DataFrame, split: str) -> tuple[np.ndarray, np.ndarray]:
@@ -57,11 +61,19 @@ def train(frame: pl.DataFrame, cfg: TrainConfig, *, log: Callable[[str], None] =
     model = Surrogate(network, norm, hidden_layers=cfg.hidden_layers, hidden_units=cfg.hidden_units)
 
     def tensors(x: np.ndarray, y: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
+        """Network inputs (N, 24), standardised once here (elementwise: the same bits as per batch) and
+        scaled targets (N, 13)."""
         t = torch.as_tensor(transform_inputs(x), dtype=torch.float32) if len(x) else torch.zeros((0, 24))
-        return t, torch.as_tensor(model.scale(y), dtype=torch.float32)
+        return (t - mean) / std, torch.as_tensor(model.scale(y), dtype=torch.float32)
+
+    # the standardisation of Surrogate.scaled_from_log_q, done once for the whole split
+    mean, std = (torch.as_tensor(a, dtype=torch.float32) for a in (norm.input_mean, norm.input_std))
 
     (xt, yt), (xv, yv), (xs, ys) = tensors(x_train, y_train), tensors(x_val, y_val), tensors(x_test, y_test)
-    optimiser = torch.optim.Adam(network.parameters(), lr=cfg.learning_rate, weight_decay=cfg.weight_decay)
+    # foreach: one kernel per operation over all parameters; the same bits as the per-tensor loop
+    # (tests/test_pipeline.py), about 10 % less time per step here. fused would be faster but not bit-equal.
+    optimiser = torch.optim.Adam(network.parameters(), lr=cfg.learning_rate, weight_decay=cfg.weight_decay,
+                                 foreach=True)
     generator = torch.Generator().manual_seed(cfg.seed)
     loss_fn = torch.nn.MSELoss()
 
@@ -70,7 +82,7 @@ def train(frame: pl.DataFrame, cfg: TrainConfig, *, log: Callable[[str], None] =
             return float("nan")
         network.eval()
         with torch.no_grad():
-            return float(loss_fn(model.scaled_from_log_q(x[:, :N_LOG_INPUTS], x[:, N_LOG_INPUTS:]), y))
+            return float(loss_fn(network(x), y))
 
     history: list[dict] = []
     best = (float("inf"), -1, copy.deepcopy(network.state_dict()))
@@ -83,7 +95,7 @@ def train(frame: pl.DataFrame, cfg: TrainConfig, *, log: Callable[[str], None] =
             batch = order[i:i + cfg.batch_size]
             xb, yb = xt[batch], yt[batch]
             optimiser.zero_grad()
-            loss = loss_fn(model.scaled_from_log_q(xb[:, :N_LOG_INPUTS], xb[:, N_LOG_INPUTS:]), yb)
+            loss = loss_fn(network(xb), yb)
             loss.backward()
             optimiser.step()
             total += float(loss.detach()) * len(batch)
@@ -112,21 +124,26 @@ def train_ensemble(frame: pl.DataFrame, cfg: TrainConfig, *, log: Callable[[str]
                    ) -> tuple[Ensemble, list[dict], dict]:
     """train.ensemble members, member k with seed train.seed + k; (ensemble, member 0's history, metrics:
     member 0's (the single-network figures) plus per-member best epochs and test MSE, and the ensemble
-    mean's test MSE and R^2)."""
-    members, seeds, per_member = [], [], []
-    history: list[dict] = []
-    for k in range(cfg.ensemble):
-        seed = cfg.seed + k
-        model, hist, m = train(frame, dataclasses.replace(cfg, seed=seed),
-                               log=lambda line, k=k: log(f"[member {k}] {line}"))
-        members.append(model)
-        seeds.append(seed)
-        per_member.append({"seed": seed, "best_epoch": m["best_epoch"], "val_mse": m["val_mse"],
-                           "test_mse": m["test_mse"]})
-        if k == 0:
-            history, metrics = hist, m
-    ensemble = Ensemble(members, seeds)
-    metrics["members"] = per_member
+    mean's test MSE and R^2).
+
+    Members train ``min(train.threads, train.ensemble)`` at a time, each in its own process with
+    ``threads // that`` torch threads (the default 2 threads, 5 members: two processes of one thread;
+    one member: in this process, two threads). Two one-thread processes train about 1.2x the epochs per
+    second of one two-thread process here (tests/test_ensemble.py: the same bytes either way, with
+    this machine's MKL; bench/bench_train.py measures it)."""
+    seeds = [cfg.seed + k for k in range(cfg.ensemble)]
+    at_once = min(cfg.threads, cfg.ensemble)
+    member_cfgs = [dataclasses.replace(cfg, seed=s, threads=max(1, cfg.threads // at_once)) for s in seeds]
+    if at_once <= 1:
+        results = [train(frame, c, log=lambda line, k=k: log(f"[member {k}] {line}"))
+                   for k, c in enumerate(member_cfgs)]
+    else:
+        results = _train_in_processes(frame, member_cfgs, at_once, log)
+    per_member = [{"seed": seed, "best_epoch": m["best_epoch"], "val_mse": m["val_mse"], "test_mse": m["test_mse"]}
+                  for seed, (_, _, m) in zip(seeds, results, strict=True)]
+    _, history, metrics = results[0]
+    ensemble = Ensemble([model for model, _, _ in results], seeds)
+    metrics = dict(metrics, members=per_member)
     part = (frame if cfg.include_fallen else frame.filter(~pl.col("fell")))
     x_test, y_test = _arrays(part, "test")
     if len(x_test):
@@ -138,3 +155,36 @@ def train_ensemble(frame: pl.DataFrame, cfg: TrainConfig, *, log: Callable[[str]
         spread = ensemble.predict_members(x_test)[:, :, -1].std(axis=0)
         metrics["ensemble_test_composite_std_mean"] = float(spread.mean())
     return ensemble, history, metrics
+
+
+def _train_in_processes(frame: pl.DataFrame, member_cfgs: list[TrainConfig], processes: int,
+                        log: Callable[[str], None]) -> list[tuple[Surrogate, list[dict], dict]]:
+    """train() of each config in a pool of ``processes`` spawned processes (spawn: no inherited torch
+    or polars thread state); their log lines reach ``log`` here, as they are written."""
+    context = multiprocessing.get_context("spawn")
+    lines = context.Queue()
+    with ProcessPoolExecutor(processes, mp_context=context, initializer=_member_init, initargs=(lines,)) as pool:
+        futures = [pool.submit(_train_member, frame, c, k) for k, c in enumerate(member_cfgs)]
+        while not all(f.done() for f in futures):
+            with contextlib.suppress(queue.Empty):
+                log(lines.get(timeout=0.2))
+    while True:                        # the pool has shut down: its processes flushed their last lines
+        try:
+            log(lines.get(timeout=0.1))
+        except queue.Empty:
+            return [f.result() for f in futures]
+
+
+_LINES: queue.Queue | None = None      # a member process's channel for its log lines (set by _member_init)
+
+
+def _member_init(lines: queue.Queue) -> None:
+    global _LINES
+    _LINES = lines
+
+
+def _train_member(frame: pl.DataFrame, cfg: TrainConfig, k: int) -> tuple[Surrogate, list[dict], dict]:
+    def log(line: str) -> None:
+        if _LINES is not None:
+            _LINES.put(f"[member {k}] {line}")
+    return train(frame, cfg, log=log)
