@@ -1,11 +1,16 @@
 """Per-node comparison of two validated methods (default: refined against cmaes) on the committed validation.
 
     .venv/bin/python bench/refined_vs_tuner.py [--method refined] [--against cmaes] [--nodes NODES_PARQUET]
+                                               [--against-nodes NODES_PARQUET]
 
 Reads NODES_PARQUET (default data/validation/nodes.parquet: the validate stage's paired seeds), takes the nodes
 where both methods ran (not the paper-node repeats), and prints per node the mean composite reduction of
 ``method`` against ``against`` with its 95 % bootstrap CI (quad.pipeline.stats), the count of nodes
 whose CI lies above / below / across 0, and the grid mean with its two-stage CI.
+
+--against-nodes takes ``against``'s rows from another run's table (for example a `dvc exp run` variant's
+method against this run's tuner). The pairing stays valid across runs with the same validate params: a
+validation seed's simulator seed is a function of (validate.seed, k) only (quad.pipeline.validate).
 """
 
 import argparse
@@ -16,8 +21,13 @@ import polars as pl
 from quad.pipeline import stats
 
 
-def paired(table: pl.DataFrame, method: str, against: str) -> tuple[list[tuple[float, float]], np.ndarray]:
-    """Nodes where both ran, and the per-seed reductions (n_nodes, n_seeds) in % (positive: method better)."""
+def paired(table: pl.DataFrame, method: str, against: str, against_table: pl.DataFrame | None = None
+           ) -> tuple[list[tuple[float, float]], np.ndarray]:
+    """Nodes where both ran, and the per-seed reductions (n_nodes, n_seeds) in % (positive: method better).
+    against_table: where ``against``'s rows are (default: ``table``)."""
+    if against_table is not None:
+        table = pl.concat([table.filter(pl.col("method") == method),
+                           against_table.filter(pl.col("method") == against)], how="diagonal_relaxed")
     rows = table.filter(~pl.col("paper_node") & pl.col("method").is_in([method, against]))
     nodes, diffs = [], []
     for (vx, vy), group in rows.group_by(["node_vx", "node_vy"], maintain_order=True):
@@ -34,8 +44,10 @@ def main() -> None:
     ap.add_argument("--method", default="refined")
     ap.add_argument("--against", default="cmaes")
     ap.add_argument("--nodes", default="data/validation/nodes.parquet")
+    ap.add_argument("--against-nodes", default="", help="another run's nodes.parquet for --against's rows")
     args = ap.parse_args()
-    nodes, d = paired(pl.read_parquet(args.nodes), args.method, args.against)
+    other = pl.read_parquet(args.against_nodes) if args.against_nodes else None
+    nodes, d = paired(pl.read_parquet(args.nodes), args.method, args.against, other)
     if not nodes:
         raise SystemExit(f"no node has both {args.method} and {args.against}")
     per_node = stats.node_ci(d)

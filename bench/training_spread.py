@@ -24,6 +24,7 @@ import argparse
 import dataclasses
 import json
 import math
+import time
 from pathlib import Path
 
 import polars as pl
@@ -75,7 +76,9 @@ def main() -> None:
     members = args.ensemble or params.train.ensemble
     for seed in args.seeds:
         cfg = dataclasses.replace(params.train, seed=seed * members, ensemble=members)
+        start = time.perf_counter()
         model, _history, train_metrics = train_ensemble(dataset, cfg, log=_quiet)
+        train_s = time.perf_counter() - start
         table, _ = optimise(params, grid, model, params.optimise, log=_quiet)
         validation, _ = run_validation(params, table, model, log=_quiet)
         m = metrics(params, validation)
@@ -83,7 +86,7 @@ def main() -> None:
         rows.append(values)
         print(_row([seed, train_metrics["best_epoch"], *values]) + f"  (members' seeds {model.seeds}; test MSE "
               f"{train_metrics.get('ensemble_test_mse', float('nan')):.3g}; validation composite MAE "
-              f"{m['network']['composite_mae']:.3f})", flush=True)
+              f"{m['network']['composite_mae']:.3f}; trained in {train_s / 60:.1f} min)", flush=True)
         if seed * members == params.train.seed and Path(args.committed).is_file():
             committed = figures(json.loads(Path(args.committed).read_text()))
             same = all(math.isclose(a, b, rel_tol=1e-9, abs_tol=1e-9) for a, b in zip(values, committed, strict=True))

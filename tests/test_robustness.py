@@ -288,7 +288,7 @@ def test_paired_runs_give_the_same_table_and_cis_with_one_and_two_workers_and_ra
     assert {r.method for r in runs} == {OPTIMISED, "manual"} and len({r.labels for r in runs}) == 1
     frames = []
     for spec in (ExecutorSpec("local", 1), ExecutorSpec("local", 2), ExecutorSpec("ray", 2)):
-        frames.append(table(run_all(runs, spec, log=lambda line: None)).drop("wall_s"))
+        frames.append(table(run_all(runs, spec, log=lambda line: None)))
     cis = [compare_all(f, GROUPS, [OPTIMISED], ["manual"]) for f in frames]
     assert frames[0]["e_composite"].n_unique() == 4                 # seeds and methods differ
     for f, c in zip(frames[1:], cis[1:], strict=True):

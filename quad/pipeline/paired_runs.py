@@ -112,13 +112,14 @@ def run_all(runs: list[Run], spec: ExecutorSpec, *, log: Callable[[str], None] =
 
 
 def table(outcomes: list[RunOutcome]) -> pl.DataFrame:
-    """One row per run: its labels, method, seed, fall, norms (e_*) and composite."""
+    """One row per run: its labels, method, seed, fall, norms (e_*) and composite. No wall time: the
+    table is a cached DVC output, the same bytes on every run (the outcomes keep wall_s for benches)."""
     rows = []
     for o in outcomes:
         row = dict(o.run.labels)
         row.update(method=o.run.method, seed_index=o.run.seed_index, fell=o.fell, fall_time_s=o.fall_time_s)
         row.update({f"e_{n}": float(v) for n, v in zip(STATE_NAMES, o.norms, strict=True)})
-        row.update(e_composite=o.composite, wall_s=o.wall_s)
+        row.update(e_composite=o.composite)
         rows.append(row)
     return rows_frame(rows)
 
