@@ -4,7 +4,7 @@ A Q schedule is one row per velocity node: ``node_vx``, ``node_vy`` (m/s) and th
 ``q_*``. :func:`check_q_table` refuses, with one line naming the table and the problem: missing or
 non-numeric columns, zero rows, non-finite or missing node coordinates, a node given twice, nodes
 that do not fill a full grid (a hole), and weights that are not finite and positive.
-:func:`read_q_table` reads the file first (a folder, a missing or non-Parquet file: one line).
+:func:`read_q_table` reads the file first (:func:`read_table`: a folder, a missing or non-Parquet file: one line).
 """
 
 from __future__ import annotations
@@ -18,26 +18,32 @@ from quad.config.fields import short
 from quad.pipeline.collect import Q_COLUMNS
 
 NODE_COLUMNS = ("node_vx", "node_vy")
-MAX_BYTES = 1 << 28       # a Q schedule is one row per grid node: kilobytes
+MAX_BYTES = 1 << 28       # a Q schedule is one row per grid node (a tuned Q table one per node and tuner): kilobytes
+
+
+def read_table(path: str | Path, what: str) -> pl.DataFrame:
+    """A small Parquet table (a Q schedule, the baselines' tuned Q); ValueError names the file, ``what``
+    it should be, and the problem (a folder, a device, too large, missing, not Parquet)."""
+    path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"{path}: is a directory, not {what} (Parquet file)")
+    if path.exists() and not path.is_file():
+        raise ValueError(f"{path}: not a regular file, not {what} (Parquet file)")
+    try:
+        size = path.stat().st_size
+        if size > MAX_BYTES:
+            raise ValueError(f"{path}: {size} bytes; {what} holds at most {MAX_BYTES}")
+        return pl.read_parquet(path)
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot read {what} ({exc.strerror or exc})") from None
+    except pl.exceptions.PolarsError as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise ValueError(f"{path}: not a readable {what} ({short(first, 100, quote=False)})") from None
 
 
 def read_q_table(path: str | Path) -> pl.DataFrame:
     """The checked Q table of a Parquet file; ValueError names the file and the problem."""
-    path = Path(path)
-    if path.is_dir():
-        raise ValueError(f"{path}: is a directory, not a Q schedule (Parquet file)")
-    if path.exists() and not path.is_file():
-        raise ValueError(f"{path}: not a regular file, not a Q schedule (Parquet file)")
-    try:
-        size = path.stat().st_size
-        if size > MAX_BYTES:
-            raise ValueError(f"{path}: {size} bytes; a Q schedule holds at most {MAX_BYTES}")
-        table = pl.read_parquet(path)
-    except OSError as exc:
-        raise ValueError(f"{path}: cannot read Q schedule ({exc.strerror or exc})") from None
-    except pl.exceptions.PolarsError as exc:
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise ValueError(f"{path}: not a readable Q schedule ({short(first, 100, quote=False)})") from None
+    table = read_table(path, "Q schedule")
     check_q_table(table, str(path))
     return table
 

@@ -16,16 +16,13 @@ A table given as ``-`` (none) leaves its methods out (the report names the metho
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import polars as pl
 
 from quad.config import ConfigError, Params
-from quad.config.fields import short
 from quad.pipeline.collect import Q_COLUMNS
 from quad.pipeline.optimise import QSchedule
 from quad.pipeline.paired_runs import OPTIMISED
-from quad.pipeline.q_table import NODE_COLUMNS, read_q_table
+from quad.pipeline.q_table import NODE_COLUMNS, read_q_table, read_table
 
 REFINED = "refined"
 """The method name of the refine stage's Q schedule."""
@@ -40,15 +37,7 @@ def read_tuned(path: str) -> pl.DataFrame | None:
     """The baselines stage's tuned Q table (node_vx, node_vy, tuner, q_* ...), None for ``-``."""
     if path == "-":
         return None
-    if Path(path).is_dir():
-        raise ValueError(f"{path}: is a directory, not the baselines' tuned Q table (Parquet file)")
-    try:
-        table = pl.read_parquet(path)
-    except OSError as exc:
-        raise ValueError(f"{path}: cannot read the baselines' tuned Q table ({exc.strerror or exc})") from None
-    except pl.exceptions.PolarsError as exc:
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise ValueError(f"{path}: not a readable tuned Q table ({short(first, 100, quote=False)})") from None
+    table = read_table(path, "the baselines' tuned Q table")
     missing = [c for c in (*NODE_COLUMNS, "tuner", *Q_COLUMNS) if c not in table.columns]
     if missing:
         raise ValueError(f"{path}: the baselines' tuned Q table lacks columns {missing}")
