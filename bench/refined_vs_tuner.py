@@ -25,9 +25,10 @@ def paired(table: pl.DataFrame, method: str, against: str, against_table: pl.Dat
            ) -> tuple[list[tuple[float, float]], np.ndarray]:
     """Nodes where both ran, and the per-seed reductions (n_nodes, n_seeds) in % (positive: method better).
     against_table: where ``against``'s rows are (default: ``table``)."""
-    if against_table is not None:
-        table = pl.concat([table.filter(pl.col("method") == method),
-                           against_table.filter(pl.col("method") == against)], how="diagonal_relaxed")
+    if against_table is not None:      # the other run's rows renamed: the same method may be on both sides
+        other = against_table.filter(pl.col("method") == against).with_columns(method=pl.lit(f"{against} (other)"))
+        table = pl.concat([table.filter(pl.col("method") == method), other], how="diagonal_relaxed")
+        against = f"{against} (other)"
     rows = table.filter(~pl.col("paper_node") & pl.col("method").is_in([method, against]))
     nodes, diffs = [], []
     for (vx, vy), group in rows.group_by(["node_vx", "node_vy"], maintain_order=True):
