@@ -1,7 +1,7 @@
 """What the collection's size buys: the study's runs at several collection sizes on one plot and one table.
 
     .venv/bin/python bench/budget_variants.py --run 45000=reports --run 5000=/tmp/small5k/reports \
-        [--out reports/figures/validation/budget_variants.png]
+        [--out reports/figures/budget_variants.png]
 
 Each ``--run LABEL=DIR`` is the ``reports/`` folder of one run of the pipeline (this checkout's, or a
 `dvc exp run` variant's, for example ``dvc exp run -n small5k -S collect.rollouts=5000 -S
@@ -88,7 +88,7 @@ def plot(runs: list[tuple[str, Path]], out: Path) -> None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--run", action="append", required=True, help="LABEL=REPORTS_DIR (repeatable)")
-    ap.add_argument("--out", default="reports/figures/validation/budget_variants.png")
+    ap.add_argument("--out", default="reports/figures/budget_variants.png")
     args = ap.parse_args()
     runs = [_run(spec) for spec in args.run]
     print("\n".join(table(runs)))
