@@ -126,11 +126,13 @@ def train_ensemble(frame: pl.DataFrame, cfg: TrainConfig, *, log: Callable[[str]
     member 0's (the single-network figures) plus per-member best epochs and test MSE, and the ensemble
     mean's test MSE and R^2).
 
-    Members train ``min(train.threads, train.ensemble)`` at a time, each in its own process with
-    ``threads // that`` torch threads (the default 2 threads, 5 members: two processes of one thread;
-    one member: in this process, two threads). Two one-thread processes train about 1.2x the epochs per
-    second of one two-thread process here (tests/test_ensemble.py: the same bytes either way, with
-    this machine's MKL; bench/bench_train.py measures it)."""
+    Members train ``min(train.threads, train.ensemble)`` at a time, each in its own spawned process
+    with ``threads // that`` torch threads (the default 2 threads, 5 members: two processes of one
+    thread; one member: in this process, two threads). A member's weights do not depend on the
+    process it trains in (tests/test_ensemble.py); on this machine's MKL one and two threads gave
+    the same weights too (the committed ensemble did not change when the members moved to
+    one-thread processes). Two one-thread processes train 1.2-1.5x the epochs per second of one
+    two-thread process here (bench/bench_train.py)."""
     seeds = [cfg.seed + k for k in range(cfg.ensemble)]
     at_once = min(cfg.threads, cfg.ensemble)
     member_cfgs = [dataclasses.replace(cfg, seed=s, threads=max(1, cfg.threads // at_once)) for s in seeds]
