@@ -159,7 +159,7 @@ validate:                           # stage `validate`: §IV-F
 
 baselines:                          # stage `baselines`: tuners with the collection's rollouts per node
   tuners: [dataset_best, random, cmaes, bo]
-  budget: 231                       # rollouts per node and tuner: 45,000 / 195 nodes, rounded
+  budget: 271                       # rollouts per node and tuner: the refined method's (45,000 + 7,800) / 195, rounded
   nodes_vx_mps: [-0.7, -0.3, 0.0, 0.3, 0.7]   # 5 x 5 nodes, the paper's (0.7, 0) and (0, 0.2) among them
   nodes_vy_mps: [-0.6, -0.2, 0.0, 0.2, 0.6]
   bo_nodes: 2                       # BO only at the first 2 tuned nodes: the paper's (0.7, 0), (0, 0.2) (its GP is slow)
@@ -196,8 +196,8 @@ robustness:                         # stage `robustness`: tuned Q vs baselines u
   workers: 0
 
 refine:                             # stage `refine`: model-based refinement of the surrogate (README)
-  rounds: 3
-  per_node: 8                       # 195 nodes x 8 x 3 rounds = 4,680 rollouts
+  rounds: 5
+  per_node: 8                       # 195 nodes x 8 x 5 rounds = 7,800 rollouts
   kappa: 1.0                        # LCB: mean - kappa x ensemble std of the predicted composite
   objective: composite              # composite | match_best: composite won on a small configuration (README)
   ensemble: 5                       # members: the train stage's ensemble (more: bootstrap warm starts of it)
