@@ -223,30 +223,31 @@ def test_compiled_mpc_problem_matches_the_numpy_reference(params):
     from quad.control import locomotion
 
     seen = []
-    original = locomotion.LocomotionController._solve_mpc
+    original = locomotion.BoundTick._solve
 
-    def solve_mpc(self, obs, tick, buf, v_cmd_W):
-        expected = self.mpc_problem_reference(obs, tick, buf.state, v_cmd_W, buf.reference)
+    def solve(self, tick):
+        expected = self.controller.mpc_problem_reference(self._packed_obs, tick, self.buf.state, self.v_cmd_W,
+                                                         self.buf.reference)
         captured = {}
-        real_solve = self.mpc.solve
+        real_solve = self.controller.mpc.solve
 
-        def solve(**kw):
-            captured.update(kw)
+        def capture(**kw):
+            captured.update({k: np.array(v) for k, v in kw.items()})
             return real_solve(**kw)
 
-        self.mpc.solve = solve
+        self.controller.mpc.solve = capture
         try:
-            original(self, obs, tick, buf, v_cmd_W)
+            original(self, tick)
         finally:
-            del self.mpc.solve
+            del self.controller.mpc.solve
         seen.append((expected, captured))
 
     try:
-        locomotion.LocomotionController._solve_mpc = solve_mpc
+        locomotion.BoundTick._solve = solve
         rollout(params=params, q_diag=np.array(q_from_set(params, "reference")), command_xy=(0.6, -0.4),
                 duration_s=0.8)
     finally:
-        locomotion.LocomotionController._solve_mpc = original
+        locomotion.BoundTick._solve = original
     assert len(seen) > 20
     for expected, got in seen:
         for name in ("x0", "x_ref", "r_W"):

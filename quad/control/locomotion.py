@@ -180,14 +180,10 @@ class LocomotionController:
                                stance_s=self.gait.stance_ticks * self.tick_s, gain_s=sw.raibert_gain_s,
                                max_offset_m=sw.foothold_max_offset_m, ground_z_m=ground_z)
 
-    def _solve_mpc(self, obs: Observation, tick: int, buf: TickBuffers, v_cmd_W: np.ndarray) -> None:
-        """Build (tick_kernel.mpc_problem, from the packed ``obs`` and ``buf``) and solve the MPC."""
-        st, cfg = self.state, self.params.mpc
-        n = cfg.horizon_steps
-        x0, x_ref = np.empty(13), np.empty((n, 12))
-        r_W, contacts = np.empty((n, 4, 3)), np.empty((n, 4), dtype=bool)
-        tick_kernel.mpc_problem(tick, obs.packed, buf.packed, st.memory, self.leg_gains, v_cmd_W, self.ticks_per_mpc,
-                                cfg.step_s, STANDARD_GRAVITY_MPS2, x0, x_ref, r_W, contacts)
+    def _solve_mpc(self, x0: np.ndarray, x_ref: np.ndarray, r_W: np.ndarray, contacts: np.ndarray) -> None:
+        """Solve the MPC on the inputs tick_kernel.mpc_problem wrote (x0 (13,), x_ref (N, 12),
+        r_W (N, 4, 3), contacts (N, 4) bool) and keep its first step's forces in the state."""
+        st = self.state
         sol = self.mpc.solve(x0=x0, x_ref=x_ref, r_W=r_W, contacts=contacts, yaw=st.yaw_des_rad, q_diag=self.q_diag)
         st.forces_W = sol.forces_W[0]
         st.mpc_failures = self.mpc.failures
@@ -237,8 +233,9 @@ class BoundTick:
     qp_failures. Gains are the controller's records, fixed at its construction. The objects
     themselves are bound: replacing one (a new observation, buffer or command array, or a
     reset() of the controller, which makes a new state) needs a new bind; a call after a reset
-    raises. The kernels' arguments, and their compiled entry points
-    (quad.control.compiled.bind_kernel), are made here once.
+    raises. The kernels' arguments, the arrays tick_kernel.mpc_problem writes the MPC's inputs
+    into, and the kernels' compiled entry points (quad.control.compiled.bind_kernel) are made
+    here once.
     """
 
     def __init__(self, controller: LocomotionController, obs: Observation, buf: TickBuffers, v_cmd_W: np.ndarray,
@@ -260,8 +257,14 @@ class BoundTick:
         self._begin_args = (packed_obs.packed, buf.packed, st.memory, controller.leg_gains, v_cmd_W)
         self._end_args = (controller.wbic is not None, packed_obs.packed, buf.packed, st.memory, controller.leg_gains,
                           controller.wbic_gains, v_cmd_W)
+        # The MPC's inputs, written by tick_kernel.mpc_problem at every solve: x0, x_ref, r_W, contacts.
+        n, cfg = controller.params.mpc.horizon_steps, controller.params.mpc
+        self._mpc_inputs = (np.empty(13), np.empty((n, 12)), np.empty((n, 4, 3)), np.empty((n, 4), dtype=bool))
+        self._problem_args = (packed_obs.packed, buf.packed, st.memory, controller.leg_gains, v_cmd_W,
+                              controller.ticks_per_mpc, cfg.step_s, STANDARD_GRAVITY_MPS2, *self._mpc_inputs)
         self._begin = bind_kernel(tick_kernel.begin_tick, (0, *self._begin_args), plain=plain_dispatch)
         self._end = bind_kernel(tick_kernel.end_tick, self._end_args, plain=plain_dispatch)
+        self._problem = bind_kernel(tick_kernel.mpc_problem, (0, *self._problem_args), plain=plain_dispatch)
 
     def __call__(self, tick: int) -> bool:
         controller = self.controller
@@ -272,10 +275,17 @@ class BoundTick:
         self._begin(tick, *self._begin_args)
         solved = tick % controller.ticks_per_mpc == 0
         if solved:
-            controller._solve_mpc(self._packed_obs, tick, self.buf, self.v_cmd_W)
+            self._solve(tick)
         if not self._end(*self._end_args):
             controller.wbic.qp_failures += 1
         return solved
+
+
+    def _solve(self, tick: int) -> None:
+        """Build the MPC's inputs at ``tick`` (tick_kernel.mpc_problem, from the packed observation
+        and buffers, into arrays made at bind) and solve it (LocomotionController._solve_mpc)."""
+        self._problem(tick, *self._problem_args)
+        self.controller._solve_mpc(*self._mpc_inputs)
 
 
 def _empty_observation(nv: int) -> Observation:

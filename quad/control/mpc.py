@@ -27,6 +27,7 @@ positions minus the reference COM); A_d uses the reference yaw.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import time
 
 import numpy as np
@@ -73,11 +74,22 @@ def condense(*, x0: np.ndarray, x_ref: np.ndarray, r_W: np.ndarray, contacts: np
     q_diag (12,) the Q diagonal in eq. 6 order; inertia_B (3, 3) diagonal.
     """
     contacts = np.ascontiguousarray(contacts, dtype=np.bool_)
+    return _condensed(np.ascontiguousarray(x0, dtype=float), np.ascontiguousarray(x_ref, dtype=float),
+                      np.ascontiguousarray(r_W, dtype=float), contacts, float(yaw),
+                      np.ascontiguousarray(q_diag, dtype=float), float(r_weight), float(mass_kg),
+                      inverse_inertia(inertia_B), float(dt))
+
+
+def inverse_inertia(inertia_B: np.ndarray) -> np.ndarray:
+    """The inverse (3, 3) of a diagonal inertia (3, 3), as the condensing kernel takes it."""
+    return np.diag(1.0 / np.diag(inertia_B))
+
+
+def _condensed(x0, x_ref, r_W, contacts, yaw, q_diag, r_weight, mass_kg, inv_inertia_B, dt) -> CondensedQp:
+    """:func:`condense` on inputs already of the kernel's types (C-contiguous float64, contacts
+    bool, Python floats): what ConvexMpc calls every solve, without the conversions."""
     columns = _stance_columns(contacts)
-    hessian, gradient = _condense_kernel(
-        np.ascontiguousarray(x0, dtype=float), np.ascontiguousarray(x_ref, dtype=float),
-        np.ascontiguousarray(r_W, dtype=float), columns, float(yaw), np.ascontiguousarray(q_diag, dtype=float),
-        float(r_weight), float(mass_kg), np.diag(1.0 / np.diag(inertia_B)), float(dt))
+    hessian, gradient = _condense_kernel(x0, x_ref, r_W, columns, yaw, q_diag, r_weight, mass_kg, inv_inertia_B, dt)
     return CondensedQp(P=hessian, q=gradient, columns=columns)
 
 
@@ -234,14 +246,16 @@ class ConvexMpc:
         self.cfg = cfg
         self.mass_kg = robot.mass_kg
         self.inertia_B = np.diag(robot.inertia_B_kgm2)
+        self._inv_inertia_B = inverse_inertia(self.inertia_B)
         self.qp: QpSolver = make_solver(cfg, self._rows, direct=direct)
         self.last_forces_W = np.zeros((cfg.horizon_steps, 4, 3))
         self.last_duals = np.zeros((cfg.horizon_steps, 4, 5))  # per force row, unscaled (force units)
         self.failures = 0
 
     def _rows(self, n: int) -> np.ndarray:
-        """Dense constraint rows (5 n / 3, n) of a QP with n variables: :func:`friction_matrix`."""
-        return friction_matrix(n // 3, self.cfg.friction_coefficient).toarray()
+        """Dense constraint rows (5 n / 3, n) of a QP with n variables: :func:`friction_matrix`
+        (read-only, shared by every MPC of the process)."""
+        return dense_friction_matrix(n // 3, self.cfg.friction_coefficient)
 
     def solve(self, *, x0: np.ndarray, x_ref: np.ndarray, r_W: np.ndarray, contacts: np.ndarray, yaw: float,
               q_diag: np.ndarray) -> MpcSolution:
@@ -251,9 +265,10 @@ class ConvexMpc:
         """
         start = time.perf_counter()
         contacts = np.ascontiguousarray(contacts, dtype=np.bool_)
-        qp = condense(x0=x0, x_ref=x_ref, r_W=r_W, contacts=contacts, yaw=yaw, q_diag=q_diag,
-                      r_weight=self.cfg.r_weight, mass_kg=self.mass_kg, inertia_B=self.inertia_B,
-                      dt=self.cfg.step_s)
+        qp = _condensed(np.ascontiguousarray(x0, dtype=float), np.ascontiguousarray(x_ref, dtype=float),
+                        np.ascontiguousarray(r_W, dtype=float), contacts, float(yaw),
+                        np.ascontiguousarray(q_diag, dtype=float), self.cfg.r_weight, self.mass_kg,
+                        self._inv_inertia_B, self.cfg.step_s)
         if self.last_forces_W.shape[0] != contacts.shape[0]:  # a horizon other than the configured one
             self.last_forces_W = np.zeros((contacts.shape[0], 4, 3))
             self.last_duals = np.zeros((contacts.shape[0], 4, 5))
@@ -267,7 +282,7 @@ class ConvexMpc:
             # Warm start: the previous plan (primal and dual) shifted by one step, last step repeated.
             x_warm, y_warm = _warm_start(self.last_forces_W, self.last_duals, contacts, qp.columns, d)
             res = self.qp.solve(p_scaled, q_scaled, lower, upper, x_warm, y_warm)
-            status, iterations, ok = res.status, res.iterations, res.ok and bool(np.all(np.isfinite(res.x)))
+            status, iterations, ok = res.status, res.iterations, res.ok and bool(np.isfinite(res.x).all())
             if ok:
                 self.last_duals = _accept(res.x, res.y, d, qp.columns, contacts, cfg.friction_coefficient,
                                           cfg.force_z_min_N, cfg.force_z_max_N, forces)
@@ -360,6 +375,15 @@ def friction_matrix(n_forces: int, mu: float) -> sp.csc_matrix:
     """Rows (5n, 3n) per force: +-f_x - mu f_z <= 0, +-f_y - mu f_z <= 0, and f_z (bounded)."""
     block = np.vstack([pyramid_rows(mu), [[0.0, 0.0, 1.0]]])   # quad.control.pyramid, then f_z
     return sp.kron(sp.eye(n_forces), sp.csc_matrix(block), format="csc")
+
+
+@functools.lru_cache(maxsize=64)
+def dense_friction_matrix(n_forces: int, mu: float) -> np.ndarray:
+    """:func:`friction_matrix` as a dense read-only array (5n, 3n), built once per (n, mu) and
+    process (a rollout's controller would otherwise spend about 1 ms on each)."""
+    rows = np.ascontiguousarray(friction_matrix(n_forces, mu).toarray(), dtype=float)
+    rows.flags.writeable = False
+    return rows
 
 
 @njit(cache=True)

@@ -101,8 +101,8 @@ class DaqpSolver:
         n, m, c = q.size, lower.size, self.cfg
         A = self._rows.get(n)
         if A is None:
-            A = self._rows[n] = np.ascontiguousarray(self.rows(n), dtype=float)
-        if np.any(lower > upper):   # DAQP does not check this itself
+            A = self._rows[n] = np.array(self.rows(n), dtype=float, order="C")   # daqp.solve needs writable rows
+        if (lower > upper).any():   # DAQP does not check this itself
             return QpResult(status="primal infeasible", ok=False, iterations=0, x=np.full(n, np.nan),
                             y=np.zeros(m))
         sense = np.zeros(m, dtype=np.int32)
@@ -218,7 +218,7 @@ class OsqpSolver:
         else:
             res = solver.solve(raise_error=False)
             status, iterations, x, y = res.info.status, int(res.info.iter), res.x, res.y
-        ok = status in OSQP_OK and bool(np.all(np.isfinite(x)))
+        ok = status in OSQP_OK and bool(np.isfinite(x).all())
         return QpResult(status=status, ok=ok, iterations=iterations, x=x, y=y)
 
     def _setup(self, n, p_upper, q, lower, upper) -> osqp.OSQP:

@@ -167,40 +167,43 @@ def stand_pose(robot: Robot, data: mujoco.MjData, *, base_height_m: float, itera
     mujoco.mj_forward(model, data)
 
 
-def standing_robot(params: Params) -> tuple[Robot, mujoco.MjData]:
-    """A fresh Go2 (model and data) standing level with its COM at the desired height, at rest.
+def standing_robot(params: Params, *, own_model: bool = True) -> tuple[Robot, mujoco.MjData]:
+    """A Go2 (model and fresh data) standing level with its COM at the desired height, at rest.
 
-    The model is a copy of one compiled per physics timestep, and the standing pose is solved
-    once per (timestep, height): both are deterministic, and a collection worker would otherwise
-    spend about 10 ms of every rollout on them."""
+    The model is compiled once per physics timestep, and the standing pose is solved once per
+    (timestep, height): both are deterministic, and a collection worker would otherwise spend
+    about 10 ms of every rollout on them. own_model: the caller gets a copy of that model it may
+    edit; False: the process's shared model (and its Robot), which nobody may edit (a rollout
+    without disturbances: 0.5 ms a rollout less)."""
     sim = params.sim
     template, qpos = _standing_pose(sim.control_tick_s / sim.physics_steps_per_tick,
                                     params.mpc.desired_height_m - params.robot.com_B_m[2])
-    model = copy.copy(template)
-    data = mujoco.MjData(model)
+    robot = Robot(copy.copy(template.model)) if own_model else template
+    data = mujoco.MjData(robot.model)
     data.qpos[:] = qpos
-    mujoco.mj_forward(model, data)
-    return Robot(model), data
+    mujoco.mj_forward(robot.model, data)
+    return robot, data
 
 
 def simulated_robot(params: Params) -> tuple[Robot, mujoco.MjData]:
-    """:func:`standing_robot` with sim.disturbance's payload and friction applied to its model
-    (the same as standing_robot when they are off)."""
+    """:func:`standing_robot` with sim.disturbance's payload and friction applied to its own copy
+    of the model; with them off, the shared model (read-only by contract: nothing here edits it)."""
+    if disturbance.is_off(params.sim.disturbance):
+        return standing_robot(params, own_model=False)
     robot, data = standing_robot(params)
-    if not disturbance.is_off(params.sim.disturbance):
-        disturbance.edit_model(robot, params.sim.disturbance)
-        mujoco.mj_forward(robot.model, data)
+    disturbance.edit_model(robot, params.sim.disturbance)
+    mujoco.mj_forward(robot.model, data)
     return robot, data
 
 
 @functools.lru_cache(maxsize=4)
-def _standing_pose(timestep_s: float, base_height_m: float) -> tuple[mujoco.MjModel, np.ndarray]:
-    model = load_model(timestep_s)
-    data = mujoco.MjData(model)
-    stand_pose(Robot(model), data, base_height_m=base_height_m)
+def _standing_pose(timestep_s: float, base_height_m: float) -> tuple[Robot, np.ndarray]:
+    robot = Robot(load_model(timestep_s))
+    data = mujoco.MjData(robot.model)
+    stand_pose(robot, data, base_height_m=base_height_m)
     qpos = data.qpos.copy()
     qpos.flags.writeable = False
-    return model, qpos
+    return robot, qpos
 
 
 def rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[float, float], duration_s: float,
@@ -250,6 +253,7 @@ def rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[float, floa
     # The profile's command at every tick, as Python floats (two scalar stores a tick).
     commands = None if profile is None else profile.sample(np.arange(n_ticks) * sim.control_tick_s).tolist()
     push = disturbance.plan_push(sim.disturbance, seed=seed, tick_s=sim.control_tick_s, n_ticks=n_ticks)
+    record, record_args = log.bind(obs, buf, base_quat)
     for tick in range(n_ticks):
         observe_into(*obs_args)
         if commands is not None:
@@ -258,12 +262,18 @@ def rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[float, floa
             controller.set_q(q_schedule(v_cmd_W[:2]))
         solved = control_tick(tick)
         data.ctrl[actuators] = buf.tau_Nm
-        if log.append(obs, buf, solved, controller, base_quat):
+        if solved:
+            log.solved(tick, controller)
+        if record(tick, *record_args):         # row `tick` of the log; whether the robot has fallen
+            log.n = tick + 1
             fell_at = tick * sim.control_tick_s
             break
-        disturbance.apply_push(push, data, robot.base_body, tick)
+        if push is not None:
+            disturbance.apply_push(push, data, robot.base_body, tick)
         for _ in range(sim.physics_steps_per_tick):
             mujoco.mj_step(model, data)
+    else:
+        log.n = n_ticks
     return log.result(params, controller, fell_at, n_ticks * sim.control_tick_s, time.perf_counter() - start,
                       command)
 
@@ -298,16 +308,15 @@ def _record(i, state, reference, forces, contact, tau, forces_mpc, foothold, bas
 
 
 class _Log:
-    """Preallocated per-tick arrays, trimmed on a fall. Every tick is appended from the same
-    observation and buffers (refilled in place by the rollout loop), so the arguments of the
-    compiled row copy are made once; the MPC's status and solve time are kept per solve and
-    spread over the ticks at the end (they change only at a solve)."""
+    """Preallocated per-tick arrays, trimmed on a fall. Row ``tick`` is written by the compiled
+    row copy (:meth:`bind`: its arguments made once, every tick from the same observation and
+    buffers, refilled in place by the rollout loop); the loop sets ``n``, the rows written. The
+    MPC's status and solve time are kept per solve (:meth:`solved`) and spread over the ticks at
+    the end (they change only at a solve)."""
 
     def __init__(self, n: int, *, fall_height_m: float, fall_tilt_rad: float):
         self.n = 0
         self.fall_height_m, self.fall_tilt_rad = fall_height_m, fall_tilt_rad
-        self._record = None
-        self._record_args: tuple = ()
         self.state = np.zeros((n, 12))
         self.reference = np.zeros((n, 12))
         self.forces = np.zeros((n, 4, 3))
@@ -326,25 +335,22 @@ class _Log:
         self.mpc_ok: list[bool] = []
         self.mpc_q: list[np.ndarray] = []
 
-    def append(self, obs: Observation, buf: TickBuffers, solved: bool, controller: LocomotionController,
-               base_quat_WB: np.ndarray) -> bool:
-        """Log this tick; returns whether the robot has fallen."""
+    def bind(self, obs: Observation, buf: TickBuffers, base_quat_WB: np.ndarray) -> tuple[Callable, tuple]:
+        """(record, args): ``record(i, *args)`` copies this tick's observation, outputs and trunk
+        quaternion into row i and returns whether the robot has fallen (:func:`_record`)."""
+        args = (self.state, self.reference, self.forces, self.contact, self.tau, self.forces_mpc, self.foothold,
+                self.base_pos, self.base_quat, self.q, self.qd, self.p_foot, obs.packed, buf.packed, base_quat_WB,
+                self.fall_height_m, self.fall_tilt_rad)
+        return bind_kernel(_record, (0, *args)), args
+
+    def solved(self, tick: int, controller: LocomotionController) -> None:
+        """Keep the MPC solve made at ``tick``: its wall time, status, usability and Q."""
         st = controller.state
-        i = self.n
-        if self._record is None:
-            self._record_args = (self.state, self.reference, self.forces, self.contact, self.tau, self.forces_mpc,
-                                 self.foothold, self.base_pos, self.base_quat, self.q, self.qd, self.p_foot,
-                                 obs.packed, buf.packed, base_quat_WB, self.fall_height_m, self.fall_tilt_rad)
-            self._record = bind_kernel(_record, (i, *self._record_args))
-        fallen = self._record(i, *self._record_args)
-        if solved:
-            self.mpc_tick.append(i)
-            self.mpc_solve_s.append(st.last_solve_s)
-            self.mpc_status.append(st.last_status)
-            self.mpc_ok.append(st.last_ok)
-            self.mpc_q.append(controller.q_diag)
-        self.n += 1
-        return fallen
+        self.mpc_tick.append(tick)
+        self.mpc_solve_s.append(st.last_solve_s)
+        self.mpc_status.append(st.last_status)
+        self.mpc_ok.append(st.last_ok)
+        self.mpc_q.append(controller.q_diag)
 
     def result(self, params: Params, controller: LocomotionController, fell_at: float | None,
                planned_s: float, wall_s: float, command: np.ndarray) -> RolloutResult:
