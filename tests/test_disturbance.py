@@ -45,6 +45,20 @@ def test_payload_adds_its_mass_to_the_simulated_total(params):
     assert standing_robot(params)[0].model.body_subtreemass[0] == pytest.approx(m0)
 
 
+def test_undisturbed_rollouts_share_one_model_and_disturbed_ones_edit_a_copy(params):
+    """simulated_robot without disturbances gives the process's shared (template) model, never a
+    copy it edits; with a payload it edits its own copy, and the shared model keeps its mass."""
+    shared, _ = simulated_robot(params)
+    assert simulated_robot(params)[0].model is shared.model
+    mine, _ = standing_robot(params)
+    assert mine.model is not shared.model
+    m0 = shared.model.body_mass.copy()
+    heavy, _ = simulated_robot(_with(params, payload_kg=2.0))
+    assert heavy.model is not shared.model
+    assert heavy.model.body_mass.sum() == pytest.approx(m0.sum() + 2.0, abs=1e-9)
+    np.testing.assert_array_equal(shared.model.body_mass, m0)
+
+
 def test_friction_in_the_model_is_what_the_params_say(params):
     robot, _ = simulated_robot(_with(params, friction_coefficient=0.35))
     model = robot.model

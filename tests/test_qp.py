@@ -168,3 +168,17 @@ def test_make_solver_follows_params(params):
     assert isinstance(make_solver(dataclasses.replace(params.mpc, qp_solver="osqp"), rows), OsqpSolver)
     with pytest.raises(ValueError, match=r"mpc\.qp_solver"):
         make_solver(dataclasses.replace(params.mpc, qp_solver="nope"), rows)
+
+
+def test_cached_dense_friction_rows_are_the_sparse_rows_and_read_only(params):
+    """The MPC's rows come from one read-only array per (forces, mu); DAQP gets a writable copy."""
+    from quad.control.mpc import dense_friction_matrix
+
+    mu = params.mpc.friction_coefficient
+    rows = dense_friction_matrix(30, mu)
+    np.testing.assert_array_equal(rows, friction_matrix(30, mu).toarray())
+    assert dense_friction_matrix(30, mu) is rows and not rows.flags.writeable
+    with pytest.raises(ValueError):
+        rows[0, 0] = 1.0
+    mpc = ConvexMpc(params.robot, params.mpc)
+    assert mpc._rows(90) is rows

@@ -105,31 +105,30 @@ class DaqpSolver:
         if (lower > upper).any():   # DAQP does not check this itself
             return QpResult(status="primal infeasible", ok=False, iterations=0, x=np.full(n, np.nan),
                             y=np.zeros(m))
+        z = unconstrained_step(P, q) if self.unconstrained_first else None
+        work = None if z is None else _violated(A, z, lower, upper, c.primal_tol)
+        if work is not None and not work.any():
+            return QpResult(status="solved", ok=True, iterations=0, x=z, y=np.zeros(m))
         sense = np.zeros(m, dtype=np.int32)
         if self.warm:
             sense[y_warm > 0.0] = _ACTIVE
             sense[y_warm < 0.0] = _ACTIVE | _LOWER
         settings = dict(primal_tol=c.primal_tol, dual_tol=c.dual_tol, iter_limit=c.iter_limit)
         iterations = 0
-        if self.unconstrained_first:
-            z = unconstrained_step(P, q)
-            if z is not None:
-                work = _violated(A, z, lower, upper, c.primal_tol)
-                if not work.any():
-                    return QpResult(status="solved", ok=True, iterations=0, x=z, y=np.zeros(m))
-                work |= sense != 0
-                for _ in range(c.row_rounds):   # DAQP on the rows that matter so far, until none else is violated
-                    rows = np.flatnonzero(work)
-                    x, exitflag, info = self._daqp(P, q, A[rows], upper[rows], lower[rows], sense[rows], settings)
-                    iterations += int(info["iterations"])
-                    if exitflag not in DAQP_OK:
-                        break
-                    more = _violated(A, x, lower, upper, c.primal_tol) & ~work
-                    if not more.any():
-                        y = np.zeros(m)
-                        y[rows] = info["lam"]
-                        return QpResult(status=DAQP_STATUS[exitflag], ok=True, iterations=iterations, x=x, y=y)
-                    work |= more
+        if work is not None:
+            work |= sense != 0
+            for _ in range(c.row_rounds):   # DAQP on the rows that matter so far, until none else is violated
+                rows = np.flatnonzero(work)
+                x, exitflag, info = self._daqp(P, q, A[rows], upper[rows], lower[rows], sense[rows], settings)
+                iterations += int(info["iterations"])
+                if exitflag not in DAQP_OK:
+                    break
+                more = _violated(A, x, lower, upper, c.primal_tol) & ~work
+                if not more.any():
+                    y = np.zeros(m)
+                    y[rows] = info["lam"]
+                    return QpResult(status=DAQP_STATUS[exitflag], ok=True, iterations=iterations, x=x, y=y)
+                work |= more
         x, exitflag, info = self._daqp(P, q, A, upper, lower, sense, settings)
         return QpResult(status=DAQP_STATUS.get(exitflag, f"daqp exit {exitflag}"), ok=exitflag in DAQP_OK,
                         iterations=iterations + int(info["iterations"]), x=x, y=np.asarray(info["lam"]))
