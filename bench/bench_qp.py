@@ -35,7 +35,8 @@ import scipy.sparse as sp
 
 from quad.config import load_params, q_from_set
 from quad.control import mpc as mpc_module
-from quad.control.mpc import ConvexMpc, condense, friction_matrix
+from quad.control.mpc import ConvexMpc, condense
+from quad.control.pyramid import friction_matrix
 from quad.control.qp import DaqpSolver, OsqpSolver
 from quad.sampling import draw_q_and_command
 from quad.sim.rollout import rollout

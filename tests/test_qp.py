@@ -11,7 +11,8 @@ from test_mpc import _problem, _sparse_reference_forces
 
 from quad.config import q_from_set
 from quad.control.gait import Gait
-from quad.control.mpc import ConvexMpc, _scaled_qp, condense, friction_matrix
+from quad.control.mpc import ConvexMpc, _scaled_qp, condense
+from quad.control.pyramid import dense_friction_matrix, friction_matrix
 from quad.control.qp import DaqpSolver, OsqpSolver, make_solver
 from quad.sampling import draw_q_and_command
 from quad.sim.rollout import rollout
@@ -172,8 +173,6 @@ def test_make_solver_follows_params(params):
 
 def test_cached_dense_friction_rows_are_the_sparse_rows_and_read_only(params):
     """The MPC's rows come from one read-only array per (forces, mu); DAQP gets a writable copy."""
-    from quad.control.mpc import dense_friction_matrix
-
     mu = params.mpc.friction_coefficient
     rows = dense_friction_matrix(30, mu)
     np.testing.assert_array_equal(rows, friction_matrix(30, mu).toarray())

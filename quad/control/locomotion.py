@@ -280,7 +280,6 @@ class BoundTick:
             controller.wbic.qp_failures += 1
         return solved
 
-
     def _solve(self, tick: int) -> None:
         """Build the MPC's inputs at ``tick`` (tick_kernel.mpc_problem, from the packed observation
         and buffers, into arrays made at bind) and solve it (LocomotionController._solve_mpc)."""

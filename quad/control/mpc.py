@@ -27,16 +27,14 @@ positions minus the reference COM); A_d uses the reference yaw.
 from __future__ import annotations
 
 import dataclasses
-import functools
 import time
 
 import numpy as np
-import scipy.sparse as sp
 from numba import njit
 
 from quad.config import MpcConfig, RobotConfig
 from quad.control import srbd
-from quad.control.pyramid import project_force, pyramid_rows
+from quad.control.pyramid import dense_friction_matrix, project_force
 from quad.control.qp import NO_BOUND, OSQP_OK, QpSolver, make_solver
 
 OK_STATUSES = OSQP_OK   # OSQP's accepted statuses (the WBIC's OSQP reference reads them here)
@@ -253,8 +251,8 @@ class ConvexMpc:
         self.failures = 0
 
     def _rows(self, n: int) -> np.ndarray:
-        """Dense constraint rows (5 n / 3, n) of a QP with n variables: :func:`friction_matrix`
-        (read-only, shared by every MPC of the process)."""
+        """Dense constraint rows (5 n / 3, n) of a QP with n variables: the friction pyramid's
+        (quad.control.pyramid.dense_friction_matrix: read-only, shared by every MPC of the process)."""
         return dense_friction_matrix(n // 3, self.cfg.friction_coefficient)
 
     def solve(self, *, x0: np.ndarray, x_ref: np.ndarray, r_W: np.ndarray, contacts: np.ndarray, yaw: float,
@@ -371,27 +369,12 @@ def project_to_cone(forces: np.ndarray, mu: float, fz_min: float, fz_max: float,
     return f
 
 
-def friction_matrix(n_forces: int, mu: float) -> sp.csc_matrix:
-    """Rows (5n, 3n) per force: +-f_x - mu f_z <= 0, +-f_y - mu f_z <= 0, and f_z (bounded)."""
-    block = np.vstack([pyramid_rows(mu), [[0.0, 0.0, 1.0]]])   # quad.control.pyramid, then f_z
-    return sp.kron(sp.eye(n_forces), sp.csc_matrix(block), format="csc")
-
-
-@functools.lru_cache(maxsize=64)
-def dense_friction_matrix(n_forces: int, mu: float) -> np.ndarray:
-    """:func:`friction_matrix` as a dense read-only array (5n, 3n), built once per (n, mu) and
-    process (a rollout's controller would otherwise spend about 1 ms on each)."""
-    rows = np.ascontiguousarray(friction_matrix(n_forces, mu).toarray(), dtype=float)
-    rows.flags.writeable = False
-    return rows
-
-
 @njit(cache=True)
 def _scaled_qp(P, q, fz_min, fz_max):
     """Per-force scaling u = d z of the QP.
 
     Returns d (n,), D P D (n, n), D q (n,), and the lower and upper bounds (5n/3,) of
-    :func:`friction_matrix`'s rows in z (-NO_BOUND: none).
+    :func:`~quad.control.pyramid.friction_matrix`'s rows in z (-NO_BOUND: none).
     """
     n = q.size
     n_forces = n // 3

@@ -1,13 +1,17 @@
-"""The friction pyramid, once: its rows and the exact projection of a force onto it.
+"""The friction pyramid, once: its rows, the constraint matrix of many forces, and the exact
+projection of a force onto it.
 
 Flat ground, world frame: a stance force f satisfies +-f_x <= mu f_z, +-f_y <= mu f_z and
 fz_min <= f_z <= fz_max. The MPC (quad.control.mpc: its OSQP rows and the unscaling of its
-solution) and the WBIC (quad.control.wbic_qp and wbic_kernel) both use these two functions.
+solution) and the WBIC (quad.control.wbic_qp and wbic_kernel) both use these functions.
 """
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
+import scipy.sparse as sp
 from numba import njit
 
 
@@ -30,3 +34,18 @@ def project_force(f, start, on, mu, fz_min, fz_max):
     f[start] = min(max(f[start], -limit), limit)
     f[start + 1] = min(max(f[start + 1], -limit), limit)
     f[start + 2] = fz
+
+
+def friction_matrix(n_forces: int, mu: float) -> sp.csc_matrix:
+    """Rows (5n, 3n) per force: +-f_x - mu f_z <= 0, +-f_y - mu f_z <= 0, and f_z (bounded)."""
+    block = np.vstack([pyramid_rows(mu), [[0.0, 0.0, 1.0]]])   # the pyramid's rows, then f_z
+    return sp.kron(sp.eye(n_forces), sp.csc_matrix(block), format="csc")
+
+
+@functools.lru_cache(maxsize=64)
+def dense_friction_matrix(n_forces: int, mu: float) -> np.ndarray:
+    """:func:`friction_matrix` as a dense read-only array (5n, 3n), built once per (n, mu) and
+    process (a rollout's controller would otherwise spend about 1 ms on each)."""
+    rows = np.ascontiguousarray(friction_matrix(n_forces, mu).toarray(), dtype=float)
+    rows.flags.writeable = False
+    return rows

@@ -38,7 +38,8 @@ import scipy.sparse as sp
 
 from quad.config import WbicConfig
 from quad.control import gains, layout, wbic_kernel
-from quad.control.mpc import OK_STATUSES, friction_matrix
+from quad.control.mpc import OK_STATUSES
+from quad.control.pyramid import friction_matrix
 
 
 @dataclasses.dataclass(frozen=True)
