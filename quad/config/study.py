@@ -106,10 +106,10 @@ class ValidateConfig:
 
 @dataclasses.dataclass(frozen=True)
 class BaselinesConfig:
-    """Stage `baselines`: tuners given the same rollouts per node as the collection spends, at the exact command."""
+    """Stage `baselines`: tuners given the refined method's total rollouts per node, at the node's exact command."""
 
     tuners: tuple[str, ...] = param("-", doc="dataset_best | random | cmaes | bo")
-    budget: int = param("rollouts", 1, 1_000_000, "rollouts per node and tuner (collection: 45,000 / 195 = 231)")
+    budget: int = param("rollouts", 1, 1_000_000, "rollouts per node and tuner (271: (45,000 + 7,800 refined) / 195)")
     nodes_vx_mps: tuple[float, ...] = param("m/s", -3.0, 3.0, "vx of the tuned nodes (grid nodes)")
     nodes_vy_mps: tuple[float, ...] = param("m/s", -3.0, 3.0, "vy of the tuned nodes (all pairs with nodes_vx_mps)")
     bo_nodes: int = param("nodes", 0, 100_000, "BO runs at the first this many nodes (0: all; its GP fit is slow)")
