@@ -17,9 +17,29 @@ plots:
       title: Per-node composite reduction of the network's Q (mean over validation seeds, %)
 
 stages:
+  check_params:
+    # First: every other stage depends on its stamp, so `dvc repro` and `dvc exp run` stop on a
+    # params.yaml that any stage would refuse before DVC removes any output (the stamp's content
+    # does not depend on the values: a valid change reruns only the stages of the changed keys).
+    cmd: python stages/check_params.py params.yaml data/params_checked.txt
+    deps:
+      - params.yaml
+      - stages/check_params.py
+      - quad/__init__.py
+      - quad/float_paths.py
+      - quad/sources.py
+      - quad/config
+      - quad/control/conditioning.py
+      - quad/control/srbd.py
+      - quad/pipeline/io.py
+      - quad/pipeline/stage.py
+    outs:
+      - data/params_checked.txt
+
   controller_report:
     cmd: python stages/controller_report.py params.yaml reports/controller.md reports/controller.json
     deps:
+      - data/params_checked.txt
       - stages/controller_report.py
       - quad/config/fields.py
       - quad/config/controller.py
@@ -34,46 +54,12 @@ stages:
       - quad/pipeline/io.py
       - quad/pipeline/stage.py
     params:
-      - robot.mass_kg
-      - robot.com_B_m
-      - robot.inertia_B_kgm2
-      - robot.joint_damping_Nms_per_rad
-      - sim.control_tick_s
-      - sim.physics_steps_per_tick
-      - sim.settle_s
-      - sim.fall_height_m
-      - sim.fall_tilt_rad
-      - sim.initial_joint_noise_rad
-      - sim.disturbance.payload_kg
-      - sim.disturbance.payload_offset_B_m
-      - sim.disturbance.friction_coefficient
-      - sim.disturbance.push_impulse_Ns
-      - sim.disturbance.push_time_s
-      - sim.disturbance.push_duration_s
-      - sim.disturbance.push_direction_deg
-      - sim.disturbance.push_random_direction
-      - control.stance
-      - gait.kind
-      - gait.cycle_segments
-      - gait.stance_segments
-      - swing.apex_height_m
-      - swing.raibert_gain_s
-      - swing.foothold_max_offset_m
-      - swing.kp_B_N_per_m
-      - swing.kd_B_Ns_per_m
-      - stance.kd_N_s_per_m
-      - stance.wbic.kp_orientation
-      - stance.wbic.kd_orientation
-      - stance.wbic.kp_position
-      - stance.wbic.kd_position
-      - stance.wbic.kp_swing
-      - stance.wbic.kd_swing
-      - stance.wbic.weight_floating_base
-      - stance.wbic.weight_reaction_force
-      - stance.wbic.kp_joint_Nm_per_rad
-      - stance.wbic.kd_joint_Nms_per_rad
-      - stance.wbic.pinv_damping
-      - stance.wbic.max_qp_iterations
+      - robot
+      - sim
+      - control
+      - gait
+      - swing
+      - stance
       - mpc.horizon_steps
       - mpc.step_s
       - mpc.desired_height_m
@@ -83,17 +69,8 @@ stages:
       - mpc.r_weight
       - mpc.position_error_clamp_m
       - mpc.qp_solver
-      - mpc.daqp.primal_tol
-      - mpc.daqp.dual_tol
-      - mpc.daqp.iter_limit
-      - mpc.daqp.row_rounds
-      - mpc.osqp.eps_abs
-      - mpc.osqp.eps_rel
-      - mpc.osqp.rho
-      - mpc.osqp.max_iter
-      - mpc.osqp.adaptive_rho_interval
-      - mpc.osqp.scaling
-      - mpc.osqp.check_termination
+      - mpc.daqp
+      - mpc.osqp
       - mpc.q_sets
       - controller_report.q_sets
       - controller_report.stance_kinds
@@ -114,6 +91,7 @@ stages:
     # and interruptions; data/rollouts itself is an ordinary cached output (restored by dvc checkout).
     cmd: python stages/collect.py params.yaml data/rollouts data/.collect-work reports/collect.json reports/collect_run.json
     deps:  # = quad.sources.COLLECT_DEPS (tests/test_store.py)
+      - data/params_checked.txt
       - stages/collect.py
       - quad/config/fields.py
       - quad/config/controller.py
@@ -135,46 +113,12 @@ stages:
       - quad/pipeline/collect.py
       - quad/pipeline/stage.py
     params:
-      - robot.mass_kg
-      - robot.com_B_m
-      - robot.inertia_B_kgm2
-      - robot.joint_damping_Nms_per_rad
-      - sim.control_tick_s
-      - sim.physics_steps_per_tick
-      - sim.settle_s
-      - sim.fall_height_m
-      - sim.fall_tilt_rad
-      - sim.initial_joint_noise_rad
-      - sim.disturbance.payload_kg
-      - sim.disturbance.payload_offset_B_m
-      - sim.disturbance.friction_coefficient
-      - sim.disturbance.push_impulse_Ns
-      - sim.disturbance.push_time_s
-      - sim.disturbance.push_duration_s
-      - sim.disturbance.push_direction_deg
-      - sim.disturbance.push_random_direction
-      - control.stance
-      - gait.kind
-      - gait.cycle_segments
-      - gait.stance_segments
-      - swing.apex_height_m
-      - swing.raibert_gain_s
-      - swing.foothold_max_offset_m
-      - swing.kp_B_N_per_m
-      - swing.kd_B_Ns_per_m
-      - stance.kd_N_s_per_m
-      - stance.wbic.kp_orientation
-      - stance.wbic.kd_orientation
-      - stance.wbic.kp_position
-      - stance.wbic.kd_position
-      - stance.wbic.kp_swing
-      - stance.wbic.kd_swing
-      - stance.wbic.weight_floating_base
-      - stance.wbic.weight_reaction_force
-      - stance.wbic.kp_joint_Nm_per_rad
-      - stance.wbic.kd_joint_Nms_per_rad
-      - stance.wbic.pinv_damping
-      - stance.wbic.max_qp_iterations
+      - robot
+      - sim
+      - control
+      - gait
+      - swing
+      - stance
       - mpc.horizon_steps
       - mpc.step_s
       - mpc.desired_height_m
@@ -184,17 +128,8 @@ stages:
       - mpc.r_weight
       - mpc.position_error_clamp_m
       - mpc.qp_solver
-      - mpc.daqp.primal_tol
-      - mpc.daqp.dual_tol
-      - mpc.daqp.iter_limit
-      - mpc.daqp.row_rounds
-      - mpc.osqp.eps_abs
-      - mpc.osqp.eps_rel
-      - mpc.osqp.rho
-      - mpc.osqp.max_iter
-      - mpc.osqp.adaptive_rho_interval
-      - mpc.osqp.scaling
-      - mpc.osqp.check_termination
+      - mpc.daqp
+      - mpc.osqp
       - recording.collection_every_ticks
       - recording.foxglove_in_collections
       - collect.rollouts
@@ -215,6 +150,7 @@ stages:
   dataset:
     cmd: python stages/dataset.py params.yaml data/rollouts data/dataset.parquet
     deps:
+      - data/params_checked.txt
       - stages/dataset.py
       - quad/config
       - quad/metrics.py
@@ -241,6 +177,7 @@ stages:
     cmd: python stages/train.py params.yaml data/dataset.parquet data/model.npz data/ensemble reports/train.json
       reports/train_loss.csv
     deps:
+      - data/params_checked.txt
       - stages/train.py
       - quad/pipeline/lock.py
       - quad/config
@@ -276,6 +213,7 @@ stages:
   grid:
     cmd: python stages/grid.py params.yaml data/dataset.parquet data/grid.parquet reports/figures/fig1_best_composite.png
     deps:
+      - data/params_checked.txt
       - stages/grid.py
       - quad/config
       - quad/pipeline/grid.py
@@ -294,6 +232,7 @@ stages:
   optimise:
     cmd: python stages/optimise.py params.yaml data/grid.parquet data/ensemble data/optimised_q.parquet reports/optimise.json
     deps:
+      - data/params_checked.txt
       - stages/optimise.py
       - quad/config
       - quad/pipeline/optimise.py
@@ -325,6 +264,7 @@ stages:
   baselines:
     cmd: python stages/baselines.py params.yaml data/grid.parquet data/baselines reports/baselines_curves.csv
     deps:
+      - data/params_checked.txt
       - stages/baselines.py
       - quad/__init__.py
       - quad/sources.py
@@ -347,38 +287,12 @@ stages:
       - quad/pipeline/stage.py
       - data/grid.parquet
     params:
-      - robot.mass_kg
-      - robot.com_B_m
-      - robot.inertia_B_kgm2
-      - robot.joint_damping_Nms_per_rad
-      - sim.control_tick_s
-      - sim.physics_steps_per_tick
-      - sim.settle_s
-      - sim.fall_height_m
-      - sim.fall_tilt_rad
-      - sim.initial_joint_noise_rad
-      - control.stance
-      - gait.kind
-      - gait.cycle_segments
-      - gait.stance_segments
-      - swing.apex_height_m
-      - swing.raibert_gain_s
-      - swing.foothold_max_offset_m
-      - swing.kp_B_N_per_m
-      - swing.kd_B_Ns_per_m
-      - stance.kd_N_s_per_m
-      - stance.wbic.kp_orientation
-      - stance.wbic.kd_orientation
-      - stance.wbic.kp_position
-      - stance.wbic.kd_position
-      - stance.wbic.kp_swing
-      - stance.wbic.kd_swing
-      - stance.wbic.weight_floating_base
-      - stance.wbic.weight_reaction_force
-      - stance.wbic.kp_joint_Nm_per_rad
-      - stance.wbic.kd_joint_Nms_per_rad
-      - stance.wbic.pinv_damping
-      - stance.wbic.max_qp_iterations
+      - robot
+      - sim
+      - control
+      - gait
+      - swing
+      - stance
       - mpc.horizon_steps
       - mpc.step_s
       - mpc.desired_height_m
@@ -388,17 +302,8 @@ stages:
       - mpc.r_weight
       - mpc.position_error_clamp_m
       - mpc.qp_solver
-      - mpc.daqp.primal_tol
-      - mpc.daqp.dual_tol
-      - mpc.daqp.iter_limit
-      - mpc.daqp.row_rounds
-      - mpc.osqp.eps_abs
-      - mpc.osqp.eps_rel
-      - mpc.osqp.rho
-      - mpc.osqp.max_iter
-      - mpc.osqp.adaptive_rho_interval
-      - mpc.osqp.scaling
-      - mpc.osqp.check_termination
+      - mpc.daqp
+      - mpc.osqp
       - mpc.q_sets
       - collect.seed
       - validate.duration_s
@@ -435,6 +340,7 @@ stages:
       python stages/refine.py params.yaml data/dataset.parquet data/grid.parquet data/ensemble
       data/optimised_q.parquet data/refined data/refined_q.parquet reports/refine.json reports/refine_curves.csv
     deps:
+      - data/params_checked.txt
       - stages/refine.py
       - quad/__init__.py
       - quad/sources.py
@@ -465,38 +371,12 @@ stages:
       - quad/pipeline/ensemble.py
       - data/optimised_q.parquet
     params:
-      - robot.mass_kg
-      - robot.com_B_m
-      - robot.inertia_B_kgm2
-      - robot.joint_damping_Nms_per_rad
-      - sim.control_tick_s
-      - sim.physics_steps_per_tick
-      - sim.settle_s
-      - sim.fall_height_m
-      - sim.fall_tilt_rad
-      - sim.initial_joint_noise_rad
-      - control.stance
-      - gait.kind
-      - gait.cycle_segments
-      - gait.stance_segments
-      - swing.apex_height_m
-      - swing.raibert_gain_s
-      - swing.foothold_max_offset_m
-      - swing.kp_B_N_per_m
-      - swing.kd_B_Ns_per_m
-      - stance.kd_N_s_per_m
-      - stance.wbic.kp_orientation
-      - stance.wbic.kd_orientation
-      - stance.wbic.kp_position
-      - stance.wbic.kd_position
-      - stance.wbic.kp_swing
-      - stance.wbic.kd_swing
-      - stance.wbic.weight_floating_base
-      - stance.wbic.weight_reaction_force
-      - stance.wbic.kp_joint_Nm_per_rad
-      - stance.wbic.kd_joint_Nms_per_rad
-      - stance.wbic.pinv_damping
-      - stance.wbic.max_qp_iterations
+      - robot
+      - sim
+      - control
+      - gait
+      - swing
+      - stance
       - mpc.horizon_steps
       - mpc.step_s
       - mpc.desired_height_m
@@ -505,13 +385,9 @@ stages:
       - mpc.force_z_max_N
       - mpc.r_weight
       - mpc.position_error_clamp_m
-      - mpc.osqp.eps_abs
-      - mpc.osqp.eps_rel
-      - mpc.osqp.rho
-      - mpc.osqp.max_iter
-      - mpc.osqp.adaptive_rho_interval
-      - mpc.osqp.scaling
-      - mpc.osqp.check_termination
+      - mpc.qp_solver
+      - mpc.daqp
+      - mpc.osqp
       - mpc.q_sets
       - recording.collection_every_ticks
       - recording.foxglove_in_collections
@@ -565,6 +441,7 @@ stages:
       data/baselines/curves.parquet data/validation reports/validation.md reports/validation.json
       reports/figures/validation reports/validation_reductions.csv data/refined_q.parquet data/refined/curves.parquet
     deps:
+      - data/params_checked.txt
       - stages/validate.py
       - quad/pipeline/lock.py
       - quad/__init__.py
@@ -596,46 +473,12 @@ stages:
       - data/refined_q.parquet
       - data/refined/curves.parquet
     params:
-      - robot.mass_kg
-      - robot.com_B_m
-      - robot.inertia_B_kgm2
-      - robot.joint_damping_Nms_per_rad
-      - sim.control_tick_s
-      - sim.physics_steps_per_tick
-      - sim.settle_s
-      - sim.fall_height_m
-      - sim.fall_tilt_rad
-      - sim.initial_joint_noise_rad
-      - sim.disturbance.payload_kg
-      - sim.disturbance.payload_offset_B_m
-      - sim.disturbance.friction_coefficient
-      - sim.disturbance.push_impulse_Ns
-      - sim.disturbance.push_time_s
-      - sim.disturbance.push_duration_s
-      - sim.disturbance.push_direction_deg
-      - sim.disturbance.push_random_direction
-      - control.stance
-      - gait.kind
-      - gait.cycle_segments
-      - gait.stance_segments
-      - swing.apex_height_m
-      - swing.raibert_gain_s
-      - swing.foothold_max_offset_m
-      - swing.kp_B_N_per_m
-      - swing.kd_B_Ns_per_m
-      - stance.kd_N_s_per_m
-      - stance.wbic.kp_orientation
-      - stance.wbic.kd_orientation
-      - stance.wbic.kp_position
-      - stance.wbic.kd_position
-      - stance.wbic.kp_swing
-      - stance.wbic.kd_swing
-      - stance.wbic.weight_floating_base
-      - stance.wbic.weight_reaction_force
-      - stance.wbic.kp_joint_Nm_per_rad
-      - stance.wbic.kd_joint_Nms_per_rad
-      - stance.wbic.pinv_damping
-      - stance.wbic.max_qp_iterations
+      - robot
+      - sim
+      - control
+      - gait
+      - swing
+      - stance
       - mpc.horizon_steps
       - mpc.step_s
       - mpc.desired_height_m
@@ -644,13 +487,9 @@ stages:
       - mpc.force_z_max_N
       - mpc.r_weight
       - mpc.position_error_clamp_m
-      - mpc.osqp.eps_abs
-      - mpc.osqp.eps_rel
-      - mpc.osqp.rho
-      - mpc.osqp.max_iter
-      - mpc.osqp.adaptive_rho_interval
-      - mpc.osqp.scaling
-      - mpc.osqp.check_termination
+      - mpc.qp_solver
+      - mpc.daqp
+      - mpc.osqp
       - mpc.q_sets
       - collect.seed
       - recording.single_run_every_ticks
@@ -681,6 +520,7 @@ stages:
       reports/profiles.md reports/profiles.json reports/figures/profiles
       data/refined_q.parquet data/baselines/tuned_q.parquet
     deps:
+      - data/params_checked.txt
       - stages/profiles.py
       - quad/pipeline/lock.py
       - quad/__init__.py
@@ -706,45 +546,12 @@ stages:
       - quad/pipeline/schedules.py
       - quad/pipeline/q_table.py
     params:
-      - robot.mass_kg
-      - robot.com_B_m
-      - robot.inertia_B_kgm2
-      - robot.joint_damping_Nms_per_rad
-      - sim.control_tick_s
-      - sim.physics_steps_per_tick
-      - sim.settle_s
-      - sim.fall_height_m
-      - sim.fall_tilt_rad
-      - sim.disturbance.payload_kg
-      - sim.disturbance.payload_offset_B_m
-      - sim.disturbance.friction_coefficient
-      - sim.disturbance.push_impulse_Ns
-      - sim.disturbance.push_time_s
-      - sim.disturbance.push_duration_s
-      - sim.disturbance.push_direction_deg
-      - sim.disturbance.push_random_direction
-      - control.stance
-      - gait.kind
-      - gait.cycle_segments
-      - gait.stance_segments
-      - swing.apex_height_m
-      - swing.raibert_gain_s
-      - swing.foothold_max_offset_m
-      - swing.kp_B_N_per_m
-      - swing.kd_B_Ns_per_m
-      - stance.kd_N_s_per_m
-      - stance.wbic.kp_orientation
-      - stance.wbic.kd_orientation
-      - stance.wbic.kp_position
-      - stance.wbic.kd_position
-      - stance.wbic.kp_swing
-      - stance.wbic.kd_swing
-      - stance.wbic.weight_floating_base
-      - stance.wbic.weight_reaction_force
-      - stance.wbic.kp_joint_Nm_per_rad
-      - stance.wbic.kd_joint_Nms_per_rad
-      - stance.wbic.pinv_damping
-      - stance.wbic.max_qp_iterations
+      - robot
+      - sim
+      - control
+      - gait
+      - swing
+      - stance
       - mpc.horizon_steps
       - mpc.step_s
       - mpc.desired_height_m
@@ -753,13 +560,9 @@ stages:
       - mpc.force_z_max_N
       - mpc.r_weight
       - mpc.position_error_clamp_m
-      - mpc.osqp.eps_abs
-      - mpc.osqp.eps_rel
-      - mpc.osqp.rho
-      - mpc.osqp.max_iter
-      - mpc.osqp.adaptive_rho_interval
-      - mpc.osqp.scaling
-      - mpc.osqp.check_termination
+      - mpc.qp_solver
+      - mpc.daqp
+      - mpc.osqp
       - mpc.q_sets
       - profiles.names
       - profiles.baselines
@@ -788,6 +591,7 @@ stages:
       reports/robustness.md reports/robustness.json reports/figures/robustness.png
       data/refined_q.parquet data/baselines/tuned_q.parquet
     deps:
+      - data/params_checked.txt
       - stages/robustness.py
       - quad/pipeline/lock.py
       - quad/__init__.py
@@ -813,45 +617,12 @@ stages:
       - quad/pipeline/schedules.py
       - quad/pipeline/q_table.py
     params:
-      - robot.mass_kg
-      - robot.com_B_m
-      - robot.inertia_B_kgm2
-      - robot.joint_damping_Nms_per_rad
-      - sim.control_tick_s
-      - sim.physics_steps_per_tick
-      - sim.settle_s
-      - sim.fall_height_m
-      - sim.fall_tilt_rad
-      - sim.disturbance.payload_kg
-      - sim.disturbance.payload_offset_B_m
-      - sim.disturbance.friction_coefficient
-      - sim.disturbance.push_impulse_Ns
-      - sim.disturbance.push_time_s
-      - sim.disturbance.push_duration_s
-      - sim.disturbance.push_direction_deg
-      - sim.disturbance.push_random_direction
-      - control.stance
-      - gait.kind
-      - gait.cycle_segments
-      - gait.stance_segments
-      - swing.apex_height_m
-      - swing.raibert_gain_s
-      - swing.foothold_max_offset_m
-      - swing.kp_B_N_per_m
-      - swing.kd_B_Ns_per_m
-      - stance.kd_N_s_per_m
-      - stance.wbic.kp_orientation
-      - stance.wbic.kd_orientation
-      - stance.wbic.kp_position
-      - stance.wbic.kd_position
-      - stance.wbic.kp_swing
-      - stance.wbic.kd_swing
-      - stance.wbic.weight_floating_base
-      - stance.wbic.weight_reaction_force
-      - stance.wbic.kp_joint_Nm_per_rad
-      - stance.wbic.kd_joint_Nms_per_rad
-      - stance.wbic.pinv_damping
-      - stance.wbic.max_qp_iterations
+      - robot
+      - sim
+      - control
+      - gait
+      - swing
+      - stance
       - mpc.horizon_steps
       - mpc.step_s
       - mpc.desired_height_m
@@ -860,13 +631,9 @@ stages:
       - mpc.force_z_max_N
       - mpc.r_weight
       - mpc.position_error_clamp_m
-      - mpc.osqp.eps_abs
-      - mpc.osqp.eps_rel
-      - mpc.osqp.rho
-      - mpc.osqp.max_iter
-      - mpc.osqp.adaptive_rho_interval
-      - mpc.osqp.scaling
-      - mpc.osqp.check_termination
+      - mpc.qp_solver
+      - mpc.daqp
+      - mpc.osqp
       - mpc.q_sets
       - robustness.baselines
       - robustness.schedules

@@ -112,6 +112,7 @@ collect:                            # stage `collect`: §IV-A of the paper
   executor: local                   # local | ray
   workers: 0                        # 0: one per core (local) / all CPUs of the cluster (ray)
   ray_address: ""                   # "": start a local Ray; "auto" or "ray://HOST:10001": join a cluster
+  ray_connect_timeout_s: 30.0       # joining ray_address gives up after this long (exit 2, one line)
   max_in_flight_per_worker: 2
   max_retries: 2                    # a shard whose worker died is run again at most this often
 

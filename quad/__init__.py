@@ -4,6 +4,10 @@ Importing the package pins BLAS to one thread per process unless the caller has
 set the variables already: the controller's matrices are small, and threaded
 BLAS made them 5-10x slower with a long tail (measured; see DESIGN.md).
 
+It pins the floating-point code paths of numpy, numba and torch to AVX2 (quad.float_paths), so
+the study's bytes do not depend on the x86-64 CPU that runs it; that must happen before those
+libraries are imported, so it comes first.
+
 It also points numba's on-disk cache of the compiled kernels at a folder named by a
 hash of the sources that hold them (quad/control, quad/sim). numba checks only the
 timestamp of a kernel's own file, so a kernel that calls one from another module
@@ -15,7 +19,10 @@ import os as _os
 import sys as _sys
 from pathlib import Path as _Path
 
+from quad import float_paths as _float_paths
 from quad import sources as _sources
+
+_float_paths.pin_float_paths()
 
 for _name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     _os.environ.setdefault(_name, "1")
@@ -29,8 +36,11 @@ def _kernel_cache_dir() -> str:
 
 
 _cache_dir = _kernel_cache_dir()
-if "numba" in _sys.modules:        # numba read its config already: set it there
+if "numba" in _sys.modules:        # numba read its config already: set it there (read again at each compile)
     _sys.modules["numba"].config.CACHE_DIR = _cache_dir
+    for _key in ("CPU_NAME", "CPU_FEATURES"):
+        if f"NUMBA_{_key}" in _os.environ:
+            setattr(_sys.modules["numba"].config, _key, _os.environ[f"NUMBA_{_key}"])
 else:
     _os.environ["NUMBA_CACHE_DIR"] = _cache_dir
 

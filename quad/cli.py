@@ -25,9 +25,9 @@ from pathlib import Path
 import numpy as np
 
 from quad.config import STATE_NAMES, CollectConfig, ConfigError, Params, load_params, q_from_set
-from quad.config.fields import short
-from quad.config.tree import check_stand_command
-from quad.pipeline.io import atomic_path
+from quad.config.fields import Q_MAX, short
+from quad.config.tree import check_stand_command, qp_problem
+from quad.pipeline.io import InputFileError, atomic_path, read_input_bytes, special_kind
 
 _COLLECT = {f.name: f.metadata for f in dataclasses.fields(CollectConfig)}
 VELOCITY_BOUND_MPS = max(abs(_COLLECT["vx_range_mps"]["lo"]), abs(_COLLECT["vx_range_mps"]["hi"]))
@@ -52,9 +52,13 @@ def parse_q(text: str, params: Params) -> np.ndarray:
         q = np.array([float(v) for v in parts])
     except ValueError:
         raise ConfigError(f"--q: {short(text)} contains a value that is not a number") from None
-    bad = [f"{n}={v!r}" for n, v in zip(STATE_NAMES, q, strict=True) if not (math.isfinite(v) and v >= 0)]
+    bad = [f"{n}={float(v)!r}" for n, v in zip(STATE_NAMES, q, strict=True) if not (math.isfinite(v) and v >= 0)]
     if bad:
         raise ConfigError(f"--q: weights must be finite and >= 0, got {', '.join(bad)}")
+    above = [f"{n}={float(v)!r}" for n, v in zip(STATE_NAMES, q, strict=True) if v > Q_MAX]
+    if above:
+        raise ConfigError(f"--q: weights must be at most {Q_MAX:g} (the bound of every Q), got "
+                          f"{short(', '.join(above), 200, quote=False)}")
     return q
 
 
@@ -101,6 +105,10 @@ def check_sim_args(args: argparse.Namespace, params: Params):
 
         schedule = QSchedule(table, args.q_schedule)
     q = parse_q("reference" if args.q is None else args.q, params) if schedule is None else None
+    problem = qp_problem(params, schedule.q_max() if schedule is not None else q,
+                         "--q-schedule" if schedule is not None else "--q")
+    if problem:
+        raise ConfigError(problem)
     for i, name, (a, b) in ((0, "vx", params.collect.vx_range_mps), (1, "vy", params.collect.vy_range_mps)):
         value = max((c[i] for c in commands), key=lambda v: max(a - v, v - b))
         if not a <= value <= b:
@@ -116,8 +124,9 @@ def _profile_commands(profile) -> list[tuple[float, float]]:
 
 
 def check_outputs(outputs: dict[str, str | None], *, inputs: tuple[str | None, ...], force: bool) -> None:
-    """Each output path: distinct from the others and from the inputs, not a folder, in a folder this
-    process can write, and not an existing file unless ``force``. Raises ConfigError (one line)."""
+    """Each output path: distinct from the others and from the inputs, not a folder, not a device, FIFO
+    or socket (nor a symlink to one) whatever ``force`` says, in a folder this process can write, and
+    not an existing file unless ``force``. Raises ConfigError (one line)."""
     seen: dict[str, str] = {}
     given = {Path(p).resolve(): p for p in inputs if p}
     for option, out in outputs.items():
@@ -134,6 +143,10 @@ def check_outputs(outputs: dict[str, str | None], *, inputs: tuple[str | None, .
             raise ConfigError(f"{option}: {short(out)} is an input of this run")
         if path.is_dir():
             raise ConfigError(f"{option}: {short(out)} is a directory")
+        kind = special_kind(path)
+        if kind is not None:  # a device, a FIFO, a socket: a rename would replace it with a file
+            raise ConfigError(f"{option}: {short(out)} is {kind}, not a regular file; it is never replaced, "
+                              "even with --force")
         if (path.exists() or path.is_symlink()) and not force:
             raise ConfigError(f"{option}: {short(out)} exists; choose a new file or pass --force to replace it")
         folder = path.parent
@@ -233,8 +246,13 @@ def _with_disturbance(params: Params, args: argparse.Namespace) -> Params:
 
 
 def params_hash(path: str) -> str:
-    """sha256 of the params file's bytes (recorded with every log)."""
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    """sha256 of the params file's bytes (recorded with every log); read as load_params reads it."""
+    from quad.config.yaml_strict import MAX_BYTES
+
+    try:
+        return hashlib.sha256(read_input_bytes(path, what="params file", max_bytes=MAX_BYTES)).hexdigest()
+    except InputFileError as exc:
+        raise ConfigError(str(exc)) from None
 
 
 def _view(args: argparse.Namespace) -> int:
@@ -243,8 +261,9 @@ def _view(args: argparse.Namespace) -> int:
         raise ConfigError(f"{short(args.log)}: is a directory; give one MCAP file (a shard or a quad sim --mcap log)")
     if not log_path.exists():
         raise ConfigError(f"{short(args.log)}: no such file")
-    if not log_path.is_file():
-        raise ConfigError(f"{short(args.log)}: not a regular file; give one MCAP file")
+    kind = special_kind(log_path)
+    if kind is not None:  # a FIFO, a device: never opened (a FIFO would block)
+        raise ConfigError(f"{short(args.log)}: not a regular file ({kind}); give one MCAP file")
     if args.rrd is not None:
         check_outputs({"--rrd": args.rrd}, inputs=(args.log,), force=args.force)
     from quad.recording.mcap_log import RecordingError, list_rollouts, read_rollout

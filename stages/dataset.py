@@ -1,6 +1,10 @@
 """DVC stage `dataset`: error norms of every rollout, from its MCAP log, with the split.
 
     python stages/dataset.py PARAMS ROLLOUTS_DIR DATASET_PARQUET
+
+ROLLOUTS_DIR must prove itself first (quad.pipeline.dataset): its manifest, every file's sha256,
+and the index against each shard's own metadata. A mismatch is one line naming the file, or the
+index row and column, exit status 2, and DATASET_PARQUET is left as it was.
 """
 
 import sys

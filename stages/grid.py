@@ -9,12 +9,13 @@ import polars as pl
 
 from quad.config import load_params
 from quad.pipeline.grid import best_per_node, plot_heatmap
-from quad.pipeline.io import write_parquet_atomic
+from quad.pipeline.io import DATA_MAX_BYTES, read_parquet_input, write_parquet_atomic
 from quad.pipeline.stage import run_stage
 
 
 def main(params_path: str, dataset_parquet: str, grid_parquet: str, figure_png: str) -> None:
-    grid = best_per_node(pl.read_parquet(dataset_parquet), load_params(params_path).grid)
+    grid = best_per_node(read_parquet_input(dataset_parquet, what="dataset", max_bytes=DATA_MAX_BYTES),
+                        load_params(params_path).grid)
     write_parquet_atomic(grid, grid_parquet)
     plot_heatmap(grid, "best_e_composite", figure_png, title="Best observed composite error per node (Fig. 1)",
                  label="composite error norm")

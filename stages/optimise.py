@@ -6,18 +6,17 @@
 import json
 import sys
 
-import polars as pl
-
 from quad.config import load_params
 from quad.pipeline.ensemble import Ensemble
-from quad.pipeline.io import write_parquet_atomic, write_text_atomic
+from quad.pipeline.io import TABLE_MAX_BYTES, read_parquet_input, write_parquet_atomic, write_text_atomic
 from quad.pipeline.optimise import optimise
 from quad.pipeline.stage import run_stage
 
 
 def main(params_path: str, grid_parquet: str, model_dir: str, optimised_parquet: str, metrics_json: str) -> None:
     params = load_params(params_path)
-    table, metrics = optimise(params, pl.read_parquet(grid_parquet), Ensemble.load(model_dir), params.optimise,
+    grid = read_parquet_input(grid_parquet, what="grid table", max_bytes=TABLE_MAX_BYTES)
+    table, metrics = optimise(params, grid, Ensemble.load(model_dir), params.optimise,
                               log=lambda line: print(line, file=sys.stderr, flush=True))
     write_parquet_atomic(table, optimised_parquet)
     write_text_atomic(metrics_json, json.dumps(metrics, indent=2) + "\n")

@@ -13,7 +13,13 @@ import polars as pl
 from quad.config import load_params
 from quad.pipeline.baselines import mean_curves, nodes_for
 from quad.pipeline.ensemble import Ensemble
-from quad.pipeline.io import write_parquet_atomic, write_text_atomic
+from quad.pipeline.io import (
+    DATA_MAX_BYTES,
+    TABLE_MAX_BYTES,
+    read_parquet_input,
+    write_parquet_atomic,
+    write_text_atomic,
+)
 from quad.pipeline.lock import DirectoryLock
 from quad.pipeline.q_table import read_q_table
 from quad.pipeline.refine import tuner_curves
@@ -25,11 +31,11 @@ def main(params_path: str, dataset_parquet: str, grid_parquet: str, ensemble_dir
          out_dir: str, refined_parquet: str, metrics_json: str, curves_csv: str) -> None:
     with DirectoryLock(out_dir, stage="refine"):    # one owner of out_dir for the run (quad.pipeline.lock)
         params = load_params(params_path)
-        grid = pl.read_parquet(grid_parquet)
+        grid = read_parquet_input(grid_parquet, what="grid table", max_bytes=TABLE_MAX_BYTES)
         members = Ensemble.load(ensemble_dir).members
         optimised = read_q_table(optimised_parquet)
-        result = run_refine(params, pl.read_parquet(dataset_parquet), grid, members,
-                            optimised, out_dir,
+        dataset = read_parquet_input(dataset_parquet, what="dataset", max_bytes=DATA_MAX_BYTES)
+        result = run_refine(params, dataset, grid, members, optimised, out_dir,
                             fingerprint_of=fingerprint(params, dataset_parquet, grid_parquet, optimised_parquet,
                                                        *sorted(Path(ensemble_dir).glob("member-*.npz"))),
                             log=lambda line: print(line, file=sys.stderr, flush=True))

@@ -11,7 +11,7 @@ import sys
 import polars as pl
 
 from quad.config import load_params
-from quad.pipeline.io import write_text_atomic
+from quad.pipeline.io import DATA_MAX_BYTES, read_parquet_input, write_text_atomic
 from quad.pipeline.lock import DirectoryLock
 from quad.pipeline.stage import run_stage
 from quad.pipeline.train import train_ensemble
@@ -21,7 +21,8 @@ def main(params_path: str, dataset_parquet: str, model_npz: str, ensemble_dir: s
          loss_csv: str) -> None:
     with DirectoryLock(ensemble_dir, stage="train"):    # one owner of ensemble_dir for the run (quad.pipeline.lock)
         cfg = load_params(params_path).train
-        ensemble, history, metrics = train_ensemble(pl.read_parquet(dataset_parquet), cfg,
+        ensemble, history, metrics = train_ensemble(read_parquet_input(dataset_parquet, what="dataset",
+                                                                       max_bytes=DATA_MAX_BYTES), cfg,
                                                     log=lambda line: print(line, file=sys.stderr, flush=True))
         ensemble.members[0].save(model_npz)
         ensemble.save(ensemble_dir)

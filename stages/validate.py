@@ -18,9 +18,9 @@ from quad.config import load_params
 from quad.pipeline.baselines import plot_curves
 from quad.pipeline.ensemble import Ensemble
 from quad.pipeline.grid import plot_heatmap
-from quad.pipeline.io import write_parquet_atomic, write_text_atomic
+from quad.pipeline.io import TABLE_MAX_BYTES, read_parquet_input, write_parquet_atomic, write_text_atomic
 from quad.pipeline.lock import DirectoryLock
-from quad.pipeline.q_table import read_q_table
+from quad.pipeline.q_table import read_q_table, read_table
 from quad.pipeline.stage import run_stage
 from quad.pipeline.validate import (
     FIGURE_GROUPS,
@@ -42,10 +42,12 @@ def main(params_path: str, optimised_parquet: str, model_dir: str, tuned_parquet
     with DirectoryLock(out_dir, stage="validate"):    # one owner of out_dir for the run (quad.pipeline.lock)
         params = load_params(params_path)
         optimised = read_q_table(optimised_parquet)
-        tuned, curves = pl.read_parquet(tuned_parquet), pl.read_parquet(curves_parquet)
-        refined = None if refined_parquet == "-" else pl.read_parquet(refined_parquet)
+        tuned = read_table(tuned_parquet, "the baselines' tuned Q table")
+        curves = read_parquet_input(curves_parquet, what="the baselines' curves", max_bytes=TABLE_MAX_BYTES)
+        refined = None if refined_parquet == "-" else read_table(refined_parquet, "refined Q schedule")
         if refine_curves_parquet != "-":
-            curves = pl.concat([curves, pl.read_parquet(refine_curves_parquet)])
+            curves = pl.concat([curves, read_parquet_input(refine_curves_parquet, what="the refine stage's curves",
+                                                           max_bytes=TABLE_MAX_BYTES)])
         table, kept = run_validation(params, optimised, Ensemble.load(model_dir), tuned=tuned, refined=refined,
                                      log=lambda line: print(line, file=sys.stderr, flush=True))
         out, figs = Path(out_dir), Path(figure_dir)

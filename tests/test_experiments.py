@@ -10,6 +10,9 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -73,3 +76,35 @@ def test_exp_run_b_then_apply_a_restores_without_simulating(repo: Path):
     shown = json.loads(_dvc(repo, "exp", "show", "--json").stdout)
     text = json.dumps(shown)
     assert "reports/collect.json" in text and '"rollouts": 12' in text
+
+
+def _all_outputs(repo: Path) -> dict[str, str]:
+    """sha256 of every file under data/ (the work folder aside) and reports/."""
+    files = [p for d in ("data", "reports") for p in sorted((repo / d).rglob("*"))
+             if p.is_file() and ".collect-work" not in p.parts]
+    return {str(p.relative_to(repo)): hashlib.sha256(p.read_bytes()).hexdigest() for p in files}
+
+
+@pytest.mark.slow
+def test_a_bad_exp_run_value_stops_before_any_output_is_removed(tmp_path):
+    """`dvc exp run -S` with a value that does not validate: the check_params stage, which every stage
+    waits for, fails first, so DVC removes no output (the collected rollouts, the git-tracked
+    controller report); the bad value stays in params.yaml until `git checkout params.yaml`."""
+    repo = copy_tiny_repo(tmp_path, stages=("check_params", "controller_report", "collect", "dataset"))
+    _dvc(repo, "repro")
+    before = _all_outputs(repo)
+    assert {"data/rollouts/index.parquet", "data/dataset.parquet", "reports/controller.md"} <= set(before)
+    env = {**os.environ, "DVC_NO_ANALYTICS": "1", "PYTHONPATH": str(repo),
+           "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}"}
+    for bad, field in (("collect.rollouts=-5", "collect.rollouts"), ("mpc.horizon_steps=abc", "mpc.horizon_steps"),
+                       ("mpc.r_weight=0", "mpc.r_weight")):
+        done = subprocess.run([sys.executable, "-m", "dvc", "exp", "run", "-S", bad], cwd=repo, capture_output=True,
+                              text=True, timeout=600, env=env)
+        assert done.returncode != 0, done.stdout
+        assert f"check_params: params.yaml: {field}" in done.stdout + done.stderr
+        assert "Running stage 'collect'" not in done.stdout and "Running stage 'controller_report'" not in done.stdout
+        assert _all_outputs(repo) == {k: v for k, v in before.items() if k != "data/params_checked.txt"}
+        subprocess.run(["git", "checkout", "params.yaml"], cwd=repo, check=True)
+        _dvc(repo, "checkout")
+        assert _all_outputs(repo) == before
+    assert "Data and pipelines are up to date" in _dvc(repo, "status").stdout

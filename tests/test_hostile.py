@@ -318,7 +318,7 @@ CASES: list[tuple[str, tuple[str, ...], str]] = [
         ("wrong_type.yaml", "robot.mass_kg: expected a float"),
         ("adir", "is a directory"),
         ("no_such.yaml", "cannot read params file"),
-        ("/dev/zero", "too large: a params file may hold at most"),
+        ("/dev/zero", "/dev/zero: not a regular file (a character device)"),
     ]],
     # quad sim arguments
     ("sim-vx-absurd", (*CLI, "sim", "--vx", "1e6", "--vy", "0"), "--vx: 1000000.0 m/s is outside"),

@@ -16,7 +16,8 @@ from quad.pipeline.dataset import INPUT_COLUMNS, NORM_COLUMNS
 from quad.pipeline.ensemble import Ensemble
 from quad.pipeline.surrogate import Surrogate
 
-STAGES = ["controller_report", "collect", "dataset", "train", "grid", "optimise", "baselines", "refine", "validate"]
+STAGES = ["check_params", "controller_report", "collect", "dataset", "train", "grid", "optimise", "baselines", "refine",
+          "validate"]
 
 
 _dvc = run_dvc
@@ -92,4 +93,4 @@ def test_dvc_repro_end_to_end(repo: Path):
     raw["train"]["learning_rate"] = 2e-3
     (repo / "params.yaml").write_text(yaml.safe_dump(raw, sort_keys=False))
     third = _dvc(repo, "repro")
-    assert _ran(third.stdout) == ["train", "optimise", "refine", "validate"], third.stdout
+    assert _ran(third.stdout) == ["check_params", "train", "optimise", "refine", "validate"], third.stdout

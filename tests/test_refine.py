@@ -167,9 +167,15 @@ def test_refinement_finds_the_moving_minima_and_beats_a_one_shot_fit(tmp_path):
     all_inputs, all_targets = random_data(150 + result.rollouts, 0)
     one_shot = regret(reoptimise(mlp_initial(all_inputs, all_targets), GRID))
     assert result.rollouts == 6 * 9 * 4
-    assert (refined < 1.0).all(), (refined, one_shot, initial)        # ln Q of the 3 elements within ~1 of theirs
-    # measured (deterministic): mean regret 0.29 refined against 0.53 one-shot, worst node 0.63 against 1.42
-    assert refined.mean() < 0.75 * one_shot.mean() and refined.max() < one_shot.max(), (refined, one_shot)
+    # Deterministic for one float path, not across them (torch's kernels differ by instruction set).
+    # Measured, refined against one-shot (mean regret; worst node):
+    #   pinned (ATEN avx2, MKL AVX2; AMD Zen 5 and an AMD AVX2 machine): 0.38 vs 0.53; 1.25 vs 1.42
+    #   ATEN_CPU_CAPABILITY=default: 0.43; 0.93    avx512 (AMD Zen 5): 0.44; 0.94
+    #   the Intel machine these bounds were first set on (unpinned): 0.29; 0.63
+    # so the bounds leave room around all of them: every node within ln Q ~1.5 of the truth, the mean
+    # at least 10 % below the one-shot fit's, the worst node below the one-shot fit's worst.
+    assert (refined < 1.5).all(), (refined, one_shot, initial)
+    assert refined.mean() < 0.9 * one_shot.mean() and refined.max() < one_shot.max(), (refined, one_shot)
     assert refined.mean() < 0.25 * initial.mean(), (refined, initial)
 
 

@@ -7,7 +7,7 @@ from __future__ import annotations
 import dataclasses
 from typing import Literal
 
-from quad.config.fields import param
+from quad.config.fields import Q_MAX, param
 
 
 @dataclasses.dataclass(frozen=True)
@@ -135,7 +135,7 @@ class MpcConfig:
     qp_solver: Literal["daqp", "osqp"] = param("-", doc="QP solver of the MPC (quad/control/qp.py)")
     daqp: DaqpConfig
     osqp: OsqpConfig
-    q_sets: dict[str, dict[str, float]] = param("-", 0.0, 1e6, "named Q diagonals keyed by state element")
+    q_sets: dict[str, dict[str, float]] = param("-", 0.0, Q_MAX, "named Q diagonals keyed by state element")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -12,6 +12,10 @@ STATE_NAMES: tuple[str, ...] = (
 
 LEG_NAMES: tuple[str, ...] = ("FL", "FR", "RL", "RR")
 
+Q_MAX = 1e6
+"""The one upper bound on every Q weight: mpc.q_sets, the sampled and searched ranges (collect,
+optimise, baselines: the tuners' search spaces), ``quad sim --q`` and every Q schedule read."""
+
 
 class ConfigError(ValueError):
     """A params file (or a command-line value) that cannot be used; the message names the field and value."""

@@ -17,6 +17,7 @@ from typing import Any, Literal, get_args, get_origin
 from quad.config.fields import STATE_NAMES, ConfigError, short
 from quad.config.tree import Params, check_cross_fields
 from quad.config.yaml_strict import MAX_BYTES, parse_yaml
+from quad.pipeline.io import InputFileError, read_input_bytes
 
 # ----------------------------------------------------------------------------- loading
 
@@ -24,13 +25,10 @@ from quad.config.yaml_strict import MAX_BYTES, parse_yaml
 def load_params(path: str | Path) -> Params:
     """Read and validate a params file. Raises ConfigError naming file, field and value."""
     path = Path(path)
-    if path.is_dir():
-        raise ConfigError(f"{path}: is a directory, not a params file")
-    try:
-        with open(path, "rb") as f:
-            data = f.read(MAX_BYTES + 1)
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read params file ({exc.strerror})") from None
+    try:  # a regular file of at most MAX_BYTES, checked before it is opened: a FIFO never blocks
+        data = read_input_bytes(path, what="params file", max_bytes=MAX_BYTES)
+    except InputFileError as exc:
+        raise ConfigError(str(exc)) from None
     try:
         raw = parse_yaml(data)
         if raw is None:
@@ -116,9 +114,13 @@ def _leaf(tp: Any, meta: Any, value: Any, key: str) -> Any:
     raise TypeError(f"unsupported config type {tp} at {key}")  # a bug in this module, not user input
 
 
+_KIND_NAMES = {float: "a float", int: "an integer"}
+"""How a type error names the number it expected."""
+
+
 def _number(value: Any, meta: Any, key: str, kind: type) -> float | int:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ConfigError(f"{key}: expected a {kind.__name__}, got {short(value)}")
+        raise ConfigError(f"{key}: expected {_KIND_NAMES[kind]}, got {short(value)}")
     if kind is int and not isinstance(value, int):
         raise ConfigError(f"{key}: expected an integer, got {short(value)}")
     lo, hi, unit = meta.get("lo"), meta.get("hi"), meta.get("unit", "")

@@ -7,7 +7,7 @@ from __future__ import annotations
 import dataclasses
 from typing import Literal
 
-from quad.config.fields import param
+from quad.config.fields import Q_MAX, param
 
 
 @dataclasses.dataclass(frozen=True)
@@ -29,13 +29,15 @@ class CollectConfig:
     rollouts: int = param("rollouts", 1, 10_000_000, "how many rollouts (the paper: 45,000)")
     duration_s: float = param("s", 0.1, 120.0, "rollout length, rounded to whole gait cycles")
     seed: int = param("-", 0, 2**31 - 1, "rollout i draws its Q and command from a generator seeded by (seed, i)")
-    q_range: tuple[float, ...] = param("-", 1e-6, 1e6, "Q_ii ~ U[lo, hi]", length=2)
+    q_range: tuple[float, ...] = param("-", 1e-6, Q_MAX, "Q_ii ~ U[lo, hi]", length=2)
     vx_range_mps: tuple[float, ...] = param("m/s", -3.0, 3.0, "commanded vx ~ U[lo, hi]", length=2)
     vy_range_mps: tuple[float, ...] = param("m/s", -3.0, 3.0, "commanded vy ~ U[lo, hi]", length=2)
     shard_size: int = param("rollouts", 1, 100_000, "rollouts per MCAP shard (the unit of work and of resume)")
     executor: Literal["local", "ray"] = param("-", doc="local process pool or a Ray cluster")
     workers: int = param("processes", 0, 4096, "local: worker processes, 0 = one per core; ray: 0 = all CPUs")
     ray_address: str = param("-", doc="'' starts a local Ray; 'auto' or 'ray://HOST:PORT' joins a cluster")
+    ray_connect_timeout_s: float = param("s", 1.0, 600.0, "joining ray_address gives up after this long "
+                                         "(one line naming the address, exit 2)")
     max_in_flight_per_worker: int = param("shards", 1, 64, "backpressure: shards submitted ahead per worker")
     max_retries: int = param("attempts", 0, 100, "retries of a shard whose worker died")
 
@@ -86,7 +88,7 @@ class OptimiseConfig:
     iterations: int = param("steps", 1, 1_000_000, "Adam steps on log Q")
     learning_rate: float = param("-", 1e-6, 10.0, "Adam step size on log Q")
     smoothness_weight: float = param("-", 0.0, 1e6, "penalty on squared log-Q differences of neighbouring nodes")
-    q_range: tuple[float, ...] = param("-", 1e-6, 1e6, "Q kept inside [lo, hi] (the sampled domain)", length=2)
+    q_range: tuple[float, ...] = param("-", 1e-6, Q_MAX, "Q kept inside [lo, hi] (the sampled domain)", length=2)
     uncertainty_weight: float = param("-", 0.0, 1e3, "pessimism: + weight x the members' std of the scaled composite")
 
 
@@ -114,7 +116,7 @@ class BaselinesConfig:
     nodes_vy_mps: tuple[float, ...] = param("m/s", -3.0, 3.0, "vy of the tuned nodes (all pairs with nodes_vx_mps)")
     bo_nodes: int = param("nodes", 0, 100_000, "BO runs at the first this many nodes (0: all; its GP fit is slow)")
     seed: int = param("-", 0, 2**31 - 1, "tuner draws and rollouts seeded by (seed, node, tuner, evaluation)")
-    q_range: tuple[float, ...] = param("-", 1e-6, 1e6, "Q_ii searched in [lo, hi] (the collection's)", length=2)
+    q_range: tuple[float, ...] = param("-", 1e-6, Q_MAX, "Q_ii searched in [lo, hi] (the collection's)", length=2)
     cmaes_population: int = param("candidates", 2, 1000, "CMA-ES population per generation")
     cmaes_sigma: float = param("-", 1e-3, 10.0, "CMA-ES initial step size on natural log Q")
     bo_startup_trials: int = param("rollouts", 1, 10_000, "BO: random trials before the GP is used")

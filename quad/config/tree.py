@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import dataclasses
 
+import numpy as np
+
 from quad.config.controller import (
     ControlConfig,
     GaitConfig,
@@ -14,7 +16,7 @@ from quad.config.controller import (
     StanceConfig,
     SwingConfig,
 )
-from quad.config.fields import ConfigError, short
+from quad.config.fields import STATE_NAMES, ConfigError, short
 from quad.config.study import (
     BaselinesConfig,
     CollectConfig,
@@ -28,6 +30,7 @@ from quad.config.study import (
     TrainConfig,
     ValidateConfig,
 )
+from quad.control.conditioning import check_condition, nominal_b
 
 
 @dataclasses.dataclass(frozen=True)
@@ -105,9 +108,31 @@ def check_cross_fields(p: Params) -> None:
     check_baselines(p)
     check_adaptation(p)
     check_refine(p)
+    check_qp_conditioning(p)
     if p.mpc.force_z_min_N >= p.mpc.force_z_max_N:
         raise ConfigError(
             f"mpc.force_z_min_N: {p.mpc.force_z_min_N!r} must be below mpc.force_z_max_N = {p.mpc.force_z_max_N!r}")
+
+
+def check_qp_conditioning(p: Params) -> None:
+    """The MPC's QP is well-posed for every Q the study uses: each Q set, and the upper corner of each
+    sampled or searched range, with mpc.r_weight (quad.control.conditioning)."""
+    uppers = [(f"mpc.q_sets.{name}", [float(q[s]) for s in STATE_NAMES]) for name, q in sorted(p.mpc.q_sets.items())]
+    uppers += [(key, [hi] * len(STATE_NAMES)) for key, hi in
+               (("collect.q_range", p.collect.q_range[1]), ("optimise.q_range", p.optimise.q_range[1]),
+                ("baselines.q_range", p.baselines.q_range[1]))]
+    for field, q_hi in uppers:
+        problem = qp_problem(p, q_hi, field)
+        if problem:
+            raise ConfigError(problem)
+
+
+def qp_problem(p: Params, q_hi, q_field: str) -> str | None:
+    """None if every Q <= q_hi (12,) gives the MPC of ``p`` a well-conditioned QP, else the one-line problem
+    naming ``q_field`` and mpc.r_weight (quad.control.conditioning)."""
+    b_qp = nominal_b(horizon_steps=p.mpc.horizon_steps, step_s=p.mpc.step_s, height_m=p.mpc.desired_height_m,
+                     mass_kg=p.robot.mass_kg, inertia_B=np.diag(p.robot.inertia_B_kgm2))
+    return check_condition(b_qp, np.asarray(q_hi, dtype=float), p.mpc.r_weight, q_field=q_field)
 
 
 TUNERS = ("dataset_best", "random", "cmaes", "bo")
@@ -179,6 +204,18 @@ def check_stand_command(p: Params, commands: list[tuple[float, float]], where: s
                           f"non-zero command ({moving[0][0]:g}, {moving[0][1]:g}) m/s: command (0, 0) or choose a "
                           "walking gait")
 
+
+
+def check_study(p: Params) -> None:
+    """The checks of params that stages make before their work, made at once (stage `check_params`):
+    the commands each stage will give (controller_report's grid, collect's and the grid's ranges)
+    against the gait. With load_params' checks, nothing a stage would refuse later is left."""
+    r, c, g = p.controller_report, p.collect, p.grid
+    check_stand_command(p, [(vx, vy) for vx in r.vx_mps for vy in r.vy_mps], "controller_report.vx_mps/vy_mps")
+    check_stand_command(p, [(vx, vy) for vx in c.vx_range_mps for vy in c.vy_range_mps],
+                        "collect.vx_range_mps/vy_range_mps")
+    check_stand_command(p, [(vx, vy) for vx in g.vx_range_mps for vy in g.vy_range_mps],
+                        "grid.vx_range_mps/vy_range_mps")
 
 
 def check_refine(p: Params) -> None:

@@ -36,7 +36,7 @@ import polars as pl
 from quad.config import Params
 from quad.parallel import ExecutorSpec, executor_spec, ray_session
 from quad.pipeline.dataset import ShardJob, shard_rows
-from quad.pipeline.io import write_text_atomic
+from quad.pipeline.io import read_stamp, write_text_atomic
 from quad.pipeline.rollout_jobs import Q_COLUMNS, RolloutJob, code_fingerprint, rollout_fingerprint
 from quad.pipeline.shards import simulate_jobs
 from quad.pipeline.tuners import Tuner, make_tuner
@@ -97,7 +97,7 @@ def _prepare(folder: Path, params: Params) -> None:
     """Keep the evaluations of an earlier run of the same params and code; remove any other."""
     stamp = folder / "fingerprint.txt"
     mine = fingerprint(params)
-    if folder.is_dir() and (not stamp.is_file() or stamp.read_text().strip() != mine):
+    if folder.is_dir() and read_stamp(stamp) != mine:
         shutil.rmtree(folder)
     folder.mkdir(parents=True, exist_ok=True)
     if not stamp.is_file():

@@ -20,6 +20,19 @@ Two ways to run it:
   ``collect.rollouts`` reuses every finished shard. Delete ``W/<key>`` folders by hand to
   reclaim disk.
 
+Either way, out_dir proves itself: its last file, written atomically after the shards and the
+index, is ``manifest.json`` (:data:`OUTPUT_MANIFEST_NAME`), the size and sha256 of every shard
+(``shard-NNNNN.mcap``) and of ``index.parquet`` in it, with a format tag::
+
+    {"files": {"index.parquet": {"sha256": "...", "size": 1234}, "shard-00000.mcap": {...}, ...},
+     "format": "quad-rollouts/1"}
+
+It holds nothing but these (no times, no hosts), so the same collection gives the same bytes. The
+dataset stage verifies it, and the index against each shard's own metadata, before reading
+anything (quad.pipeline.dataset). With a work folder, out_dir is checked before anything is
+simulated: a folder holding anything but collect's own files (a foreign ``*.partial``, notes) is
+refused at once, with nothing changed.
+
 Measurements (wall times, hosts, what was kept or simulated this time) go to the run report
 (:class:`CollectRun`), never into the shards or the index.
 """
@@ -39,6 +52,7 @@ from pathlib import Path
 from quad.config import Params
 from quad.config.tree import check_stand_command
 from quad.parallel import ExecutorSpec
+from quad.pipeline.io import write_text_atomic
 from quad.pipeline.lock import DirectoryLock
 from quad.pipeline.rollout_jobs import INDEX_SCHEMA, Q_COLUMNS, RolloutJob, derive_seed, rollout_fingerprint
 from quad.pipeline.shards import INDEX_NAME, MANIFEST_NAME, SHARD_RE, CollectionError, shard_name, simulate_jobs
@@ -49,16 +63,27 @@ from quad.sources import source_digest
 __all__ = [
     "INDEX_NAME",
     "INDEX_SCHEMA",
+    "OUTPUT_MANIFEST_FORMAT",
+    "OUTPUT_MANIFEST_NAME",
     "Q_COLUMNS",
     "CollectRun",
     "CollectSummary",
     "CollectionError",
     "collect",
     "collect_jobs",
+    "file_digest",
     "shard_name",
     "sim_seed",
     "work_key",
 ]
+
+
+OUTPUT_MANIFEST_NAME = "manifest.json"
+"""The output folder's own manifest: size and sha256 of every shard and of the index (module docstring)."""
+OUTPUT_MANIFEST_FORMAT = "quad-rollouts/1"
+"""Its format tag; a reader refuses any other."""
+OUTPUT_FILES = (INDEX_NAME, MANIFEST_NAME, OUTPUT_MANIFEST_NAME)
+"""The names, besides the shards, that collect may find in (and replace with) its output folder."""
 
 
 def sim_seed(seed: int, rollout_id: int) -> int:
@@ -131,8 +156,11 @@ def collect(params: Params, out_dir: str | Path, *, work_root: str | Path | None
     if work_dir == out_dir:
         result = simulate_jobs(params, jobs, out_dir, spec=spec, shard_size=c.shard_size, rollout_fn=rollout_fn,
                                log=log)
+        with DirectoryLock(out_dir, stage="collect", log=log):
+            write_output_manifest(out_dir)
     else:
         with DirectoryLock(out_dir, stage="collect", log=log):     # out_dir's owner for the whole run
+            check_output_folder(out_dir)                            # before simulating anything
             result = simulate_jobs(params, jobs, work_dir, spec=spec, shard_size=c.shard_size,
                                    rollout_fn=rollout_fn, log=log)
             _assemble(work_dir, out_dir, sorted(set(result.index["shard"].to_list())))
@@ -154,13 +182,41 @@ def collect(params: Params, out_dir: str | Path, *, work_root: str | Path | None
     return summary, run
 
 
+def file_digest(path: Path) -> dict:
+    """``{"sha256": hex digest, "size": bytes}`` of a file, read once in blocks."""
+    with open(path, "rb") as f:
+        digest = hashlib.file_digest(f, "sha256").hexdigest()
+        return {"sha256": digest, "size": os.fstat(f.fileno()).st_size}
+
+
+def output_manifest_text(folder: Path) -> str:
+    """The manifest of a collect output folder as it is now: every shard in it and the index."""
+    shards = sorted(path.name for path in folder.iterdir() if SHARD_RE.match(path.name))
+    files = {name: file_digest(folder / name) for name in [*shards, INDEX_NAME]}
+    return json.dumps({"format": OUTPUT_MANIFEST_FORMAT, "files": files}, indent=1, sort_keys=True) + "\n"
+
+
+def write_output_manifest(folder: Path) -> None:
+    """Write the folder's manifest (atomically): the last file of a collection, after shards and index."""
+    write_text_atomic(folder / OUTPUT_MANIFEST_NAME, output_manifest_text(folder))
+
+
+def check_output_folder(out_dir: Path) -> None:
+    """Refuse an output folder that holds anything but collect's own files (CollectionError, one line).
+
+    _assemble replaces out_dir whole, so anything else in it would be lost: the run stops instead,
+    before it simulates anything, and again (the same check) just before it replaces the folder."""
+    if not out_dir.exists():
+        return
+    for path in sorted(out_dir.iterdir()):
+        if not (SHARD_RE.match(path.name) or path.name in OUTPUT_FILES):
+            raise CollectionError(f"{path}: not an output of collect; move it away (nothing was changed)")
+
+
 def _assemble(work_dir: Path, out_dir: Path, shards: list[str]) -> None:
-    """out_dir := the given shards of work_dir and its index (hard links; copies across devices).
-    The caller holds out_dir's lock."""
-    if out_dir.exists():
-        for path in sorted(out_dir.iterdir()):
-            if not (SHARD_RE.match(path.name) or path.name in (INDEX_NAME, MANIFEST_NAME)):
-                raise CollectionError(f"{path}: not an output of collect; move it away (nothing was changed)")
+    """out_dir := the given shards of work_dir, its index (hard links; copies across devices) and
+    the manifest of both, written last. The caller holds out_dir's lock."""
+    check_output_folder(out_dir)
     tmp = out_dir.with_name(f"{out_dir.name}.{os.getpid()}.partial")
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)
@@ -169,6 +225,7 @@ def _assemble(work_dir: Path, out_dir: Path, shards: list[str]) -> None:
             os.link(work_dir / name, tmp / name)
         except OSError:
             shutil.copy2(work_dir / name, tmp / name)
+    write_output_manifest(tmp)
     if out_dir.exists():
         shutil.rmtree(out_dir)
     tmp.rename(out_dir)

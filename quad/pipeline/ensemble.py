@@ -19,10 +19,12 @@ import torch
 from torch import nn
 
 from quad.config.fields import short
-from quad.pipeline.io import write_text_atomic
+from quad.pipeline.io import InputFileError, read_input_bytes, write_text_atomic
 from quad.pipeline.surrogate import N_LOG_INPUTS, Surrogate, transform_inputs
 
 FORMAT = "quad-ensemble-1"
+MAX_HEADER_BYTES = 1 << 20
+"""The largest ensemble.json read (1 MiB): it holds a format, a count and a list of seeds."""
 
 
 class Ensemble:
@@ -81,13 +83,14 @@ class Ensemble:
         path = folder / "ensemble.json"
         if not folder.is_dir():
             raise ValueError(f"{folder}: not an ensemble folder (not a directory)")
+        try:  # a regular file, checked before it is opened: a FIFO or a device never blocks
+            data = read_input_bytes(path, what="ensemble.json", max_bytes=MAX_HEADER_BYTES)
+        except InputFileError as exc:
+            if not exc.missing:
+                raise
+            raise ValueError(f"{folder}: not an ensemble folder ({exc.reason})") from None
         try:
-            text = path.read_text()
-        except (OSError, ValueError) as exc:
-            why = getattr(exc, "strerror", None) or exc
-            raise ValueError(f"{folder}: not an ensemble folder (cannot read ensemble.json: {why})") from None
-        try:
-            header = json.loads(text)
+            header = json.loads(data)
         except ValueError as exc:
             raise ValueError(f"{path}: not JSON ({short(exc, 100, quote=False)})") from None
         if not isinstance(header, dict):

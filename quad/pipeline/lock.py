@@ -12,6 +12,8 @@ holding one JSON line ``{"pid", "host", "started"}`` of its holder.
 - A lock file left by a process that died (a kill -9, a crash, a reboot) is stale: the
   kernel released its flock when the process ended, so the next run takes it over and says so
   (naming the dead holder). No pid guessing is involved, so a recycled pid cannot fool it.
+- Taking and giving back the lock are never cut in two by a stage's SIGINT/SIGTERM
+  (quad.pipeline.stage.deferred_interrupts): an interrupted run leaves no lock file behind.
 - flock is reliable on local filesystems; on NFS it depends on the server (lockd). Output
   directories on a shared filesystem should be written from one host at a time.
 """
@@ -26,6 +28,8 @@ import socket
 import sys
 from collections.abc import Callable
 from pathlib import Path
+
+from quad.pipeline.stage import deferred_interrupts
 
 
 class DirectoryLockedError(OSError):
@@ -52,6 +56,10 @@ class DirectoryLock:
         self._fd: int | None = None
 
     def acquire(self) -> None:
+        with deferred_interrupts():
+            self._acquire()
+
+    def _acquire(self) -> None:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         while True:
             fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
@@ -81,6 +89,10 @@ class DirectoryLock:
         self._fd = fd
 
     def release(self) -> None:
+        with deferred_interrupts():
+            self._release()
+
+    def _release(self) -> None:
         if self._fd is None:
             return
         os.ftruncate(self._fd, 0)       # an empty lock file is a released one, not a stale one
@@ -90,7 +102,11 @@ class DirectoryLock:
         self._fd = None
 
     def __enter__(self) -> DirectoryLock:
-        self.acquire()
+        try:
+            self.acquire()
+        except BaseException:                # a signal acted on as acquire ends: give the lock back
+            self.release()
+            raise
         return self
 
     def __exit__(self, *exc) -> None:

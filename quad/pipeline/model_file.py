@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import zipfile
 from pathlib import Path
 
@@ -24,10 +25,13 @@ from numpy.lib import format as npy_format
 
 from quad.config import TrainConfig
 from quad.config.fields import short
+from quad.pipeline.io import InputFileError, open_input_file
 
 FORMAT = "quad-surrogate-1"
 MAX_MEMBERS = 4096
 MAX_HEADER_BYTES = 1 << 16
+MAX_FILE_BYTES = 1 << 36
+"""The largest model file read (64 GiB): train's bounds allow 32 layers of 8192 units, 17 GB in float64."""
 DTYPES = (np.dtype("<f4"), np.dtype("<f8"), np.dtype("u1"))
 NORM_SHAPES = {"input_mean": "inputs", "input_std": "inputs", "target_min": "outputs", "target_scale": "outputs"}
 
@@ -39,20 +43,22 @@ class ModelFileError(ValueError):
 def read_arrays(path: str | Path) -> dict[str, np.ndarray]:
     """Every array of an .npz file by name (without ``.npy``), sizes checked before allocation."""
     path = Path(path)
-    if path.is_dir():
-        raise ModelFileError(f"{path}: is a directory, not a model file")
-    if path.exists() and not path.is_file():
-        raise ModelFileError(f"{path}: not a regular file, not a model file")
+    try:  # a regular file (a folder, a FIFO, a device: one line, never opened), read through one open file
+        f = open_input_file(path, what="model file", max_bytes=MAX_FILE_BYTES)
+    except InputFileError as exc:
+        raise ModelFileError(str(exc)) from None
     try:
-        size = path.stat().st_size
-        if size == 0:
-            raise ModelFileError(f"{path}: empty file, not a model file")
-        if not zipfile.is_zipfile(path):
-            raise ModelFileError(f"{path}: not a surrogate model file (not a zip archive: truncated or another format)")
-        with zipfile.ZipFile(path) as zf:
-            infos = zf.infolist()
-            _check_directory(path, infos, size)
-            return {info.filename[:-len(".npy")]: _read_member(path, zf, info) for info in infos}
+        with f:
+            size = os.fstat(f.fileno()).st_size
+            if size == 0:
+                raise ModelFileError(f"{path}: empty file, not a model file")
+            if not zipfile.is_zipfile(f):
+                raise ModelFileError(f"{path}: not a surrogate model file (not a zip archive: truncated or another "
+                                     "format)")
+            with zipfile.ZipFile(f) as zf:
+                infos = zf.infolist()
+                _check_directory(path, infos, size)
+                return {info.filename[:-len(".npy")]: _read_member(path, zf, info) for info in infos}
     except ModelFileError:
         raise
     except OSError as exc:

@@ -138,6 +138,11 @@ class QSchedule:
     def as_dict(self, command: np.ndarray) -> dict[str, float]:
         return dict(zip(STATE_NAMES, self(command).tolist(), strict=True))
 
+    def q_max(self) -> np.ndarray:
+        """(12,) the largest weight of each element over the nodes: every Q the schedule gives lies below
+        it (log Q is interpolated between nodes, a convex combination)."""
+        return np.exp(self.log_q.max(axis=(0, 1)))
+
 
 def _bracket(axis: np.ndarray, value: float) -> tuple[float, int, int]:
     """(fraction, lower index, upper index) of value on a sorted axis, clamped to its ends."""

@@ -3,7 +3,8 @@
 A Q schedule is one row per velocity node: ``node_vx``, ``node_vy`` (m/s) and the 12 weights
 ``q_*``. :func:`check_q_table` refuses, with one line naming the table and the problem: missing or
 non-numeric columns, zero rows, non-finite or missing node coordinates, a node given twice, nodes
-that do not fill a full grid (a hole), and weights that are not finite and positive.
+that do not fill a full grid (a hole), and weights that are not finite and positive or above
+quad.config.fields.Q_MAX (the one bound on Q).
 :func:`read_q_table` reads the file first (:func:`read_table`: a folder, a missing or non-Parquet file: one line).
 """
 
@@ -14,8 +15,9 @@ from pathlib import Path
 import numpy as np
 import polars as pl
 
-from quad.config.fields import short
+from quad.config.fields import Q_MAX, short
 from quad.pipeline.collect import Q_COLUMNS
+from quad.pipeline.io import read_parquet_input
 
 NODE_COLUMNS = ("node_vx", "node_vy")
 MAX_BYTES = 1 << 28       # a Q schedule is one row per grid node (a tuned Q table one per node and tuner): kilobytes
@@ -24,21 +26,8 @@ MAX_BYTES = 1 << 28       # a Q schedule is one row per grid node (a tuned Q tab
 def read_table(path: str | Path, what: str) -> pl.DataFrame:
     """A small Parquet table (a Q schedule, the baselines' tuned Q); ValueError names the file, ``what``
     it should be, and the problem (a folder, a device, too large, missing, not Parquet)."""
-    path = Path(path)
-    if path.is_dir():
-        raise ValueError(f"{path}: is a directory, not {what} (Parquet file)")
-    if path.exists() and not path.is_file():
-        raise ValueError(f"{path}: not a regular file, not {what} (Parquet file)")
-    try:
-        size = path.stat().st_size
-        if size > MAX_BYTES:
-            raise ValueError(f"{path}: {size} bytes; {what} holds at most {MAX_BYTES}")
-        return pl.read_parquet(path)
-    except OSError as exc:
-        raise ValueError(f"{path}: cannot read {what} ({exc.strerror or exc})") from None
-    except pl.exceptions.PolarsError as exc:
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise ValueError(f"{path}: not a readable {what} ({short(first, 100, quote=False)})") from None
+    # a regular file of at most MAX_BYTES (InputFileError, a ValueError, otherwise): never blocks
+    return read_parquet_input(path, what=what, max_bytes=MAX_BYTES)
 
 
 def read_q_table(path: str | Path) -> pl.DataFrame:
@@ -77,4 +66,9 @@ def check_q_table(table: pl.DataFrame, where: str) -> None:
     if not ok.all():
         i, j = (int(v[0]) for v in np.nonzero(~ok))
         raise ValueError(f"{where}: Q weights must be finite and positive, "
+                         f"row {i} has {Q_COLUMNS[j]} = {float(q[i, j])!r}")
+    above = q > Q_MAX
+    if above.any():
+        i, j = (int(v[0]) for v in np.nonzero(above))
+        raise ValueError(f"{where}: Q weights must be at most {Q_MAX:g} (the bound of every Q), "
                          f"row {i} has {Q_COLUMNS[j]} = {float(q[i, j])!r}")

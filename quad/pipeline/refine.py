@@ -41,7 +41,7 @@ import polars as pl
 from quad.config import RefineConfig
 from quad.pipeline.collect import Q_COLUMNS
 from quad.pipeline.dataset import NORM_COLUMNS
-from quad.pipeline.io import write_parquet_atomic, write_text_atomic
+from quad.pipeline.io import TABLE_MAX_BYTES, read_parquet_input, read_stamp, write_parquet_atomic, write_text_atomic
 from quad.pipeline.refine_propose import propose, random_starts
 
 
@@ -109,7 +109,7 @@ def _starts(cfg: RefineConfig, round_index: int, schedule: pl.DataFrame, grid: p
 
 def _stamp(work_dir: Path, fingerprint: str) -> None:
     stamp = work_dir / "fingerprint.txt"
-    if stamp.is_file() and stamp.read_text().strip() == fingerprint:
+    if read_stamp(stamp) == fingerprint:
         return
     for old in work_dir.glob("round-*"):
         shutil.rmtree(old)
@@ -139,7 +139,7 @@ def refine_loop(*, cfg: RefineConfig, grid: pl.DataFrame, desired: np.ndarray, e
         eval_path, ens_path, sched_path = (folder / "evaluations.parquet", folder / "ensemble.npz",
                                            folder / "schedule.parquet")
         if eval_path.is_file():
-            frame = pl.read_parquet(eval_path)
+            frame = read_parquet_input(eval_path, what="refine round's evaluations", max_bytes=TABLE_MAX_BYTES)
         else:
             starts = _starts(cfg, r, schedule, grid, lo, hi)
             log_q, _ = propose(ensemble, desired, starts, per_node=cfg.per_node, lo=lo, hi=hi, kappa=cfg.kappa,
@@ -156,7 +156,8 @@ def refine_loop(*, cfg: RefineConfig, grid: pl.DataFrame, desired: np.ndarray, e
             [good.select(Q_COLUMNS).to_numpy(), desired[good["node"].to_numpy()]], axis=1)])
         targets = np.concatenate([targets, good.select(NORM_COLUMNS).to_numpy()])
         if ens_path.is_file() and sched_path.is_file():
-            ensemble, schedule = ensemble.with_state(ens_path), pl.read_parquet(sched_path)
+            ensemble = ensemble.with_state(ens_path)
+            schedule = read_parquet_input(sched_path, what="refine round's schedule", max_bytes=TABLE_MAX_BYTES)
         else:
             ensemble = retrain(ensemble, inputs, targets, r)
             schedule = reoptimise(ensemble, grid)

@@ -32,8 +32,11 @@ import numpy as np
 import torch
 from torch import nn
 
-from quad.pipeline.io import write_bytes_atomic
+from quad.pipeline.io import open_input_file, write_bytes_atomic
 from quad.pipeline.surrogate import N_LOG_INPUTS, Normalisation, Surrogate, transform_inputs
+
+MAX_STATE_BYTES = 1 << 36
+"""The bound on a save_state file read back (every member's weights)."""
 
 
 class Ensemble:
@@ -89,7 +92,8 @@ class Ensemble:
 
     def with_state(self, path: str | Path) -> Ensemble:
         """A copy of this ensemble with the weights of a save_state file (same members' shapes)."""
-        with np.load(path, allow_pickle=False) as z:
+        with (open_input_file(path, what="ensemble state", max_bytes=MAX_STATE_BYTES) as f,
+              np.load(f, allow_pickle=False) as z):
             arrays = {k: z[k] for k in z.files}
         members = copy.deepcopy(self.members)
         for i, m in enumerate(members):

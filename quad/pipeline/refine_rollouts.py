@@ -32,6 +32,7 @@ from quad.config import Params
 from quad.parallel import executor_spec, ray_session
 from quad.pipeline.collect import Q_COLUMNS
 from quad.pipeline.dataset import INPUT_COLUMNS, NORM_COLUMNS, ShardJob, desired_state, shard_rows
+from quad.pipeline.io import DATA_MAX_BYTES, input_sha256
 from quad.pipeline.optimise import optimise
 from quad.pipeline.refine import RefineResult, refine_loop
 from quad.pipeline.refine_ensemble import bootstrap_members, fine_tune
@@ -75,7 +76,7 @@ def fingerprint(params: Params, *files: str | Path) -> str:
     p = dataclasses.replace(params, refine=dataclasses.replace(params.refine, workers=0))
     h = hashlib.sha256(f"{p!r}|{rollout_fingerprint(params)}".encode())
     for f in files:
-        h.update(hashlib.sha256(Path(f).read_bytes()).digest())
+        h.update(bytes.fromhex(input_sha256(f, what="input of refine", max_bytes=DATA_MAX_BYTES)))
     return h.hexdigest()
 
 

@@ -33,7 +33,8 @@ only shards with jobs not simulated yet are (re)simulated. What it does, in orde
 5. simulates the missing shards on the executor (quad.parallel: local pool or Ray; workers
    return the MCAP bytes, a worker that dies has its shard retried); the driver writes each as
    ``NAME.<pid>.partial``, records its hash, renames it. SIGINT/SIGTERM keep every finished
-   shard; calling again finishes the rest;
+   shard (a line says how many; the caller reports the interruption itself, a stage script in
+   quad.pipeline.stage); calling again finishes the rest;
 6. writes ``index.parquet`` (one row per asked job, sorted by id) and returns it.
 
 Wall times and hosts are returned (``timing``), never written into the shards or the index.
@@ -41,6 +42,7 @@ Wall times and hosts are returned (``timing``), never written into the shards or
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import json
@@ -48,8 +50,9 @@ import os
 import re
 import signal
 import sys
+import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 
 import polars as pl
@@ -139,15 +142,13 @@ def simulate_jobs(params: Params, jobs: Sequence[RolloutJob], out_dir: str | Pat
                 f"{out.host} | {len(timing)}/{len(todo)} shards, {done}/{n_todo} rollouts, {rate:.1f} rollouts/s, "
                 f"ETA {_hms(eta)}")
 
-        previous = signal.signal(signal.SIGTERM, _raise_interrupt)
         try:
-            stats = run_tasks(simulate_shard, tasks, spec, on_done)
-        except KeyboardInterrupt:
-            log(f"{stage}: interrupted; {len(kept) + len(timing)}/{len(groups)} finished shards are kept in "
+            with _sigterm_as_interrupt():
+                stats = run_tasks(simulate_shard, tasks, _with_connect_timeout(spec, params), on_done)
+        except KeyboardInterrupt:               # the caller (run_stage) prints the one "interrupted" line
+            log(f"{stage}: stopping; {len(kept) + len(timing)}/{len(groups)} finished shards are kept in "
                 f"{out_dir}. Run the same command again to simulate only the missing ones.")
             raise
-        finally:
-            signal.signal(signal.SIGTERM, previous)
         index = _index(out_dir, groups)
         write_parquet_atomic(index, out_dir / INDEX_NAME)
     summary = _summary(index, len(kept), len(todo), len(corrupt), len(resized), stats)
@@ -301,6 +302,29 @@ def _summary(index: pl.DataFrame, kept: int, simulated: int, corrupt: int, resiz
 
 def _raise_interrupt(signum, frame) -> None:
     raise KeyboardInterrupt(f"signal {signum}")
+
+
+@contextlib.contextmanager
+def _sigterm_as_interrupt() -> Iterator[None]:
+    """SIGTERM raises KeyboardInterrupt in the block, so finished shards are kept and the lock released,
+    unless someone handles SIGTERM already (a stage script: quad.pipeline.stage's handlers, which
+    also give exit status 143); only the main thread can install a handler."""
+    if (threading.current_thread() is not threading.main_thread()
+            or signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL):
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, _raise_interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _with_connect_timeout(spec: ExecutorSpec, params: Params) -> ExecutorSpec:
+    """spec with collect.ray_connect_timeout_s where its maker left it unset (None)."""
+    if spec.ray_connect_timeout_s is not None:
+        return spec
+    return dataclasses.replace(spec, ray_connect_timeout_s=params.collect.ray_connect_timeout_s)
 
 
 def _hms(seconds: float) -> str:

@@ -1,4 +1,4 @@
-"""The one entry point of the DVC stage scripts: argument count, one-line errors, exit codes.
+"""The one entry point of the DVC stage scripts: argument count, one-line errors, exit codes, signals.
 
 A stage script is ``sys.exit(run_stage("name", main, __doc__))``, with ``main`` taking the paths of
 its command line (each a positional parameter; its docstring's ``python stages/...`` line is the
@@ -7,36 +7,48 @@ usage). Then:
 - a wrong argument count prints ``name: expected N arguments (A B C), got M; usage: python ...``
   and exits 2, before main runs;
 - bad input (a params file that does not validate, a missing or unreadable input file, a table
-  without the columns it needs, a corrupt model, shard or recording: :data:`USER_ERRORS`) prints
-  one line ``name: message`` on stderr and exits 2, with no traceback;
-- Ctrl-C exits 130; an int that main returns is the exit status (None: 0).
+  without the columns it needs, a corrupt model, shard or recording, a Ray address that does not
+  answer in time: :data:`USER_ERRORS` and :data:`_MODULE_ERRORS`) prints one line ``name: message``
+  on stderr and exits 2, with no traceback;
+- SIGINT (Ctrl-C) exits 130 and SIGTERM 143, printing exactly one line ``name: interrupted`` (or
+  ``name: interrupted (SIGTERM)``) and never a traceback (see :class:`Interrupts`); an int that
+  main returns is the exit status (None: 0).
 
-Outputs are written atomically by the stages (quad.pipeline.io), so a failed stage leaves the
-previous outputs as they were.
+Outputs are written atomically by the stages (quad.pipeline.io), so a failed or interrupted stage
+leaves the previous outputs as they were; the ``with`` blocks of main (directory locks, pools,
+Ray sessions) are left normally before the process ends, so locks are released and finished
+shards kept.
 """
 
 from __future__ import annotations
 
+import atexit
+import contextlib
 import inspect
+import os
+import signal
 import sys
-from collections.abc import Callable
-
-import polars as pl
+import threading
+from collections.abc import Callable, Iterator
 
 from quad.config import ConfigError
 from quad.config.fields import short
 
-USER_ERRORS: tuple[type[BaseException], ...] = (ConfigError, OSError, ValueError, pl.exceptions.PolarsError)
+USER_ERRORS: tuple[type[BaseException], ...] = (ConfigError, OSError, ValueError)
 """Errors that mean "this input cannot be used", reported in one line (ModelFileError is a ValueError)."""
 _MODULE_ERRORS = (("quad.pipeline.collect", "CollectionError"), ("quad.recording.mcap_log", "RecordingError"),
-                  ("quad.parallel", "WorkerLostError"))
-"""The project's own error types of modules a stage may have imported (looked up only if imported)."""
+                  ("quad.parallel", "WorkerLostError"), ("quad.parallel", "RayConnectError"),
+                  ("polars.exceptions", "PolarsError"))
+"""The error types of modules a stage may have imported (looked up only if imported: an error of a
+module never imported cannot have been raised, and the stage script starts faster)."""
 MAX_MESSAGE_CHARS = 400
+EXIT_STATUS = {signal.SIGINT: 130, signal.SIGTERM: 143}
+"""128 + the signal number, as a shell reports a process the signal ended."""
 
 
 def user_errors() -> tuple[type[BaseException], ...]:
     """USER_ERRORS plus the project's error types of the modules loaded so far."""
-    extra = [getattr(sys.modules[m], name) for m, name in _MODULE_ERRORS if m in sys.modules]
+    extra = [getattr(sys.modules[m], name, None) for m, name in _MODULE_ERRORS if m in sys.modules]
     return USER_ERRORS + tuple(t for t in extra if isinstance(t, type))
 
 
@@ -53,27 +65,189 @@ def one_line(exc: BaseException) -> str:
     return short(text, MAX_MESSAGE_CHARS, quote=False)
 
 
+class Interrupts:
+    """SIGINT and SIGTERM handling of a stage process, in three phases.
+
+    - ``running`` (main runs): the first signal raises KeyboardInterrupt in the main thread, so the
+      ``with`` blocks of main unwind (the pool is stopped, locks released, finished shards kept);
+      inside :func:`deferred_interrupts` (a lock being taken or released) it waits for the end of
+      that block.
+    - ``cleaning`` (that KeyboardInterrupt unwinds): further signals are ignored, so the clean-up
+      itself is never cut short and the interrupted line is printed once.
+    - ``finished`` (main returned, up to the end of the process): there is nothing left to clean
+      up, so a signal prints the interrupted line and ends the process at once.
+
+    An interrupted stage ends with :func:`leave`: stdio flushed, then ``os._exit(status)``. The
+    interpreter's own shutdown (``threading._shutdown`` joining the process pool's manager thread,
+    whose wake-up pipe a killed pool has closed already: the ``Bad file descriptor`` traceback)
+    never runs, and all that matters is done by then. A child forked while these handlers are
+    installed (a pool worker, before its initializer runs) keeps the default behaviour: SIGTERM
+    ends it at once, SIGINT is the driver's business.
+    """
+
+    def __init__(self, name: str):
+        self.name = name
+        self.pid = os.getpid()
+        self.phase = "running"
+        self.signum: int | None = None
+        self.deferred = 0
+        self.pending = False
+        self._previous: dict[int, object] = {}
+
+    def install(self) -> None:
+        for signum in EXIT_STATUS:
+            self._previous[signum] = signal.signal(signum, self._handle)
+
+    def restore(self) -> None:
+        for signum, handler in self._previous.items():
+            signal.signal(signum, handler)
+        self._previous.clear()
+
+    def status(self) -> int:
+        return EXIT_STATUS.get(self.signum or signal.SIGINT, 130)
+
+    def line(self) -> str:
+        suffix = " (SIGTERM)" if self.signum == signal.SIGTERM else ""
+        return f"{self.name}: interrupted{suffix}"
+
+    def _handle(self, signum: int, frame) -> None:
+        if os.getpid() != self.pid:                     # a forked child that has not reset its handlers
+            if signum == signal.SIGTERM:
+                os._exit(EXIT_STATUS[signal.SIGTERM])
+            return
+        if self.phase == "cleaning":
+            return
+        self.signum = signum
+        if self.phase == "finished":
+            leave(self.status(), self.line())
+        if self.deferred:
+            self.pending = True
+            return
+        self.phase = "cleaning"
+        raise KeyboardInterrupt(signal.Signals(signum).name)
+
+    def end_deferral(self) -> None:
+        """Leaving the outermost deferred block: raise the signal that came meanwhile."""
+        if self.deferred == 0 and self.pending and self.phase == "running":
+            self.pending = False
+            self.phase = "cleaning"
+            raise KeyboardInterrupt(signal.Signals(self.signum or signal.SIGINT).name)
+
+
+_ACTIVE: list[Interrupts] = []
+"""The Interrupts of the running stage (at most one), for :func:`deferred_interrupts`."""
+
+
+@contextlib.contextmanager
+def deferred_interrupts() -> Iterator[None]:
+    """A block that a stage's SIGINT/SIGTERM does not cut in two (a lock file being taken or given back):
+    the signal is acted on when the block ends. Outside a stage (no run_stage handlers) it does nothing."""
+    active = _ACTIVE[-1] if _ACTIVE and _ACTIVE[-1].pid == os.getpid() else None
+    if active is None:
+        yield
+        return
+    active.deferred += 1
+    try:
+        yield
+    finally:
+        active.deferred -= 1
+    active.end_deferral()
+
+
+@contextlib.contextmanager
+def signals_held() -> Iterator[None]:
+    """Block SIGINT and SIGTERM in this thread for the block (a stage's imports): a signal waits for the
+    block's end and is acted on then, as usual. Processes started inside inherit the block, so a
+    library's probe started at import (glfw, which mujoco imports, runs ``python -c`` to read its
+    version) is not killed half-started by a Ctrl-C to the process group ("Fatal Python error ...")."""
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, set(EXIT_STATUS))
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+
+
+def leave(status: int, line: str) -> None:
+    """Print line on stderr, flush stdio and end the process with status, skipping the interpreter's
+    shutdown (see :class:`Interrupts`)."""
+    with contextlib.suppress(Exception):
+        print(line, file=sys.stderr)
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(Exception):
+            stream.flush()
+    os._exit(status)
+
+
 def run_stage(name: str, main: Callable[..., object], usage: str, argv: list[str] | None = None) -> int:
-    """Run ``main(*argv)`` as stage ``name``; returns the exit status (see the module docstring)."""
+    """Run ``main(*argv)`` as stage ``name``; the exit status (see the module docstring).
+
+    With ``argv`` None (a stage script) it does not return: it ends the process (:func:`finish`), so
+    that the handlers are in place to the very end (the interpreter's own shutdown would put the
+    default ones back while modules are torn down, and a signal then would end the process without
+    a word). With an explicit ``argv`` (a test, in-process) it returns the status, or ends the process
+    if interrupted, and puts the previous handlers back."""
     args = sys.argv[1:] if argv is None else list(argv)
+    interrupts = Interrupts(name)
+    _ACTIVE.append(interrupts)
+    try:
+        status = _run(name, main, usage, args, interrupts)
+    finally:
+        interrupts.phase = "finished"
+        _ACTIVE.remove(interrupts)
+        if argv is not None:
+            interrupts.restore()
+    if argv is None:
+        finish(status)
+    return status
+
+
+def finish(status: int) -> None:
+    """End a stage process that ran to its end as the interpreter would (threads joined, atexit
+    functions run, stdio flushed), but with the stage's handlers still installed, then ``os._exit``."""
+    with contextlib.suppress(Exception):
+        threading._shutdown()             # what Py_Finalize runs first: threading's exit hooks, joins
+    with contextlib.suppress(Exception):
+        atexit._run_exitfuncs()
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(Exception):
+            stream.flush()
+    os._exit(status)
+
+
+def _run(name: str, main: Callable[..., object], usage: str, args: list[str], interrupts: Interrupts) -> int:
+    """run_stage's checks and main under the installed handlers; every path but a bug's traceback ends
+    in phase ``finished`` inside the ``try``, so a signal at any moment is caught here or by the handler."""
+    try:
+        interrupts.install()
+        error = _argument_error(name, main, usage, args)
+        if error:
+            print(error, file=sys.stderr)
+            interrupts.phase = "finished"
+            return 2
+        try:
+            status = main(*args)
+        except Exception as exc:
+            if not isinstance(exc, user_errors()):
+                raise
+            print(f"{name}: {one_line(exc)}", file=sys.stderr)
+            interrupts.phase = "finished"
+            return 2
+        interrupts.phase = "finished"
+    except KeyboardInterrupt:
+        interrupts.phase = "cleaning"
+        if interrupts.signum is None:                 # raised by some other handler (Python's default one)
+            interrupts.signum = signal.SIGINT
+        leave(interrupts.status(), interrupts.line())
+    return status if isinstance(status, int) else 0
+
+
+def _argument_error(name: str, main: Callable[..., object], usage: str, args: list[str]) -> str:
+    """The one-line complaint about the command line, or '' when it fits main."""
     names = [p.name.upper() for p in inspect.signature(main).parameters.values()
              if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)]
     if len(args) != len(names):
-        print(f"{name}: expected {len(names)} arguments, got {len(args)}; usage: {usage_line(usage)}",
-              file=sys.stderr)
-        return 2
+        return f"{name}: expected {len(names)} arguments, got {len(args)}; usage: {usage_line(usage)}"
     empty = [n for n, a in zip(names, args, strict=True) if not a.strip()]
     if empty:
-        print(f"{name}: {empty[0]} is empty; usage: {usage_line(usage)}", file=sys.stderr)
-        return 2
-    try:
-        status = main(*args)
-    except KeyboardInterrupt:
-        print(f"{name}: interrupted", file=sys.stderr)
-        return 130
-    except Exception as exc:
-        if not isinstance(exc, user_errors()):
-            raise
-        print(f"{name}: {one_line(exc)}", file=sys.stderr)
-        return 2
-    return status if isinstance(status, int) else 0
+        return f"{name}: {empty[0]} is empty; usage: {usage_line(usage)}"
+    return ""

@@ -23,6 +23,8 @@ import math
 
 import numpy as np
 
+from quad.config.fields import Q_MAX
+
 DIM = 12
 
 
@@ -32,6 +34,8 @@ class Tuner:
     def __init__(self, *, budget: int, q_range: tuple[float, float]):
         if budget < 1:
             raise ValueError(f"budget: {budget} (must be >= 1)")
+        if not 0.0 < q_range[0] < q_range[1] <= Q_MAX:
+            raise ValueError(f"q_range: {tuple(q_range)!r} (must satisfy 0 < lo < hi <= {Q_MAX:g}, the Q bound)")
         self.lo, self.hi = math.log(q_range[0]), math.log(q_range[1])
         self.remaining = budget
         self.best_value = math.inf

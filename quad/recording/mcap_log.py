@@ -35,6 +35,7 @@ from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 
 from quad.config import LEG_NAMES
+from quad.pipeline.io import InputFileError, check_replaceable, open_input_file
 from quad.recording.schema import FIELD_DTYPES, FIELD_NAMES, STEP_SHAPES, VECTOR_FIELDS, rollout_step_class
 from quad.recording.schema import file_descriptor_set as _fds
 
@@ -150,6 +151,7 @@ class ShardWriter:
         self._file.flush()
         os.fsync(self._file.fileno())
         self._file.close()
+        check_replaceable(self.path)
         os.replace(self.partial, self.path)
         return self.path
 
@@ -228,12 +230,20 @@ def _quat_x_to(d: np.ndarray) -> tuple[float, float, float, float]:
 # ----------------------------------------------------------------------------- reading
 
 
+MAX_LOG_BYTES = 1 << 36
+"""The largest log or shard read (64 GiB): far beyond any log or shard this project writes."""
+
+
 def _open(path: Path):
-    if not path.exists():
+    """The open file and MCAP reader of a complete log; RecordingError (one line) otherwise."""
+    if not path.exists() and not path.is_symlink():
         partials = sorted(path.parent.glob(f"{path.name}.*{PARTIAL_SUFFIX}"))
         hint = f" (an unfinished {partials[0].name} exists: the writer did not finish)" if partials else ""
         raise RecordingError(f"{path}: no such log{hint}")
-    f = open(path, "rb")  # noqa: SIM115 (closed by the callers' context)
+    try:
+        f = open_input_file(path, what="MCAP log", max_bytes=MAX_LOG_BYTES)
+    except InputFileError as exc:  # a folder, a FIFO, a device, a dangling symlink: never opened
+        raise RecordingError(str(exc)) from None
     try:
         reader = make_reader(f, validate_crcs=True)
         summary = reader.get_summary()

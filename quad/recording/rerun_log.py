@@ -18,6 +18,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from quad.config import LEG_NAMES, STATE_NAMES
+from quad.pipeline.io import check_replaceable
 from quad.recording.mcap_log import LoggedRollout
 from quad.robot.model import JOINTS_PER_LEG, Robot, load_model
 
@@ -80,8 +81,13 @@ def blueprint() -> rrb.Blueprint:
 
 
 def write_rrd(log: LoggedRollout, path: str | Path, *, recording_id: str, tick_s: float = 0.0018) -> Path:
-    """Write ``log`` as an .rrd recording with an explicit recording id."""
+    """Write ``log`` as an .rrd recording with an explicit recording id.
+
+    A ``path`` that exists and is not a regular file (or a symlink to one) is never replaced
+    (NotReplaceableError, an OSError), checked before writing and again before the rename.
+    """
     path = Path(path)
+    check_replaceable(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     partial = path.with_name(path.name + ".partial")
     rec = rr.RecordingStream("quad", recording_id=recording_id, send_properties=False)
@@ -90,6 +96,7 @@ def write_rrd(log: LoggedRollout, path: str | Path, *, recording_id: str, tick_s
     log_to(rec, log, tick_s=tick_s)
     rec.flush()
     rec.disconnect()
+    check_replaceable(path)
     partial.replace(path)
     return path
 

@@ -26,6 +26,11 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from quad.pipeline.io import InputFileError, read_input_bytes
+
+MAX_BYTES = 1 << 20
+"""The largest profile file read (1 MiB): a table of knots is a few kilobytes."""
+
 COLUMNS: tuple[str, ...] = ("t_s", "vx_mps", "vy_mps")
 """The columns of a profile table: time (s), commanded COM velocity x and y (m/s, world frame)."""
 
@@ -96,10 +101,15 @@ def from_columns(name: str, t_s, vx_mps, vy_mps) -> CommandProfile:
 def load_profile(path: str | Path) -> CommandProfile:
     """A profile from a CSV (header t_s,vx_mps,vy_mps) or YAML file; ProfileError on any problem."""
     path = Path(path)
+    try:  # a regular file, checked before it is opened: a FIFO or a device never blocks
+        data = read_input_bytes(path, what="profile", max_bytes=MAX_BYTES)
+    except InputFileError as exc:
+        raise ProfileError(f"profile {exc}") from None
     try:
-        text = path.read_text()
-    except OSError as exc:
-        raise ProfileError(f"profile {path}: cannot be read ({exc.strerror})") from None
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ProfileError(f"profile {path}: not UTF-8 text (byte 0x{data[exc.start]:02x} at offset {exc.start})"
+                           ) from None
     if path.suffix.lower() in (".yaml", ".yml"):
         return from_columns(str(path), *_yaml_columns(path, text))
     if path.suffix.lower() == ".csv":

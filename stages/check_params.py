@@ -1,0 +1,29 @@
+"""DVC stage `check_params`: validate the whole params.yaml before any other stage runs.
+
+    python stages/check_params.py PARAMS STAMP
+
+Every other stage depends on STAMP, so DVC runs this stage first whenever params.yaml changes.
+A params file that a stage would refuse (quad.config.load_params: types, bounds, cross-field
+checks, the MPC's QP conditioning; quad.config.tree.check_study: the commands against the gait)
+stops `dvc repro` and `dvc exp run` here, before DVC removes any other stage's outputs. STAMP's
+content never depends on the values, so a valid change of params reruns only the stages that
+depend on the changed keys.
+"""
+
+import sys
+
+from quad.config import load_params
+from quad.config.tree import check_study
+from quad.pipeline.io import write_text_atomic
+from quad.pipeline.stage import run_stage
+
+STAMP_TEXT = "params.yaml: valid (stages/check_params.py)\n"
+
+
+def main(params_path: str, stamp: str) -> None:
+    check_study(load_params(params_path))
+    write_text_atomic(stamp, STAMP_TEXT)
+
+
+if __name__ == "__main__":
+    sys.exit(run_stage("check_params", main, __doc__))

@@ -1,0 +1,150 @@
+"""dvc.yaml cannot drift from the code: every stage depends on the code it imports and, if it
+simulates, on every param that changes a rollout.
+
+A stage's code is the closure of the ``quad`` modules its script imports, found statically (every
+``import`` in a module, those inside functions included, so lazy imports count), less the
+validation code of the config tree (quad/config/__init__.py, study.py, tree.py): the values it
+checks are tracked as params, and the check_params stage, which every stage waits for, depends on
+it. The params that change a rollout are every leaf of the sections that
+quad.pipeline.rollout_jobs.rollout_fingerprint hashes: robot, sim, control, gait, swing, stance and
+mpc but the named Q sets (a stage uses those by name), and for collect, whose logs are its
+output, the two recording keys of a collection.
+"""
+
+from __future__ import annotations
+
+import ast
+import dataclasses
+from pathlib import Path
+
+import pytest
+import yaml
+
+from quad.config.tree import Params
+
+REPO = Path(__file__).resolve().parents[1]
+PIPELINE = yaml.safe_load((REPO / "dvc.yaml").read_text())["stages"]
+ROLLOUT_SECTIONS = ("robot", "sim", "control", "gait", "swing", "stance", "mpc")
+NOT_ROLLOUT = {"mpc.q_sets"}
+COLLECTION_LOG_PARAMS = {"recording.collection_every_ticks", "recording.foxglove_in_collections"}
+SIMULATING = ("controller_report", "collect", "baselines", "refine", "validate", "profiles", "robustness")
+"""The stages that run closed-loop rollouts (quad.sim.rollout)."""
+CONFIG_VALIDATION = {REPO / "quad" / "config" / name for name in ("__init__.py", "study.py", "tree.py")}
+STAMP = "data/params_checked.txt"
+
+
+def module_file(name: str) -> Path | None:
+    """quad.a.b -> quad/a/b.py or quad/a/b/__init__.py (None: not a quad module)."""
+    if name != "quad" and not name.startswith("quad."):
+        return None
+    base = REPO.joinpath(*name.split("."))
+    for path in (base.with_suffix(".py"), base / "__init__.py"):
+        if path.is_file():
+            return path
+    return None
+
+
+def imported_modules(path: Path) -> set[str]:
+    """Every module name an ``import`` of the file names (absolute imports; ``from a import b`` gives a and a.b)."""
+    names: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            names.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            names.add(node.module)
+            names.update(f"{node.module}.{a.name}" for a in node.names)
+    return names
+
+
+def code_closure(script: Path) -> set[Path]:
+    """The script and every quad source file it imports, transitively (packages' __init__ included)."""
+    seen: set[Path] = set()
+    todo = [script]
+    while todo:
+        path = todo.pop()
+        if path in seen:
+            continue
+        seen.add(path)
+        for name in imported_modules(path):
+            parts = name.split(".")
+            for k in range(1, len(parts) + 1):           # importing quad.a.b runs quad/__init__ and quad/a/__init__
+                found = module_file(".".join(parts[:k]))
+                if found is not None and found not in seen:
+                    todo.append(found)
+    return seen
+
+
+def covered(path: Path, deps: list[str]) -> bool:
+    rel = path.relative_to(REPO)
+    return any(rel == Path(d) or Path(d) in rel.parents for d in deps)
+
+
+def rollout_params() -> set[str]:
+    """Every leaf key of the controller sections of params.yaml (dotted), but the named Q sets."""
+    raw = yaml.safe_load((REPO / "params.yaml").read_text())
+    keys: set[str] = set()
+
+    def walk(prefix: str, value) -> None:
+        if isinstance(value, dict) and prefix not in NOT_ROLLOUT:
+            for k, v in value.items():
+                walk(f"{prefix}.{k}", v)
+        elif prefix not in NOT_ROLLOUT:
+            keys.add(prefix)
+
+    for section in ROLLOUT_SECTIONS:
+        walk(section, raw[section])
+    return keys
+
+
+def declared_params(stage: dict) -> set[str]:
+    out: set[str] = set()
+    for entry in stage.get("params", []):
+        out.update(entry if isinstance(entry, dict) else [entry])
+    return out
+
+
+def depends_on(key: str, declared: set[str]) -> bool:
+    """Whether a declared param (a leaf or a whole group, ``mpc``) covers ``key``."""
+    parts = key.split(".")
+    return any(".".join(parts[:k]) in declared for k in range(1, len(parts) + 1))
+
+
+def _script(stage: dict) -> Path:
+    return REPO / next(w for w in stage["cmd"].split() if w.startswith("stages/"))
+
+
+def test_the_controller_sections_are_the_rollout_sections():
+    names = [f.name for f in dataclasses.fields(Params)]
+    assert set(ROLLOUT_SECTIONS) <= set(names)
+
+
+@pytest.mark.parametrize("name", sorted(PIPELINE))
+def test_every_stage_depends_on_the_code_it_imports(name):
+    stage = PIPELINE[name]
+    missing = sorted(str(p.relative_to(REPO)) for p in code_closure(_script(stage)) - CONFIG_VALIDATION
+                     if p.stat().st_size and not covered(p, stage["deps"]))
+    assert not missing, f"{name}: imports {missing} but dvc.yaml does not list them"
+
+
+def test_the_simulating_stages_are_the_ones_that_import_the_rollout():
+    for name in SIMULATING:
+        assert REPO / "quad/sim/rollout.py" in code_closure(_script(PIPELINE[name])), name
+
+
+@pytest.mark.parametrize("name", SIMULATING)
+def test_every_simulating_stage_depends_on_every_rollout_param(name):
+    stage = PIPELINE[name]
+    declared = declared_params(stage)
+    wanted = rollout_params() | (COLLECTION_LOG_PARAMS if name == "collect" else set())
+    missing = sorted(k for k in wanted if not depends_on(k, declared))
+    assert not missing, f"{name} simulates but does not depend on {missing}"
+
+
+@pytest.mark.parametrize("name", sorted(set(PIPELINE) - {"check_params"}))
+def test_every_stage_waits_for_the_params_check(name):
+    assert STAMP in PIPELINE[name]["deps"], name
+
+
+def test_the_params_check_depends_on_the_whole_params_file():
+    assert "params.yaml" in PIPELINE["check_params"]["deps"]
+    assert PIPELINE["check_params"]["outs"] == [STAMP]

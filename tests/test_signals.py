@@ -1,0 +1,128 @@
+"""Signals to a stage script, in a loop at random moments: SIGINT exits 130, SIGTERM 143, one
+"interrupted" line and never a traceback; no lock is left, and a rerun gives the uninterrupted index."""
+
+from __future__ import annotations
+
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from tiny_config import REPO, write_tiny
+
+STATUS = {signal.SIGINT: 130, signal.SIGTERM: 143}
+MOMENTS = ("start", "simulation", "end")
+RUNS = 6
+"""Interrupted runs (each followed by a rerun), the moments and signals taken in turn."""
+SHARDS = 6
+
+
+def _stage(tmp: Path) -> subprocess.Popen:
+    """The collect stage script on tmp/params.yaml (6 shards of 2 rollouts), in its own session."""
+    env = {**os.environ, "DVC_NO_ANALYTICS": "1"}
+    return subprocess.Popen([sys.executable, str(REPO / "stages/collect.py"), str(tmp / "params.yaml"),
+                             str(tmp / "rollouts"), str(tmp / "work"), str(tmp / "collect.json"),
+                             str(tmp / "collect_run.json")], env=env, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+
+
+def _handles_sigterm(pid: int) -> bool:
+    """Whether the process has a handler of its own for SIGTERM (run_stage's, once it runs)."""
+    try:
+        status = Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        return False
+    caught = next(int(ln.split()[1], 16) for ln in status.splitlines() if ln.startswith("SigCgt:"))
+    return bool(caught >> (signal.SIGTERM - 1) & 1)
+
+
+def _shards(tmp: Path) -> int:
+    return len(list(tmp.glob("work/*/shard-*.mcap")))
+
+
+def _wait_until(ready, proc: subprocess.Popen, timeout_s: float = 120.0) -> bool:
+    """Poll ready() until true; False if the process ended first."""
+    deadline = time.monotonic() + timeout_s
+    while not ready():
+        if proc.poll() is not None:
+            return False
+        assert time.monotonic() < deadline, "the stage never got there"
+        time.sleep(0.01)
+    return True
+
+
+def _reach(moment: str, tmp: Path, proc: subprocess.Popen, rng: random.Random) -> bool:
+    """Wait for the moment: start (handlers installed, nothing simulated), simulation (a shard
+    finished), end (all shards finished: index, assembly, teardown left); then a random pause."""
+    if not _wait_until(lambda: _handles_sigterm(proc.pid), proc):
+        return False
+    if moment == "start":
+        time.sleep(rng.uniform(0.0, 0.8))
+    elif moment == "simulation":
+        reached = _wait_until(lambda: _shards(tmp) >= 1, proc)
+        time.sleep(rng.uniform(0.0, 0.3))
+        return reached
+    else:
+        reached = _wait_until(lambda: _shards(tmp) >= SHARDS, proc)
+        time.sleep(rng.uniform(0.0, 0.05))
+        return reached
+    return True
+
+
+def _index(tmp: Path) -> bytes:
+    return (tmp / "rollouts" / "index.parquet").read_bytes()
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory) -> bytes:
+    """The index bytes of an uninterrupted run."""
+    tmp = tmp_path_factory.mktemp("reference")
+    write_tiny(tmp / "params.yaml", shard_size=2)
+    proc = _stage(tmp)
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 0, err
+    return _index(tmp)
+
+
+def _check_interrupted(proc: subprocess.Popen, sig: signal.Signals, err: str, tmp: Path, moment: str) -> bool:
+    """rc 130/143, one interrupted line, no traceback, no lock or partial file left. False: the run
+    had finished when the signal came (possible at the end only)."""
+    done = proc.returncode == 0 and "collect: done" in err and "interrupted" not in err
+    assert not done or moment == "end", err
+    if not done:
+        assert proc.returncode == STATUS[sig], err
+        lines = [ln for ln in err.splitlines() if "interrupted" in ln]
+        expected = "collect: interrupted (SIGTERM)" if sig == signal.SIGTERM else "collect: interrupted"
+        assert lines == [expected], err
+    assert "Traceback" not in err and "Exception ignored" not in err, err
+    left = [*tmp.rglob("*.lock"), *tmp.glob("work/**/*.partial"), *tmp.glob("rollouts/*.partial")]
+    assert not left, left          # (collect's out-dir swap, rollouts.<pid>.partial beside it, is not checked)
+    return not done
+
+
+def test_signals_at_random_moments(tmp_path, reference):
+    rng = random.Random(os.environ.get("QUAD_SIGNAL_SEED", "signals"))
+    cases = [(MOMENTS[k % len(MOMENTS)], (signal.SIGINT, signal.SIGTERM)[k % 2]) for k in range(RUNS)]
+    interrupted = 0
+    for k, (moment, sig) in enumerate(cases):
+        tmp = tmp_path / f"run{k}"
+        tmp.mkdir()
+        write_tiny(tmp / "params.yaml", shard_size=2)
+        proc = _stage(tmp)
+        if _reach(moment, tmp, proc, rng):
+            if sig == signal.SIGINT or k % 4 == 1:      # Ctrl-C: the whole group; SIGTERM: alternately
+                os.killpg(proc.pid, sig)
+            else:
+                os.kill(proc.pid, sig)
+        _, err = proc.communicate(timeout=120)
+        interrupted += _check_interrupted(proc, sig, err, tmp, moment)
+        rerun = _stage(tmp)
+        _, err2 = rerun.communicate(timeout=300)
+        assert rerun.returncode == 0, f"{moment} {sig.name}: {err}\n---\n{err2}"
+        assert _index(tmp) == reference, f"{moment} {sig.name}"
+    assert interrupted >= RUNS - RUNS // len(MOMENTS), "the end came too late in every try"
+    print(f"{interrupted}/{RUNS} runs interrupted")
