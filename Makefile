@@ -8,6 +8,10 @@ export DVC_NO_ANALYTICS := 1
 export OPENBLAS_NUM_THREADS := 1
 export OMP_NUM_THREADS := 1
 export RAY_USAGE_STATS_ENABLED := 0
+# Float paths (numba, numpy, OpenBLAS, torch, MKL, oneDNN) pinned to AVX2 so the study's bytes do not
+# depend on the CPU: quad/float_paths.py sets them when quad is imported (every stage, test and CLI);
+# QUAD_FLOAT_PATHS=host make repro leaves each library on the CPU's own choice.
+export QUAD_FLOAT_PATHS ?= pinned
 
 .PHONY: test repro lint bench install
 

@@ -53,6 +53,9 @@ stages:
       - quad/pipeline/controller_report.py
       - quad/pipeline/io.py
       - quad/pipeline/stage.py
+      - quad/__init__.py
+      - quad/float_paths.py
+      - quad/sources.py
     params:
       - robot
       - sim
@@ -103,6 +106,7 @@ stages:
       - quad/recording/mcap_log.py
       - quad/recording/schema.py
       - quad/pipeline/rollout_jobs.py
+      - quad/float_paths.py
       - quad/__init__.py
       - quad/sources.py
       - quad/sampling.py
@@ -162,6 +166,38 @@ stages:
       - quad/pipeline/shards.py
       - quad/pipeline/stage.py
       - data/rollouts
+      - quad/__init__.py
+      - quad/control/compiled.py
+      - quad/control/conditioning.py
+      - quad/control/gains.py
+      - quad/control/gait.py
+      - quad/control/kernels.py
+      - quad/control/layout.py
+      - quad/control/locomotion.py
+      - quad/control/mpc.py
+      - quad/control/pyramid.py
+      - quad/control/qp.py
+      - quad/control/small_linalg.py
+      - quad/control/srbd.py
+      - quad/control/stance.py
+      - quad/control/swing.py
+      - quad/control/tick_kernel.py
+      - quad/control/types.py
+      - quad/control/wbic.py
+      - quad/control/wbic_kernel.py
+      - quad/control/wbic_qp.py
+      - quad/control/wbic_stack.py
+      - quad/float_paths.py
+      - quad/pipeline/collect.py
+      - quad/pipeline/io.py
+      - quad/pipeline/lock.py
+      - quad/robot/model.py
+      - quad/sampling.py
+      - quad/sim/disturbance.py
+      - quad/sim/observe_kernel.py
+      - quad/sim/profile.py
+      - quad/sim/rollout.py
+      - quad/sources.py
     params:
       - dataset.seed
       - dataset.val_fraction
@@ -188,6 +224,43 @@ stages:
       - quad/pipeline/train.py
       - quad/pipeline/stage.py
       - data/dataset.parquet
+      - quad/__init__.py
+      - quad/control/compiled.py
+      - quad/control/conditioning.py
+      - quad/control/gains.py
+      - quad/control/gait.py
+      - quad/control/kernels.py
+      - quad/control/layout.py
+      - quad/control/locomotion.py
+      - quad/control/mpc.py
+      - quad/control/pyramid.py
+      - quad/control/qp.py
+      - quad/control/small_linalg.py
+      - quad/control/srbd.py
+      - quad/control/stance.py
+      - quad/control/swing.py
+      - quad/control/tick_kernel.py
+      - quad/control/types.py
+      - quad/control/wbic.py
+      - quad/control/wbic_kernel.py
+      - quad/control/wbic_qp.py
+      - quad/control/wbic_stack.py
+      - quad/float_paths.py
+      - quad/metrics.py
+      - quad/parallel.py
+      - quad/pipeline/collect.py
+      - quad/pipeline/dataset.py
+      - quad/pipeline/rollout_jobs.py
+      - quad/pipeline/shards.py
+      - quad/recording/mcap_log.py
+      - quad/recording/schema.py
+      - quad/robot/model.py
+      - quad/sampling.py
+      - quad/sim/disturbance.py
+      - quad/sim/observe_kernel.py
+      - quad/sim/profile.py
+      - quad/sim/rollout.py
+      - quad/sources.py
     params:
       - train.hidden_layers
       - train.hidden_units
@@ -220,6 +293,44 @@ stages:
       - quad/pipeline/collect.py
       - quad/pipeline/stage.py
       - data/dataset.parquet
+      - quad/__init__.py
+      - quad/control/compiled.py
+      - quad/control/conditioning.py
+      - quad/control/gains.py
+      - quad/control/gait.py
+      - quad/control/kernels.py
+      - quad/control/layout.py
+      - quad/control/locomotion.py
+      - quad/control/mpc.py
+      - quad/control/pyramid.py
+      - quad/control/qp.py
+      - quad/control/small_linalg.py
+      - quad/control/srbd.py
+      - quad/control/stance.py
+      - quad/control/swing.py
+      - quad/control/tick_kernel.py
+      - quad/control/types.py
+      - quad/control/wbic.py
+      - quad/control/wbic_kernel.py
+      - quad/control/wbic_qp.py
+      - quad/control/wbic_stack.py
+      - quad/float_paths.py
+      - quad/metrics.py
+      - quad/parallel.py
+      - quad/pipeline/dataset.py
+      - quad/pipeline/io.py
+      - quad/pipeline/lock.py
+      - quad/pipeline/rollout_jobs.py
+      - quad/pipeline/shards.py
+      - quad/recording/mcap_log.py
+      - quad/recording/schema.py
+      - quad/robot/model.py
+      - quad/sampling.py
+      - quad/sim/disturbance.py
+      - quad/sim/observe_kernel.py
+      - quad/sim/profile.py
+      - quad/sim/rollout.py
+      - quad/sources.py
     params:
       - grid.step_mps
       - grid.vx_range_mps
@@ -245,6 +356,43 @@ stages:
       - quad/pipeline/stage.py
       - data/grid.parquet
       - data/ensemble
+      - quad/__init__.py
+      - quad/control/compiled.py
+      - quad/control/conditioning.py
+      - quad/control/gains.py
+      - quad/control/gait.py
+      - quad/control/kernels.py
+      - quad/control/layout.py
+      - quad/control/locomotion.py
+      - quad/control/mpc.py
+      - quad/control/pyramid.py
+      - quad/control/qp.py
+      - quad/control/small_linalg.py
+      - quad/control/srbd.py
+      - quad/control/stance.py
+      - quad/control/swing.py
+      - quad/control/tick_kernel.py
+      - quad/control/types.py
+      - quad/control/wbic.py
+      - quad/control/wbic_kernel.py
+      - quad/control/wbic_qp.py
+      - quad/control/wbic_stack.py
+      - quad/float_paths.py
+      - quad/metrics.py
+      - quad/parallel.py
+      - quad/pipeline/dataset.py
+      - quad/pipeline/lock.py
+      - quad/pipeline/rollout_jobs.py
+      - quad/pipeline/shards.py
+      - quad/recording/mcap_log.py
+      - quad/recording/schema.py
+      - quad/robot/model.py
+      - quad/sampling.py
+      - quad/sim/disturbance.py
+      - quad/sim/observe_kernel.py
+      - quad/sim/profile.py
+      - quad/sim/rollout.py
+      - quad/sources.py
     params:
       - optimise.objective
       - optimise.initial_q_set
@@ -286,6 +434,14 @@ stages:
       - quad/pipeline/collect.py
       - quad/pipeline/stage.py
       - data/grid.parquet
+      - quad/float_paths.py
+      - quad/pipeline/ensemble.py
+      - quad/pipeline/model_file.py
+      - quad/pipeline/optimise.py
+      - quad/pipeline/q_table.py
+      - quad/pipeline/stats.py
+      - quad/pipeline/surrogate.py
+      - quad/sampling.py
     params:
       - robot
       - sim
@@ -370,6 +526,13 @@ stages:
       - data/ensemble
       - quad/pipeline/ensemble.py
       - data/optimised_q.parquet
+      - quad/float_paths.py
+      - quad/pipeline/model_file.py
+      - quad/pipeline/q_table.py
+      - quad/pipeline/stats.py
+      - quad/pipeline/tuners.py
+      - quad/pipeline/validate.py
+      - quad/sampling.py
     params:
       - robot
       - sim
@@ -472,6 +635,12 @@ stages:
       - data/baselines/curves.parquet
       - data/refined_q.parquet
       - data/refined/curves.parquet
+      - quad/float_paths.py
+      - quad/pipeline/rollout_jobs.py
+      - quad/pipeline/shards.py
+      - quad/pipeline/tuners.py
+      - quad/sampling.py
+      - quad/sources.py
     params:
       - robot
       - sim
@@ -545,6 +714,13 @@ stages:
       - data/baselines/tuned_q.parquet
       - quad/pipeline/schedules.py
       - quad/pipeline/q_table.py
+      - quad/float_paths.py
+      - quad/pipeline/ensemble.py
+      - quad/pipeline/model_file.py
+      - quad/pipeline/rollout_jobs.py
+      - quad/pipeline/shards.py
+      - quad/sampling.py
+      - quad/sources.py
     params:
       - robot
       - sim
@@ -616,6 +792,13 @@ stages:
       - data/baselines/tuned_q.parquet
       - quad/pipeline/schedules.py
       - quad/pipeline/q_table.py
+      - quad/float_paths.py
+      - quad/pipeline/ensemble.py
+      - quad/pipeline/model_file.py
+      - quad/pipeline/rollout_jobs.py
+      - quad/pipeline/shards.py
+      - quad/sampling.py
+      - quad/sources.py
     params:
       - robot
       - sim

@@ -21,6 +21,7 @@ import pytest
 import yaml
 
 from quad.config.tree import Params
+from quad.sources import PARAMS_STAMP
 
 REPO = Path(__file__).resolve().parents[1]
 PIPELINE = yaml.safe_load((REPO / "dvc.yaml").read_text())["stages"]
@@ -30,7 +31,7 @@ COLLECTION_LOG_PARAMS = {"recording.collection_every_ticks", "recording.foxglove
 SIMULATING = ("controller_report", "collect", "baselines", "refine", "validate", "profiles", "robustness")
 """The stages that run closed-loop rollouts (quad.sim.rollout)."""
 CONFIG_VALIDATION = {REPO / "quad" / "config" / name for name in ("__init__.py", "study.py", "tree.py")}
-STAMP = "data/params_checked.txt"
+STAMP = PARAMS_STAMP
 
 
 def module_file(name: str) -> Path | None:

@@ -19,10 +19,12 @@ MOMENTS = ("start", "simulation", "end")
 RUNS = 6
 """Interrupted runs (each followed by a rerun), the moments and signals taken in turn."""
 SHARDS = 6
+FIELDS = {"shard_size": 2, "duration_s": 1.0}
+"""12 rollouts of 1 s in 6 shards: a simulation of a second or two, long enough to be hit."""
 
 
 def _stage(tmp: Path) -> subprocess.Popen:
-    """The collect stage script on tmp/params.yaml (6 shards of 2 rollouts), in its own session."""
+    """The collect stage script on tmp/params.yaml, in its own session."""
     env = {**os.environ, "DVC_NO_ANALYTICS": "1"}
     return subprocess.Popen([sys.executable, str(REPO / "stages/collect.py"), str(tmp / "params.yaml"),
                              str(tmp / "rollouts"), str(tmp / "work"), str(tmp / "collect.json"),
@@ -64,7 +66,7 @@ def _reach(moment: str, tmp: Path, proc: subprocess.Popen, rng: random.Random) -
         time.sleep(rng.uniform(0.0, 0.8))
     elif moment == "simulation":
         reached = _wait_until(lambda: _shards(tmp) >= 1, proc)
-        time.sleep(rng.uniform(0.0, 0.3))
+        time.sleep(rng.uniform(0.0, 0.1))
         return reached
     else:
         reached = _wait_until(lambda: _shards(tmp) >= SHARDS, proc)
@@ -81,7 +83,7 @@ def _index(tmp: Path) -> bytes:
 def reference(tmp_path_factory) -> bytes:
     """The index bytes of an uninterrupted run."""
     tmp = tmp_path_factory.mktemp("reference")
-    write_tiny(tmp / "params.yaml", shard_size=2)
+    write_tiny(tmp / "params.yaml", **FIELDS)
     proc = _stage(tmp)
     _, err = proc.communicate(timeout=300)
     assert proc.returncode == 0, err
@@ -92,13 +94,14 @@ def _check_interrupted(proc: subprocess.Popen, sig: signal.Signals, err: str, tm
     """rc 130/143, one interrupted line, no traceback, no lock or partial file left. False: the run
     had finished when the signal came (possible at the end only)."""
     done = proc.returncode == 0 and "collect: done" in err and "interrupted" not in err
-    assert not done or moment == "end", err
+    what = f"{moment} {sig.name}: rc {proc.returncode}\n{err}"
+    assert not done or moment == "end", what
     if not done:
-        assert proc.returncode == STATUS[sig], err
+        assert proc.returncode == STATUS[sig], what
         lines = [ln for ln in err.splitlines() if "interrupted" in ln]
         expected = "collect: interrupted (SIGTERM)" if sig == signal.SIGTERM else "collect: interrupted"
-        assert lines == [expected], err
-    assert "Traceback" not in err and "Exception ignored" not in err, err
+        assert lines == [expected], what
+    assert "Traceback" not in err and "Exception ignored" not in err, what
     left = [*tmp.rglob("*.lock"), *tmp.glob("work/**/*.partial"), *tmp.glob("rollouts/*.partial")]
     assert not left, left          # (collect's out-dir swap, rollouts.<pid>.partial beside it, is not checked)
     return not done
@@ -111,7 +114,7 @@ def test_signals_at_random_moments(tmp_path, reference):
     for k, (moment, sig) in enumerate(cases):
         tmp = tmp_path / f"run{k}"
         tmp.mkdir()
-        write_tiny(tmp / "params.yaml", shard_size=2)
+        write_tiny(tmp / "params.yaml", **FIELDS)
         proc = _stage(tmp)
         if _reach(moment, tmp, proc, rng):
             if sig == signal.SIGINT or k % 4 == 1:      # Ctrl-C: the whole group; SIGTERM: alternately

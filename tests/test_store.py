@@ -23,7 +23,7 @@ from quad.pipeline.dataset import build_dataset
 from quad.pipeline.lock import DirectoryLock, DirectoryLockedError, lock_path
 from quad.pipeline.rollout_jobs import INDEX_SCHEMA, RolloutJob, RolloutMeta
 from quad.pipeline.shards import CollectionError, simulate_jobs
-from quad.sources import COLLECT_DEPS, COLLECT_DRIVER_SOURCES, PACKAGE, ROLLOUT_SOURCES
+from quad.sources import COLLECT_DEPS, COLLECT_DRIVER_SOURCES, PACKAGE, PARAMS_STAMP, ROLLOUT_SOURCES
 
 QUIET = {"log": lambda line: None}
 
@@ -41,7 +41,7 @@ def _files(directory: Path) -> dict[str, bytes]:
 
 def test_collect_sources_agree_with_dvc_yaml_and_the_imports():
     stage = yaml.safe_load((REPO / "dvc.yaml").read_text())["stages"]["collect"]
-    assert stage["deps"] == list(COLLECT_DEPS)
+    assert stage["deps"] == [PARAMS_STAMP, *COLLECT_DEPS]
     assert "persist" not in json.dumps(stage["outs"])
     for rel in (*ROLLOUT_SOURCES, *COLLECT_DRIVER_SOURCES):
         assert (PACKAGE / rel).exists(), rel

@@ -110,7 +110,11 @@ class DirectoryLock:
         return self
 
     def __exit__(self, *exc) -> None:
-        self.release()
+        try:
+            self.release()
+        except BaseException:                # a signal acted on just as release began: give it back anyway
+            self.release()                   # (a stage ignores further signals while it cleans up)
+            raise
 
 
 def _read(fd: int) -> dict:

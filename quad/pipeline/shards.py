@@ -34,7 +34,8 @@ only shards with jobs not simulated yet are (re)simulated. What it does, in orde
    return the MCAP bytes, a worker that dies has its shard retried); the driver writes each as
    ``NAME.<pid>.partial``, records its hash, renames it. SIGINT/SIGTERM keep every finished
    shard (a line says how many; the caller reports the interruption itself, a stage script in
-   quad.pipeline.stage); calling again finishes the rest;
+   quad.pipeline.stage); storing a shard and writing the index are not cut in two by a stage's
+   signal (quad.pipeline.stage.deferred_interrupts); calling again finishes the rest;
 6. writes ``index.parquet`` (one row per asked job, sorted by id) and returns it.
 
 Wall times and hosts are returned (``timing``), never written into the shards or the index.
@@ -70,6 +71,7 @@ from quad.pipeline.rollout_jobs import (
     rollout_fingerprint,
     simulate_shard,
 )
+from quad.pipeline.stage import deferred_interrupts
 from quad.recording.mcap_log import RecordingError, list_rollouts
 from quad.sim.rollout import rollout
 
@@ -133,7 +135,8 @@ def simulate_jobs(params: Params, jobs: Sequence[RolloutJob], out_dir: str | Pat
         start = time.perf_counter()
 
         def on_done(i: int, out: ShardOutput) -> None:
-            _store(out_dir, out, manifest, shard_size)
+            with deferred_interrupts():         # a shard is stored whole or not at all
+                _store(out_dir, out, manifest, shard_size)
             timing.append({"shard": out.name, "rollouts": len(out.statuses), "wall_s": out.wall_s, "host": out.host})
             done = sum(t["rollouts"] for t in timing)
             rate = done / max(time.perf_counter() - start, 1e-9)
@@ -150,7 +153,8 @@ def simulate_jobs(params: Params, jobs: Sequence[RolloutJob], out_dir: str | Pat
                 f"{out_dir}. Run the same command again to simulate only the missing ones.")
             raise
         index = _index(out_dir, groups)
-        write_parquet_atomic(index, out_dir / INDEX_NAME)
+        with deferred_interrupts():
+            write_parquet_atomic(index, out_dir / INDEX_NAME)
     summary = _summary(index, len(kept), len(todo), len(corrupt), len(resized), stats)
     return SimulatedJobs(index, summary, timing)
 

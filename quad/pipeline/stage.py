@@ -73,7 +73,10 @@ class Interrupts:
       inside :func:`deferred_interrupts` (a lock being taken or released) it waits for the end of
       that block.
     - ``cleaning`` (that KeyboardInterrupt unwinds): further signals are ignored, so the clean-up
-      itself is never cut short and the interrupted line is printed once.
+      itself is never cut short and the interrupted line is printed once. A signal that finds a
+      KeyboardInterrupt unwinding already (polars raises one of its own on SIGINT, before this
+      handler has run) starts this phase without raising a second one, which would cut a
+      ``__exit__`` (a lock's release) short.
     - ``finished`` (main returned, up to the end of the process): there is nothing left to clean
       up, so a signal prints the interrupted line and ends the process at once.
 
@@ -116,6 +119,7 @@ class Interrupts:
                 os._exit(EXIT_STATUS[signal.SIGTERM])
             return
         if self.phase == "cleaning":
+            self.signum = self.signum or signum
             return
         self.signum = signum
         if self.phase == "finished":
@@ -124,6 +128,8 @@ class Interrupts:
             self.pending = True
             return
         self.phase = "cleaning"
+        if isinstance(sys.exc_info()[1], KeyboardInterrupt):
+            return                  # unwinding already: a library raised one itself (polars does, on SIGINT)
         raise KeyboardInterrupt(signal.Signals(signum).name)
 
     def end_deferral(self) -> None:
