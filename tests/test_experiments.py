@@ -23,7 +23,7 @@ from tiny_config import copy_tiny_repo, run_dvc
 
 @pytest.fixture()
 def repo(tmp_path) -> Path:
-    """A tiny copy with the collect and dataset stages only (the stages under test: exp apply checks
+    """A tiny copy with the collect and dataset stages only (and check_params; the stages under test: exp apply checks
     out every stage's outputs)."""
     return copy_tiny_repo(tmp_path, stages=("collect", "dataset"))
 
@@ -48,14 +48,14 @@ def _work_shards(repo: Path) -> dict[str, int]:
 def test_exp_run_b_then_apply_a_restores_without_simulating(repo: Path):
     apex = yaml.safe_load((repo / "params.yaml").read_text())["swing"]["apex_height_m"]
     first = _dvc(repo, "exp", "run", "-n", "exp-a")
-    assert _ran(first.stdout) == ["collect", "dataset"]
+    assert _ran(first.stdout) == ["check_params", "collect", "dataset"]
     a = _outputs(repo)
     lock_a = yaml.safe_load((repo / "dvc.lock").read_text())["stages"]["collect"]["outs"]
     assert "Data and pipelines are up to date" in _dvc(repo, "status").stdout
     assert len(_work_shards(repo)) == 1
 
     second = _dvc(repo, "exp", "run", "-n", "exp-b", "-S", f"swing.apex_height_m={apex * 1.25}")
-    assert _ran(second.stdout) == ["collect", "dataset"]
+    assert _ran(second.stdout) == ["check_params", "collect", "dataset"]   # the check: any params change
     b = _outputs(repo)
     assert b[0] != a[0] and b[1] != a[1]                      # another controller: other rollouts
     shards = _work_shards(repo)

@@ -111,3 +111,29 @@ def test_sigterm_while_connecting_exits_143(tmp_path):
     text = err.read_text()
     assert "Traceback" not in text and text.count("interrupted") == 1, text
     _no_locks(tmp_path)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_a_signal_ends_a_running_ray_collection_and_a_rerun_resumes(tmp_path, sig):
+    """A local Ray simulating: the signal ends it within seconds (143 or 130, one interrupted line),
+    finished shards are kept, no lock is left, and the same command finishes the rest."""
+    write_tiny(tmp_path / "params.yaml", shard_size=2, duration_s=1.0, executor="ray")
+    env = {**os.environ, "RAY_USAGE_STATS_ENABLED": "0", "RAY_ADDRESS": ""}
+    cmd = [sys.executable, str(REPO / "stages/collect.py"), str(tmp_path / "params.yaml"),
+           str(tmp_path / "rollouts"), str(tmp_path / "work"), str(tmp_path / "collect.json"),
+           str(tmp_path / "collect_run.json")]
+    err = tmp_path / "stderr.txt"
+    with open(err, "w") as f:
+        proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=f, start_new_session=True)
+    _wait_for_line(err, "1/6 shards", proc, timeout_s=120.0)
+    sent = time.monotonic()
+    (os.killpg if sig == signal.SIGINT else os.kill)(proc.pid, sig)     # Ctrl-C reaches the whole group
+    rc = _wait(proc, 30.0)
+    assert rc == (130 if sig == signal.SIGINT else 143), err.read_text()
+    assert time.monotonic() - sent < 10.0
+    text = err.read_text()
+    assert "Traceback" not in text and text.count("interrupted") == 1, text
+    _no_locks(tmp_path)
+    rerun = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+    assert rerun.returncode == 0, rerun.stderr
+    assert "shards: 0 kept" not in rerun.stderr and "12 rollouts, 12 ok" in rerun.stderr, rerun.stderr

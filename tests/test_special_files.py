@@ -411,3 +411,25 @@ def test_read_parquet_input_reads_what_read_parquet_reads(tmp_path):
     (tmp_path / "bad.parquet").write_bytes(b"not parquet")
     with pytest.raises(InputFileError, match=r"bad\.parquet: not a readable dataset \(parquet"):
         read_parquet_input(tmp_path / "bad.parquet", what="dataset", max_bytes=1 << 20)
+
+
+@pytest.mark.parametrize("kind", ["regular file", "character device", "symlink to a directory", "dangling symlink"])
+def test_collect_refuses_an_output_path_that_is_not_a_folder_before_simulating(tmp_path, kind):
+    """collect replaces its output folder whole: anything at the path that is not a real folder is
+    refused in one line, and left as it was."""
+    from quad.pipeline.collect import check_output_folder
+    from quad.pipeline.shards import CollectionError
+
+    out = tmp_path / "rollouts"
+    if kind == "regular file":
+        out.write_text("mine\n")
+    elif kind == "character device":
+        out = Path("/dev/null")
+    elif kind == "symlink to a directory":
+        (tmp_path / "real").mkdir()
+        out.symlink_to(tmp_path / "real")
+    else:
+        out.symlink_to(tmp_path / "nowhere")
+    with pytest.raises(CollectionError, match=rf"{out}: an? {kind}, not a folder"):
+        check_output_folder(out)
+    assert os.path.lexists(out) and (kind != "regular file" or out.read_text() == "mine\n")

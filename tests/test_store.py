@@ -90,6 +90,23 @@ def test_two_collections_give_byte_identical_shards_and_index(tmp_path, tiny):
     assert "wall_s" not in index.columns and dict(index.schema) == INDEX_SCHEMA
 
 
+def test_a_fifo_in_place_of_a_kept_shard_is_moved_aside_not_read(tmp_path, tiny):
+    """A FIFO with a recorded hash is never opened for reading (that would block): it is a corrupt
+    shard, moved aside and simulated again, and the output is the same bytes."""
+    params, _, files = tiny
+    out = tmp_path / "rollouts"
+    out.mkdir()
+    for name, data in files.items():
+        (out / name).write_bytes(data)
+    (out / shard_name(1)).unlink()
+    os.mkfifo(out / shard_name(1))
+    lines = []
+    _, run = collect(params, out, log=lines.append)
+    assert (run.shards_kept, run.shards_simulated, run.shards_corrupt) == (1, 1, 1)
+    assert any("shard-00001.mcap" in line and "FIFO" in line for line in lines), lines
+    assert (out / shard_name(1)).read_bytes() == files[shard_name(1)]
+    assert (out / "index.parquet").read_bytes() == files["index.parquet"]
+
 def test_corrupt_kept_shard_is_resimulated_and_foreign_partials_survive(tmp_path, tiny):
     params, _, files = tiny
     out = tmp_path / "rollouts"

@@ -53,7 +53,8 @@ def copy_tiny_repo(dst: Path, *, stages: tuple[str, ...] | None = None) -> Path:
     write_tiny(dst / "params.yaml")
     if stages is not None:
         pipeline = yaml.safe_load((REPO / "dvc.yaml").read_text())
-        pipeline = {"stages": {name: pipeline["stages"][name] for name in stages}}
+        names = stages if "check_params" in stages else ("check_params", *stages)   # every stage's first dep
+        pipeline = {"stages": {name: pipeline["stages"][name] for name in names}}
         (dst / "dvc.yaml").write_text(yaml.safe_dump(pipeline, sort_keys=False))
     for cmd in (["git", "init", "-q"], ["git", "add", "-A"],
                 ["git", "-c", "user.email=t@t", "-c", "user.name=t", "commit", "-qm", "tiny"]):

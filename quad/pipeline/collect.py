@@ -52,7 +52,7 @@ from pathlib import Path
 from quad.config import Params
 from quad.config.tree import check_stand_command
 from quad.parallel import ExecutorSpec
-from quad.pipeline.io import write_text_atomic
+from quad.pipeline.io import DATA_MAX_BYTES, open_input_file, special_kind, write_text_atomic
 from quad.pipeline.lock import DirectoryLock
 from quad.pipeline.rollout_jobs import INDEX_SCHEMA, Q_COLUMNS, RolloutJob, derive_seed, rollout_fingerprint
 from quad.pipeline.shards import INDEX_NAME, MANIFEST_NAME, SHARD_RE, CollectionError, shard_name, simulate_jobs
@@ -183,8 +183,9 @@ def collect(params: Params, out_dir: str | Path, *, work_root: str | Path | None
 
 
 def file_digest(path: Path) -> dict:
-    """``{"sha256": hex digest, "size": bytes}`` of a file, read once in blocks."""
-    with open(path, "rb") as f:
+    """``{"sha256": hex digest, "size": bytes}`` of a file collect wrote, read once in blocks (a FIFO
+    or device put in its place is refused: InputFileError)."""
+    with open_input_file(path, what="file of a rollouts folder", max_bytes=DATA_MAX_BYTES) as f:
         digest = hashlib.file_digest(f, "sha256").hexdigest()
         return {"sha256": digest, "size": os.fstat(f.fileno()).st_size}
 
@@ -206,8 +207,12 @@ def check_output_folder(out_dir: Path) -> None:
 
     _assemble replaces out_dir whole, so anything else in it would be lost: the run stops instead,
     before it simulates anything, and again (the same check) just before it replaces the folder."""
-    if not out_dir.exists():
+    if not os.path.lexists(out_dir):
         return
+    if out_dir.is_symlink() or not out_dir.is_dir():
+        kind = special_kind(out_dir) or ("a dangling symlink" if out_dir.is_symlink() else "a regular file")
+        raise CollectionError(f"{out_dir}: {kind}, not a folder; collect writes a folder of shards there "
+                              "(nothing was changed)")
     for path in sorted(out_dir.iterdir()):
         if not (SHARD_RE.match(path.name) or path.name in OUTPUT_FILES):
             raise CollectionError(f"{path}: not an output of collect; move it away (nothing was changed)")

@@ -60,7 +60,14 @@ import polars as pl
 
 from quad.config import Params
 from quad.parallel import ExecutorSpec, RunStats, run_tasks
-from quad.pipeline.io import write_bytes_atomic, write_parquet_atomic
+from quad.pipeline.io import (
+    DATA_MAX_BYTES,
+    InputFileError,
+    input_sha256,
+    read_input_bytes,
+    write_bytes_atomic,
+    write_parquet_atomic,
+)
 from quad.pipeline.lock import DirectoryLock
 from quad.pipeline.rollout_jobs import (
     RolloutJob,
@@ -77,6 +84,8 @@ from quad.sim.rollout import rollout
 
 INDEX_NAME = "index.parquet"
 MANIFEST_NAME = "shards.json"
+MANIFEST_MAX_BYTES = 1 << 26
+"""The bound on shards.json (a hash per shard: a few hundred kB at paper scale)."""
 SHARD_RE = re.compile(r"^shard-(\d{5,})\.mcap$")
 OWN_PARTIAL_RE = re.compile(r"^(shard-\d{5,}\.mcap|index\.parquet|shards\.json)\.(\d+)\.partial$")
 
@@ -172,12 +181,14 @@ def _group(jobs: Sequence[RolloutJob], shard_size: int) -> dict[int, tuple[Rollo
 
 def _read_manifest(out_dir: Path, shard_size: int) -> dict:
     path = out_dir / MANIFEST_NAME
-    if not path.exists():
+    if not os.path.lexists(path):
         return {"shard_size": shard_size, "shards": {}}
     try:
-        manifest = json.loads(path.read_text())
+        manifest = json.loads(read_input_bytes(path, what="shard manifest", max_bytes=MANIFEST_MAX_BYTES))
         if not isinstance(manifest.get("shards"), dict):
             raise TypeError("no shards")
+    except InputFileError as exc:
+        raise CollectionError(f"{exc}; move it away") from None
     except (ValueError, TypeError, AttributeError):
         raise CollectionError(f"{path}: not a shard manifest of this project; move it away") from None
     if manifest.get("shard_size") != shard_size:
@@ -213,8 +224,12 @@ def _accept(out_dir: Path, groups: dict[int, tuple[RolloutJob, ...]], fp: str, m
         problem = None
         if entry is None:
             problem = "no hash recorded for it (not written by a finished run)"
-        elif hashlib.sha256(path.read_bytes()).hexdigest() != entry["sha256"]:
-            problem = "content differs from the hash recorded when it was written"
+        else:
+            try:
+                if input_sha256(path, what="shard", max_bytes=DATA_MAX_BYTES) != entry["sha256"]:
+                    problem = "content differs from the hash recorded when it was written"
+            except InputFileError as exc:
+                problem = exc.reason
         if problem is None:
             try:
                 metas = {rid: RolloutMeta.from_record(m) for rid, m in list_rollouts(path).items()}
