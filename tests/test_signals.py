@@ -129,3 +129,40 @@ def test_signals_at_random_moments(tmp_path, reference):
         assert _index(tmp) == reference, f"{moment} {sig.name}"
     assert interrupted >= RUNS - RUNS // len(MOMENTS), "the end came too late in every try"
     print(f"{interrupted}/{RUNS} runs interrupted")
+
+
+def _holds_or_handles_sigterm(pid: int) -> bool:
+    """Whether the process blocks SIGTERM (quad.cli_entry, while modules load) or handles it."""
+    try:
+        status = Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        return False
+    fields = {ln.split(":")[0]: ln.split()[1] for ln in status.splitlines() if ln.startswith(("SigBlk:", "SigCgt:"))}
+    return any(int(v, 16) >> (signal.SIGTERM - 1) & 1 for v in fields.values())
+
+
+CLI_RUNS = 12
+
+
+def test_quad_sim_signals_at_random_moments(tmp_path):
+    """`quad sim --mcap` (the console script) interrupted anywhere from start-up to the log's write: 130
+    or 143, one interrupted line, no traceback or ignored exception, and no log or partial file left.
+    (The quad package's own import, some 0.1 s before quad.cli_entry's first line, is Python's.)"""
+    quad = Path(sys.executable).parent / "quad"
+    rng = random.Random(7)
+    for k in range(CLI_RUNS):
+        sig = (signal.SIGINT, signal.SIGTERM)[k % 2]
+        log = tmp_path / f"run{k}.mcap"
+        proc = subprocess.Popen([str(quad), "sim", "--vx", "0.3", "--vy", "0", "--duration", "60", "--mcap", str(log)],
+                                cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        pid = proc.pid
+        assert _wait_until(lambda: _holds_or_handles_sigterm(pid), proc, timeout_s=30.0)   # noqa: B023
+        time.sleep(rng.uniform(0.0, 1.5))
+        proc.send_signal(sig)
+        err = proc.communicate(timeout=60)[1]
+        what = f"run {k} {sig.name}: rc {proc.returncode}\n{err}"
+        assert proc.returncode == STATUS[sig], what
+        lines = [ln for ln in err.splitlines() if "interrupted" in ln]
+        assert lines == ["quad sim: interrupted" + (" (SIGTERM)" if sig == signal.SIGTERM else "")], what
+        assert "Traceback" not in err and "Exception ignored" not in err, what
+        assert not list(tmp_path.glob(f"run{k}.mcap*")), what
