@@ -21,8 +21,6 @@ import math
 import signal
 import sys
 import tempfile
-import threading
-import time
 from pathlib import Path
 
 import numpy as np
@@ -369,78 +367,29 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
-class _CliInterrupts:
-    """SIGINT/SIGTERM of ``quad sim`` and ``quad view``: the first raises KeyboardInterrupt in the main
-    thread, so the ``with`` blocks remove their partial outputs; ``main`` then prints one line and ends
-    the process with 130 or 143 (quad.pipeline.stage.leave).
-
-    Python swallows an exception raised where it cannot propagate (a ``__del__``, which numba's
-    compiler runs often: "Exception ignored in ..."), and the run would go on to its end. So until
-    ``main`` has caught the interrupt (phase ``raised``), a timer thread sends the signal again every
-    RESEND_S, and the handler raises again unless a KeyboardInterrupt is unwinding already (then a
-    second one would cut a clean-up short). Once caught (``cleaning``), further signals are ignored.
-    """
-
-    RESEND_S = 0.2
-
-    def __init__(self, name: str):
-        self.name, self.phase, self.signum = name, "running", None
-        self._previous: dict[int, object] = {}
-
-    def install(self) -> None:
-        for signum in (signal.SIGINT, signal.SIGTERM):
-            self._previous[signum] = signal.signal(signum, self._handle)
-
-    def restore(self) -> None:
-        for signum, handler in self._previous.items():
-            signal.signal(signum, handler)
-        self._previous.clear()
-
-    def _handle(self, signum: int, frame) -> None:
-        if self.phase == "cleaning":
-            return
-        if self.phase == "raised":
-            if isinstance(sys.exc_info()[1], KeyboardInterrupt):
-                return                              # unwinding already: let the clean-up finish
-            raise KeyboardInterrupt(signal.Signals(self.signum).name)   # the first one was swallowed
-        self.phase, self.signum = "raised", signum
-        threading.Thread(target=self._resend, args=(threading.main_thread().ident,), daemon=True).start()
-        raise KeyboardInterrupt(signal.Signals(signum).name)
-
-    def _resend(self, main_ident: int) -> None:
-        while True:
-            time.sleep(self.RESEND_S)
-            if self.phase != "raised":
-                return
-            signal.pthread_kill(main_ident, self.signum)
-
-    def leave(self) -> None:
-        """Print the interrupted line and end the process (130 or 143)."""
-        from quad.pipeline.stage import EXIT_STATUS, leave
-
-        self.phase = "cleaning"
-        signum = self.signum or signal.SIGINT
-        leave(EXIT_STATUS[signum], f"{self.name}: interrupted{' (SIGTERM)' if signum == signal.SIGTERM else ''}")
-
-
 def main(argv: list[str] | None = None, *, signal_mask: set | None = None) -> int:
     """Run one command; the exit status. SIGINT and SIGTERM end it as they end a stage: exit 130 or
-    143, one ``quad sim: interrupted`` line, no traceback, no partial output left (:class:`_CliInterrupts`).
-    signal_mask: the mask to restore once the handlers are in place (quad.cli_entry holds the signals
-    while the modules load)."""
+    143, one ``quad sim: interrupted`` line, no traceback, no partial output left (the ``with`` blocks
+    remove them first; quad.pipeline.stage.Interrupts). signal_mask: the mask to restore once the
+    handlers are in place (quad.cli_entry holds the signals while the modules load)."""
+    from quad.pipeline.stage import Interrupts
+
     given = sys.argv[1:] if argv is None else list(argv)
-    interrupts = _CliInterrupts(f"quad {given[0]}" if given and given[0] in ("sim", "view") else "quad")
+    interrupts = Interrupts(f"quad {given[0]}" if given and given[0] in ("sim", "view") else "quad")
     interrupts.install()
     try:
         if signal_mask is not None:
             signal.pthread_sigmask(signal.SIG_SETMASK, signal_mask)   # a signal held meanwhile lands here
         args = build_parser().parse_args(given)
-        return args.func(args)
+        status = args.func(args)
+        if interrupts.phase == "cleaning":      # a signal came, and its interrupt was lost on the way
+            interrupts.interrupted()
+        return status
     except BaseException as exc:
         # the signal's KeyboardInterrupt, or what became of it (an extension module being imported
         # turns it into an ImportError)
-        if isinstance(exc, KeyboardInterrupt) or interrupts.phase != "running":
-            interrupts.leave()
+        if isinstance(exc, KeyboardInterrupt) or interrupts.phase == "cleaning":
+            interrupts.interrupted()
         if isinstance(exc, ConfigError):
             print(f"quad {args.command}: error: {exc}", file=sys.stderr)
             return 2
@@ -449,8 +398,7 @@ def main(argv: list[str] | None = None, *, signal_mask: set | None = None) -> in
             return 2
         raise
     finally:
-        if interrupts.phase == "running":
-            interrupts.restore()
+        interrupts.restore()
 
 
 if __name__ == "__main__":

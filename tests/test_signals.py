@@ -166,3 +166,36 @@ def test_quad_sim_signals_at_random_moments(tmp_path):
         assert lines == ["quad sim: interrupted" + (" (SIGTERM)" if sig == signal.SIGTERM else "")], what
         assert "Traceback" not in err and "Exception ignored" not in err, what
         assert not list(tmp_path.glob(f"run{k}.mcap*")), what
+
+
+SWALLOWING_STAGE = """
+import os, signal, sys, time
+from quad.pipeline.stage import run_stage
+
+class Slow:
+    def __del__(self):                      # the signal lands here: Python swallows what it raises
+        os.kill(os.getpid(), signal.SIG)
+        time.sleep(0.2)
+
+def main():
+    for _ in range(50):                     # 10 s if the interrupt were lost
+        Slow()
+        time.sleep(0.2)
+    print("ran to the end", file=sys.stderr)
+
+sys.exit(run_stage("demo", main, "python demo.py"))
+"""
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_an_interrupt_swallowed_in_a_destructor_still_ends_the_stage(sig):
+    """A KeyboardInterrupt raised inside __del__ is lost ("Exception ignored in ..."); the stage's
+    unraisable hook sends the signal again, so the stage still ends at once with 130/143 and one line."""
+    code = SWALLOWING_STAGE.replace("signal.SIG)", f"signal.{sig.name})")
+    start = time.monotonic()
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, cwd=REPO)
+    assert done.returncode == STATUS[sig], done.stderr
+    assert time.monotonic() - start < 8.0
+    assert "ran to the end" not in done.stderr and "Exception ignored" not in done.stderr, done.stderr
+    assert [ln for ln in done.stderr.splitlines() if "interrupted" in ln] == [
+        "demo: interrupted" + (" (SIGTERM)" if sig == signal.SIGTERM else "")], done.stderr

@@ -42,6 +42,8 @@ _MODULE_ERRORS = (("quad.pipeline.collect", "CollectionError"), ("quad.recording
 """The error types of modules a stage may have imported (looked up only if imported: an error of a
 module never imported cannot have been raised, and the stage script starts faster)."""
 MAX_MESSAGE_CHARS = 400
+RESEND_DELAY_S = 0.05
+"""A swallowed interrupt's signal is sent again this long after (Interrupts._unraisable)."""
 EXIT_STATUS = {signal.SIGINT: 130, signal.SIGTERM: 143}
 """128 + the signal number, as a shell reports a process the signal ended."""
 
@@ -80,6 +82,12 @@ class Interrupts:
     - ``finished`` (main returned, up to the end of the process): there is nothing left to clean
       up, so a signal prints the interrupted line and ends the process at once.
 
+    Python swallows an exception raised where it cannot propagate (a ``__del__``, a weakref or C
+    callback: "Exception ignored in ...", which numba's compiler gives often): the run would go on
+    to its end with further signals ignored. Such a KeyboardInterrupt of ours reaches
+    ``sys.unraisablehook``; the hook installed here sends the signal again, and the handler raises
+    it once more (``resend``), where it propagates.
+
     An interrupted stage ends with :func:`leave`: stdio flushed, then ``os._exit(status)``. The
     interpreter's own shutdown (``threading._shutdown`` joining the process pool's manager thread,
     whose wake-up pipe a killed pool has closed already: the ``Bad file descriptor`` traceback)
@@ -95,16 +103,42 @@ class Interrupts:
         self.signum: int | None = None
         self.deferred = 0
         self.pending = False
+        self.resend = False
         self._previous: dict[int, object] = {}
+        self._previous_hook = None
 
     def install(self) -> None:
         for signum in EXIT_STATUS:
             self._previous[signum] = signal.signal(signum, self._handle)
+        self._previous_hook, sys.unraisablehook = sys.unraisablehook, self._unraisable
 
     def restore(self) -> None:
         for signum, handler in self._previous.items():
             signal.signal(signum, handler)
         self._previous.clear()
+        if self._previous_hook is not None:
+            sys.unraisablehook, self._previous_hook = self._previous_hook, None
+
+    def _unraisable(self, unraisable) -> None:
+        """sys.unraisablehook: our KeyboardInterrupt swallowed (see the class docstring): send the signal
+        again, quietly; anything else goes to the previous hook."""
+        ours = (isinstance(unraisable.exc_value, KeyboardInterrupt) and self.phase == "cleaning"
+                and os.getpid() == self.pid)
+        if not ours:
+            (self._previous_hook or sys.__unraisablehook__)(unraisable)
+            return
+        self.resend = True
+        # sent from another thread a moment later: sent here, the handler would run (and raise) in this hook
+        timer = threading.Timer(RESEND_DELAY_S, os.kill, (self.pid, self.signum or signal.SIGINT))
+        timer.daemon = True
+        timer.start()
+
+    def interrupted(self) -> None:
+        """End the interrupted process: the interrupted line, then :func:`leave` (does not return)."""
+        self.phase = "cleaning"
+        if self.signum is None:                 # raised by some other handler (Python's default one)
+            self.signum = signal.SIGINT
+        leave(self.status(), self.line())
 
     def status(self) -> int:
         return EXIT_STATUS.get(self.signum or signal.SIGINT, 130)
@@ -120,6 +154,9 @@ class Interrupts:
             return
         if self.phase == "cleaning":
             self.signum = self.signum or signum
+            if self.resend:                     # the KeyboardInterrupt raised before was swallowed
+                self.resend = False
+                raise KeyboardInterrupt(signal.Signals(self.signum).name)
             return
         self.signum = signum
         if self.phase == "finished":
@@ -233,17 +270,18 @@ def _run(name: str, main: Callable[..., object], usage: str, args: list[str], in
         try:
             status = main(*args)
         except Exception as exc:
+            if interrupts.phase == "cleaning":      # what became of the interrupt (an extension module
+                interrupts.interrupted()            # being imported turns it into an ImportError)
             if not isinstance(exc, user_errors()):
                 raise
             print(f"{name}: {one_line(exc)}", file=sys.stderr)
             interrupts.phase = "finished"
             return 2
+        if interrupts.phase == "cleaning":          # a signal came, and its interrupt was lost on the way
+            interrupts.interrupted()
         interrupts.phase = "finished"
     except KeyboardInterrupt:
-        interrupts.phase = "cleaning"
-        if interrupts.signum is None:                 # raised by some other handler (Python's default one)
-            interrupts.signum = signal.SIGINT
-        leave(interrupts.status(), interrupts.line())
+        interrupts.interrupted()
     return status if isinstance(status, int) else 0
 
 
