@@ -7,6 +7,7 @@ import functools
 import hashlib
 import importlib.util
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -247,3 +248,16 @@ def test_an_earlier_output_with_its_manifest_is_replaced(collected, tmp_path):
     _, run = collect(params, folder, work_root=root / "work", rollout_fn=recording, **QUIET)
     assert run.shards_simulated == 0 and not list((tmp_path / "calls").iterdir())
     assert {p.name: p.read_bytes() for p in folder.iterdir()} == {p.name: p.read_bytes() for p in out.iterdir()}
+
+
+@pytest.mark.parametrize("kind", ["FIFO", "regular file"])
+def test_dataset_names_a_rollouts_path_that_is_not_a_folder(tmp_path, kind):
+    from quad.pipeline.dataset import RolloutsFolderError, build_dataset
+
+    path = tmp_path / "rollouts"
+    if kind == "FIFO":
+        os.mkfifo(path)
+    else:
+        path.write_text("x\n")
+    with pytest.raises(RolloutsFolderError, match=rf"rollouts: an? {kind}, not a rollouts folder"):
+        build_dataset(None, path)

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -262,6 +263,9 @@ def build_dataset(params: Params, rollouts_dir: str | Path, *, workers: int = 0)
     size and sha256; then each shard, decoded once, against its rows of the index."""
     rollouts_dir = Path(rollouts_dir)
     index_path = rollouts_dir / INDEX_NAME
+    if os.path.lexists(rollouts_dir) and not rollouts_dir.is_dir():
+        kind = special_kind(rollouts_dir) or ("a dangling symlink" if rollouts_dir.is_symlink() else "a regular file")
+        raise RolloutsFolderError(f"{rollouts_dir}: {kind}, not a rollouts folder (the collect stage's output)")
     if not index_path.exists():
         raise FileNotFoundError(f"{index_path}: no rollout index (run the collect stage first)")
     index = read_parquet_input(index_path, what="rollout index", max_bytes=DATA_MAX_BYTES)
