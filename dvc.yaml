@@ -25,14 +25,14 @@ stages:
     deps:
       - params.yaml
       - stages/check_params.py
-      - quad/__init__.py
-      - quad/float_paths.py
-      - quad/sources.py
       - quad/config
+      - quad/__init__.py
       - quad/control/conditioning.py
       - quad/control/srbd.py
-      - quad/pipeline/io.py
-      - quad/pipeline/stage.py
+      - quad/float_paths.py
+      - quad/sources.py
+      - quad/stage.py
+      - quad/store/io.py
     outs:
       - data/params_checked.txt
 
@@ -41,21 +41,17 @@ stages:
     deps:
       - data/params_checked.txt
       - stages/controller_report.py
-      - quad/config/fields.py
-      - quad/config/controller.py
-      - quad/config/load.py
-      - quad/config/yaml_strict.py
-      - quad/config/tree.py
+      - quad/config
       - quad/control
       - quad/robot
       - quad/sim
-      - quad/metrics.py
-      - quad/pipeline/controller_report.py
-      - quad/pipeline/io.py
-      - quad/pipeline/stage.py
       - quad/__init__.py
       - quad/float_paths.py
+      - quad/metrics.py
       - quad/sources.py
+      - quad/stage.py
+      - quad/store/io.py
+      - quad/study/controller_report.py
     params:
       - robot
       - sim
@@ -63,18 +59,7 @@ stages:
       - gait
       - swing
       - stance
-      - mpc.horizon_steps
-      - mpc.step_s
-      - mpc.desired_height_m
-      - mpc.friction_coefficient
-      - mpc.force_z_min_N
-      - mpc.force_z_max_N
-      - mpc.r_weight
-      - mpc.position_error_clamp_m
-      - mpc.qp_solver
-      - mpc.daqp
-      - mpc.osqp
-      - mpc.q_sets
+      - mpc
       - controller_report.q_sets
       - controller_report.stance_kinds
       - controller_report.duration_s
@@ -90,7 +75,7 @@ stages:
 
   collect:
     # data/rollouts is assembled from the untracked work folder data/.collect-work/<key>/ (key: what a
-    # rollout is, quad.pipeline.collect.work_key), which keeps every simulated shard across experiments
+    # rollout is, quad.study.collect.work_key), which keeps every simulated shard across experiments
     # and interruptions; data/rollouts itself is an ordinary cached output (restored by dvc checkout).
     cmd: python stages/collect.py params.yaml data/rollouts data/.collect-work reports/collect.json reports/collect_run.json
     deps:  # = quad.sources.COLLECT_DEPS (tests/test_store.py)
@@ -105,17 +90,18 @@ stages:
       - quad/sim
       - quad/recording/mcap_log.py
       - quad/recording/schema.py
-      - quad/pipeline/rollout_jobs.py
+      - quad/store/rollout_jobs.py
+      - quad/columns.py
       - quad/float_paths.py
       - quad/__init__.py
       - quad/sources.py
       - quad/sampling.py
       - quad/parallel.py
-      - quad/pipeline/io.py
-      - quad/pipeline/lock.py
-      - quad/pipeline/shards.py
-      - quad/pipeline/collect.py
-      - quad/pipeline/stage.py
+      - quad/store/io.py
+      - quad/store/lock.py
+      - quad/store/shards.py
+      - quad/study/collect.py
+      - quad/stage.py
     params:
       - robot
       - sim
@@ -123,6 +109,7 @@ stages:
       - gait
       - swing
       - stance
+      # mpc but its named Q sets, which do not change a rollout (rollout_jobs.rollout_fingerprint)
       - mpc.horizon_steps
       - mpc.step_s
       - mpc.desired_height_m
@@ -157,47 +144,26 @@ stages:
       - data/params_checked.txt
       - stages/dataset.py
       - quad/config
+      - quad/control
+      - quad/robot
+      - quad/sim
+      - quad/__init__.py
+      - quad/columns.py
+      - quad/float_paths.py
       - quad/metrics.py
       - quad/parallel.py
       - quad/recording/mcap_log.py
       - quad/recording/schema.py
-      - quad/pipeline/dataset.py
-      - quad/pipeline/rollout_jobs.py
-      - quad/pipeline/shards.py
-      - quad/pipeline/stage.py
-      - data/rollouts
-      - quad/__init__.py
-      - quad/control/compiled.py
-      - quad/control/conditioning.py
-      - quad/control/gains.py
-      - quad/control/gait.py
-      - quad/control/kernels.py
-      - quad/control/layout.py
-      - quad/control/locomotion.py
-      - quad/control/mpc.py
-      - quad/control/pyramid.py
-      - quad/control/qp.py
-      - quad/control/small_linalg.py
-      - quad/control/srbd.py
-      - quad/control/stance.py
-      - quad/control/swing.py
-      - quad/control/tick_kernel.py
-      - quad/control/types.py
-      - quad/control/wbic.py
-      - quad/control/wbic_kernel.py
-      - quad/control/wbic_qp.py
-      - quad/control/wbic_stack.py
-      - quad/float_paths.py
-      - quad/pipeline/collect.py
-      - quad/pipeline/io.py
-      - quad/pipeline/lock.py
-      - quad/robot/model.py
       - quad/sampling.py
-      - quad/sim/disturbance.py
-      - quad/sim/observe_kernel.py
-      - quad/sim/profile.py
-      - quad/sim/rollout.py
       - quad/sources.py
+      - quad/stage.py
+      - quad/store/io.py
+      - quad/store/lock.py
+      - quad/store/rollout_jobs.py
+      - quad/store/shards.py
+      - quad/study/collect.py
+      - quad/study/dataset.py
+      - data/rollouts
     params:
       - dataset.seed
       - dataset.val_fraction
@@ -215,52 +181,21 @@ stages:
     deps:
       - data/params_checked.txt
       - stages/train.py
-      - quad/pipeline/lock.py
       - quad/config
-      - quad/pipeline/surrogate.py
-      - quad/pipeline/ensemble.py
-      - quad/pipeline/model_file.py
-      - quad/pipeline/io.py
-      - quad/pipeline/train.py
-      - quad/pipeline/stage.py
-      - data/dataset.parquet
       - quad/__init__.py
-      - quad/control/compiled.py
+      - quad/columns.py
       - quad/control/conditioning.py
-      - quad/control/gains.py
-      - quad/control/gait.py
-      - quad/control/kernels.py
-      - quad/control/layout.py
-      - quad/control/locomotion.py
-      - quad/control/mpc.py
-      - quad/control/pyramid.py
-      - quad/control/qp.py
-      - quad/control/small_linalg.py
       - quad/control/srbd.py
-      - quad/control/stance.py
-      - quad/control/swing.py
-      - quad/control/tick_kernel.py
-      - quad/control/types.py
-      - quad/control/wbic.py
-      - quad/control/wbic_kernel.py
-      - quad/control/wbic_qp.py
-      - quad/control/wbic_stack.py
       - quad/float_paths.py
-      - quad/metrics.py
-      - quad/parallel.py
-      - quad/pipeline/collect.py
-      - quad/pipeline/dataset.py
-      - quad/pipeline/rollout_jobs.py
-      - quad/pipeline/shards.py
-      - quad/recording/mcap_log.py
-      - quad/recording/schema.py
-      - quad/robot/model.py
-      - quad/sampling.py
-      - quad/sim/disturbance.py
-      - quad/sim/observe_kernel.py
-      - quad/sim/profile.py
-      - quad/sim/rollout.py
       - quad/sources.py
+      - quad/stage.py
+      - quad/store/io.py
+      - quad/store/lock.py
+      - quad/study/train.py
+      - quad/surrogate/ensemble.py
+      - quad/surrogate/model_file.py
+      - quad/surrogate/network.py
+      - data/dataset.parquet
     params:
       - train.hidden_layers
       - train.hidden_units
@@ -289,48 +224,16 @@ stages:
       - data/params_checked.txt
       - stages/grid.py
       - quad/config
-      - quad/pipeline/grid.py
-      - quad/pipeline/collect.py
-      - quad/pipeline/stage.py
-      - data/dataset.parquet
       - quad/__init__.py
-      - quad/control/compiled.py
+      - quad/columns.py
       - quad/control/conditioning.py
-      - quad/control/gains.py
-      - quad/control/gait.py
-      - quad/control/kernels.py
-      - quad/control/layout.py
-      - quad/control/locomotion.py
-      - quad/control/mpc.py
-      - quad/control/pyramid.py
-      - quad/control/qp.py
-      - quad/control/small_linalg.py
       - quad/control/srbd.py
-      - quad/control/stance.py
-      - quad/control/swing.py
-      - quad/control/tick_kernel.py
-      - quad/control/types.py
-      - quad/control/wbic.py
-      - quad/control/wbic_kernel.py
-      - quad/control/wbic_qp.py
-      - quad/control/wbic_stack.py
       - quad/float_paths.py
-      - quad/metrics.py
-      - quad/parallel.py
-      - quad/pipeline/dataset.py
-      - quad/pipeline/io.py
-      - quad/pipeline/lock.py
-      - quad/pipeline/rollout_jobs.py
-      - quad/pipeline/shards.py
-      - quad/recording/mcap_log.py
-      - quad/recording/schema.py
-      - quad/robot/model.py
-      - quad/sampling.py
-      - quad/sim/disturbance.py
-      - quad/sim/observe_kernel.py
-      - quad/sim/profile.py
-      - quad/sim/rollout.py
       - quad/sources.py
+      - quad/stage.py
+      - quad/store/io.py
+      - quad/study/grid.py
+      - data/dataset.parquet
     params:
       - grid.step_mps
       - grid.vx_range_mps
@@ -346,53 +249,21 @@ stages:
       - data/params_checked.txt
       - stages/optimise.py
       - quad/config
-      - quad/pipeline/optimise.py
-      - quad/pipeline/surrogate.py
-      - quad/pipeline/ensemble.py
-      - quad/pipeline/model_file.py
-      - quad/pipeline/q_table.py
-      - quad/pipeline/io.py
-      - quad/pipeline/collect.py
-      - quad/pipeline/stage.py
+      - quad/__init__.py
+      - quad/columns.py
+      - quad/control/conditioning.py
+      - quad/control/srbd.py
+      - quad/float_paths.py
+      - quad/sources.py
+      - quad/stage.py
+      - quad/store/io.py
+      - quad/store/q_table.py
+      - quad/study/optimise.py
+      - quad/surrogate/ensemble.py
+      - quad/surrogate/model_file.py
+      - quad/surrogate/network.py
       - data/grid.parquet
       - data/ensemble
-      - quad/__init__.py
-      - quad/control/compiled.py
-      - quad/control/conditioning.py
-      - quad/control/gains.py
-      - quad/control/gait.py
-      - quad/control/kernels.py
-      - quad/control/layout.py
-      - quad/control/locomotion.py
-      - quad/control/mpc.py
-      - quad/control/pyramid.py
-      - quad/control/qp.py
-      - quad/control/small_linalg.py
-      - quad/control/srbd.py
-      - quad/control/stance.py
-      - quad/control/swing.py
-      - quad/control/tick_kernel.py
-      - quad/control/types.py
-      - quad/control/wbic.py
-      - quad/control/wbic_kernel.py
-      - quad/control/wbic_qp.py
-      - quad/control/wbic_stack.py
-      - quad/float_paths.py
-      - quad/metrics.py
-      - quad/parallel.py
-      - quad/pipeline/dataset.py
-      - quad/pipeline/lock.py
-      - quad/pipeline/rollout_jobs.py
-      - quad/pipeline/shards.py
-      - quad/recording/mcap_log.py
-      - quad/recording/schema.py
-      - quad/robot/model.py
-      - quad/sampling.py
-      - quad/sim/disturbance.py
-      - quad/sim/observe_kernel.py
-      - quad/sim/profile.py
-      - quad/sim/rollout.py
-      - quad/sources.py
     params:
       - optimise.objective
       - optimise.initial_q_set
@@ -414,34 +285,37 @@ stages:
     deps:
       - data/params_checked.txt
       - stages/baselines.py
-      - quad/__init__.py
-      - quad/sources.py
       - quad/config
       - quad/control
       - quad/robot
       - quad/sim
+      - quad/__init__.py
+      - quad/columns.py
+      - quad/compare/paired_runs.py
+      - quad/compare/stats.py
+      - quad/float_paths.py
+      - quad/methods/baselines.py
+      - quad/methods/tuners.py
       - quad/metrics.py
       - quad/parallel.py
-      - quad/pipeline/baselines.py
-      - quad/pipeline/tuners.py
-      - quad/pipeline/validate.py
-      - quad/pipeline/shards.py
-      - quad/pipeline/rollout_jobs.py
-      - quad/pipeline/lock.py
-      - quad/pipeline/io.py
-      - quad/recording
-      - quad/pipeline/dataset.py
-      - quad/pipeline/collect.py
-      - quad/pipeline/stage.py
-      - data/grid.parquet
-      - quad/float_paths.py
-      - quad/pipeline/ensemble.py
-      - quad/pipeline/model_file.py
-      - quad/pipeline/optimise.py
-      - quad/pipeline/q_table.py
-      - quad/pipeline/stats.py
-      - quad/pipeline/surrogate.py
+      - quad/recording/mcap_log.py
+      - quad/recording/schema.py
       - quad/sampling.py
+      - quad/sources.py
+      - quad/stage.py
+      - quad/store/io.py
+      - quad/store/lock.py
+      - quad/store/q_table.py
+      - quad/store/rollout_jobs.py
+      - quad/store/shards.py
+      - quad/study/collect.py
+      - quad/study/dataset.py
+      - quad/study/optimise.py
+      - quad/study/validate.py
+      - quad/surrogate/ensemble.py
+      - quad/surrogate/model_file.py
+      - quad/surrogate/network.py
+      - data/grid.parquet
     params:
       - robot
       - sim
@@ -449,18 +323,7 @@ stages:
       - gait
       - swing
       - stance
-      - mpc.horizon_steps
-      - mpc.step_s
-      - mpc.desired_height_m
-      - mpc.friction_coefficient
-      - mpc.force_z_min_N
-      - mpc.force_z_max_N
-      - mpc.r_weight
-      - mpc.position_error_clamp_m
-      - mpc.qp_solver
-      - mpc.daqp
-      - mpc.osqp
-      - mpc.q_sets
+      - mpc
       - collect.seed
       - validate.duration_s
       - validate.paper_nodes_vx_mps
@@ -498,41 +361,44 @@ stages:
     deps:
       - data/params_checked.txt
       - stages/refine.py
-      - quad/__init__.py
-      - quad/sources.py
       - quad/config
       - quad/control
       - quad/robot
       - quad/sim
-      - quad/recording
+      - quad/__init__.py
+      - quad/columns.py
+      - quad/compare/paired_runs.py
+      - quad/compare/stats.py
+      - quad/float_paths.py
+      - quad/methods/baselines.py
+      - quad/methods/refine.py
+      - quad/methods/refine_propose.py
+      - quad/methods/refine_rollouts.py
+      - quad/methods/tuners.py
       - quad/metrics.py
       - quad/parallel.py
-      - quad/pipeline/refine.py
-      - quad/pipeline/refine_propose.py
-      - quad/pipeline/refine_ensemble.py
-      - quad/pipeline/refine_rollouts.py
-      - quad/pipeline/rollout_jobs.py
-      - quad/pipeline/shards.py
-      - quad/pipeline/lock.py
-      - quad/pipeline/dataset.py
-      - quad/pipeline/optimise.py
-      - quad/pipeline/surrogate.py
-      - quad/pipeline/baselines.py
-      - quad/pipeline/collect.py
-      - quad/pipeline/io.py
-      - quad/pipeline/stage.py
+      - quad/recording/mcap_log.py
+      - quad/recording/schema.py
+      - quad/sampling.py
+      - quad/sources.py
+      - quad/stage.py
+      - quad/store/io.py
+      - quad/store/lock.py
+      - quad/store/q_table.py
+      - quad/store/rollout_jobs.py
+      - quad/store/shards.py
+      - quad/study/collect.py
+      - quad/study/dataset.py
+      - quad/study/optimise.py
+      - quad/study/validate.py
+      - quad/surrogate/bootstrap.py
+      - quad/surrogate/ensemble.py
+      - quad/surrogate/model_file.py
+      - quad/surrogate/network.py
       - data/dataset.parquet
       - data/grid.parquet
       - data/ensemble
-      - quad/pipeline/ensemble.py
       - data/optimised_q.parquet
-      - quad/float_paths.py
-      - quad/pipeline/model_file.py
-      - quad/pipeline/q_table.py
-      - quad/pipeline/stats.py
-      - quad/pipeline/tuners.py
-      - quad/pipeline/validate.py
-      - quad/sampling.py
     params:
       - robot
       - sim
@@ -540,18 +406,7 @@ stages:
       - gait
       - swing
       - stance
-      - mpc.horizon_steps
-      - mpc.step_s
-      - mpc.desired_height_m
-      - mpc.friction_coefficient
-      - mpc.force_z_min_N
-      - mpc.force_z_max_N
-      - mpc.r_weight
-      - mpc.position_error_clamp_m
-      - mpc.qp_solver
-      - mpc.daqp
-      - mpc.osqp
-      - mpc.q_sets
+      - mpc
       - recording.collection_every_ticks
       - recording.foxglove_in_collections
       - collect.rollouts
@@ -606,41 +461,43 @@ stages:
     deps:
       - data/params_checked.txt
       - stages/validate.py
-      - quad/pipeline/lock.py
-      - quad/__init__.py
       - quad/config
       - quad/control
+      - quad/recording
       - quad/robot
       - quad/sim
+      - quad/__init__.py
+      - quad/columns.py
+      - quad/compare/paired_runs.py
+      - quad/compare/stats.py
+      - quad/float_paths.py
+      - quad/methods/baselines.py
+      - quad/methods/tuners.py
       - quad/metrics.py
       - quad/parallel.py
-      - quad/recording
-      - quad/pipeline/dataset.py
-      - quad/pipeline/grid.py
-      - quad/pipeline/optimise.py
-      - quad/pipeline/surrogate.py
-      - quad/pipeline/ensemble.py
-      - quad/pipeline/model_file.py
-      - quad/pipeline/q_table.py
-      - quad/pipeline/io.py
-      - quad/pipeline/validate.py
-      - quad/pipeline/validate_report.py
-      - quad/pipeline/stats.py
-      - quad/pipeline/baselines.py
-      - quad/pipeline/collect.py
-      - quad/pipeline/stage.py
+      - quad/sampling.py
+      - quad/sources.py
+      - quad/stage.py
+      - quad/store/io.py
+      - quad/store/lock.py
+      - quad/store/q_table.py
+      - quad/store/rollout_jobs.py
+      - quad/store/shards.py
+      - quad/study/collect.py
+      - quad/study/dataset.py
+      - quad/study/grid.py
+      - quad/study/optimise.py
+      - quad/study/validate.py
+      - quad/study/validate_report.py
+      - quad/surrogate/ensemble.py
+      - quad/surrogate/model_file.py
+      - quad/surrogate/network.py
       - data/optimised_q.parquet
       - data/ensemble
       - data/baselines/tuned_q.parquet
       - data/baselines/curves.parquet
       - data/refined_q.parquet
       - data/refined/curves.parquet
-      - quad/float_paths.py
-      - quad/pipeline/rollout_jobs.py
-      - quad/pipeline/shards.py
-      - quad/pipeline/tuners.py
-      - quad/sampling.py
-      - quad/sources.py
     params:
       - robot
       - sim
@@ -648,18 +505,7 @@ stages:
       - gait
       - swing
       - stance
-      - mpc.horizon_steps
-      - mpc.step_s
-      - mpc.desired_height_m
-      - mpc.friction_coefficient
-      - mpc.force_z_min_N
-      - mpc.force_z_max_N
-      - mpc.r_weight
-      - mpc.position_error_clamp_m
-      - mpc.qp_solver
-      - mpc.daqp
-      - mpc.osqp
-      - mpc.q_sets
+      - mpc
       - collect.seed
       - recording.single_run_every_ticks
       - validate.duration_s
@@ -691,36 +537,32 @@ stages:
     deps:
       - data/params_checked.txt
       - stages/profiles.py
-      - quad/pipeline/lock.py
-      - quad/__init__.py
       - quad/config
       - quad/control
       - quad/robot
       - quad/sim
+      - quad/__init__.py
+      - quad/columns.py
+      - quad/compare/paired_runs.py
+      - quad/compare/stats.py
+      - quad/float_paths.py
+      - quad/methods/profiles.py
+      - quad/methods/schedules.py
       - quad/metrics.py
       - quad/parallel.py
-      - quad/pipeline/dataset.py
-      - quad/pipeline/optimise.py
-      - quad/pipeline/paired_runs.py
-      - quad/pipeline/stats.py
-      - quad/pipeline/profiles.py
-      - quad/pipeline/collect.py
-      - quad/pipeline/surrogate.py
-      - quad/recording
-      - quad/pipeline/io.py
-      - quad/pipeline/stage.py
+      - quad/sampling.py
+      - quad/sources.py
+      - quad/stage.py
+      - quad/store/io.py
+      - quad/store/lock.py
+      - quad/store/q_table.py
+      - quad/study/optimise.py
+      - quad/surrogate/ensemble.py
+      - quad/surrogate/model_file.py
+      - quad/surrogate/network.py
       - data/optimised_q.parquet
       - data/refined_q.parquet
       - data/baselines/tuned_q.parquet
-      - quad/pipeline/schedules.py
-      - quad/pipeline/q_table.py
-      - quad/float_paths.py
-      - quad/pipeline/ensemble.py
-      - quad/pipeline/model_file.py
-      - quad/pipeline/rollout_jobs.py
-      - quad/pipeline/shards.py
-      - quad/sampling.py
-      - quad/sources.py
     params:
       - robot
       - sim
@@ -728,18 +570,7 @@ stages:
       - gait
       - swing
       - stance
-      - mpc.horizon_steps
-      - mpc.step_s
-      - mpc.desired_height_m
-      - mpc.friction_coefficient
-      - mpc.force_z_min_N
-      - mpc.force_z_max_N
-      - mpc.r_weight
-      - mpc.position_error_clamp_m
-      - mpc.qp_solver
-      - mpc.daqp
-      - mpc.osqp
-      - mpc.q_sets
+      - mpc
       - profiles.names
       - profiles.baselines
       - profiles.schedules
@@ -769,36 +600,32 @@ stages:
     deps:
       - data/params_checked.txt
       - stages/robustness.py
-      - quad/pipeline/lock.py
-      - quad/__init__.py
       - quad/config
       - quad/control
       - quad/robot
       - quad/sim
+      - quad/__init__.py
+      - quad/columns.py
+      - quad/compare/paired_runs.py
+      - quad/compare/stats.py
+      - quad/float_paths.py
+      - quad/methods/robustness.py
+      - quad/methods/schedules.py
       - quad/metrics.py
       - quad/parallel.py
-      - quad/pipeline/dataset.py
-      - quad/pipeline/optimise.py
-      - quad/pipeline/paired_runs.py
-      - quad/pipeline/stats.py
-      - quad/pipeline/robustness.py
-      - quad/pipeline/collect.py
-      - quad/pipeline/surrogate.py
-      - quad/recording
-      - quad/pipeline/io.py
-      - quad/pipeline/stage.py
+      - quad/sampling.py
+      - quad/sources.py
+      - quad/stage.py
+      - quad/store/io.py
+      - quad/store/lock.py
+      - quad/store/q_table.py
+      - quad/study/optimise.py
+      - quad/surrogate/ensemble.py
+      - quad/surrogate/model_file.py
+      - quad/surrogate/network.py
       - data/optimised_q.parquet
       - data/refined_q.parquet
       - data/baselines/tuned_q.parquet
-      - quad/pipeline/schedules.py
-      - quad/pipeline/q_table.py
-      - quad/float_paths.py
-      - quad/pipeline/ensemble.py
-      - quad/pipeline/model_file.py
-      - quad/pipeline/rollout_jobs.py
-      - quad/pipeline/shards.py
-      - quad/sampling.py
-      - quad/sources.py
     params:
       - robot
       - sim
@@ -806,18 +633,7 @@ stages:
       - gait
       - swing
       - stance
-      - mpc.horizon_steps
-      - mpc.step_s
-      - mpc.desired_height_m
-      - mpc.friction_coefficient
-      - mpc.force_z_min_N
-      - mpc.force_z_max_N
-      - mpc.r_weight
-      - mpc.position_error_clamp_m
-      - mpc.qp_solver
-      - mpc.daqp
-      - mpc.osqp
-      - mpc.q_sets
+      - mpc
       - robustness.baselines
       - robustness.schedules
       - baselines.tuners

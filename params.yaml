@@ -85,7 +85,7 @@ mpc:
       {roll: 25, pitch: 100, yaw: 30, px: 90, py: 30, pz: 16.67, wx: 3, wy: 3, wz: 9, vx: 5, vy: 5, vz: 0.3333}
     manual_tables_order:            # the other reading: Table II in the order of Tables III/V (p, v, rpy, w)
       {px: 30, py: 30, pz: 400, vx: 70, vy: 70, vz: 50, roll: 100, pitch: 100, yaw: 100, wx: 7, wy: 7, wz: 1}
-    reference:                      # hand-tuned here: bench/tune_reference_q.py (README)
+    reference:                      # hand-tuned here: studies/tune_reference_q.py (README)
       {roll: 25, pitch: 33.33, yaw: 3.333, px: 30, py: 10, pz: 20, wx: 9, wy: 3, wz: 9, vx: 1.667, vy: 5, vz: 1.0}
 
 recording:                          # MCAP logging rate, in control ticks between logged steps
@@ -130,7 +130,7 @@ train:                              # stage `train`: §III-A, §IV-C (24 -> 4 x 
   max_epochs: 300
   patience: 20
   seed: 0
-  threads: 2                        # members train min(threads, ensemble) at a time, one process each (quad.pipeline.train)
+  threads: 2                        # members train min(threads, ensemble) at a time, one process each (quad.study.train)
   include_fallen: true
   ensemble: 5                       # networks, member k with seed train.seed + k (member 0: data/model.npz)
 
@@ -146,7 +146,7 @@ optimise:                           # stage `optimise`: §IV-E
   learning_rate: 0.02
   smoothness_weight: 0.01
   q_range: [0.1, 100.0]
-  uncertainty_weight: 0.0           # pessimism x the members' std: 0 validated best of 0-4 (bench/uncertainty_weight.py, README)
+  uncertainty_weight: 0.0           # pessimism x the members' std: 0 validated best of 0-4 (studies/uncertainty_weight.py, README)
 
 validate:                           # stage `validate`: §IV-F
   duration_s: 2.0

@@ -2,7 +2,7 @@
 
     .venv/bin/python bench/bench_collect.py [--rollouts 40] [--shard-size 5] [--ray]
 
-Runs the real collect stage (quad.pipeline.collect.collect: simulate, log to MCAP shards,
+Runs the real collect stage (quad.study.collect.collect: simulate, log to MCAP shards,
 rebuild the index) on the first N rollouts of params.yaml's collection (default duration,
 2 s) into a temporary folder, once per executor setting. Prints rollouts/s, the speedup over
 one worker, the projected wall time of params.yaml's collect.rollouts, and the cost of a resume
@@ -22,8 +22,8 @@ from pathlib import Path
 import numpy as np
 
 from quad.config import load_params
-from quad.pipeline.collect import collect
 from quad.sim.rollout import rollout
+from quad.study.collect import collect
 
 
 def _hms(seconds: float) -> str:

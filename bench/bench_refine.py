@@ -2,7 +2,7 @@
 
     python bench/bench_refine.py [--rollouts-per-s 20.8]
 
-Measures, with the paper's network (4 x 256, quad.pipeline.surrogate) and the params.yaml refine
+Measures, with the paper's network (4 x 256, quad.surrogate.network) and the params.yaml refine
 defaults: one proposal descent step (all starts of a sample of nodes, every member), one
 re-optimisation step (optimise's loss through the ensemble mean), one warm-start epoch of one
 member on a sample of rows; then scales each linearly to 195 nodes, refine.ensemble members,
@@ -20,9 +20,9 @@ import numpy as np
 import torch
 
 from quad.config import load_params
-from quad.pipeline.refine_ensemble import Ensemble, fine_tune
-from quad.pipeline.refine_propose import descend
-from quad.pipeline.surrogate import Normalisation, build_network
+from quad.methods.refine_propose import descend
+from quad.surrogate.bootstrap import Ensemble, fine_tune
+from quad.surrogate.network import Normalisation, build_network
 
 
 def _time(fn, repeat: int = 3) -> float:

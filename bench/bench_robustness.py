@@ -3,7 +3,7 @@
     .venv/bin/python bench/bench_robustness.py [--params params.yaml] [--optimised data/optimised_q.parquet]
                                                [--sample 8] [--full]
 
-Builds the stage's runs (quad.pipeline.robustness.runs_for), simulates ``--sample`` of them spread
+Builds the stage's runs (quad.methods.robustness.runs_for), simulates ``--sample`` of them spread
 over kinds, levels, commands and methods on the stage's executor, and prints the projected wall
 time of all of them (sample wall time x runs / sample); ``--full`` runs the whole set and prints
 the actual time beside the projection (target: <= 10 min on the project's 2-core machine). Without
@@ -21,12 +21,12 @@ from pathlib import Path
 import numpy as np
 import polars as pl
 
+from quad.columns import Q_COLUMNS
+from quad.compare.paired_runs import OPTIMISED, run_all, simulate
 from quad.config import load_params, q_from_set
+from quad.methods.robustness import runs_for
 from quad.parallel import executor_spec, local_workers
-from quad.pipeline.collect import Q_COLUMNS
-from quad.pipeline.optimise import QSchedule
-from quad.pipeline.paired_runs import OPTIMISED, run_all, simulate
-from quad.pipeline.robustness import runs_for
+from quad.study.optimise import QSchedule
 
 
 def schedule_or_stand_in(params, path: str) -> QSchedule:

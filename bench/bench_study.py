@@ -21,13 +21,14 @@ from pathlib import Path
 import numpy as np
 import polars as pl
 
+from quad.columns import Q_COLUMNS
+from quad.compare.paired_runs import simulate
 from quad.config import load_params, q_from_set
+from quad.methods.baselines import nodes_for
+from quad.methods.tuners import make_tuner
 from quad.parallel import local_workers
-from quad.pipeline.baselines import nodes_for
-from quad.pipeline.collect import Q_COLUMNS
-from quad.pipeline.grid import node_axes
-from quad.pipeline.tuners import make_tuner
-from quad.pipeline.validate import Job, jobs_for, paper_node_commands, simulate
+from quad.study.grid import node_axes
+from quad.study.validate import jobs_for, paper_node_commands, validation_run
 
 EFFICIENCY_2 = 1.94 / 2
 
@@ -66,10 +67,10 @@ def main() -> None:
     b, v = params.baselines, params.validate
     commands = paper_node_commands(params)
     q = tuple(q_from_set(params, "manual"))
-    simulate(Job(params, "manual", q, commands[0], False, False, 0))              # compile / warm up
+    simulate(validation_run(params, "manual", q, commands[0]))              # compile / warm up
     start = time.perf_counter()
     for k in range(args.rollouts):
-        simulate(Job(params, "manual", q, commands[k % len(commands)], False, False, k))
+        simulate(validation_run(params, "manual", q, commands[k % len(commands)], seed_index=k))
     per_rollout = (time.perf_counter() - start) / args.rollouts
 
     overhead = {name: float(np.mean(tuner_overhead(params, name, 2 * b.cmaes_population)))

@@ -7,7 +7,7 @@ Trains, on the pipeline's dataset with params.yaml's train section:
 
 1. the single network (member 0 alone, in this process, train.threads torch threads): what the
    train stage cost before the ensemble;
-2. the ensemble as the stage trains it (quad.pipeline.train.train_ensemble: members
+2. the ensemble as the stage trains it (quad.study.train.train_ensemble: members
    min(threads, ensemble) at a time in spawned processes);
 3. with --sequential, the ensemble one member after another in this process at train.threads
    threads (the stage's way before members ran in processes).
@@ -28,7 +28,7 @@ from pathlib import Path
 import polars as pl
 
 from quad.config import load_params
-from quad.pipeline.train import train, train_ensemble
+from quad.study.train import train, train_ensemble
 
 
 def _quiet(_line: str) -> None:

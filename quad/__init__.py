@@ -2,7 +2,7 @@
 
 Importing the package pins BLAS to one thread per process unless the caller has
 set the variables already: the controller's matrices are small, and threaded
-BLAS made them 5-10x slower with a long tail (measured; see DESIGN.md).
+BLAS made them 5-10x slower with a long tail (measured on the 2-core machine of docs/performance.md).
 
 It pins the floating-point code paths of numpy, numba and torch to AVX2 (quad.float_paths), so
 the study's bytes do not depend on the x86-64 CPU that runs it; that must happen before those
@@ -11,7 +11,7 @@ libraries are imported, so it comes first.
 It also points numba's on-disk cache of the compiled kernels at a folder named by a
 hash of the sources that hold them (quad/control, quad/sim). numba checks only the
 timestamp of a kernel's own file, so a kernel that calls one from another module
-(tick_kernel.end_tick calls wbic_kernel.wbic) would otherwise keep stale machine code
+(tick_kernel.end_tick calls wbic.kernel.wbic) would otherwise keep stale machine code
 after an edit of the callee.
 """
 

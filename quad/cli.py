@@ -8,162 +8,29 @@
 Bad input (a params file that does not validate, a malformed --q, a command or duration out of
 bounds, an output path that cannot be written or already exists) is reported in one line on
 stderr, naming the option and value, with exit status 2, before any simulation: every argument
-check of `quad sim` is in :func:`check_sim_args`, of its outputs in :func:`check_outputs`.
+check of `quad sim` is in quad.cli_checks.
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import hashlib
 import json
-import math
 import signal
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
-from quad.config import STATE_NAMES, CollectConfig, ConfigError, Params, load_params, q_from_set
-from quad.config.fields import Q_MAX, short
-from quad.config.tree import check_stand_command, qp_problem
-from quad.pipeline.io import InputFileError, atomic_path, read_input_bytes, special_kind
-
-_COLLECT = {f.name: f.metadata for f in dataclasses.fields(CollectConfig)}
-VELOCITY_BOUND_MPS = max(abs(_COLLECT["vx_range_mps"]["lo"]), abs(_COLLECT["vx_range_mps"]["hi"]))
-"""|--vx|, |--vy| at most this (m/s): the bound of collect's command ranges."""
-DURATION_BOUNDS_S = (_COLLECT["duration_s"]["lo"], _COLLECT["duration_s"]["hi"])
-"""--duration within these (s): the bounds of collect.duration_s."""
-SEED_BOUNDS = (_COLLECT["seed"]["lo"], _COLLECT["seed"]["hi"])
-
-
-def parse_q(text: str, params: Params) -> np.ndarray:
-    """A named Q set of mpc.q_sets, or 12 comma-separated weights in eq. 6 order -> (12,)."""
-    if not text.strip():
-        raise ConfigError(f"--q: empty; give a Q set ({', '.join(sorted(params.mpc.q_sets))}) or 12 weights")
-    if text in params.mpc.q_sets:
-        return np.array(q_from_set(params, text))
-    parts = text.split(",")
-    if len(parts) != len(STATE_NAMES):
-        raise ConfigError(
-            f"--q: {short(text)} is neither a Q set ({', '.join(sorted(params.mpc.q_sets))}) nor 12 comma-separated "
-            f"weights in the order {','.join(STATE_NAMES)}")
-    try:
-        q = np.array([float(v) for v in parts])
-    except ValueError:
-        raise ConfigError(f"--q: {short(text)} contains a value that is not a number") from None
-    bad = [f"{n}={float(v)!r}" for n, v in zip(STATE_NAMES, q, strict=True) if not (math.isfinite(v) and v >= 0)]
-    if bad:
-        raise ConfigError(f"--q: weights must be finite and >= 0, got {', '.join(bad)}")
-    above = [f"{n}={float(v)!r}" for n, v in zip(STATE_NAMES, q, strict=True) if v > Q_MAX]
-    if above:
-        raise ConfigError(f"--q: weights must be at most {Q_MAX:g} (the bound of every Q), got "
-                          f"{short(', '.join(above), 200, quote=False)}")
-    return q
-
-
-def check_sim_args(args: argparse.Namespace, params: Params):
-    """Every check of `quad sim`'s arguments, before any work. Returns (q (12,) or None, schedule or None,
-    profile or None, the command at t = 0 (vx, vy)).
-
-    Raises ConfigError (one line); prints a warning for a command outside collect's (trained) ranges.
-    """
-    for name in ("vx", "vy", "duration"):
-        value = getattr(args, name)
-        if value is not None and not math.isfinite(value):
-            raise ConfigError(f"--{name}: must be finite, got {value!r}")
-    for name in ("vx", "vy"):
-        value = getattr(args, name)
-        if value is not None and abs(value) > VELOCITY_BOUND_MPS:
-            raise ConfigError(f"--{name}: {value!r} m/s is outside [-{VELOCITY_BOUND_MPS:g}, "
-                              f"{VELOCITY_BOUND_MPS:g}] m/s")
-    lo, hi = DURATION_BOUNDS_S
-    if not lo <= args.duration <= hi:
-        raise ConfigError(f"--duration: {args.duration!r} s is outside [{lo:g}, {hi:g}] s")
-    if not SEED_BOUNDS[0] <= args.seed <= SEED_BOUNDS[1]:
-        raise ConfigError(f"--seed: {args.seed} is outside [{SEED_BOUNDS[0]}, {SEED_BOUNDS[1]}]")
-    profile = _profile(args)
-    commands = [(args.vx, args.vy)] if profile is None else _profile_commands(profile)
-    where = "--vx/--vy" if profile is None else "--profile"
-    for vx, vy in commands:
-        if max(abs(vx), abs(vy)) > VELOCITY_BOUND_MPS:
-            raise ConfigError(f"{where}: command ({vx:g}, {vy:g}) m/s is outside [-{VELOCITY_BOUND_MPS:g}, "
-                              f"{VELOCITY_BOUND_MPS:g}] m/s")
-    check_stand_command(params, commands, where)
-    check_outputs({"--mcap": args.mcap, "--rrd": args.rrd}, inputs=(args.params, args.q_schedule), force=args.force)
-    if args.q is not None and args.q_schedule is not None:
-        raise ConfigError("--q and --q-schedule: give one of them, not both")
-    schedule = None
-    if args.q_schedule is not None:
-        from quad.pipeline.q_table import read_q_table
-
-        try:
-            table = read_q_table(args.q_schedule)  # checked before torch is imported (for QSchedule)
-        except ValueError as exc:
-            raise ConfigError(f"--q-schedule: {exc}") from None
-        from quad.pipeline.optimise import QSchedule
-
-        schedule = QSchedule(table, args.q_schedule)
-    q = parse_q("reference" if args.q is None else args.q, params) if schedule is None else None
-    problem = qp_problem(params, schedule.q_max() if schedule is not None else q,
-                         "--q-schedule" if schedule is not None else "--q")
-    if problem:
-        raise ConfigError(problem)
-    for i, name, (a, b) in ((0, "vx", params.collect.vx_range_mps), (1, "vy", params.collect.vy_range_mps)):
-        value = max((c[i] for c in commands), key=lambda v: max(a - v, v - b))
-        if not a <= value <= b:
-            print(f"quad sim: warning: {where} {name} {value:g} m/s is outside the trained range "
-                  f"collect.{name}_range_mps [{a:g}, {b:g}] m/s (the tuned Q and the network saw no such command)",
-                  file=sys.stderr)
-    return q, schedule, profile, commands[0] if profile is None else tuple(profile(0.0).tolist())
-
-
-def _profile_commands(profile) -> list[tuple[float, float]]:
-    """The commands of a profile at its knots (piecewise linear: its extremes are among them)."""
-    return [(float(vx), float(vy)) for vx, vy in profile.v_xy_mps]
-
-
-def check_outputs(outputs: dict[str, str | None], *, inputs: tuple[str | None, ...], force: bool) -> None:
-    """Each output path: distinct from the others and from the inputs, not a folder, not a device, FIFO
-    or socket (nor a symlink to one) whatever ``force`` says, in a folder this process can write, and
-    not an existing file unless ``force``. Raises ConfigError (one line)."""
-    seen: dict[str, str] = {}
-    given = {Path(p).resolve(): p for p in inputs if p}
-    for option, out in outputs.items():
-        if out is None:
-            continue
-        if not out:
-            raise ConfigError(f"{option}: empty path")
-        path = Path(out)
-        real = str(path.resolve())
-        if real in seen:
-            raise ConfigError(f"{option}: {short(out)} is also the {seen[real]} path; give each output its own file")
-        seen[real] = option
-        if path.resolve() in given:
-            raise ConfigError(f"{option}: {short(out)} is an input of this run")
-        if path.is_dir():
-            raise ConfigError(f"{option}: {short(out)} is a directory")
-        kind = special_kind(path)
-        if kind is not None:  # a device, a FIFO, a socket: a rename would replace it with a file
-            raise ConfigError(f"{option}: {short(out)} is {kind}, not a regular file; it is never replaced, "
-                              "even with --force")
-        if (path.exists() or path.is_symlink()) and not force:
-            raise ConfigError(f"{option}: {short(out)} exists; choose a new file or pass --force to replace it")
-        folder = path.parent
-        if folder.exists() and not folder.is_dir():
-            raise ConfigError(f"{option}: {short(str(folder))} is not a folder")
-        if not folder.is_dir():
-            raise ConfigError(f"{option}: folder {short(str(folder))} does not exist")
-        try:
-            with tempfile.TemporaryFile(dir=folder):
-                pass
-        except OSError as exc:
-            raise ConfigError(f"{option}: cannot write in {short(str(folder))} ({exc.strerror or exc})") from None
+from quad import cli_checks
+from quad.cli_checks import check_outputs, check_sim_args, with_disturbance_options
+from quad.config import ConfigError, Params, load_params
+from quad.config.fields import short
+from quad.store.io import InputFileError, atomic_path, read_input_bytes, special_kind
 
 
 def _sim(args: argparse.Namespace) -> int:
-    params = _with_disturbance(load_params(args.params), args)
+    params = with_disturbance_options(load_params(args.params), args)
     q, schedule, profile, command = check_sim_args(args, params)
     from quad.sim.rollout import rollout
     from quad.sim.summary import summarize
@@ -201,49 +68,6 @@ def _write_logs(args: argparse.Namespace, params: Params, result, q: np.ndarray,
         recording_id = f"quad-sim-{params_hash(args.params)[:8]}-{tag}"
         with atomic_path(args.rrd, overwrite=args.force) as tmp:
             write_rrd(log, tmp, recording_id=recording_id, tick_s=params.sim.control_tick_s)
-
-
-def _profile(args: argparse.Namespace):
-    """The --profile (a built-in name or a CSV/YAML file), checked against --duration; or None
-    when --vx and --vy give a constant command."""
-    if args.profile is None:
-        if args.vx is None or args.vy is None:
-            raise ConfigError("--vx and --vy (a constant command) or --profile: one of them is required")
-        return None
-    if args.vx is not None or args.vy is not None:
-        raise ConfigError("--profile and --vx/--vy: give one of them, not both")
-    from quad.sim.profile import ProfileError, resolve
-
-    try:
-        return resolve(args.profile, args.duration if math.isfinite(args.duration) else None)
-    except ProfileError as exc:
-        raise ConfigError(str(exc)) from None
-
-
-DISTURBANCE_OPTIONS = {"payload": "payload_kg", "friction": "friction_coefficient", "push": "push_impulse_Ns"}
-"""quad sim's disturbance options and the sim.disturbance fields they set."""
-
-
-def _with_disturbance(params: Params, args: argparse.Namespace) -> Params:
-    """params with sim.disturbance fields overridden by --payload, --friction, --push (checked
-    against the fields' bounds, one line naming the option)."""
-    import dataclasses
-
-    from quad.config.controller import DisturbanceConfig
-
-    changes = {}
-    for option, name in DISTURBANCE_OPTIONS.items():
-        value = getattr(args, option)
-        if value is None:
-            continue
-        meta = DisturbanceConfig.__dataclass_fields__[name].metadata
-        if not (math.isfinite(value) and meta["lo"] <= value <= meta["hi"]):
-            raise ConfigError(f"--{option}: {value!r} is outside [{meta['lo']}, {meta['hi']}] {meta['unit']}")
-        changes[name] = value
-    if not changes:
-        return params
-    sim = dataclasses.replace(params.sim, disturbance=dataclasses.replace(params.sim.disturbance, **changes))
-    return dataclasses.replace(params, sim=sim)
 
 
 def params_hash(path: str) -> str:
@@ -339,7 +163,7 @@ def _add_adaptation_options(sim: argparse.ArgumentParser) -> None:
 def build_parser() -> argparse.ArgumentParser:
     ap = _Parser(prog="quad", description="Convex-MPC Go2 study: simulate, collect, tune.")
     sub = ap.add_subparsers(dest="command", required=True)
-    vb, (dlo, dhi) = VELOCITY_BOUND_MPS, DURATION_BOUNDS_S
+    vb, (dlo, dhi) = cli_checks.VELOCITY_BOUND_MPS, cli_checks.DURATION_BOUNDS_S
     sim = sub.add_parser("sim", help="simulate one closed-loop rollout and print its summary")
     sim.add_argument("--vx", type=float, default=None, help=f"commanded COM velocity x, m/s (world), |vx| <= {vb:g}")
     sim.add_argument("--vy", type=float, default=None, help=f"commanded COM velocity y, m/s (world), |vy| <= {vb:g}")
@@ -370,9 +194,9 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None, *, signal_mask: set | None = None) -> int:
     """Run one command; the exit status. SIGINT and SIGTERM end it as they end a stage: exit 130 or
     143, one ``quad sim: interrupted`` line, no traceback, no partial output left (the ``with`` blocks
-    remove them first; quad.pipeline.stage.Interrupts). signal_mask: the mask to restore once the
+    remove them first; quad.stage.Interrupts). signal_mask: the mask to restore once the
     handlers are in place (quad.cli_entry holds the signals while the modules load)."""
-    from quad.pipeline.stage import Interrupts
+    from quad.stage import Interrupts
 
     given = sys.argv[1:] if argv is None else list(argv)
     interrupts = Interrupts(f"quad {given[0]}" if given and given[0] in ("sim", "view") else "quad")

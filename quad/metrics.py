@@ -43,3 +43,16 @@ def composite_from_table(table_norms: np.ndarray) -> float:
     if table_norms.shape != (len(COMPOSITE_ELEMENTS),):
         raise ValueError(f"expected the 10 norms of Tables III/V, got shape {table_norms.shape}")
     return float(np.linalg.norm(table_norms))
+
+
+def held_norms(state: np.ndarray, reference: np.ndarray, planned_steps: int) -> np.ndarray:
+    """Error norms (12,) over planned_steps samples; state, reference (K, 12) with K <= planned_steps,
+    the last sample held for the missing ones (a rollout that fell)."""
+    k = state.shape[0]
+    if k == 0:
+        raise ValueError("no samples")
+    if k > planned_steps:
+        raise ValueError(f"{k} samples for a window of {planned_steps} MPC steps")
+    norms_sq = error_norms(state, reference) ** 2
+    last = reference[-1] - state[-1]
+    return np.sqrt(norms_sq + (planned_steps - k) * last**2)

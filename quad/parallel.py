@@ -206,7 +206,7 @@ def _ray_init(spec: ExecutorSpec) -> None:
     an unreachable GCS for ever. Past the deadline: :class:`RayConnectError`; the thread, if any, is
     left to the end of the process. The main thread waits in short slices, so SIGINT and SIGTERM
     are acted on at once; and as ray.init does not run in the main thread, it installs no SIGTERM
-    handler of its own (in the main thread it would replace the stage's, see quad.pipeline.stage).
+    handler of its own (in the main thread it would replace the stage's, see quad.stage).
 
     A local Ray is started in the main thread (:func:`_init_local`): the processes ray.init starts
     die with the thread that started them (PR_SET_PDEATHSIG), so a helper thread would take them
@@ -227,7 +227,7 @@ def _init_local(cpus: int) -> None:
 
     ray.init replaces the SIGTERM handler by one of its own (``sys.exit(15)``); the previous one is
     put back when it returns, and a SIGTERM that came meanwhile is handed to it (a stage's handler:
-    exit 143, see quad.pipeline.stage)."""
+    exit 143, see quad.stage)."""
     import ray
 
     main = threading.current_thread() is threading.main_thread()

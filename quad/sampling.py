@@ -17,3 +17,8 @@ def draw_q_and_command(*, seed: int, index: int, q_range: tuple[float, float], v
     vx = float(rng.uniform(*vx_range))
     vy = float(rng.uniform(*vy_range))
     return q, (vx, vy)
+
+
+def derive_seed(*keys: int) -> int:
+    """A simulator seed (uint32) from integer keys, e.g. (collect.seed, rollout id)."""
+    return int(np.random.SeedSequence([int(k) for k in keys]).generate_state(1)[0])

@@ -7,14 +7,14 @@ import sys
 from pathlib import Path
 
 from quad.config import load_params
-from quad.pipeline.baselines import mean_curves, run_baselines
-from quad.pipeline.io import TABLE_MAX_BYTES, read_parquet_input, write_parquet_atomic, write_text_atomic
-from quad.pipeline.lock import DirectoryLock
-from quad.pipeline.stage import run_stage
+from quad.methods.baselines import mean_curves, run_baselines
+from quad.stage import run_stage
+from quad.store.io import TABLE_MAX_BYTES, read_parquet_input, write_parquet_atomic, write_text_atomic
+from quad.store.lock import DirectoryLock
 
 
 def main(params_path: str, grid_parquet: str, out_dir: str, curves_csv: str) -> None:
-    with DirectoryLock(out_dir, stage="baselines"):    # one owner of out_dir for the run (quad.pipeline.lock)
+    with DirectoryLock(out_dir, stage="baselines"):    # one owner of out_dir for the run (quad.store.lock)
         params = load_params(params_path)
         grid = read_parquet_input(grid_parquet, what="grid table", max_bytes=TABLE_MAX_BYTES)
         table, curves = run_baselines(params, grid, out_dir, log=lambda line: print(line, file=sys.stderr, flush=True))

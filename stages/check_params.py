@@ -14,8 +14,8 @@ import sys
 
 from quad.config import load_params
 from quad.config.tree import check_study
-from quad.pipeline.io import write_text_atomic
-from quad.pipeline.stage import run_stage
+from quad.stage import run_stage
+from quad.store.io import write_text_atomic
 
 STAMP_TEXT = "params.yaml: valid (stages/check_params.py)\n"
 

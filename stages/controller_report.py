@@ -6,9 +6,9 @@
 import json
 import sys
 
-from quad.pipeline.controller_report import report
-from quad.pipeline.io import write_text_atomic
-from quad.pipeline.stage import run_stage
+from quad.stage import run_stage
+from quad.store.io import write_text_atomic
+from quad.study.controller_report import report
 
 
 def main(params_path: str, report_md: str, metrics_json: str) -> None:

@@ -2,7 +2,7 @@
 
     python stages/dataset.py PARAMS ROLLOUTS_DIR DATASET_PARQUET
 
-ROLLOUTS_DIR must prove itself first (quad.pipeline.dataset): its manifest, every file's sha256,
+ROLLOUTS_DIR must prove itself first (quad.study.dataset): its manifest, every file's sha256,
 and the index against each shard's own metadata. A mismatch is one line naming the file, or the
 index row and column, exit status 2, and DATASET_PARQUET is left as it was.
 """
@@ -10,9 +10,9 @@ index row and column, exit status 2, and DATASET_PARQUET is left as it was.
 import sys
 
 from quad.config import load_params
-from quad.pipeline.dataset import build_dataset
-from quad.pipeline.io import write_parquet_atomic
-from quad.pipeline.stage import run_stage
+from quad.stage import run_stage
+from quad.store.io import write_parquet_atomic
+from quad.study.dataset import build_dataset
 
 
 def main(params_path: str, rollouts_dir: str, dataset_parquet: str) -> None:

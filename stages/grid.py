@@ -8,9 +8,9 @@ import sys
 import polars as pl
 
 from quad.config import load_params
-from quad.pipeline.grid import best_per_node, plot_heatmap
-from quad.pipeline.io import DATA_MAX_BYTES, read_parquet_input, write_parquet_atomic
-from quad.pipeline.stage import run_stage
+from quad.stage import run_stage
+from quad.store.io import DATA_MAX_BYTES, read_parquet_input, write_parquet_atomic
+from quad.study.grid import best_per_node, plot_heatmap
 
 
 def main(params_path: str, dataset_parquet: str, grid_parquet: str, figure_png: str) -> None:

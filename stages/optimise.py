@@ -7,10 +7,10 @@ import json
 import sys
 
 from quad.config import load_params
-from quad.pipeline.ensemble import Ensemble
-from quad.pipeline.io import TABLE_MAX_BYTES, read_parquet_input, write_parquet_atomic, write_text_atomic
-from quad.pipeline.optimise import optimise
-from quad.pipeline.stage import run_stage
+from quad.stage import run_stage
+from quad.store.io import TABLE_MAX_BYTES, read_parquet_input, write_parquet_atomic, write_text_atomic
+from quad.study.optimise import optimise
+from quad.surrogate.ensemble import Ensemble
 
 
 def main(params_path: str, grid_parquet: str, model_dir: str, optimised_parquet: str, metrics_json: str) -> None:

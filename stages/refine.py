@@ -11,25 +11,25 @@ from pathlib import Path
 import polars as pl
 
 from quad.config import load_params
-from quad.pipeline.baselines import mean_curves, nodes_for
-from quad.pipeline.ensemble import Ensemble
-from quad.pipeline.io import (
+from quad.methods.baselines import mean_curves, nodes_for
+from quad.methods.refine import tuner_curves
+from quad.methods.refine_rollouts import fingerprint, run_refine
+from quad.stage import run_stage
+from quad.store.io import (
     DATA_MAX_BYTES,
     TABLE_MAX_BYTES,
     read_parquet_input,
     write_parquet_atomic,
     write_text_atomic,
 )
-from quad.pipeline.lock import DirectoryLock
-from quad.pipeline.q_table import read_q_table
-from quad.pipeline.refine import tuner_curves
-from quad.pipeline.refine_rollouts import fingerprint, run_refine
-from quad.pipeline.stage import run_stage
+from quad.store.lock import DirectoryLock
+from quad.store.q_table import read_q_table
+from quad.surrogate.ensemble import Ensemble
 
 
 def main(params_path: str, dataset_parquet: str, grid_parquet: str, ensemble_dir: str, optimised_parquet: str,
          out_dir: str, refined_parquet: str, metrics_json: str, curves_csv: str) -> None:
-    with DirectoryLock(out_dir, stage="refine"):    # one owner of out_dir for the run (quad.pipeline.lock)
+    with DirectoryLock(out_dir, stage="refine"):    # one owner of out_dir for the run (quad.store.lock)
         params = load_params(params_path)
         grid = read_parquet_input(grid_parquet, what="grid table", max_bytes=TABLE_MAX_BYTES)
         members = Ensemble.load(ensemble_dir).members

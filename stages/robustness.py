@@ -13,16 +13,16 @@ import sys
 from pathlib import Path
 
 from quad.config import load_params
-from quad.pipeline.io import write_parquet_atomic, write_text_atomic
-from quad.pipeline.lock import DirectoryLock
-from quad.pipeline.robustness import comparison, metrics, plot, report, run_robustness
-from quad.pipeline.schedules import load_schedules
-from quad.pipeline.stage import run_stage
+from quad.methods.robustness import comparison, metrics, plot, report, run_robustness
+from quad.methods.schedules import load_schedules
+from quad.stage import run_stage
+from quad.store.io import write_parquet_atomic, write_text_atomic
+from quad.store.lock import DirectoryLock
 
 
 def main(params_path: str, optimised_parquet: str, out_dir: str, report_md: str, metrics_json: str,
          figure_png: str, refined_q_parquet: str, tuned_q_parquet: str) -> None:
-    with DirectoryLock(out_dir, stage="robustness"):    # one owner of out_dir for the run (quad.pipeline.lock)
+    with DirectoryLock(out_dir, stage="robustness"):    # one owner of out_dir for the run (quad.store.lock)
         params = load_params(params_path)
         log = lambda line: print(line, file=sys.stderr, flush=True)  # noqa: E731
         schedules = load_schedules(params, "robustness.schedules", params.robustness.schedules, optimised_parquet,

@@ -11,15 +11,15 @@ import sys
 import polars as pl
 
 from quad.config import load_params
-from quad.pipeline.io import DATA_MAX_BYTES, read_parquet_input, write_text_atomic
-from quad.pipeline.lock import DirectoryLock
-from quad.pipeline.stage import run_stage
-from quad.pipeline.train import train_ensemble
+from quad.stage import run_stage
+from quad.store.io import DATA_MAX_BYTES, read_parquet_input, write_text_atomic
+from quad.store.lock import DirectoryLock
+from quad.study.train import train_ensemble
 
 
 def main(params_path: str, dataset_parquet: str, model_npz: str, ensemble_dir: str, metrics_json: str,
          loss_csv: str) -> None:
-    with DirectoryLock(ensemble_dir, stage="train"):    # one owner of ensemble_dir for the run (quad.pipeline.lock)
+    with DirectoryLock(ensemble_dir, stage="train"):    # one owner of ensemble_dir for the run (quad.store.lock)
         cfg = load_params(params_path).train
         ensemble, history, metrics = train_ensemble(read_parquet_input(dataset_parquet, what="dataset",
                                                                        max_bytes=DATA_MAX_BYTES), cfg,

@@ -15,14 +15,15 @@ from pathlib import Path
 import polars as pl
 
 from quad.config import load_params
-from quad.pipeline.baselines import plot_curves
-from quad.pipeline.ensemble import Ensemble
-from quad.pipeline.grid import plot_heatmap
-from quad.pipeline.io import TABLE_MAX_BYTES, read_parquet_input, write_parquet_atomic, write_text_atomic
-from quad.pipeline.lock import DirectoryLock
-from quad.pipeline.q_table import read_q_table, read_table
-from quad.pipeline.stage import run_stage
-from quad.pipeline.validate import (
+from quad.methods.baselines import plot_curves
+from quad.recording.mcap_log import from_result
+from quad.recording.rerun_log import write_rrd
+from quad.stage import run_stage
+from quad.store.io import TABLE_MAX_BYTES, read_parquet_input, write_parquet_atomic, write_text_atomic
+from quad.store.lock import DirectoryLock
+from quad.store.q_table import read_q_table, read_table
+from quad.study.grid import plot_heatmap
+from quad.study.validate import (
     FIGURE_GROUPS,
     OPTIMISED,
     REFINED,
@@ -31,15 +32,14 @@ from quad.pipeline.validate import (
     paper_node_commands,
     run_validation,
 )
-from quad.pipeline.validate_report import plot_errors, report
-from quad.recording.mcap_log import from_result
-from quad.recording.rerun_log import write_rrd
+from quad.study.validate_report import plot_errors, report
+from quad.surrogate.ensemble import Ensemble
 
 
 def main(params_path: str, optimised_parquet: str, model_dir: str, tuned_parquet: str, curves_parquet: str,
          out_dir: str, report_md: str, metrics_json: str, figure_dir: str, reductions_csv: str, refined_parquet: str,
          refine_curves_parquet: str) -> None:
-    with DirectoryLock(out_dir, stage="validate"):    # one owner of out_dir for the run (quad.pipeline.lock)
+    with DirectoryLock(out_dir, stage="validate"):    # one owner of out_dir for the run (quad.store.lock)
         params = load_params(params_path)
         optimised = read_q_table(optimised_parquet)
         tuned = read_table(tuned_parquet, "the baselines' tuned Q table")
@@ -71,11 +71,11 @@ def main(params_path: str, optimised_parquet: str, model_dir: str, tuned_parquet
                 plot_errors(kept, command, methods, (title, names, unit), figs / name)
                 figures[f"{key}/{title}"] = str(rel / name)
             for o in kept:
-                if o.job.command == command:
-                    meta = {"method": o.job.method, "q": list(o.job.q), "command": list(command), "fell": o.fell}
+                if o.run.command == command:
+                    meta = {"method": o.run.method, "q": list(o.run.q), "command": list(command), "fell": o.fell}
                     log = from_result(o.result, every_ticks=params.recording.single_run_every_ticks, meta=meta)
-                    write_rrd(log, out / f"{key}_{o.job.method}.rrd",
-                              recording_id=f"quad-validate-{key}-{o.job.method}", tick_s=params.sim.control_tick_s)
+                    write_rrd(log, out / f"{key}_{o.run.method}.rrd",
+                              recording_id=f"quad-validate-{key}-{o.run.method}", tick_s=params.sim.control_tick_s)
         for name in params.validate.baselines:
             png = f"improvement_vs_{name}.png"
             plot_heatmap(improvement_frame(table, name, optimised), "reduction_pct", str(figs / png),

@@ -15,7 +15,7 @@ import yaml
 from tiny_config import REPO, tiny_raw
 
 from quad.config import ConfigError, params_from_dict
-from quad.pipeline.baselines import nodes_for, run_baselines
+from quad.methods.baselines import nodes_for, run_baselines
 
 
 def _params(**baselines):

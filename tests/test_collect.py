@@ -15,9 +15,9 @@ import pytest
 from tiny_config import REPO, tiny_raw, write_tiny
 
 from quad.config import ConfigError, load_params, params_from_dict
-from quad.pipeline.collect import CollectionError, collect, shard_name
-from quad.pipeline.dataset import build_dataset
 from quad.sim.rollout import rollout
+from quad.study.collect import CollectionError, collect, shard_name
+from quad.study.dataset import build_dataset
 
 
 def _params(**collect_fields):
@@ -140,7 +140,7 @@ def test_shard_of_other_params_is_refused_not_overwritten(tmp_path):
 
 def test_shard_of_other_code_is_refused(tmp_path, monkeypatch):
     """Same params, different simulation code (here: another code fingerprint): not reused."""
-    from quad.pipeline import rollout_jobs
+    from quad.store import rollout_jobs
 
     out = tmp_path / "rollouts"
     collect(_params(), out, log=lambda line: None)
@@ -155,14 +155,14 @@ def test_code_fingerprint_follows_the_simulation_sources(tmp_path):
     """The hash reads the listed sources: editing one (in a copy of the package) changes it."""
     import shutil
 
-    from quad.pipeline.rollout_jobs import code_fingerprint
     from quad.sources import PACKAGE
+    from quad.store.rollout_jobs import code_fingerprint
 
     copy = tmp_path / "quad"
     shutil.copytree(PACKAGE, copy, ignore=shutil.ignore_patterns("__pycache__"))
     original = code_fingerprint(copy)
     assert original == code_fingerprint(PACKAGE)
-    gains = copy / "control" / "wbic_kernel.py"
+    gains = copy / "control" / "wbic" / "kernel.py"
     gains.write_text(gains.read_text() + "\n# edited\n")
     assert code_fingerprint(copy) != original
 

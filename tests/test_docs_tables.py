@@ -20,10 +20,10 @@ def test_every_generated_table_equals_its_report(doc):
                                               "run .venv/bin/python docs/sync_tables.py")
 
 
-def test_the_readme_verdict_and_walking_tables_are_generated():
-    text = (REPO / "README.md").read_text()
-    for ref in ("reports/validation.md#Verdict", "reports/controller.md#Q = reference, stance = wbic"):
-        assert f"<!-- table: {ref}" in text
+def test_the_verdict_and_walking_tables_are_generated():
+    assert "<!-- table: reports/validation.md#Verdict" in (REPO / "README.md").read_text()
+    controller = (REPO / "docs" / "controller.md").read_text()
+    assert "<!-- table: reports/controller.md#Q = reference, stance = wbic" in controller
 
 
 def test_a_block_is_replaced_by_the_first_table_under_its_heading(tmp_path):

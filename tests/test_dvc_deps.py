@@ -6,7 +6,7 @@ A stage's code is the closure of the ``quad`` modules its script imports, found 
 validation code of the config tree (quad/config/__init__.py, study.py, tree.py): the values it
 checks are tracked as params, and the check_params stage, which every stage waits for, depends on
 it. The params that change a rollout are every leaf of the sections that
-quad.pipeline.rollout_jobs.rollout_fingerprint hashes: robot, sim, control, gait, swing, stance and
+quad.store.rollout_jobs.rollout_fingerprint hashes: robot, sim, control, gait, swing, stance and
 mpc but the named Q sets (a stage uses those by name), and for collect, whose logs are its
 output, the two recording keys of a collection.
 """
@@ -149,3 +149,10 @@ def test_every_stage_waits_for_the_params_check(name):
 def test_the_params_check_depends_on_the_whole_params_file():
     assert "params.yaml" in PIPELINE["check_params"]["deps"]
     assert PIPELINE["check_params"]["outs"] == [STAMP]
+
+
+@pytest.mark.parametrize("name", sorted(PIPELINE))
+def test_every_listed_code_dependency_exists(name):
+    """A dep on a moved or deleted source file would make `dvc repro` fail (or, as a folder, hash nothing)."""
+    missing = [d for d in PIPELINE[name]["deps"] if not d.startswith("data/") and not (REPO / d).exists()]
+    assert not missing, f"{name}: dvc.yaml lists {missing}, which do not exist"

@@ -1,4 +1,4 @@
-"""quad.pipeline.ensemble and train_ensemble: members differ, same seeds same bytes, files load without pickle,
+"""quad.surrogate.ensemble and train_ensemble: members differ, same seeds same bytes, files load without pickle,
 the optimiser's pessimism moves Q, ensemble 0 is refused."""
 
 from __future__ import annotations
@@ -10,12 +10,12 @@ import polars as pl
 import pytest
 from tiny_config import tiny_raw
 
+from quad.columns import INPUT_COLUMNS, NORM_COLUMNS
 from quad.config import ConfigError, params_from_dict
-from quad.pipeline.dataset import INPUT_COLUMNS, NORM_COLUMNS
-from quad.pipeline.ensemble import Ensemble
-from quad.pipeline.grid import best_per_node
-from quad.pipeline.optimise import optimise
-from quad.pipeline.train import train_ensemble
+from quad.study.grid import best_per_node
+from quad.study.optimise import optimise
+from quad.study.train import train_ensemble
+from quad.surrogate.ensemble import Ensemble
 
 
 def _frame(n: int = 200) -> pl.DataFrame:

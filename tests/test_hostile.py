@@ -29,9 +29,9 @@ import torch
 from numpy.lib import format as npy_format
 
 from quad.config import STATE_NAMES
-from quad.pipeline.ensemble import Ensemble
-from quad.pipeline.model_file import ModelFileError
-from quad.pipeline.surrogate import Normalisation, Surrogate, build_network
+from quad.surrogate.ensemble import Ensemble
+from quad.surrogate.model_file import ModelFileError
+from quad.surrogate.network import Normalisation, Surrogate, build_network
 
 REPO = Path(__file__).resolve().parents[1]
 GOOD = (REPO / "params.yaml").read_text()
@@ -512,7 +512,7 @@ def test_every_bad_model_file_is_named(name, shared):
 
 
 def test_good_model_and_schedule_load(shared):
-    from quad.pipeline.optimise import QSchedule
+    from quad.study.optimise import QSchedule
 
     model = Surrogate.load(shared / "model.npz")
     x = np.abs(np.random.default_rng(0).normal(size=(4, 24))) + 0.1

@@ -9,10 +9,11 @@ import pytest
 
 from quad.config import q_from_set
 from quad.control import gains, layout, tick_kernel
-from quad.control.locomotion import LocomotionController, TickBuffers, reference_leg_control
+from quad.control.locomotion import LocomotionController, TickBuffers
 from quad.control.pyramid import project_force
 from quad.control.types import Observation
-from quad.control.wbic import Wbic, WbicInput
+from quad.reference.locomotion import reference_leg_control
+from quad.reference.wbic import Wbic, WbicInput
 from quad.sim.rollout import observe, standing_robot
 
 TABLES = {"OBSERVATION": layout.OBSERVATION, "TICK": layout.TICK, "MEMORY": layout.MEMORY,

@@ -18,7 +18,9 @@ import pytest
 from tiny_config import REPO, tiny_raw, write_tiny
 
 from quad.config import params_from_dict
-from quad.pipeline.collect import (
+from quad.sim.rollout import rollout
+from quad.stage import run_stage
+from quad.study.collect import (
     OUTPUT_MANIFEST_FORMAT,
     OUTPUT_MANIFEST_NAME,
     CollectionError,
@@ -27,9 +29,7 @@ from quad.pipeline.collect import (
     work_key,
     write_output_manifest,
 )
-from quad.pipeline.dataset import build_dataset
-from quad.pipeline.stage import run_stage
-from quad.sim.rollout import rollout
+from quad.study.dataset import build_dataset
 
 QUIET = {"log": lambda line: None}
 SHARDS = [shard_name(0), shard_name(1)]
@@ -252,7 +252,7 @@ def test_an_earlier_output_with_its_manifest_is_replaced(collected, tmp_path):
 
 @pytest.mark.parametrize("kind", ["FIFO", "regular file"])
 def test_dataset_names_a_rollouts_path_that_is_not_a_folder(tmp_path, kind):
-    from quad.pipeline.dataset import RolloutsFolderError, build_dataset
+    from quad.study.dataset import RolloutsFolderError, build_dataset
 
     path = tmp_path / "rollouts"
     if kind == "FIFO":

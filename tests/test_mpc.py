@@ -7,8 +7,9 @@ import scipy.sparse as sp
 
 from quad.control import srbd
 from quad.control.gait import Gait
-from quad.control.mpc import ConvexMpc, condense, condense_reference
+from quad.control.mpc import ConvexMpc, condense
 from quad.control.qp import make_solver
+from quad.reference.mpc import condense_reference
 
 INERTIA = np.diag([0.19, 0.49, 0.53])
 FEET = np.array([[0.19, 0.14, 0.0], [0.19, -0.14, 0.0], [-0.19, 0.14, 0.0], [-0.19, -0.14, 0.0]])

@@ -22,7 +22,7 @@ def _cache_dir(package_parent: Path, env_cache: str | None = None, program: str 
 
 
 def test_kernel_cache_folder_follows_the_kernel_sources(tmp_path):
-    """An edit of a compiled module (here wbic_kernel.py, which tick_kernel calls) moves the cache to
+    """An edit of a compiled module (here wbic/kernel.py, which tick_kernel calls) moves the cache to
     another folder, so no caller is served machine code compiled against the old callee."""
     copy = tmp_path / "quad"
     shutil.copytree(REPO / "quad", copy, ignore=shutil.ignore_patterns("__pycache__"))
@@ -30,7 +30,7 @@ def test_kernel_cache_folder_follows_the_kernel_sources(tmp_path):
     assert Path(before).parent == copy / "__pycache__" and Path(before).name.startswith("numba-")
     assert _cache_dir(tmp_path) == before
     assert _cache_dir(tmp_path, program=PRINT_CACHE_DIR_NUMBA_FIRST) == before   # numba imported first
-    kernel = copy / "control" / "wbic_kernel.py"
+    kernel = copy / "control" / "wbic" / "kernel.py"
     kernel.write_text(kernel.read_text() + "\n# edited\n")
     after = _cache_dir(tmp_path)
     assert after != before and Path(after).parent == Path(before).parent

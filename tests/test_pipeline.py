@@ -12,16 +12,18 @@ import pytest
 import torch
 from tiny_config import REPO, tiny_raw
 
+from quad.columns import DESIRED_COLUMNS, INPUT_COLUMNS, NORM_COLUMNS, Q_COLUMNS
+from quad.compare.stats import reduction_pct
 from quad.config import STATE_NAMES, ConfigError, params_from_dict, q_from_set
-from quad.metrics import composite_norm, error_norms
-from quad.pipeline.collect import Q_COLUMNS, collect
-from quad.pipeline.dataset import DESIRED_COLUMNS, INPUT_COLUMNS, NORM_COLUMNS, build_dataset, held_norms, split_labels
-from quad.pipeline.grid import best_per_node, nearest_node, node_axes
-from quad.pipeline.optimise import QSchedule, neighbour_pairs, optimise
-from quad.pipeline.surrogate import Surrogate
-from quad.pipeline.train import train
-from quad.pipeline.validate import OPTIMISED, PAPER_FCNN, jobs_for, reduction_pct, run_validation
+from quad.metrics import composite_norm, error_norms, held_norms
 from quad.sim.rollout import rollout
+from quad.study.collect import collect
+from quad.study.dataset import build_dataset, split_labels
+from quad.study.grid import best_per_node, nearest_node, node_axes
+from quad.study.optimise import QSchedule, neighbour_pairs, optimise
+from quad.study.train import train
+from quad.study.validate import OPTIMISED, PAPER_FCNN, jobs_for, run_validation
+from quad.surrogate.network import Surrogate
 
 
 @pytest.fixture(scope="module")
@@ -122,7 +124,7 @@ def test_training_learns_and_is_deterministic(trained):
 
 def _plain_training(frame: pl.DataFrame, cfg, epochs: int) -> dict[str, torch.Tensor]:
     """The reference: per-tensor Adam and standardisation per minibatch, through Surrogate's forward."""
-    from quad.pipeline.surrogate import Normalisation, build_network, transform_inputs
+    from quad.surrogate.network import Normalisation, build_network, transform_inputs
 
     part = frame.filter(pl.col("split") == "train")
     x, y = part.select(INPUT_COLUMNS).to_numpy(), part.select(NORM_COLUMNS).to_numpy()
@@ -273,11 +275,11 @@ def test_q_schedule_follows_the_command_in_a_rollout(tiny):
 def test_validation_jobs_and_reduction(tiny):
     table = _schedule_table()
     jobs = jobs_for(tiny, table)
-    grid_jobs = [j for j in jobs if not j.paper_node]
+    grid_jobs = [j for j in jobs if not j.label("paper_node")]
     seeds = tiny.validate.seeds
     assert len(grid_jobs) == 4 * (1 + len(tiny.validate.baselines)) * seeds
-    assert {j.method for j in jobs if j.paper_node} == {OPTIMISED, *tiny.validate.baselines, PAPER_FCNN}
-    assert all(j.keep == (j.paper_node and j.method != PAPER_FCNN and j.seed_index == 0) for j in jobs)
+    assert {j.method for j in jobs if j.label("paper_node")} == {OPTIMISED, *tiny.validate.baselines, PAPER_FCNN}
+    assert all(j.keep_result == (j.label("paper_node") and j.method != PAPER_FCNN and j.seed_index == 0) for j in jobs)
     assert sorted({j.seed_index for j in jobs}) == list(range(seeds))
     node = grid_jobs[0].command
     tuned = pl.DataFrame([{"node_vx": node[0], "node_vy": node[1], "tuner": "cmaes",
@@ -336,7 +338,7 @@ def validated_one_worker(tiny):
 
 
 def test_validation_seeds_spread_and_same_tables_and_cis_with_one_and_two_workers(validated_one_worker):
-    from quad.pipeline.validate import metrics
+    from quad.study.validate import metrics
 
     p1, table, a = validated_one_worker
     p2 = dataclasses.replace(p1, validate=dataclasses.replace(p1.validate, workers=2))
@@ -351,7 +353,7 @@ def test_validation_seeds_spread_and_same_tables_and_cis_with_one_and_two_worker
 
 def test_validation_on_ray_gives_the_local_table_and_cis(validated_one_worker):
     pytest.importorskip("ray")
-    from quad.pipeline.validate import grid_reduction, metrics
+    from quad.study.validate import grid_reduction, metrics
 
     p1, table, a = validated_one_worker
     on_ray = dataclasses.replace(p1, collect=dataclasses.replace(p1.collect, executor="ray"),

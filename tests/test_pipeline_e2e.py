@@ -10,11 +10,11 @@ import pytest
 import yaml
 from tiny_config import copy_tiny_repo, run_dvc
 
+from quad.columns import INPUT_COLUMNS, NORM_COLUMNS
 from quad.config.tree import TUNERS
-from quad.pipeline.collect import INDEX_SCHEMA
-from quad.pipeline.dataset import INPUT_COLUMNS, NORM_COLUMNS
-from quad.pipeline.ensemble import Ensemble
-from quad.pipeline.surrogate import Surrogate
+from quad.store.rollout_jobs import INDEX_SCHEMA
+from quad.surrogate.ensemble import Ensemble
+from quad.surrogate.network import Surrogate
 
 STAGES = ["check_params", "controller_report", "collect", "dataset", "train", "grid", "optimise", "baselines", "refine",
           "validate"]
@@ -94,3 +94,42 @@ def test_dvc_repro_end_to_end(repo: Path):
     (repo / "params.yaml").write_text(yaml.safe_dump(raw, sort_keys=False))
     third = _dvc(repo, "repro")
     assert _ran(third.stdout) == ["check_params", "train", "optimise", "refine", "validate"], third.stdout
+
+
+BENCHES = {
+    "bench_collect.py": ["--rollouts", "4", "--shard-size", "2"],
+    "bench_controller.py": ["--repeats", "1"],
+    "bench_logging.py": ["--n", "1"],
+    "bench_physics.py": ["--repeats", "1"],
+    "bench_profile.py": ["--duration", "1", "--repeats", "1"],
+    "bench_qp.py": ["--rollouts", "1", "--capture", "qp_capture.npz"],
+    "bench_refine.py": ["--nodes", "2", "--train-rows", "64"],
+    "bench_robustness.py": ["--sample", "2"],
+    "bench_study.py": ["--rollouts", "1", "--bo-trials", "4"],
+    "bench_train.py": ["--max-epochs", "1"],
+}
+"""Every maintained benchmark of bench/ at a tiny size (the tiny pipeline's params and outputs)."""
+
+
+def test_every_maintained_benchmark_is_here_and_tested():
+    repo_bench = Path(__file__).resolve().parents[1] / "bench"
+    assert sorted(p.name for p in repo_bench.glob("*.py")) == sorted(BENCHES)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", sorted(BENCHES))
+def test_benchmark_runs_at_a_tiny_size(repo: Path, name: str):
+    """The benchmark runs to the end on the tiny pipeline's params and outputs and prints its figures
+    (a ratio or a projection: some number), without a traceback."""
+    import os
+    import subprocess
+    import sys
+
+    if not (repo / "data" / "optimised_q.parquet").exists():
+        _dvc(repo, "repro")
+    env = {**os.environ, "DVC_NO_ANALYTICS": "1", "RAY_USAGE_STATS_ENABLED": "0", "PYTHONPATH": str(repo)}
+    done = subprocess.run([sys.executable, f"bench/{name}", *BENCHES[name]], cwd=repo, env=env, capture_output=True,
+                          text=True, timeout=600)
+    assert done.returncode == 0, f"{name}:\n{done.stdout[-2000:]}\n{done.stderr[-3000:]}"
+    assert "Traceback" not in done.stderr
+    assert any(ch.isdigit() for ch in done.stdout), done.stdout

@@ -9,11 +9,11 @@ import polars as pl
 import pytest
 
 from quad.cli import main
+from quad.columns import Q_COLUMNS
 from quad.config import load_params, q_from_set
-from quad.pipeline.collect import Q_COLUMNS
-from quad.pipeline.optimise import QSchedule
 from quad.sim.profile import BUILTINS, STEP_NODES_MPS, ProfileError, from_columns, load_profile, resolve
 from quad.sim.rollout import rollout
+from quad.study.optimise import QSchedule
 from tests.tiny_config import REPO
 
 

@@ -21,7 +21,7 @@ from quad.config import STATE_NAMES, ConfigError, load_params, q_from_set
 from quad.config.fields import Q_MAX
 from quad.config.tree import qp_problem
 from quad.control.conditioning import MAX_CONDITION, NOMINAL_FOOT_XY_B_M, condition_bound, nominal_b
-from quad.control.mpc import condense_reference
+from quad.reference.mpc import condense_reference
 
 REPO = Path(__file__).resolve().parents[1]
 GOOD = (REPO / "params.yaml").read_text()
@@ -133,7 +133,7 @@ def test_q_schedule_ill_conditioned_with_r_is_one_line(tmp_path):
 
 
 def test_tuner_search_space_shares_the_bound():
-    from quad.pipeline.tuners import RandomTuner
+    from quad.methods.tuners import RandomTuner
 
     with pytest.raises(ValueError, match="the Q bound"):
         RandomTuner(budget=4, q_range=(0.1, 10 * Q_MAX), seed=0, batch=2)

@@ -171,13 +171,17 @@ def test_make_solver_follows_params(params):
         make_solver(dataclasses.replace(params.mpc, qp_solver="nope"), rows)
 
 
-def test_cached_dense_friction_rows_are_the_sparse_rows_and_read_only(params):
-    """The MPC's rows come from one read-only array per (forces, mu); DAQP gets a writable copy."""
+def test_cached_dense_friction_rows_are_the_sparse_rows_and_no_solve_writes_them(params):
+    """The MPC's rows come from one array per (forces, mu), shared by the MPC and DAQP (no copy);
+    a walk's worth of solves leaves its bytes as built."""
     mu = params.mpc.friction_coefficient
     rows = dense_friction_matrix(30, mu)
     np.testing.assert_array_equal(rows, friction_matrix(30, mu).toarray())
-    assert dense_friction_matrix(30, mu) is rows and not rows.flags.writeable
-    with pytest.raises(ValueError):
-        rows[0, 0] = 1.0
+    assert dense_friction_matrix(30, mu) is rows
     mpc = ConvexMpc(params.robot, params.mpc)
     assert mpc._rows(90) is rows
+    before = dense_friction_matrix.cache_info().hits
+    rollout(params=params, q_diag=np.array(q_from_set(params, "manual")), command_xy=(0.5, 0.2), duration_s=0.5)
+    assert dense_friction_matrix.cache_info().hits > before + 10       # the solves took the shared arrays
+    for n in range(1, 4 * params.mpc.horizon_steps + 1):
+        np.testing.assert_array_equal(dense_friction_matrix(n, mu), friction_matrix(n, mu).toarray())

@@ -21,7 +21,7 @@ import pytest
 from tiny_config import REPO, tiny_raw, write_tiny
 
 from quad.config import params_from_dict
-from quad.pipeline.collect import collect
+from quad.study.collect import collect
 
 RAY = str(Path(sys.executable).with_name("ray"))
 
@@ -58,7 +58,7 @@ def test_local_ray_starts_no_dashboard(monkeypatch):
                 listening.extend((p.name(), c.laddr.port) for c in p.net_connections(kind="inet")
                                  if c.status == psutil.CONN_LISTEN)
 
-    from quad.pipeline.rollout_jobs import derive_seed
+    from quad.sampling import derive_seed
 
     run_tasks(derive_seed, [1], ExecutorSpec("ray", workers=1), on_done)
     assert listening and not [(n, port) for n, port in listening if port == 8265 or "dashboard" in n.lower()]

@@ -18,14 +18,13 @@ import yaml
 from tiny_config import REPO, tiny_raw
 from torch import nn
 
+from quad.columns import NORM_COLUMNS, Q_COLUMNS, desired_state
 from quad.config import params_from_dict
-from quad.pipeline.collect import Q_COLUMNS
-from quad.pipeline.dataset import NORM_COLUMNS, desired_state
-from quad.pipeline.optimise import optimise
-from quad.pipeline.refine import refine_loop
-from quad.pipeline.refine_ensemble import Ensemble, fine_tune
-from quad.pipeline.refine_propose import diverse_select
-from quad.pipeline.surrogate import Normalisation, build_network
+from quad.methods.refine import refine_loop
+from quad.methods.refine_propose import diverse_select
+from quad.study.optimise import optimise
+from quad.surrogate.bootstrap import Ensemble, fine_tune
+from quad.surrogate.network import Normalisation, build_network
 
 LO, HI = float(np.log(0.1)), float(np.log(100.0))
 RNG = np.random.default_rng(7)
@@ -222,10 +221,10 @@ def test_bad_refine_params_name_the_field_and_exit_2(tmp_path, field, value):
 @pytest.fixture(scope="module")
 def tiny_inputs(tmp_path_factory) -> Path:
     """A tiny collection's dataset, model, grid and schedule (the stages' functions)."""
-    from quad.pipeline.collect import collect
-    from quad.pipeline.dataset import build_dataset
-    from quad.pipeline.grid import best_per_node
-    from quad.pipeline.train import train
+    from quad.study.collect import collect
+    from quad.study.dataset import build_dataset
+    from quad.study.grid import best_per_node
+    from quad.study.train import train
 
     tmp = tmp_path_factory.mktemp("refine_inputs")
     raw = tiny_raw(rollouts=24, shard_size=12)
@@ -236,7 +235,7 @@ def tiny_inputs(tmp_path_factory) -> Path:
     dataset = build_dataset(params, tmp / "rollouts", workers=1)
     dataset.write_parquet(tmp / "dataset.parquet")
     model, _, _ = train(dataset, params.train, log=lambda line: None)
-    from quad.pipeline.ensemble import Ensemble as TrainedEnsemble
+    from quad.surrogate.ensemble import Ensemble as TrainedEnsemble
 
     TrainedEnsemble([model], [params.train.seed]).save(tmp / "ensemble")
     grid = best_per_node(dataset, params.grid)

@@ -12,11 +12,11 @@ import polars as pl
 import pytest
 import yaml
 
+from quad.columns import Q_COLUMNS
+from quad.compare.paired_runs import OPTIMISED, Run, RunOutcome, compare, compare_all, table
 from quad.config import ConfigError, params_from_dict, q_from_set
-from quad.pipeline.collect import Q_COLUMNS
-from quad.pipeline.paired_runs import OPTIMISED, Run, RunOutcome, compare, compare_all, table
-from quad.pipeline.robustness import runs_for
-from quad.pipeline.schedules import REFINED, schedules_for, tuner_schedule
+from quad.methods.robustness import runs_for
+from quad.methods.schedules import REFINED, schedules_for, tuner_schedule
 from tests.tiny_config import REPO, tiny_raw
 
 METHODS = {OPTIMISED, REFINED, "cmaes", "manual"}     # the schedules of [refined, cmaes] and the baseline
@@ -268,7 +268,7 @@ def test_a_stage_refuses_a_tuner_schedule_with_a_hole_in_one_line(tiny):
 
 
 def test_wilson_interval():
-    from quad.pipeline.robustness import wilson
+    from quad.methods.robustness import wilson
 
     lo, hi = wilson(0, 10)
     assert lo == 0.0 and 0.25 < hi < 0.35           # 0/10: [0, 0.28]
@@ -278,10 +278,10 @@ def test_wilson_interval():
 
 def test_paired_runs_give_the_same_table_and_cis_with_one_and_two_workers_and_ray(tiny):
     pytest.importorskip("ray")
+    from quad.compare.paired_runs import run_all, table
+    from quad.methods.robustness import GROUPS
     from quad.parallel import ExecutorSpec
-    from quad.pipeline.optimise import QSchedule
-    from quad.pipeline.paired_runs import run_all, table
-    from quad.pipeline.robustness import GROUPS
+    from quad.study.optimise import QSchedule
 
     _, params = tiny
     runs = runs_for(params, {OPTIMISED: QSchedule(_optimised(params))})[:4]     # one group: 2 seeds x 2 methods

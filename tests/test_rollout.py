@@ -147,7 +147,7 @@ def test_compiled_tick_matches_the_numpy_reference(params):
     along a J^T f walk."""
     from tick_capture import capture_end_tick
 
-    from quad.control import locomotion
+    from quad.reference.locomotion import reference_leg_control
 
     jtf = params.with_stance("jtf")
     ctrl, calls = capture_end_tick(jtf, q_diag=np.array(q_from_set(params, "reference_jtf")), command_xy=(0.5, 0.3),
@@ -162,8 +162,8 @@ def test_compiled_tick_matches_the_numpy_reference(params):
                                   R_WB=c["R_WB"], J_leg_W=c["J_leg_W"], J_base_W=c["J_base_W"], qd=c["qd"],
                                   tau_bias=c["tau_bias"])
         ctrl.state.liftoff_W = c["liftoff_W"]
-        tau, p_des, foothold = locomotion.reference_leg_control(ctrl, obs, c["v_cmd_W"], c["x"],
-                                                                c["out_forces_mpc_W"], c["since_touchdown"])
+        tau, p_des, foothold = reference_leg_control(ctrl, obs, c["v_cmd_W"], c["x"], c["out_forces_mpc_W"],
+                                                     c["since_touchdown"])
         np.testing.assert_allclose(c["out_tau"], tau, rtol=1e-9, atol=1e-9)
         np.testing.assert_allclose(c["out_p_des_W"], p_des, rtol=1e-9, atol=1e-12)
         np.testing.assert_allclose(c["out_foothold_W"], foothold, rtol=1e-9, atol=1e-12)
@@ -218,16 +218,17 @@ def test_rollout_loop_equals_the_step_api(params):
 
 def test_compiled_mpc_problem_matches_the_numpy_reference(params):
     """tick_kernel.mpc_problem (the MPC's x0, references, moment arms and contact table) against
-    LocomotionController.mpc_problem_reference at every solve of a walk that turns the corner of
+    quad.reference.locomotion.mpc_problem_reference at every solve of a walk that turns the corner of
     the gait cycle many times."""
     from quad.control import locomotion
+    from quad.reference.locomotion import mpc_problem_reference
 
     seen = []
     original = locomotion.BoundTick._solve
 
     def solve(self, tick):
-        expected = self.controller.mpc_problem_reference(self._packed_obs, tick, self.buf.state, self.v_cmd_W,
-                                                         self.buf.reference)
+        expected = mpc_problem_reference(self.controller, self._packed_obs, tick, self.buf.state, self.v_cmd_W,
+                                         self.buf.reference)
         captured = {}
         real_solve = self.controller.mpc.solve
 

@@ -170,7 +170,7 @@ def test_quad_sim_signals_at_random_moments(tmp_path):
 
 SWALLOWING_STAGE = """
 import os, signal, sys, time
-from quad.pipeline.stage import run_stage
+from quad.stage import run_stage
 
 class Slow:
     def __del__(self):                      # the signal lands here: Python swallows what it raises

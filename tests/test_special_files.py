@@ -1,4 +1,4 @@
-"""Inputs are regular files; outputs never replace anything else (quad.pipeline.io).
+"""Inputs are regular files; outputs never replace anything else (quad.store.io).
 
 A FIFO, a device or a socket given where a file is read (params, profile, Q schedule, MCAP log,
 ensemble folder) is refused in one line with exit status 2, and never opened: a FIFO's open
@@ -152,7 +152,7 @@ def _python(code: str, cwd: Path) -> dict:
 
 ENSEMBLE_LOAD = """
 import sys
-from quad.pipeline.ensemble import Ensemble
+from quad.surrogate.ensemble import Ensemble
 try:
     Ensemble.load("ens")
 except ValueError as exc:
@@ -189,7 +189,7 @@ def test_mcap_fifo_is_refused_by_the_readers(reader, work):
 
 
 def test_check_input_file_names_each_problem(tmp_path):
-    from quad.pipeline.io import InputFileError, check_input_file
+    from quad.store.io import InputFileError, check_input_file
 
     (tmp_path / "small").write_bytes(b"12345")
     (tmp_path / "link").symlink_to(tmp_path / "small")
@@ -210,7 +210,7 @@ def test_check_input_file_names_each_problem(tmp_path):
 
 
 def test_read_input_bytes_reads_a_symlinked_file(tmp_path):
-    from quad.pipeline.io import read_input_bytes
+    from quad.store.io import read_input_bytes
 
     (tmp_path / "data").write_bytes(b"abc")
     (tmp_path / "link").symlink_to("data")
@@ -221,8 +221,8 @@ def test_a_symlink_to_a_regular_file_is_a_fine_input(tmp_path):
     import polars as pl
 
     from quad.config import load_params
-    from quad.pipeline.q_table import read_table
     from quad.sim.profile import load_profile
+    from quad.store.q_table import read_table
 
     (tmp_path / "real.yaml").write_bytes((REPO / "params.yaml").read_bytes())
     (tmp_path / "params.yaml").symlink_to(tmp_path / "real.yaml")
@@ -248,7 +248,7 @@ def _socket_path(tmp_path: Path) -> Path:
 @pytest.mark.parametrize("target", ["fifo", "link_to_null", "link_to_fifo", "socket", "folder"])
 def test_atomic_path_never_replaces_a_special_file(target, tmp_path):
     """The writer does not even run; the special file and its folder are as they were."""
-    from quad.pipeline.io import NotReplaceableError, atomic_path, write_bytes_atomic
+    from quad.store.io import NotReplaceableError, atomic_path, write_bytes_atomic
 
     os.mkfifo(tmp_path / "fifo")
     (tmp_path / "link_to_null").symlink_to("/dev/null")
@@ -271,7 +271,7 @@ def test_atomic_path_never_replaces_a_special_file(target, tmp_path):
 
 def test_atomic_path_refuses_a_special_file_that_appeared_while_writing(tmp_path):
     """The last check, just before the rename: a FIFO made under the final name meanwhile stays."""
-    from quad.pipeline.io import NotReplaceableError, atomic_path
+    from quad.store.io import NotReplaceableError, atomic_path
 
     path = tmp_path / "out.bin"
     with pytest.raises(NotReplaceableError, match="a FIFO, not a regular file"), atomic_path(path) as tmp:
@@ -283,7 +283,7 @@ def test_atomic_path_refuses_a_special_file_that_appeared_while_writing(tmp_path
 
 def test_atomic_path_replaces_a_symlink_to_a_regular_file(tmp_path):
     """As before: the symlink is replaced by the new file, its target is left alone."""
-    from quad.pipeline.io import write_bytes_atomic
+    from quad.store.io import write_bytes_atomic
 
     (tmp_path / "target").write_bytes(b"old")
     (tmp_path / "out").symlink_to("target")
@@ -293,8 +293,8 @@ def test_atomic_path_replaces_a_symlink_to_a_regular_file(tmp_path):
 
 
 def test_write_rrd_never_replaces_a_device(tmp_path):
-    from quad.pipeline.io import NotReplaceableError
     from quad.recording.rerun_log import write_rrd
+    from quad.store.io import NotReplaceableError
 
     (tmp_path / "out.rrd").symlink_to("/dev/null")
     with pytest.raises(NotReplaceableError, match="a symlink to a character device"):
@@ -303,7 +303,7 @@ def test_write_rrd_never_replaces_a_device(tmp_path):
 
 
 def test_check_outputs_accepts_a_symlink_to_a_regular_file_with_force(tmp_path):
-    from quad.cli import check_outputs
+    from quad.cli_checks import check_outputs
 
     (tmp_path / "old.mcap").write_bytes(b"old")
     (tmp_path / "out.mcap").symlink_to("old.mcap")
@@ -360,11 +360,11 @@ def test_dataset_index_fifo_is_refused(work):
 
 def test_dataset_manifest_and_listed_fifo_are_refused(work):
     """The manifest, and a file it lists, are read only once they prove to be regular files."""
-    from quad.pipeline.collect import OUTPUT_MANIFEST_FORMAT
+    from quad.study.collect import OUTPUT_MANIFEST_FORMAT
 
     (work / "rollouts").mkdir()
     os.mkfifo(work / "rollouts" / "manifest.json")
-    r = _python("import sys\nfrom pathlib import Path\nfrom quad.pipeline.dataset import read_output_manifest\n"
+    r = _python("import sys\nfrom pathlib import Path\nfrom quad.study.dataset import read_output_manifest\n"
                 "try:\n    read_output_manifest(Path('rollouts'))\nexcept ValueError as exc:\n"
                 "    print(exc, file=sys.stderr)\n    raise SystemExit(2)\n", work)
     _check_one_line(r, "rollouts/manifest.json: not a regular file (a FIFO)")
@@ -373,7 +373,7 @@ def test_dataset_manifest_and_listed_fifo_are_refused(work):
         {"format": OUTPUT_MANIFEST_FORMAT, "files": {"index.parquet": {"sha256": "0" * 64, "size": 0}}}))
     os.mkfifo(work / "rollouts" / "index.parquet")
     r = _python("import sys\nimport polars as pl\nfrom pathlib import Path\n"
-                "from quad.pipeline.dataset import verify_rollouts_folder\n"
+                "from quad.study.dataset import verify_rollouts_folder\n"
                 "try:\n    verify_rollouts_folder(Path('rollouts'), pl.DataFrame())\nexcept ValueError as exc:\n"
                 "    print(exc, file=sys.stderr)\n    raise SystemExit(2)\n", work)
     _check_one_line(r, "rollouts/index.parquet: not a regular file (a FIFO)")
@@ -382,8 +382,8 @@ def test_dataset_manifest_and_listed_fifo_are_refused(work):
 def test_refine_round_files_and_stamps_never_open_a_fifo(tmp_path):
     """A refine round's saved state, and the fingerprint stamps of refine and baselines: a FIFO is refused
     (the state) or does not match (a stamp: the work is redone), never opened for reading."""
-    from quad.pipeline.io import InputFileError, read_parquet_input, read_stamp
-    from quad.pipeline.refine_ensemble import Ensemble
+    from quad.store.io import InputFileError, read_parquet_input, read_stamp
+    from quad.surrogate.bootstrap import Ensemble
 
     os.mkfifo(tmp_path / "fifo")
     assert read_stamp(tmp_path / "fifo") is None
@@ -399,7 +399,7 @@ def test_refine_round_files_and_stamps_never_open_a_fifo(tmp_path):
 def test_read_parquet_input_reads_what_read_parquet_reads(tmp_path):
     import polars as pl
 
-    from quad.pipeline.io import InputFileError, input_sha256, read_input_bytes, read_parquet_input
+    from quad.store.io import InputFileError, input_sha256, read_input_bytes, read_parquet_input
 
     frame = pl.DataFrame({"a": [1.0, float("nan"), None], "b": ["x", "y", None], "c": [1, 2, 3]})
     frame.write_parquet(tmp_path / "t.parquet")
@@ -417,8 +417,8 @@ def test_read_parquet_input_reads_what_read_parquet_reads(tmp_path):
 def test_collect_refuses_an_output_path_that_is_not_a_folder_before_simulating(tmp_path, kind):
     """collect replaces its output folder whole: anything at the path that is not a real folder is
     refused in one line, and left as it was."""
-    from quad.pipeline.collect import check_output_folder
-    from quad.pipeline.shards import CollectionError
+    from quad.store.shards import CollectionError
+    from quad.study.collect import check_output_folder
 
     out = tmp_path / "rollouts"
     if kind == "regular file":

@@ -1,11 +1,11 @@
-"""quad.pipeline.stats: bootstrap CIs cover a known mean at about their nominal rate, and are deterministic."""
+"""quad.compare.stats: bootstrap CIs cover a known mean at about their nominal rate, and are deterministic."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from quad.pipeline.stats import Interval, ci_counts, grid_ci, node_ci, reduction_pct
+from quad.compare.stats import Interval, ci_counts, grid_ci, node_ci, reduction_pct
 
 
 @pytest.mark.parametrize("n_seeds", [10, 30])

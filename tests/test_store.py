@@ -18,12 +18,12 @@ from tiny_config import REPO, tiny_raw, write_tiny
 
 from quad.config import params_from_dict
 from quad.parallel import ExecutorSpec
-from quad.pipeline.collect import collect, collect_jobs, shard_name
-from quad.pipeline.dataset import build_dataset
-from quad.pipeline.lock import DirectoryLock, DirectoryLockedError, lock_path
-from quad.pipeline.rollout_jobs import INDEX_SCHEMA, RolloutJob, RolloutMeta
-from quad.pipeline.shards import CollectionError, simulate_jobs
 from quad.sources import COLLECT_DEPS, COLLECT_DRIVER_SOURCES, PACKAGE, PARAMS_STAMP, ROLLOUT_SOURCES
+from quad.store.lock import DirectoryLock, DirectoryLockedError, lock_path
+from quad.store.rollout_jobs import INDEX_SCHEMA, RolloutJob, RolloutMeta
+from quad.store.shards import CollectionError, simulate_jobs
+from quad.study.collect import collect, collect_jobs, shard_name
+from quad.study.dataset import build_dataset
 
 QUIET = {"log": lambda line: None}
 
@@ -47,7 +47,7 @@ def test_collect_sources_agree_with_dvc_yaml_and_the_imports():
         assert (PACKAGE / rel).exists(), rel
     # every quad module the collect stage loads is in one of the lists (but the config sections of
     # other stages, whose collect parameters dvc.yaml lists at leaf level)
-    code = ("import sys; sys.argv = ['x']; import quad.pipeline.collect, quad.pipeline.stage;"
+    code = ("import sys; sys.argv = ['x']; import quad.study.collect, quad.stage;"
             "print('\\n'.join(m.__file__ for n, m in sys.modules.items() if n.startswith('quad') and m.__file__))")
     loaded = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
     listed = [PACKAGE / rel for rel in (*ROLLOUT_SOURCES, *COLLECT_DRIVER_SOURCES)]

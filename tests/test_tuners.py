@@ -1,4 +1,4 @@
-"""quad.pipeline.tuners: each tuner improves a known noisy quadratic in ln Q within its budget, stays in bounds,
+"""quad.methods.tuners: each tuner improves a known noisy quadratic in ln Q within its budget, stays in bounds,
 and is deterministic given its seed."""
 
 from __future__ import annotations
@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from quad.pipeline.tuners import make_tuner, minimise
+from quad.methods.tuners import make_tuner, minimise
 
 Q_RANGE = (0.1, 100.0)
 OPTIMUM = np.log(np.array([30, 30, 3, 70, 70, 50, 10, 10, 10, 7, 7, 1.0]))

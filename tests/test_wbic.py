@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from quad.control.locomotion import body_state
-from quad.control.wbic import Wbic, WbicInput, orientation_error, rotation_from_rpy
+from quad.reference.wbic import Wbic, WbicInput, orientation_error, rotation_from_rpy
 from quad.sim.rollout import observe, standing_robot
 
 
@@ -120,10 +120,10 @@ def test_compiled_wbic_matches_reference_on_closed_loop_inputs(params):
     from quad.config import q_from_set
 
     wbic_params = params.with_stance("wbic")
-    ctrl, calls = capture_end_tick(wbic_params, q_diag=np.array(q_from_set(params, "manual")), command_xy=(0.4, -0.3),
+    _, calls = capture_end_tick(wbic_params, q_diag=np.array(q_from_set(params, "manual")), command_xy=(0.4, -0.3),
                                    duration_s=0.8, every=7)
     assert len(calls) >= 50 and all(c["ok"] for c in calls)
-    wbic = ctrl.wbic
+    wbic = _wbic(wbic_params, standing_robot(wbic_params)[0])
     for c in calls:
         p_com_des = clamped_com_target(c, params.mpc.position_error_clamp_m)
         x = WbicInput(M=c["M"], h=c["h"], J_foot=c["J_foot_W"], qd=c["qvel"], R_WB=c["R_WB"], p_com_W=c["x"][3:6],
@@ -146,7 +146,7 @@ def test_square_stack_equals_the_prioritised_stack_and_hands_over_near_a_singula
     from tick_capture import capture_end_tick, clamped_com_target
 
     from quad.config import q_from_set
-    from quad.control import wbic_stack as ws
+    from quad.control.wbic import stack as ws
 
     wb = params.stance.wbic
     robot, _ = standing_robot(params)

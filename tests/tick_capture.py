@@ -3,7 +3,7 @@
 :func:`capture_end_tick` wraps quad.control.tick_kernel.end_tick (looked up by the controller
 when it binds a rollout's tick) and names what it read and wrote at each tick (the fields of the
 observation's, tick buffers', memory's and gains' records), so they can be checked against the
-numpy references (reference_leg_control, Wbic.solve_reference).
+numpy references of quad.reference (reference_leg_control, Wbic.solve_reference).
 """
 
 from __future__ import annotations

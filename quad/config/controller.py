@@ -71,7 +71,7 @@ class SwingConfig:
 
 @dataclasses.dataclass(frozen=True)
 class WbicConfig:
-    """Whole-body impulse control (quad.control.wbic): task gains, QP weights, joint PD."""
+    """Whole-body impulse control (quad.control.wbic; numpy reference quad.reference.wbic): task gains, QP, joint PD."""
 
     kp_orientation: float = param("1/s^2", 0.0, 1e4, "body orientation task stiffness")
     kd_orientation: float = param("1/s", 0.0, 1e3, "body orientation task damping")

@@ -17,7 +17,7 @@ from typing import Any, Literal, get_args, get_origin
 from quad.config.fields import STATE_NAMES, ConfigError, short
 from quad.config.tree import Params, check_cross_fields
 from quad.config.yaml_strict import MAX_BYTES, parse_yaml
-from quad.pipeline.io import InputFileError, read_input_bytes
+from quad.store.io import InputFileError, read_input_bytes
 
 # ----------------------------------------------------------------------------- loading
 

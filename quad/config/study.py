@@ -64,7 +64,7 @@ class TrainConfig:
     patience: int = param("epochs", 1, 100_000, "early stopping: epochs without a better validation loss")
     seed: int = param("-", 0, 2**31 - 1, "initial weights and minibatch order")
     threads: int = param("threads", 1, 256, "CPU threads of training: min(threads, ensemble) members at a time, "
-                         "one process each with threads // that torch threads (quad.pipeline.train)")
+                         "one process each with threads // that torch threads (quad.study.train)")
     include_fallen: bool = param("-", doc="train on fallen rollouts too (their norms hold the last state)")
     ensemble: int = param("networks", 1, 100, "ensemble members, member k trained with seed train.seed + k")
 

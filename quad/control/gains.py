@@ -3,7 +3,7 @@
 Each field is named after the config entry it holds (quad.config), so the kernels read
 ``lg.kd_stance_N_s_per_m``, never a position in an array. LEG_GAINS: gait, swing and stance leg
 control (quad.control.kernels, tick_kernel); WBIC_GAINS: the whole-body controller
-(quad.control.wbic_kernel), with the model's dof columns resolved by name (quad.robot.model.Robot).
+(quad.control.wbic.kernel), with the model's dof columns resolved by name (quad.robot.model.Robot).
 """
 
 from __future__ import annotations

@@ -19,12 +19,11 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from quad.config import Params
-from quad.control import gains, layout, stance, swing, tick_kernel
+from quad.control import gains, layout, swing, tick_kernel
 from quad.control.compiled import bind_kernel
 from quad.control.gait import Gait
 from quad.control.mpc import ConvexMpc
 from quad.control.types import ControlOutput, Observation
-from quad.control.wbic import Wbic
 
 if TYPE_CHECKING:
     from quad.robot.model import Robot
@@ -136,7 +135,8 @@ class LocomotionController:
                          fz_max=params.mpc.force_z_max_N, damping_Nms_per_rad=params.robot.joint_damping_Nms_per_rad,
                          torque_limit_Nm=self.torque_limit_Nm, free_dof=robot.free_dof, leg_dof=robot.dof_idx)
         self.wbic_gains = gains.wbic_gains(params.stance.wbic, **wbic_args)
-        self.wbic = Wbic(params.stance.wbic, **wbic_args) if params.control.stance == "wbic" else None
+        self.use_wbic = params.control.stance == "wbic"
+        self.wbic_failures = 0          # ticks whose WBIC QP did not converge (the J^T f torques were used)
         self.state: ControllerState | None = None
 
     def set_q(self, q_diag: np.ndarray) -> None:
@@ -191,31 +191,6 @@ class LocomotionController:
         st.last_ok = sol.ok
         st.last_solve_s = sol.solve_s
 
-    def mpc_problem_reference(self, obs: Observation, tick: int, x: np.ndarray, v_cmd_W: np.ndarray,
-                              ref: np.ndarray) -> dict[str, np.ndarray]:
-        """tick_kernel.mpc_problem written with numpy and swing.footholds: the reference it is
-        tested against. Returns x0 (13,), x_ref (N, 12), r_W (N, 4, 3), contacts (N, 4)."""
-        st, cfg, gait = self.state, self.params.mpc, self.gait
-        n = cfg.horizon_steps
-        ticks = tick + self.ticks_per_mpc * np.arange(n)                 # (N,) start of each MPC step
-        contacts = gait.contact(ticks)                                   # (N, 4)
-        touchdown = ticks[:, None] - gait.ticks_since_touchdown(ticks)   # (N, 4)
-        ground_z = np.where(gait.contact(tick), obs.p_foot_W[:, 2], st.liftoff_W[:, 2])
-        planned = self._footholds(obs, x, v_cmd_W, (touchdown - tick) * self.tick_s,
-                                  np.broadcast_to(ground_z, (n, 4)))     # (N, 4, 3)
-        planted = contacts & (touchdown <= tick)
-        p_feet = np.where(planted[:, :, None], obs.p_foot_W[None], planned)
-
-        t_k = cfg.step_s * np.arange(n + 1)[:, None]                     # (N+1, 1)
-        origin = np.append(x[3:5], x[5])
-        p_com_plan = origin + t_k * v_cmd_W                             # (N+1, 3) arms of u(k) use row k
-        clamp = cfg.position_error_clamp_m
-        xy_start = np.clip(ref[3:5], x[3:5] - clamp, x[3:5] + clamp)
-        x_ref = np.broadcast_to(ref, (n, 12)).copy()
-        x_ref[:, 3:5] = xy_start + t_k[1:] * v_cmd_W[:2]
-        return {"x0": np.append(x, STANDARD_GRAVITY_MPS2), "x_ref": x_ref, "r_W": p_feet - p_com_plan[:n, None, :],
-                "contacts": contacts}
-
 
 class BoundTick:
     """One control tick of a controller bound to an observation, output buffers and a command.
@@ -229,8 +204,8 @@ class BoundTick:
     ignored: a caller may write a new command into it before every call), the controller's
     ``q_diag`` (:meth:`LocomotionController.set_q`) and its ControllerState's memory record
     (desired xy and yaw, plan forces, lift-off points, last contacts). Written at every call:
-    every array of ``buf``, that memory record and the state's counters, the WBIC's
-    qp_failures. Gains are the controller's records, fixed at its construction. The objects
+    every array of ``buf``, that memory record and the state's counters, the controller's
+    wbic_failures. Gains are the controller's records, fixed at its construction. The objects
     themselves are bound: replacing one (a new observation, buffer or command array, or a
     reset() of the controller, which makes a new state) needs a new bind; a call after a reset
     raises. The kernels' arguments, the arrays tick_kernel.mpc_problem writes the MPC's inputs
@@ -240,7 +215,7 @@ class BoundTick:
 
     def __init__(self, controller: LocomotionController, obs: Observation, buf: TickBuffers, v_cmd_W: np.ndarray,
                  plain_dispatch: bool | None):
-        if controller.wbic is not None and obs.M is None:
+        if controller.use_wbic and obs.M is None:
             raise ValueError("control.stance = wbic needs observations with the mass matrix (observe(whole_body=True))")
         nv = buf.qdd.size
         if not _packed_buffers(buf):
@@ -255,7 +230,7 @@ class BoundTick:
         packed_obs = obs if self._copy is None else self._copy
         self._packed_obs = packed_obs
         self._begin_args = (packed_obs.packed, buf.packed, st.memory, controller.leg_gains, v_cmd_W)
-        self._end_args = (controller.wbic is not None, packed_obs.packed, buf.packed, st.memory, controller.leg_gains,
+        self._end_args = (controller.use_wbic, packed_obs.packed, buf.packed, st.memory, controller.leg_gains,
                           controller.wbic_gains, v_cmd_W)
         # The MPC's inputs, written by tick_kernel.mpc_problem at every solve: x0, x_ref, r_W, contacts.
         n, cfg = controller.params.mpc.horizon_steps, controller.params.mpc
@@ -277,7 +252,7 @@ class BoundTick:
         if solved:
             self._solve(tick)
         if not self._end(*self._end_args):
-            controller.wbic.qp_failures += 1
+            controller.wbic_failures += 1
         return solved
 
     def _solve(self, tick: int) -> None:
@@ -320,36 +295,3 @@ def _copy_observation(obs: Observation, into: Observation) -> None:
     for name in layout.names(layout.OBSERVATION):
         value = getattr(obs, name)
         getattr(into, name)[...] = 0.0 if value is None else value
-
-
-def reference_leg_control(controller: LocomotionController, obs: Observation, v_cmd_W: np.ndarray,
-                          x: np.ndarray, forces_W: np.ndarray, since_touchdown: np.ndarray):
-    """The per-tick leg control of :func:`quad.control.kernels.leg_control`, written with the
-    pure numpy functions of swing.py and stance.py; the plain reference the kernel is tested
-    against. Returns (tau (12,), p_des (4, 3), foothold (4, 3))."""
-    st, p, gait = controller.state, controller.params, controller.gait
-    tick_s = controller.tick_s
-    contact = since_touchdown < gait.stance_ticks
-    ground_z = np.where(contact, obs.p_foot_W[:, 2], st.liftoff_W[:, 2])
-    to_touchdown_s = ((gait.cycle_ticks - since_touchdown) % gait.cycle_ticks) * tick_s
-    sw = p.swing
-    foothold_W = swing.footholds(p_hip_W=obs.p_hip_W, v_W=x[9:12], v_cmd_W=v_cmd_W, time_ahead_s=to_touchdown_s,
-                                 stance_s=gait.stance_ticks * tick_s, gain_s=sw.raibert_gain_s,
-                                 max_offset_m=sw.foothold_max_offset_m, ground_z_m=ground_z)
-    p_swing, v_swing = swing.trajectory(p_start_W=st.liftoff_W, p_end_W=foothold_W,
-                                        progress=gait.swing_progress_from(since_touchdown),
-                                        swing_s=gait.swing_ticks * tick_s, apex_m=sw.apex_height_m)
-    c = contact[:, None]
-    f_swing = swing.pd_force(p_des_W=p_swing, v_des_W=v_swing, p_W=obs.p_foot_W, v_W=obs.v_foot_W, R_WB=obs.R_WB,
-                             kp_B=controller.kp_B, kd_B=controller.kd_B)
-    f_stance = stance.jtf_foot_forces(forces_W=forces_W, v_foot_W=obs.v_foot_W, kd_N_s_per_m=p.stance.kd_N_s_per_m)
-    tau = stance.joint_torques(obs.J_leg_W, np.where(c, f_stance, f_swing))
-    # Damping is fed forward at the joint velocity the plan expects: base moving at the commanded
-    # velocity without rotating, stance feet still, swing feet on their trajectory. (The measured
-    # base velocity would cancel the joints' physical damping of oscillations.)
-    qd_plan = stance.planned_joint_velocity(J_leg_W=obs.J_leg_W, J_base_W=obs.J_base_W,
-                                            qvel_base=np.concatenate([v_cmd_W, np.zeros(3)]),
-                                            v_foot_plan_W=np.where(c, 0.0, v_swing), qd_measured=obs.qd)
-    tau = tau.ravel() + obs.tau_bias + p.robot.joint_damping_Nms_per_rad * qd_plan.ravel()
-    return (np.clip(tau, -controller.torque_limit_Nm, controller.torque_limit_Nm), np.where(c, obs.p_foot_W, p_swing),
-            foothold_W)

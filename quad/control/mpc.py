@@ -8,7 +8,7 @@
 Condensing writes the stacked states as X = A_qp x0 + B_qp U, so U is the only
 decision variable. The structure of the SRBD (A_c^3 = 0, A_c^2 B_c = 0) gives every
 block of B_qp in closed form; :func:`condense` uses it (compiled with numba) and
-:func:`condense_reference` builds the same QP from explicit matrix powers. Swing-foot
+:func:`quad.reference.mpc.condense_reference` builds the same QP from explicit matrix powers. Swing-foot
 forces are fixed to zero, so their columns are removed from B_qp: in a trot the QP has
 half the variables (90 at N = 15).
 
@@ -33,7 +33,6 @@ import numpy as np
 from numba import njit
 
 from quad.config import MpcConfig, RobotConfig
-from quad.control import srbd
 from quad.control.pyramid import dense_friction_matrix, project_force
 from quad.control.qp import NO_BOUND, OSQP_OK, QpSolver, make_solver
 
@@ -65,30 +64,28 @@ class CondensedQp:
 
 
 def condense(*, x0: np.ndarray, x_ref: np.ndarray, r_W: np.ndarray, contacts: np.ndarray, yaw: float,
-             q_diag: np.ndarray, r_weight: float, mass_kg: float, inertia_B: np.ndarray, dt: float) -> CondensedQp:
-    """Condensed QP of eq. 9-10 (compiled fast path; :func:`condense_reference` is the plain one).
+             q_diag: np.ndarray, r_weight: float, mass_kg: float, inertia_B: np.ndarray | None = None, dt: float,
+             inv_inertia_B: np.ndarray | None = None) -> CondensedQp:
+    """Condensed QP of eq. 9-10 (compiled fast path; quad.reference.mpc.condense_reference is the plain one).
 
     x0 (13,); x_ref (N, 12): references of x(1)..x(N); r_W (N, 4, 3); contacts (N, 4) bool;
-    q_diag (12,) the Q diagonal in eq. 6 order; inertia_B (3, 3) diagonal.
+    q_diag (12,) the Q diagonal in eq. 6 order; inertia_B (3, 3) diagonal, or its inverse
+    inv_inertia_B (:func:`inverse_inertia`, what ConvexMpc keeps) instead.
     """
-    contacts = np.ascontiguousarray(contacts, dtype=np.bool_)
-    return _condensed(np.ascontiguousarray(x0, dtype=float), np.ascontiguousarray(x_ref, dtype=float),
-                      np.ascontiguousarray(r_W, dtype=float), contacts, float(yaw),
-                      np.ascontiguousarray(q_diag, dtype=float), float(r_weight), float(mass_kg),
-                      inverse_inertia(inertia_B), float(dt))
+    if inv_inertia_B is None:
+        if inertia_B is None:
+            raise TypeError("condense: give inertia_B or inv_inertia_B")
+        inv_inertia_B = inverse_inertia(inertia_B)
+    x0, x_ref, r_W, q_diag = (np.ascontiguousarray(a, dtype=float) for a in (x0, x_ref, r_W, q_diag))
+    columns = _stance_columns(np.ascontiguousarray(contacts, dtype=np.bool_))
+    hessian, gradient = _condense_kernel(x0, x_ref, r_W, columns, float(yaw), q_diag, float(r_weight), float(mass_kg),
+                                         inv_inertia_B, float(dt))
+    return CondensedQp(P=hessian, q=gradient, columns=columns)
 
 
 def inverse_inertia(inertia_B: np.ndarray) -> np.ndarray:
     """The inverse (3, 3) of a diagonal inertia (3, 3), as the condensing kernel takes it."""
     return np.diag(1.0 / np.diag(inertia_B))
-
-
-def _condensed(x0, x_ref, r_W, contacts, yaw, q_diag, r_weight, mass_kg, inv_inertia_B, dt) -> CondensedQp:
-    """:func:`condense` on inputs already of the kernel's types (C-contiguous float64, contacts
-    bool, Python floats): what ConvexMpc calls every solve, without the conversions."""
-    columns = _stance_columns(contacts)
-    hessian, gradient = _condense_kernel(x0, x_ref, r_W, columns, yaw, q_diag, r_weight, mass_kg, inv_inertia_B, dt)
-    return CondensedQp(P=hessian, q=gradient, columns=columns)
 
 
 @njit(cache=True)
@@ -208,29 +205,6 @@ def _condense_kernel(x0, x_ref, r_W, columns, yaw, q, r_weight, mass, inv_inerti
     return hessian, gradient
 
 
-def condense_reference(*, x0: np.ndarray, x_ref: np.ndarray, r_W: np.ndarray, contacts: np.ndarray, yaw: float,
-                       q_diag: np.ndarray, r_weight: float, mass_kg: float, inertia_B: np.ndarray,
-                       dt: float) -> CondensedQp:
-    """The same QP built the plain way: B_qp from explicit matrix powers, then B' Q B."""
-    n_steps = x_ref.shape[0]
-    a_c = srbd.continuous_a(yaw)
-    a_d, b_d = srbd.discretise(a_c, srbd.continuous_b(r_W, yaw, mass_kg, inertia_B), dt)
-    n_x, n_u = srbd.N_STATE, srbd.N_INPUT
-    a_qp = np.zeros((n_steps * n_x, n_x))
-    b_qp = np.zeros((n_steps * n_x, n_steps * n_u))
-    for k in range(n_steps):
-        a_qp[k * n_x:(k + 1) * n_x] = np.linalg.matrix_power(a_d, k + 1)
-        for j in range(k + 1):
-            b_qp[k * n_x:(k + 1) * n_x, j * n_u:(j + 1) * n_u] = np.linalg.matrix_power(a_d, k - j) @ b_d[j]
-    q_full = np.diag(np.tile(np.append(np.asarray(q_diag, dtype=float), 0.0), n_steps))
-    x_ref_full = np.hstack([np.asarray(x_ref, dtype=float), np.zeros((n_steps, 1))]).ravel()
-    columns = np.flatnonzero(np.repeat(np.asarray(contacts, dtype=bool).ravel(), 3))
-    b_s = b_qp[:, columns]
-    hessian = b_s.T @ q_full @ b_s + r_weight * np.eye(columns.size)
-    gradient = b_s.T @ q_full @ (a_qp @ x0 - x_ref_full)
-    return CondensedQp(P=hessian, q=gradient, columns=columns)
-
-
 class ConvexMpc:
     """Stateful solver wrapper: the QP solver's workspaces and the warm start live here, named.
 
@@ -252,7 +226,7 @@ class ConvexMpc:
 
     def _rows(self, n: int) -> np.ndarray:
         """Dense constraint rows (5 n / 3, n) of a QP with n variables: the friction pyramid's
-        (quad.control.pyramid.dense_friction_matrix: read-only, shared by every MPC of the process)."""
+        (quad.control.pyramid.dense_friction_matrix: one array per (n, mu), shared by every MPC of the process)."""
         return dense_friction_matrix(n // 3, self.cfg.friction_coefficient)
 
     def solve(self, *, x0: np.ndarray, x_ref: np.ndarray, r_W: np.ndarray, contacts: np.ndarray, yaw: float,
@@ -263,10 +237,9 @@ class ConvexMpc:
         """
         start = time.perf_counter()
         contacts = np.ascontiguousarray(contacts, dtype=np.bool_)
-        qp = _condensed(np.ascontiguousarray(x0, dtype=float), np.ascontiguousarray(x_ref, dtype=float),
-                        np.ascontiguousarray(r_W, dtype=float), contacts, float(yaw),
-                        np.ascontiguousarray(q_diag, dtype=float), self.cfg.r_weight, self.mass_kg,
-                        self._inv_inertia_B, self.cfg.step_s)
+        qp = condense(x0=x0, x_ref=x_ref, r_W=r_W, contacts=contacts, yaw=yaw, q_diag=q_diag,
+                      r_weight=self.cfg.r_weight, mass_kg=self.mass_kg, inv_inertia_B=self._inv_inertia_B,
+                      dt=self.cfg.step_s)
         if self.last_forces_W.shape[0] != contacts.shape[0]:  # a horizon other than the configured one
             self.last_forces_W = np.zeros((contacts.shape[0], 4, 3))
             self.last_duals = np.zeros((contacts.shape[0], 4, 5))

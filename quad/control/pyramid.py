@@ -3,7 +3,7 @@ projection of a force onto it.
 
 Flat ground, world frame: a stance force f satisfies +-f_x <= mu f_z, +-f_y <= mu f_z and
 fz_min <= f_z <= fz_max. The MPC (quad.control.mpc: its OSQP rows and the unscaling of its
-solution) and the WBIC (quad.control.wbic_qp and wbic_kernel) both use these functions.
+solution) and the WBIC (quad.control.wbic.qp and quad.control.wbic.kernel) both use these functions.
 """
 
 from __future__ import annotations
@@ -44,8 +44,8 @@ def friction_matrix(n_forces: int, mu: float) -> sp.csc_matrix:
 
 @functools.lru_cache(maxsize=64)
 def dense_friction_matrix(n_forces: int, mu: float) -> np.ndarray:
-    """:func:`friction_matrix` as a dense read-only array (5n, 3n), built once per (n, mu) and
-    process (a rollout's controller would otherwise spend about 1 ms on each)."""
-    rows = np.ascontiguousarray(friction_matrix(n_forces, mu).toarray(), dtype=float)
-    rows.flags.writeable = False
-    return rows
+    """:func:`friction_matrix` as a dense array (5n, 3n), built once per (n, mu) and process (a
+    rollout's controller would otherwise spend about 1 ms on each) and shared by every MPC and QP
+    solver of the process: nobody may write it. It is left writable only because ``daqp.solve``
+    takes its rows as a writable buffer (it reads them; tests/test_qp.py checks the bytes after solves)."""
+    return np.ascontiguousarray(friction_matrix(n_forces, mu).toarray(), dtype=float)

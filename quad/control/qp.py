@@ -94,14 +94,11 @@ class DaqpSolver:
 
     def __init__(self, cfg: DaqpConfig, rows: Rows, *, warm: bool = True, unconstrained_first: bool = True):
         self.cfg, self.rows, self.warm, self.unconstrained_first = cfg, rows, warm, unconstrained_first
-        self._rows: dict[int, np.ndarray] = {}
         self.cold_retries = 0
 
     def solve(self, P, q, lower, upper, x_warm, y_warm) -> QpResult:
         n, m, c = q.size, lower.size, self.cfg
-        A = self._rows.get(n)
-        if A is None:
-            A = self._rows[n] = np.array(self.rows(n), dtype=float, order="C")   # daqp.solve needs writable rows
+        A = self.rows(n)        # C-contiguous float64, writable (daqp.solve's buffer type); DAQP only reads it
         if (lower > upper).any():   # DAQP does not check this itself
             return QpResult(status="primal infeasible", ok=False, iterations=0, x=np.full(n, np.nan),
                             y=np.zeros(m))

@@ -3,11 +3,11 @@ in two calls, one before and one after the (every ``ticks_per_mpc``-th) MPC solv
 
 :func:`begin_tick` gives the body state, its reference and the gait's contacts and updates the
 lift-off points; :func:`end_tick` runs the leg control of :func:`quad.control.kernels.leg_control`
-and, for control.stance = wbic, :func:`quad.control.wbic_kernel.wbic`, then advances the
+and, for control.stance = wbic, :func:`quad.control.wbic.kernel.wbic`, then advances the
 desired xy position; :func:`mpc_problem` builds the MPC's inputs at a solve. Inside one compiled
-call these cost no Python dispatch; the pure numpy functions of body_state, swing.py, stance.py,
-wbic.py and LocomotionController.mpc_problem_reference stay the references they are tested
-against.
+call these cost no Python dispatch; the pure numpy functions of body_state, swing.py and stance.py,
+and the oracles of quad.reference (locomotion.mpc_problem_reference, reference_leg_control,
+wbic.Wbic.solve_reference) are what they are tested against.
 
 Every kernel takes the packed records of quad.control.layout and quad.control.gains as (1,)
 structured arrays and reads their fields by name: ``obs`` (OBSERVATION), ``buf`` (TICK),
@@ -22,7 +22,7 @@ from numba import njit
 from quad.control.gait import phase_ticks
 from quad.control.kernels import leg_control
 from quad.control.swing import foothold_coordinate, raibert_offset
-from quad.control.wbic_kernel import wbic
+from quad.control.wbic.kernel import wbic
 
 
 @njit(cache=True)
@@ -86,7 +86,7 @@ def end_tick(use_wbic, obs, buf, mem, lg, wg, v_cmd_W):
 def mpc_problem(tick, obs, buf, mem, lg, v_cmd_W, ticks_per_mpc, step_s, gravity_mps2, out_x0, out_x_ref, out_r_W,
                 out_contacts):
     """The MPC's inputs at ``tick`` from buf's state and reference (the plain version:
-    LocomotionController.mpc_problem_reference).
+    quad.reference.locomotion.mpc_problem_reference).
 
     x0 (13,) the state with gravity; x_ref (N, 12) references of x(1)..x(N), xy integrated from
     the commanded velocity, starting within ``position_error_clamp_m`` of the robot; contacts

@@ -35,9 +35,9 @@ from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 
 from quad.config import LEG_NAMES
-from quad.pipeline.io import InputFileError, check_replaceable, open_input_file
 from quad.recording.schema import FIELD_DTYPES, FIELD_NAMES, STEP_SHAPES, VECTOR_FIELDS, rollout_step_class
 from quad.recording.schema import file_descriptor_set as _fds
+from quad.store.io import InputFileError, check_replaceable, open_input_file
 
 ARROW_M_PER_N = 0.004
 PARTIAL_SUFFIX = ".partial"

@@ -18,9 +18,9 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from quad.config import LEG_NAMES, STATE_NAMES
-from quad.pipeline.io import check_replaceable
 from quad.recording.mcap_log import LoggedRollout
 from quad.robot.model import JOINTS_PER_LEG, Robot, load_model
+from quad.store.io import check_replaceable
 
 ARROW_M_PER_N = 0.004
 TIMELINE = "sim_time"

@@ -17,12 +17,16 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
 
 from quad.config.controller import DisturbanceConfig
 from quad.robot.model import Robot
+
+if TYPE_CHECKING:
+    from quad.config import Params
 
 PUSH_STREAM = 7
 """SeedSequence stream of the push direction (apart from the initial-state noise's)."""
@@ -105,11 +109,16 @@ def plan_push(cfg: DisturbanceConfig, *, seed: int, tick_s: float, n_ticks: int)
     return Push(start, window, np.array([force * math.cos(angle), force * math.sin(angle), 0.0]))
 
 
-def apply_push(push: Push | None, data: mujoco.MjData, body: int, tick: int) -> None:
-    """Set (at the push's first tick) or clear (at its end) the force on ``body`` in data.xfrc_applied."""
-    if push is None:
-        return
+def apply_push(push: Push, data: mujoco.MjData, body: int, tick: int) -> None:
+    """Set (at the push's first tick) or clear (at its end) the force on ``body`` in data.xfrc_applied
+    (the rollout calls it only when plan_push planned one)."""
     if tick == push.start_tick:
         data.xfrc_applied[body, :3] = push.force_W_N
     elif tick == push.end_tick:
         data.xfrc_applied[body, :3] = 0.0
+
+
+def with_disturbance(params: Params, **fields) -> Params:
+    """params with some sim.disturbance fields replaced."""
+    d = dataclasses.replace(params.sim.disturbance, **fields)
+    return dataclasses.replace(params, sim=dataclasses.replace(params.sim, disturbance=d))

@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from quad.pipeline.io import InputFileError, read_input_bytes
+from quad.store.io import InputFileError, read_input_bytes
 
 MAX_BYTES = 1 << 20
 """The largest profile file read (1 MiB): a table of knots is a few kilobytes."""

@@ -254,6 +254,7 @@ def rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[float, floa
     commands = None if profile is None else profile.sample(np.arange(n_ticks) * sim.control_tick_s).tolist()
     push = disturbance.plan_push(sim.disturbance, seed=seed, tick_s=sim.control_tick_s, n_ticks=n_ticks)
     record, record_args = log.bind(obs, buf, base_quat)
+    ticks_run = n_ticks
     for tick in range(n_ticks):
         observe_into(*obs_args)
         if commands is not None:
@@ -265,17 +266,15 @@ def rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[float, floa
         if solved:
             log.solved(tick, controller)
         if record(tick, *record_args):         # row `tick` of the log; whether the robot has fallen
-            log.n = tick + 1
+            ticks_run = tick + 1
             fell_at = tick * sim.control_tick_s
             break
         if push is not None:
             disturbance.apply_push(push, data, robot.base_body, tick)
         for _ in range(sim.physics_steps_per_tick):
             mujoco.mj_step(model, data)
-    else:
-        log.n = n_ticks
-    return log.result(params, controller, fell_at, n_ticks * sim.control_tick_s, time.perf_counter() - start,
-                      command)
+    return log.result(params, controller, ticks_run, fell_at, n_ticks * sim.control_tick_s,
+                      time.perf_counter() - start, command)
 
 
 def _settle(params: Params, robot: Robot, data: mujoco.MjData, q_diag: np.ndarray, actuators: np.ndarray) -> None:
@@ -310,12 +309,11 @@ def _record(i, state, reference, forces, contact, tau, forces_mpc, foothold, bas
 class _Log:
     """Preallocated per-tick arrays, trimmed on a fall. Row ``tick`` is written by the compiled
     row copy (:meth:`bind`: its arguments made once, every tick from the same observation and
-    buffers, refilled in place by the rollout loop); the loop sets ``n``, the rows written. The
-    MPC's status and solve time are kept per solve (:meth:`solved`) and spread over the ticks at
+    buffers, refilled in place by the rollout loop); :meth:`result` keeps the first ``n`` rows, the
+    ticks run. The MPC's status and solve time are kept per solve (:meth:`solved`) and spread over the ticks at
     the end (they change only at a solve)."""
 
     def __init__(self, n: int, *, fall_height_m: float, fall_tilt_rad: float):
-        self.n = 0
         self.fall_height_m, self.fall_tilt_rad = fall_height_m, fall_tilt_rad
         self.state = np.zeros((n, 12))
         self.reference = np.zeros((n, 12))
@@ -352,9 +350,9 @@ class _Log:
         self.mpc_ok.append(st.last_ok)
         self.mpc_q.append(controller.q_diag)
 
-    def result(self, params: Params, controller: LocomotionController, fell_at: float | None,
+    def result(self, params: Params, controller: LocomotionController, n: int, fell_at: float | None,
                planned_s: float, wall_s: float, command: np.ndarray) -> RolloutResult:
-        n = self.n
+        """The rollout's result from the first ``n`` rows (the ticks run)."""
         idx = np.array(self.mpc_tick, dtype=int)
         latest = np.searchsorted(idx, np.arange(n), side="right") - 1   # the last solve at or before each tick
         tick_s = params.sim.control_tick_s

@@ -1,0 +1,74 @@
+"""Checking a Q schedule table (the optimise stage's Parquet) before it is used.
+
+A Q schedule is one row per velocity node: ``node_vx``, ``node_vy`` (m/s) and the 12 weights
+``q_*``. :func:`check_q_table` refuses, with one line naming the table and the problem: missing or
+non-numeric columns, zero rows, non-finite or missing node coordinates, a node given twice, nodes
+that do not fill a full grid (a hole), and weights that are not finite and positive or above
+quad.config.fields.Q_MAX (the one bound on Q).
+:func:`read_q_table` reads the file first (:func:`read_table`: a folder, a missing or non-Parquet file: one line).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import polars as pl
+
+from quad.columns import Q_COLUMNS
+from quad.config.fields import Q_MAX, short
+from quad.store.io import read_parquet_input
+
+NODE_COLUMNS = ("node_vx", "node_vy")
+MAX_BYTES = 1 << 28       # a Q schedule is one row per grid node (a tuned Q table one per node and tuner): kilobytes
+
+
+def read_table(path: str | Path, what: str) -> pl.DataFrame:
+    """A small Parquet table (a Q schedule, the baselines' tuned Q); ValueError names the file, ``what``
+    it should be, and the problem (a folder, a device, too large, missing, not Parquet)."""
+    # a regular file of at most MAX_BYTES (InputFileError, a ValueError, otherwise): never blocks
+    return read_parquet_input(path, what=what, max_bytes=MAX_BYTES)
+
+
+def read_q_table(path: str | Path) -> pl.DataFrame:
+    """The checked Q table of a Parquet file; ValueError names the file and the problem."""
+    table = read_table(path, "Q schedule")
+    check_q_table(table, str(path))
+    return table
+
+
+def check_q_table(table: pl.DataFrame, where: str) -> None:
+    """Raise ValueError (one line, starting with ``where``) if ``table`` is not a full, finite Q grid."""
+    missing = [c for c in (*NODE_COLUMNS, *Q_COLUMNS) if c not in table.columns]
+    if missing:
+        raise ValueError(f"{where}: Q schedule table lacks columns {missing}")
+    for c in (*NODE_COLUMNS, *Q_COLUMNS):
+        if not table.schema[c].is_numeric():
+            raise ValueError(f"{where}: column {c} holds {table.schema[c]}, not numbers")
+    if table.height == 0:
+        raise ValueError(f"{where}: Q schedule has no rows")
+    nodes = table.select(pl.col(c).cast(pl.Float64) for c in NODE_COLUMNS).to_numpy()
+    bad = np.flatnonzero(~np.all(np.isfinite(nodes), axis=1))
+    if bad.size:
+        raise ValueError(f"{where}: row {bad[0]} has a non-finite node ({short(tuple(nodes[bad[0]]))})")
+    first_row: dict[tuple[float, float], int] = {}
+    for i, (vx, vy) in enumerate(nodes.tolist()):
+        if (vx, vy) in first_row:
+            raise ValueError(f"{where}: node ({vx:g}, {vy:g}) appears twice (rows {first_row[(vx, vy)]} and {i})")
+        first_row[(vx, vy)] = i
+    vx_axis, vy_axis = np.unique(nodes[:, 0]), np.unique(nodes[:, 1])
+    if vx_axis.size * vy_axis.size != table.height:
+        hole = next((a, b) for a in vx_axis.tolist() for b in vy_axis.tolist() if (a, b) not in first_row)
+        raise ValueError(f"{where}: {table.height} rows do not form a {vx_axis.size} x {vy_axis.size} grid "
+                         f"(no node at ({hole[0]:g}, {hole[1]:g}))")
+    q = table.select(pl.col(c).cast(pl.Float64) for c in Q_COLUMNS).to_numpy()
+    ok = np.isfinite(q) & (q > 0)
+    if not ok.all():
+        i, j = (int(v[0]) for v in np.nonzero(~ok))
+        raise ValueError(f"{where}: Q weights must be finite and positive, "
+                         f"row {i} has {Q_COLUMNS[j]} = {float(q[i, j])!r}")
+    above = q > Q_MAX
+    if above.any():
+        i, j = (int(v[0]) for v in np.nonzero(above))
+        raise ValueError(f"{where}: Q weights must be at most {Q_MAX:g} (the bound of every Q), "
+                         f"row {i} has {Q_COLUMNS[j]} = {float(q[i, j])!r}")
