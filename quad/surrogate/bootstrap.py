@@ -34,26 +34,19 @@ from torch import nn
 
 from quad.sampling import derive_seed
 from quad.store.io import open_input_file, write_bytes_atomic
-from quad.surrogate.network import N_LOG_INPUTS, Normalisation, Surrogate, transform_inputs
+from quad.surrogate.network import Normalisation, NormalisedModel, Surrogate, transform_inputs
 
 MAX_STATE_BYTES = 1 << 36
 """The bound on a save_state file read back (every member's weights)."""
 
 
-class Ensemble:
+class Ensemble(NormalisedModel):
     """Members (nn.Module: normalised inputs (n, 24) -> scaled outputs (n, 13)) under one Normalisation."""
 
     def __init__(self, members: Sequence[nn.Module], norm: Normalisation):
+        super().__init__(norm)
         self.members = [m.eval() for m in members]
         self.network = nn.ModuleList(self.members)
-        self.norm = norm
-        self._mean = torch.as_tensor(norm.input_mean, dtype=torch.float32)
-        self._std = torch.as_tensor(norm.input_std, dtype=torch.float32)
-        self._min = torch.as_tensor(norm.target_min, dtype=torch.float32)
-        self._scale = torch.as_tensor(norm.target_scale, dtype=torch.float32)
-
-    def normalised(self, log_q: torch.Tensor, desired: torch.Tensor) -> torch.Tensor:
-        return (torch.cat([log_q, desired], dim=-1) - self._mean) / self._std
 
     def scaled_members(self, log_q: torch.Tensor, desired: torch.Tensor) -> torch.Tensor:
         """log Q (n, 12), desired state (n, 12) -> every member's scaled outputs (M, n, 13)."""
@@ -69,19 +62,6 @@ class Ensemble:
         c = self.scaled_members(log_q, desired)[..., -1] * self._scale[-1] + self._min[-1]
         std = c.std(dim=0, unbiased=False) if len(self.members) > 1 else torch.zeros_like(c[0])
         return c.mean(dim=0), std
-
-    def unscale(self, scaled: torch.Tensor) -> torch.Tensor:
-        return scaled * self._scale + self._min
-
-    def scale(self, norms: np.ndarray) -> np.ndarray:
-        return (np.asarray(norms, dtype=float) - self.norm.target_min) / self.norm.target_scale
-
-    def predict(self, inputs: np.ndarray) -> np.ndarray:
-        """Raw inputs (n, 24) (Q, desired state) -> the members' mean norms (n, 13)."""
-        x = torch.as_tensor(transform_inputs(inputs), dtype=torch.float32)
-        with torch.no_grad():
-            out = self.unscale(self.scaled_from_log_q(x[:, :N_LOG_INPUTS], x[:, N_LOG_INPUTS:]))
-        return out.numpy().astype(float)
 
     def save_state(self, path: str | Path) -> None:
         """Every member's weights as one npz (atomic)."""

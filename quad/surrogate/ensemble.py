@@ -20,15 +20,17 @@ from torch import nn
 
 from quad.config.fields import short
 from quad.store.io import InputFileError, read_input_bytes, write_text_atomic
-from quad.surrogate.network import N_LOG_INPUTS, Surrogate, transform_inputs
+from quad.surrogate.network import NormalisedModel, Surrogate
 
 FORMAT = "quad-ensemble-1"
 MAX_HEADER_BYTES = 1 << 20
 """The largest ensemble.json read (1 MiB): it holds a format, a count and a list of seeds."""
 
 
-class Ensemble:
-    """Members with one normalisation; the interface optimise and validate use (as Surrogate's)."""
+class Ensemble(NormalisedModel):
+    """Members (Surrogates) with one normalisation; the interface optimise and validate use (as Surrogate's).
+    Each member normalises its own input (Surrogate.scaled_from_log_q): the gradient that optimise
+    takes through the mean is the sum of the members' own, as the train stage's results were made."""
 
     def __init__(self, members: list[Surrogate], seeds: list[int]):
         if not members:
@@ -37,9 +39,9 @@ class Ensemble:
         for m in members[1:]:
             if not all(np.array_equal(getattr(first, k), getattr(m.norm, k)) for k in vars(first)):
                 raise ValueError("ensemble: members trained with different normalisations")
+        super().__init__(first)
         self.members, self.seeds = members, seeds
         self.network = nn.ModuleList([m.network for m in members])     # for .parameters()
-        self.norm = first
 
     def scaled_members(self, log_q: torch.Tensor, desired: torch.Tensor) -> torch.Tensor:
         """Differentiable: (M, N, 13) scaled outputs of every member."""
@@ -49,22 +51,9 @@ class Ensemble:
         """Differentiable: the members' mean (N, 13), scaled."""
         return self.scaled_members(log_q, desired).mean(dim=0)
 
-    def unscale(self, scaled: torch.Tensor) -> torch.Tensor:
-        return self.members[0].unscale(scaled)
-
-    def scale(self, norms: np.ndarray) -> np.ndarray:
-        return self.members[0].scale(norms)
-
     def predict_members(self, inputs: np.ndarray) -> np.ndarray:
         """Raw inputs (N, 24) -> norms (M, N, 13) per member."""
         return np.stack([m.predict(inputs) for m in self.members])
-
-    def predict(self, inputs: np.ndarray) -> np.ndarray:
-        """Raw inputs (N, 24) -> norms (N, 13): the members' mean (in the scaled space, which is affine)."""
-        x = torch.as_tensor(transform_inputs(inputs), dtype=torch.float32)
-        with torch.no_grad():
-            out = self.unscale(self.scaled_from_log_q(x[:, :N_LOG_INPUTS], x[:, N_LOG_INPUTS:]))
-        return out.numpy().astype(float)
 
     def save(self, folder: str | Path) -> None:
         folder = Path(folder)

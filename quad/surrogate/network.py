@@ -69,23 +69,24 @@ def transform_inputs(inputs: np.ndarray) -> np.ndarray:
     return np.concatenate([np.log(inputs[..., :N_LOG_INPUTS]), inputs[..., N_LOG_INPUTS:]], axis=-1)
 
 
-class Surrogate:
-    """The trained network with its normalisation; predicts norms in their units."""
+class NormalisedModel:
+    """What every surrogate shares (one network, the train stage's ensemble, the refinement's): a
+    Normalisation, its tensors, and the maps between norms and the scaled outputs; a subclass gives
+    ``scaled_from_log_q(log_q (N, 12), desired (N, 12)) -> scaled (N, 13)``, differentiable."""
 
-    def __init__(self, network: nn.Sequential, norm: Normalisation, *, hidden_layers: int, hidden_units: int):
-        self.network = network.eval()
+    def __init__(self, norm: Normalisation):
         self.norm = norm
-        self.hidden_layers = hidden_layers
-        self.hidden_units = hidden_units
         self._mean = torch.as_tensor(norm.input_mean, dtype=torch.float32)
         self._std = torch.as_tensor(norm.input_std, dtype=torch.float32)
         self._min = torch.as_tensor(norm.target_min, dtype=torch.float32)
         self._scale = torch.as_tensor(norm.target_scale, dtype=torch.float32)
 
+    def normalised(self, log_q: torch.Tensor, desired: torch.Tensor) -> torch.Tensor:
+        """The network's input (N, 24): (log Q, desired state) standardised."""
+        return (torch.cat([log_q, desired], dim=-1) - self._mean) / self._std
+
     def scaled_from_log_q(self, log_q: torch.Tensor, desired: torch.Tensor) -> torch.Tensor:
-        """Differentiable: log Q (N, 12), desired state (N, 12) -> scaled outputs (N, 13) in [0, 1]."""
-        x = (torch.cat([log_q, desired], dim=-1) - self._mean) / self._std
-        return self.network(x)
+        raise NotImplementedError
 
     def unscale(self, scaled: torch.Tensor) -> torch.Tensor:
         return scaled * self._scale + self._min
@@ -99,6 +100,20 @@ class Surrogate:
         with torch.no_grad():
             out = self.unscale(self.scaled_from_log_q(x[:, :N_LOG_INPUTS], x[:, N_LOG_INPUTS:]))
         return out.numpy().astype(float)
+
+
+class Surrogate(NormalisedModel):
+    """The trained network with its normalisation; predicts norms in their units."""
+
+    def __init__(self, network: nn.Sequential, norm: Normalisation, *, hidden_layers: int, hidden_units: int):
+        super().__init__(norm)
+        self.network = network.eval()
+        self.hidden_layers = hidden_layers
+        self.hidden_units = hidden_units
+
+    def scaled_from_log_q(self, log_q: torch.Tensor, desired: torch.Tensor) -> torch.Tensor:
+        """Differentiable: log Q (N, 12), desired state (N, 12) -> scaled outputs (N, 13) in [0, 1]."""
+        return self.network(self.normalised(log_q, desired))
 
     def save(self, path: str | Path) -> None:
         header = {"format": FORMAT, "inputs": list(INPUT_COLUMNS), "outputs": list(NORM_COLUMNS),
