@@ -61,7 +61,8 @@ def main() -> None:
     ap.add_argument("--params", default="params.yaml")
     ap.add_argument("--rollouts", type=int, default=6)
     ap.add_argument("--bo-trials", type=int, default=60)
-    ap.add_argument("--collect-json", default="reports/collect.json")
+    ap.add_argument("--collect-run-json", default="reports/collect_run.json",
+                    help="the collect stage's measurements of its run (wall time, rollouts per host)")
     args = ap.parse_args()
     params = load_params(args.params)
     b, v = params.baselines, params.validate
@@ -106,10 +107,11 @@ def main() -> None:
     total = (base_s + val_s) / 60
     print(f"| both | {base_rollouts + val_rollouts:,} | {total:.1f} min ({'within' if total <= 25 else 'OVER'} "
           "the 25 min target) |")
-    path = Path(args.collect_json)
-    if path.is_file():
-        c = json.loads(path.read_text())
-        rate = c["rollouts"] / c["wall_s"]
+    path = Path(args.collect_run_json)
+    run = json.loads(path.read_text()) if path.is_file() else {}
+    simulated = sum(h["rollouts"] for h in run.get("hosts", {}).values())
+    if simulated and run.get("wall_s", 0) > 0:       # a run that kept every shard measured no rate
+        rate = simulated / run["wall_s"]
         at_rate = ((base_rollouts + val_rollouts) / rate + n_bo * bo_node_s) / 60
         print(f"\nAt the paper-scale collection's measured rate ({path}: {rate:.1f} rollouts/s on all workers, "
               f"MCAP logging included) instead of this run's: {at_rate:.1f} min for both, BO's GP as measured here "

@@ -101,7 +101,7 @@ BENCHES = {
     "bench_controller.py": ["--repeats", "1"],
     "bench_logging.py": ["--n", "1"],
     "bench_physics.py": ["--repeats", "1"],
-    "bench_profile.py": ["--duration", "1", "--repeats", "1"],
+    "bench_profile.py": ["--duration", "10", "--repeats", "1"],   # the built-in profiles span 10 s
     "bench_qp.py": ["--rollouts", "1", "--capture", "qp_capture.npz"],
     "bench_refine.py": ["--nodes", "2", "--train-rows", "64"],
     "bench_robustness.py": ["--sample", "2"],
