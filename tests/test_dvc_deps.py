@@ -156,3 +156,15 @@ def test_every_listed_code_dependency_exists(name):
     """A dep on a moved or deleted source file would make `dvc repro` fail (or, as a folder, hash nothing)."""
     missing = [d for d in PIPELINE[name]["deps"] if not d.startswith("data/") and not (REPO / d).exists()]
     assert not missing, f"{name}: dvc.yaml lists {missing}, which do not exist"
+
+
+@pytest.mark.parametrize("name", sorted(PIPELINE))
+def test_every_path_on_the_command_line_is_a_dependency_or_an_output(name):
+    """A file the stage reads but dvc.yaml does not list would go stale without DVC noticing."""
+    stage = PIPELINE[name]
+    declared = set(stage["deps"])
+    for kind in ("outs", "metrics", "plots"):
+        declared.update(e if isinstance(e, str) else next(iter(e)) for e in stage.get(kind, []))
+    paths = [w for w in stage["cmd"].split() if w.startswith(("data/", "reports/"))]
+    undeclared = [w for w in paths if w not in declared and not w.startswith("data/.")]   # data/.x: work folders
+    assert not undeclared, f"{name}: its command names {undeclared}, which dvc.yaml neither depends on nor outputs"
