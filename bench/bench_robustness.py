@@ -26,7 +26,7 @@ from quad.compare.paired_runs import OPTIMISED, run_all, simulate
 from quad.config import load_params, q_from_set
 from quad.methods.robustness import runs_for
 from quad.parallel import executor_spec, local_workers
-from quad.study.optimise import QSchedule
+from quad.store.q_table import QSchedule
 
 
 def schedule_or_stand_in(params, path: str) -> QSchedule:

@@ -84,14 +84,12 @@ def check_sim_args(args: argparse.Namespace, params: Params):
         raise ConfigError("--q and --q-schedule: give one of them, not both")
     schedule = None
     if args.q_schedule is not None:
-        from quad.store.q_table import read_q_table
+        from quad.store.q_table import QSchedule, read_q_table
 
         try:
-            table = read_q_table(args.q_schedule)  # checked before torch is imported (for QSchedule)
+            table = read_q_table(args.q_schedule)
         except ValueError as exc:
             raise ConfigError(f"--q-schedule: {exc}") from None
-        from quad.study.optimise import QSchedule
-
         schedule = QSchedule(table, args.q_schedule)
     q = parse_q("reference" if args.q is None else args.q, params) if schedule is None else None
     problem = qp_problem(params, schedule.q_max() if schedule is not None else q,

@@ -512,7 +512,7 @@ def test_every_bad_model_file_is_named(name, shared):
 
 
 def test_good_model_and_schedule_load(shared):
-    from quad.study.optimise import QSchedule
+    from quad.store.q_table import QSchedule
 
     model = Surrogate.load(shared / "model.npz")
     x = np.abs(np.random.default_rng(0).normal(size=(4, 24))) + 0.1

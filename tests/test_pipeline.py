@@ -17,10 +17,11 @@ from quad.compare.stats import reduction_pct
 from quad.config import STATE_NAMES, ConfigError, params_from_dict, q_from_set
 from quad.metrics import composite_norm, error_norms, held_norms
 from quad.sim.rollout import rollout
+from quad.store.q_table import QSchedule
 from quad.study.collect import collect
 from quad.study.dataset import build_dataset, split_labels
 from quad.study.grid import best_per_node, nearest_node, node_axes
-from quad.study.optimise import QSchedule, neighbour_pairs, optimise
+from quad.study.optimise import neighbour_pairs, optimise
 from quad.study.train import train
 from quad.study.validate import OPTIMISED, PAPER_FCNN, jobs_for, run_validation
 from quad.surrogate.network import Surrogate

@@ -117,19 +117,25 @@ def test_every_maintained_benchmark_is_here_and_tested():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", sorted(BENCHES))
-def test_benchmark_runs_at_a_tiny_size(repo: Path, name: str):
-    """The benchmark runs to the end on the tiny pipeline's params and outputs and prints its figures
-    (a ratio or a projection: some number), without a traceback."""
+def test_every_benchmark_runs_at_a_tiny_size(repo: Path):
+    """Each benchmark runs to the end on the tiny pipeline's params and outputs and prints its figures
+    (some number), without a traceback; two at a time (the machine's cores), every failure reported."""
     import os
     import subprocess
     import sys
+    from concurrent.futures import ThreadPoolExecutor
 
     if not (repo / "data" / "optimised_q.parquet").exists():
         _dvc(repo, "repro")
     env = {**os.environ, "DVC_NO_ANALYTICS": "1", "RAY_USAGE_STATS_ENABLED": "0", "PYTHONPATH": str(repo)}
-    done = subprocess.run([sys.executable, f"bench/{name}", *BENCHES[name]], cwd=repo, env=env, capture_output=True,
-                          text=True, timeout=600)
-    assert done.returncode == 0, f"{name}:\n{done.stdout[-2000:]}\n{done.stderr[-3000:]}"
-    assert "Traceback" not in done.stderr
-    assert any(ch.isdigit() for ch in done.stdout), done.stdout
+
+    def run(name: str) -> str | None:
+        done = subprocess.run([sys.executable, f"bench/{name}", *BENCHES[name]], cwd=repo, env=env,
+                              capture_output=True, text=True, timeout=600)
+        if done.returncode != 0 or "Traceback" in done.stderr or not any(ch.isdigit() for ch in done.stdout):
+            return f"{name} (exit {done.returncode}):\n{done.stdout[-1500:]}\n{done.stderr[-2500:]}"
+        return None
+
+    with ThreadPoolExecutor(2) as pool:
+        failures = [f for f in pool.map(run, sorted(BENCHES)) if f]
+    assert not failures, "\n\n".join(failures)

@@ -13,7 +13,7 @@ from quad.columns import Q_COLUMNS
 from quad.config import load_params, q_from_set
 from quad.sim.profile import BUILTINS, STEP_NODES_MPS, ProfileError, from_columns, load_profile, resolve
 from quad.sim.rollout import rollout
-from quad.study.optimise import QSchedule
+from quad.store.q_table import QSchedule
 from tests.tiny_config import REPO
 
 

@@ -281,7 +281,7 @@ def test_paired_runs_give_the_same_table_and_cis_with_one_and_two_workers_and_ra
     from quad.compare.paired_runs import run_all, table
     from quad.methods.robustness import GROUPS
     from quad.parallel import ExecutorSpec
-    from quad.study.optimise import QSchedule
+    from quad.store.q_table import QSchedule
 
     _, params = tiny
     runs = runs_for(params, {OPTIMISED: QSchedule(_optimised(params))})[:4]     # one group: 2 seeds x 2 methods

@@ -27,7 +27,7 @@ from quad.parallel import ExecutorSpec, ray_session, run_tasks
 from quad.sampling import derive_seed
 from quad.sim.profile import resolve
 from quad.sim.rollout import RolloutResult, rollout
-from quad.study.optimise import QSchedule
+from quad.store.q_table import QSchedule
 
 OPTIMISED = "optimised"
 """The method name of the optimise stage's Q schedule."""

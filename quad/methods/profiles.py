@@ -21,7 +21,7 @@ from quad.compare.paired_runs import Run, RunOutcome, compare_all, markdown, run
 from quad.config import ConfigError, Params, q_from_set
 from quad.parallel import executor_spec
 from quad.sim.profile import ProfileError, resolve
-from quad.study.optimise import QSchedule
+from quad.store.q_table import QSchedule
 
 
 def runs_for(params: Params, schedules: dict[str, QSchedule]) -> list[Run]:

@@ -33,7 +33,7 @@ from quad.compare.paired_runs import (
 from quad.config import Params, q_from_set
 from quad.parallel import executor_spec
 from quad.sim.disturbance import with_disturbance
-from quad.study.optimise import QSchedule
+from quad.store.q_table import QSchedule
 
 KIND_FIELDS = {"payload_kg": "payload_kg", "friction_coefficient": "friction_coefficient",
                "push_impulse_Ns": "push_impulse_Ns"}

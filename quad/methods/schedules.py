@@ -21,8 +21,7 @@ import polars as pl
 from quad.columns import Q_COLUMNS
 from quad.compare.paired_runs import OPTIMISED
 from quad.config import ConfigError, Params
-from quad.store.q_table import NODE_COLUMNS, read_q_table, read_table
-from quad.study.optimise import QSchedule
+from quad.store.q_table import NODE_COLUMNS, QSchedule, read_q_table, read_table
 
 REFINED = "refined"
 """The method name of the refine stage's Q schedule."""

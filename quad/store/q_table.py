@@ -1,4 +1,4 @@
-"""Checking a Q schedule table (the optimise stage's Parquet) before it is used.
+"""Q schedule tables (the optimise stage's Parquet): checked before they are used, and the schedule they define.
 
 A Q schedule is one row per velocity node: ``node_vx``, ``node_vy`` (m/s) and the 12 weights
 ``q_*``. :func:`check_q_table` refuses, with one line naming the table and the problem: missing or
@@ -6,6 +6,7 @@ non-numeric columns, zero rows, non-finite or missing node coordinates, a node g
 that do not fill a full grid (a hole), and weights that are not finite and positive or above
 quad.config.fields.Q_MAX (the one bound on Q).
 :func:`read_q_table` reads the file first (:func:`read_table`: a folder, a missing or non-Parquet file: one line).
+:class:`QSchedule` is the Q a table gives at any command (log Q interpolated between its nodes).
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ import numpy as np
 import polars as pl
 
 from quad.columns import Q_COLUMNS
-from quad.config.fields import Q_MAX, short
+from quad.config.fields import Q_MAX, STATE_NAMES, short
 from quad.store.io import read_parquet_input
 
 NODE_COLUMNS = ("node_vx", "node_vy")
@@ -72,3 +73,52 @@ def check_q_table(table: pl.DataFrame, where: str) -> None:
         i, j = (int(v[0]) for v in np.nonzero(above))
         raise ValueError(f"{where}: Q weights must be at most {Q_MAX:g} (the bound of every Q), "
                          f"row {i} has {Q_COLUMNS[j]} = {float(q[i, j])!r}")
+
+
+class QSchedule:
+    """Q for any commanded velocity: bilinear interpolation of log Q between the optimised nodes.
+
+    Commands outside the grid take the nearest edge's values. Built from the optimise stage's
+    table (node_vx, node_vy, q_*); ``schedule(command)`` with command (2,) gives Q (12,).
+    """
+
+    def __init__(self, table: pl.DataFrame, where: str = "Q schedule"):
+        check_q_table(table, where)
+        self.vx = np.unique(table["node_vx"].to_numpy())
+        self.vy = np.unique(table["node_vy"].to_numpy())
+        self.log_q = np.full((self.vx.size, self.vy.size, 12), np.nan)
+        ix = np.searchsorted(self.vx, table["node_vx"].to_numpy())
+        iy = np.searchsorted(self.vy, table["node_vy"].to_numpy())
+        q = table.select(Q_COLUMNS).to_numpy()
+        self.log_q[ix, iy] = np.log(q)
+
+    @staticmethod
+    def load(path) -> QSchedule:
+        return QSchedule(read_q_table(path), str(path))
+
+    def __call__(self, command: np.ndarray) -> np.ndarray:
+        vx, vy = (float(v) for v in command)
+        fx, i0, i1 = _bracket(self.vx, vx)
+        fy, j0, j1 = _bracket(self.vy, vy)
+        g = self.log_q
+        log_q = ((1 - fx) * (1 - fy) * g[i0, j0] + fx * (1 - fy) * g[i1, j0] + (1 - fx) * fy * g[i0, j1]
+                 + fx * fy * g[i1, j1])
+        return np.exp(log_q)
+
+    def as_dict(self, command: np.ndarray) -> dict[str, float]:
+        return dict(zip(STATE_NAMES, self(command).tolist(), strict=True))
+
+    def q_max(self) -> np.ndarray:
+        """(12,) the largest weight of each element over the nodes: every Q the schedule gives lies below
+        it (log Q is interpolated between nodes, a convex combination)."""
+        return np.exp(self.log_q.max(axis=(0, 1)))
+
+
+def _bracket(axis: np.ndarray, value: float) -> tuple[float, int, int]:
+    """(fraction, lower index, upper index) of value on a sorted axis, clamped to its ends."""
+    if axis.size == 1 or value <= axis[0]:
+        return 0.0, 0, 0
+    if value >= axis[-1]:
+        return 0.0, axis.size - 1, axis.size - 1
+    i = int(np.searchsorted(axis, value, side="right")) - 1
+    return (value - axis[i]) / (axis[i + 1] - axis[i]), i, i + 1

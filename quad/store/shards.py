@@ -84,6 +84,11 @@ from quad.store.rollout_jobs import (
 
 INDEX_NAME = "index.parquet"
 MANIFEST_NAME = "shards.json"
+OUTPUT_MANIFEST_NAME = "manifest.json"
+"""A finished collection's own manifest: size and sha256 of every shard and of the index (written by
+quad.study.collect, verified by quad.study.dataset before it reads anything)."""
+OUTPUT_MANIFEST_FORMAT = "quad-rollouts/1"
+"""Its format tag; a reader refuses any other."""
 MANIFEST_MAX_BYTES = 1 << 26
 """The bound on shards.json (a hash per shard: a few hundred kB at paper scale)."""
 SHARD_RE = re.compile(r"^shard-(\d{5,})\.mcap$")

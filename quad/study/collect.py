@@ -59,7 +59,16 @@ from quad.sources import source_digest
 from quad.store.io import DATA_MAX_BYTES, open_input_file, special_kind, write_text_atomic
 from quad.store.lock import DirectoryLock
 from quad.store.rollout_jobs import INDEX_SCHEMA, RolloutJob, rollout_fingerprint
-from quad.store.shards import INDEX_NAME, MANIFEST_NAME, SHARD_RE, CollectionError, shard_name, simulate_jobs
+from quad.store.shards import (
+    INDEX_NAME,
+    MANIFEST_NAME,
+    OUTPUT_MANIFEST_FORMAT,
+    OUTPUT_MANIFEST_NAME,
+    SHARD_RE,
+    CollectionError,
+    shard_name,
+    simulate_jobs,
+)
 
 __all__ = [
     "INDEX_NAME",
@@ -79,10 +88,6 @@ __all__ = [
 ]
 
 
-OUTPUT_MANIFEST_NAME = "manifest.json"
-"""The output folder's own manifest: size and sha256 of every shard and of the index (module docstring)."""
-OUTPUT_MANIFEST_FORMAT = "quad-rollouts/1"
-"""Its format tag; a reader refuses any other."""
 OUTPUT_FILES = (INDEX_NAME, MANIFEST_NAME, OUTPUT_MANIFEST_NAME)
 """The names, besides the shards, that collect may find in (and replace with) its output folder."""
 

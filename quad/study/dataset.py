@@ -49,8 +49,7 @@ from quad.store.io import (
     special_kind,
 )
 from quad.store.rollout_jobs import INDEX_SCHEMA, RolloutMeta, rollout_fingerprint
-from quad.store.shards import INDEX_NAME
-from quad.study.collect import OUTPUT_MANIFEST_FORMAT, OUTPUT_MANIFEST_NAME
+from quad.store.shards import INDEX_NAME, OUTPUT_MANIFEST_FORMAT, OUTPUT_MANIFEST_NAME
 
 ROW_NUMBER = "index_row"
 """The key of a ShardJob row that holds its row number in the index (for messages)."""

@@ -23,8 +23,7 @@ import polars as pl
 import torch
 
 from quad.columns import NORM_COLUMNS, Q_COLUMNS, desired_state
-from quad.config import STATE_NAMES, OptimiseConfig, Params, q_from_set
-from quad.store.q_table import check_q_table, read_q_table
+from quad.config import OptimiseConfig, Params, q_from_set
 from quad.surrogate.ensemble import Ensemble
 from quad.surrogate.network import Surrogate
 
@@ -102,52 +101,3 @@ def optimise(params: Params, grid: pl.DataFrame, model: Surrogate | Ensemble, cf
                "pred_composite_optimised_mean": float(predicted[:, -1].mean()),
                "nodes": n, "nodes_with_best": int(has_best.sum())}
     return out, metrics
-
-
-class QSchedule:
-    """Q for any commanded velocity: bilinear interpolation of log Q between the optimised nodes.
-
-    Commands outside the grid take the nearest edge's values. Built from the optimise stage's
-    table (node_vx, node_vy, q_*); ``schedule(command)`` with command (2,) gives Q (12,).
-    """
-
-    def __init__(self, table: pl.DataFrame, where: str = "Q schedule"):
-        check_q_table(table, where)
-        self.vx = np.unique(table["node_vx"].to_numpy())
-        self.vy = np.unique(table["node_vy"].to_numpy())
-        self.log_q = np.full((self.vx.size, self.vy.size, 12), np.nan)
-        ix = np.searchsorted(self.vx, table["node_vx"].to_numpy())
-        iy = np.searchsorted(self.vy, table["node_vy"].to_numpy())
-        q = table.select(Q_COLUMNS).to_numpy()
-        self.log_q[ix, iy] = np.log(q)
-
-    @staticmethod
-    def load(path) -> QSchedule:
-        return QSchedule(read_q_table(path), str(path))
-
-    def __call__(self, command: np.ndarray) -> np.ndarray:
-        vx, vy = (float(v) for v in command)
-        fx, i0, i1 = _bracket(self.vx, vx)
-        fy, j0, j1 = _bracket(self.vy, vy)
-        g = self.log_q
-        log_q = ((1 - fx) * (1 - fy) * g[i0, j0] + fx * (1 - fy) * g[i1, j0] + (1 - fx) * fy * g[i0, j1]
-                 + fx * fy * g[i1, j1])
-        return np.exp(log_q)
-
-    def as_dict(self, command: np.ndarray) -> dict[str, float]:
-        return dict(zip(STATE_NAMES, self(command).tolist(), strict=True))
-
-    def q_max(self) -> np.ndarray:
-        """(12,) the largest weight of each element over the nodes: every Q the schedule gives lies below
-        it (log Q is interpolated between nodes, a convex combination)."""
-        return np.exp(self.log_q.max(axis=(0, 1)))
-
-
-def _bracket(axis: np.ndarray, value: float) -> tuple[float, int, int]:
-    """(fraction, lower index, upper index) of value on a sorted axis, clamped to its ends."""
-    if axis.size == 1 or value <= axis[0]:
-        return 0.0, 0, 0
-    if value >= axis[-1]:
-        return 0.0, axis.size - 1, axis.size - 1
-    i = int(np.searchsorted(axis, value, side="right")) - 1
-    return (value - axis[i]) / (axis[i + 1] - axis[i]), i, i + 1

@@ -42,7 +42,7 @@ from quad.compare.paired_runs import Run, RunOutcome, run_all
 from quad.config import Params, q_from_set
 from quad.parallel import executor_spec
 from quad.sampling import derive_seed
-from quad.study.optimise import QSchedule
+from quad.store.q_table import QSchedule
 
 OPTIMISED = "optimised"
 REFINED = "refined"  # the refine stage's schedule (quad.methods.refine), evaluated like optimised
