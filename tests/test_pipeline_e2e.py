@@ -3,6 +3,10 @@
 from __future__ import annotations
 
 import json
+import os
+import subprocess
+import sys
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import polars as pl
@@ -120,11 +124,6 @@ def test_every_maintained_benchmark_is_here_and_tested():
 def test_every_benchmark_runs_at_a_tiny_size(repo: Path):
     """Each benchmark runs to the end on the tiny pipeline's params and outputs and prints its figures
     (some number), without a traceback; two at a time (the machine's cores), every failure reported."""
-    import os
-    import subprocess
-    import sys
-    from concurrent.futures import ThreadPoolExecutor
-
     if not (repo / "data" / "optimised_q.parquet").exists():
         _dvc(repo, "repro")
     env = {**os.environ, "DVC_NO_ANALYTICS": "1", "RAY_USAGE_STATS_ENABLED": "0", "PYTHONPATH": str(repo)}

@@ -38,7 +38,7 @@ import polars as pl
 
 from quad.columns import NORM_COLUMNS, Q_COLUMNS, desired_state
 from quad.compare import stats
-from quad.compare.paired_runs import Run, RunOutcome, run_all
+from quad.compare.paired_runs import Run, RunOutcome, rows_frame, run_all
 from quad.config import Params, q_from_set
 from quad.parallel import executor_spec
 from quad.sampling import derive_seed
@@ -181,7 +181,7 @@ def run_validation(params: Params, optimised: pl.DataFrame, model, *, tuned: pl.
         row["e_composite"] = o.composite
         row["pred_e_composite"] = float(pred[-1])
         rows.append(row)
-    frame = pl.DataFrame(rows, infer_schema_length=None, schema_overrides={"fall_time_s": pl.Float64})
+    frame = rows_frame(rows)
     return frame, [o for o in ordered if o.run.keep_result]
 
 
