@@ -21,7 +21,8 @@ import torch
 
 from quad.config import load_params
 from quad.methods.refine_propose import descend
-from quad.surrogate.bootstrap import Ensemble, fine_tune
+from quad.surrogate.bootstrap import fine_tune
+from quad.surrogate.ensemble import Ensemble
 from quad.surrogate.network import Normalisation, build_network
 
 

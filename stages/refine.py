@@ -32,10 +32,10 @@ def main(params_path: str, dataset_parquet: str, grid_parquet: str, ensemble_dir
     with DirectoryLock(out_dir, stage="refine"):    # one owner of out_dir for the run (quad.store.lock)
         params = load_params(params_path)
         grid = read_parquet_input(grid_parquet, what="grid table", max_bytes=TABLE_MAX_BYTES)
-        members = Ensemble.load(ensemble_dir).members
+        trained = Ensemble.load(ensemble_dir)
         optimised = read_q_table(optimised_parquet)
         dataset = read_parquet_input(dataset_parquet, what="dataset", max_bytes=DATA_MAX_BYTES)
-        result = run_refine(params, dataset, grid, members, optimised, out_dir,
+        result = run_refine(params, dataset, grid, trained, optimised, out_dir,
                             fingerprint_of=fingerprint(params, dataset_parquet, grid_parquet, optimised_parquet,
                                                        *sorted(Path(ensemble_dir).glob("member-*.npz"))),
                             log=lambda line: print(line, file=sys.stderr, flush=True))

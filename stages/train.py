@@ -24,7 +24,7 @@ def main(params_path: str, dataset_parquet: str, model_npz: str, ensemble_dir: s
         ensemble, history, metrics = train_ensemble(read_parquet_input(dataset_parquet, what="dataset",
                                                                        max_bytes=DATA_MAX_BYTES), cfg,
                                                     log=lambda line: print(line, file=sys.stderr, flush=True))
-        ensemble.members[0].save(model_npz)
+        ensemble.member(0).save(model_npz)
         ensemble.save(ensemble_dir)
         write_text_atomic(metrics_json, json.dumps(metrics, indent=2) + "\n")
         write_text_atomic(loss_csv, pl.DataFrame(history).write_csv())

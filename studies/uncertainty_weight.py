@@ -66,13 +66,13 @@ def main() -> None:
         table, _ = optimise(params, grid, ensemble, cfg, log=_quiet)
         inputs = np.array([[*(row[c] for c in Q_COLUMNS), *desired_state(params, row["node_vx"], row["node_vy"])]
                            for row in table.iter_rows(named=True)])
-        members = np.stack([m.predict(inputs)[:, -1] for m in ensemble.members])
+        predicted, member_std = ensemble.predict_composite_stats(inputs)
         ours = validated(params, table, args.seeds)
         both = pl.concat([ours, manual])
         g = grid_reduction(both, OPTIMISED, "manual")
         node = per_node_reduction(both, OPTIMISED, "manual")
         at = {(round(r["node_vx"], 2), round(r["node_vy"], 2)): r["reduction_pct"] for r in node.iter_rows(named=True)}
-        row = {"weight": w, "predicted": float(members.mean()), "member_std": float(members.std(axis=0).mean()),
+        row = {"weight": w, "predicted": float(predicted.mean()), "member_std": float(member_std.mean()),
                **g, "paper_0.7_0": at.get((0.7, 0.0)), "paper_0_0.2": at.get((0.0, 0.2)),
                "falls": int(ours["fell"].sum())}
         results.append(row)

@@ -265,7 +265,7 @@ def shared(tmp_path_factory) -> Path:
             table.write_parquet(d / name)
     _q_table().write_parquet(d / "q_good.parquet")
     _good_model().save(d / "model.npz")
-    Ensemble([_good_model()], [0]).save(d / "ens_good")
+    Ensemble.of_surrogates([_good_model()], [0]).save(d / "ens_good")
     for name, data in model_files((d / "model.npz").read_bytes()).items():
         (d / name).write_bytes(data)
         _ensemble_folder(d / f"ens_{Path(name).stem}", {"member-00.npz": data})

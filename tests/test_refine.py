@@ -23,7 +23,8 @@ from quad.config import params_from_dict
 from quad.methods.refine import refine_loop
 from quad.methods.refine_propose import diverse_select
 from quad.study.optimise import optimise
-from quad.surrogate.bootstrap import Ensemble, fine_tune
+from quad.surrogate.bootstrap import fine_tune
+from quad.surrogate.ensemble import Ensemble
 from quad.surrogate.network import Normalisation, build_network
 
 LO, HI = float(np.log(0.1)), float(np.log(100.0))
@@ -237,7 +238,7 @@ def tiny_inputs(tmp_path_factory) -> Path:
     model, _, _ = train(dataset, params.train, log=lambda line: None)
     from quad.surrogate.ensemble import Ensemble as TrainedEnsemble
 
-    TrainedEnsemble([model], [params.train.seed]).save(tmp / "ensemble")
+    TrainedEnsemble.of_surrogates([model], [params.train.seed]).save(tmp / "ensemble")
     grid = best_per_node(dataset, params.grid)
     grid.write_parquet(tmp / "grid.parquet")
     optimise(params, grid, model, params.optimise, log=lambda line: None)[0].write_parquet(tmp / "optimised.parquet")

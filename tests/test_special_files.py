@@ -383,7 +383,7 @@ def test_refine_round_files_and_stamps_never_open_a_fifo(tmp_path):
     """A refine round's saved state, and the fingerprint stamps of refine and baselines: a FIFO is refused
     (the state) or does not match (a stamp: the work is redone), never opened for reading."""
     from quad.store.io import InputFileError, read_parquet_input, read_stamp
-    from quad.surrogate.bootstrap import Ensemble
+    from quad.surrogate.ensemble import Ensemble
 
     os.mkfifo(tmp_path / "fifo")
     assert read_stamp(tmp_path / "fifo") is None

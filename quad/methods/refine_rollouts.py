@@ -15,7 +15,7 @@
 
 :func:`run_refine` is the stage: training rows = the dataset's train split (train.include_fallen
 as in the train stage), the initial ensemble from the train stage's model, the optimise stage's
-schedule to start from; models: the train stage's ensemble members (quad.surrogate.ensemble).
+schedule to start from; trained: the train stage's ensemble (quad.surrogate.ensemble).
 """
 
 from __future__ import annotations
@@ -40,7 +40,7 @@ from quad.store.shards import simulate_jobs
 from quad.study.dataset import ShardJob, shard_rows
 from quad.study.optimise import optimise
 from quad.surrogate.bootstrap import bootstrap_members, fine_tune
-from quad.surrogate.network import Surrogate
+from quad.surrogate.ensemble import Ensemble
 
 
 @dataclasses.dataclass
@@ -88,7 +88,7 @@ def training_rows(params: Params, dataset: pl.DataFrame) -> tuple[np.ndarray, np
     return frame.select(INPUT_COLUMNS).to_numpy().astype(float), frame.select(NORM_COLUMNS).to_numpy().astype(float)
 
 
-def run_refine(params: Params, dataset: pl.DataFrame, grid: pl.DataFrame, models: list[Surrogate],
+def run_refine(params: Params, dataset: pl.DataFrame, grid: pl.DataFrame, trained: Ensemble,
                optimised: pl.DataFrame, out_dir: str | Path, *, fingerprint_of: str, rollout_fn=rollout,
                log=print) -> RefineResult:
     """The stage (module docstring); fingerprint_of: the caller's hash of params and inputs."""
@@ -102,7 +102,7 @@ def run_refine(params: Params, dataset: pl.DataFrame, grid: pl.DataFrame, models
     optimised = optimised.sort("ix", "iy")
     commands = grid.select("node_vx", "node_vy").to_numpy().astype(float)
     desired = np.stack([desired_state(params, vx, vy) for vx, vy in commands])
-    initial = bootstrap_members(models, r.ensemble, inputs, targets, epochs=r.epochs,
+    initial = bootstrap_members(trained, r.ensemble, inputs, targets, epochs=r.epochs,
                                 learning_rate=r.train_learning_rate, batch_size=t.batch_size, seed=r.seed,
                                 threads=r.threads, replay_rows=r.replay_rows)
     opt_cfg = dataclasses.replace(params.optimise, objective=r.objective)

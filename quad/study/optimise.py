@@ -58,20 +58,16 @@ def optimise(params: Params, grid: pl.DataFrame, model: Surrogate | Ensemble, cf
         raise ValueError("optimise: no node has a best rollout to match (objective match_best)")
     optimiser = torch.optim.Adam([log_q], lr=cfg.learning_rate)
 
-    pessimism = cfg.uncertainty_weight if hasattr(model, "scaled_members") else 0.0
+    pessimism = cfg.uncertainty_weight if hasattr(model, "composite_stats") else 0.0
 
     def losses() -> tuple[torch.Tensor, torch.Tensor]:
-        if pessimism > 0:
-            every = model.scaled_members(log_q, d)
-            scaled = every.mean(dim=0)
-        else:
-            scaled = model.scaled_from_log_q(log_q, d)
+        scaled = model.scaled_from_log_q(log_q, d)
         if cfg.objective == "match_best":
             fit = (((scaled - target_t) ** 2) * mask).sum() / (mask.sum() * scaled.shape[1])
         else:
             fit = scaled[:, -1].mean()
-        if pessimism > 0:
-            fit = fit + pessimism * every[:, :, -1].std(dim=0).mean()
+        if pessimism > 0:   # the members' std of the composite (Ensemble.composite_stats), in scaled units
+            fit = fit + pessimism * (model.composite_stats(log_q, d)[1] / model._scale[-1]).mean()
         smooth = ((log_q[pairs[:, 0]] - log_q[pairs[:, 1]]) ** 2).sum(dim=1).mean() if len(pairs) else 0.0 * fit
         return fit, smooth
 

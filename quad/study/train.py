@@ -144,7 +144,7 @@ def train_ensemble(frame: pl.DataFrame, cfg: TrainConfig, *, log: Callable[[str]
     per_member = [{"seed": seed, "best_epoch": m["best_epoch"], "val_mse": m["val_mse"], "test_mse": m["test_mse"]}
                   for seed, (_, _, m) in zip(seeds, results, strict=True)]
     _, history, metrics = results[0]
-    ensemble = Ensemble([model for model, _, _ in results], seeds)
+    ensemble = Ensemble.of_surrogates([model for model, _, _ in results], seeds)
     metrics = dict(metrics, members=per_member)
     part = (frame if cfg.include_fallen else frame.filter(~pl.col("fell")))
     x_test, y_test = _arrays(part, "test")
@@ -154,7 +154,7 @@ def train_ensemble(frame: pl.DataFrame, cfg: TrainConfig, *, log: Callable[[str]
         r2 = r2_scores(predicted, y_test)
         metrics["ensemble_test_r2"] = {name: (None if np.isnan(v) else float(v))
                                        for name, v in zip(NORM_COLUMNS, r2, strict=True)}
-        spread = ensemble.predict_members(x_test)[:, :, -1].std(axis=0)
+        _, spread = ensemble.predict_composite_stats(x_test)
         metrics["ensemble_test_composite_std_mean"] = float(spread.mean())
     return ensemble, history, metrics
 

@@ -1,10 +1,4 @@
-"""The refinement's surrogate: an ensemble of networks sharing one normalisation, and its warm-start retraining.
-
-:class:`Ensemble` has the interface of :class:`~quad.surrogate.network.Surrogate` that the optimise
-stage uses (``scaled_from_log_q`` gives the members' mean, ``scale``, ``unscale``, ``network``,
-``predict``), so :func:`quad.study.optimise.optimise` re-optimises the schedule through the
-ensemble mean unchanged, plus :meth:`Ensemble.composite_stats`: the mean and the members' standard
-deviation of the predicted composite (the exploration term of the proposals).
+"""The refinement's members: the train stage's ensemble warm-started on bootstrap resamples.
 
 Members (:func:`bootstrap_members`): the train stage's ensemble members (quad.surrogate.ensemble:
 seeds train.seed + k) as they are, the first ``refine.ensemble`` of them; if refine.ensemble asks for
@@ -14,74 +8,24 @@ from its own weights (:func:`fine_tune`) on its own bootstrap resample of the gr
 ``refine.epochs`` epochs at ``refine.train_learning_rate``: the resample, the minibatch order and
 nothing else are drawn from a generator seeded by (refine.seed, round, member); torch runs with a
 fixed thread count and deterministic kernels, as in the train stage, so the same data give the same
-weights byte for byte.
-
-Members are any ``torch.nn.Module`` mapping normalised inputs (n, 24) to scaled outputs (n, 13)
-(tests use a small polynomial model); :meth:`Ensemble.save_state` / :meth:`Ensemble.with_state`
-store and restore their weights (npz, no pickle).
+weights byte for byte. Both return a :class:`quad.surrogate.ensemble.Ensemble`.
 """
 
 from __future__ import annotations
 
 import copy
-import io
 from collections.abc import Sequence
-from pathlib import Path
 
 import numpy as np
 import torch
 from torch import nn
 
 from quad.sampling import derive_seed
-from quad.store.io import open_input_file, write_bytes_atomic
-from quad.surrogate.network import Normalisation, NormalisedModel, Surrogate, transform_inputs
+from quad.surrogate.ensemble import Ensemble
+from quad.surrogate.network import transform_inputs
 
 MAX_STATE_BYTES = 1 << 36
 """The bound on a save_state file read back (every member's weights)."""
-
-
-class Ensemble(NormalisedModel):
-    """Members (nn.Module: normalised inputs (n, 24) -> scaled outputs (n, 13)) under one Normalisation."""
-
-    def __init__(self, members: Sequence[nn.Module], norm: Normalisation):
-        super().__init__(norm)
-        self.members = [m.eval() for m in members]
-        self.network = nn.ModuleList(self.members)
-
-    def scaled_members(self, log_q: torch.Tensor, desired: torch.Tensor) -> torch.Tensor:
-        """log Q (n, 12), desired state (n, 12) -> every member's scaled outputs (M, n, 13)."""
-        x = self.normalised(log_q, desired)
-        return torch.stack([m(x) for m in self.members])
-
-    def scaled_from_log_q(self, log_q: torch.Tensor, desired: torch.Tensor) -> torch.Tensor:
-        """The members' mean (n, 13) (what the optimise stage optimises through)."""
-        return self.scaled_members(log_q, desired).mean(dim=0)
-
-    def composite_stats(self, log_q: torch.Tensor, desired: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Differentiable (mean, std over members) of the predicted composite in its units, each (n,)."""
-        c = self.scaled_members(log_q, desired)[..., -1] * self._scale[-1] + self._min[-1]
-        std = c.std(dim=0, unbiased=False) if len(self.members) > 1 else torch.zeros_like(c[0])
-        return c.mean(dim=0), std
-
-    def save_state(self, path: str | Path) -> None:
-        """Every member's weights as one npz (atomic)."""
-        arrays = {f"m{i:03d}/{k}": v.detach().numpy() for i, m in enumerate(self.members)
-                  for k, v in m.state_dict().items()}
-        buf = io.BytesIO()
-        np.savez(buf, **arrays)
-        write_bytes_atomic(path, buf.getvalue())
-
-    def with_state(self, path: str | Path) -> Ensemble:
-        """A copy of this ensemble with the weights of a save_state file (same members' shapes)."""
-        with (open_input_file(path, what="ensemble state", max_bytes=MAX_STATE_BYTES) as f,
-              np.load(f, allow_pickle=False) as z):
-            arrays = {k: z[k] for k in z.files}
-        members = copy.deepcopy(self.members)
-        for i, m in enumerate(members):
-            prefix = f"m{i:03d}/"
-            m.load_state_dict({k[len(prefix):]: torch.as_tensor(v) for k, v in arrays.items()
-                               if k.startswith(prefix)})
-        return Ensemble(members, self.norm)
 
 
 def _generator(seed: int, round_index: int, member: int) -> torch.Generator:
@@ -124,18 +68,18 @@ def fine_tune(ensemble: Ensemble, inputs: np.ndarray, targets: np.ndarray, *, ep
                 loss_fn(net(xn[batch]), y[batch]).backward()
                 optimiser.step()
         net.eval()
-    return Ensemble(out, ensemble.norm)
+    return ensemble.with_members(out)
 
 
-def bootstrap_members(models: Sequence[Surrogate], members: int, inputs: np.ndarray, targets: np.ndarray, *,
-                      epochs: int,
+def bootstrap_members(trained: Ensemble, members: int, inputs: np.ndarray, targets: np.ndarray, *, epochs: int,
                       learning_rate: float, batch_size: int, seed: int, threads: int, replay_rows: int = 0
                       ) -> Ensemble:
     """The initial ensemble: the train stage's members (the first ``members``), and bootstrap warm starts of
-    them (member i a copy of member i mod len(models)) where more are asked."""
-    start = Ensemble([copy.deepcopy(models[i % len(models)].network) for i in range(members)], models[0].norm)
-    if members <= len(models):
+    them (member i a copy of member i mod len(trained.members)) where more are asked."""
+    m = len(trained.members)
+    start = trained.with_members([copy.deepcopy(trained.members[i % m]) for i in range(members)])
+    if members <= m:
         return start
     return fine_tune(start, inputs, targets, epochs=epochs, learning_rate=learning_rate, batch_size=batch_size,
-                     seed=seed, round_index=-1, threads=threads, members=range(len(models), members),
+                     seed=seed, round_index=-1, threads=threads, members=range(m, members),
                      replay_rows=replay_rows)
