@@ -5,7 +5,7 @@ field names more methods that give a Q per command:
 
 - ``refined``: the refine stage's schedule (data/refined_q.parquet, the optimise stage's table format);
 - a tuner of baselines.tuners: the equal-budget tuner's Q at the tuned nodes (data/baselines/tuned_q.parquet,
-  one row per (tuned node, tuner)), made a schedule by :class:`quad.study.optimise.QSchedule`: bilinear in
+  one row per (tuned node, tuner)), made a schedule by :class:`quad.store.q_table.QSchedule`: bilinear in
   log Q between the tuned nodes (the baselines.nodes_vx_mps x nodes_vy_mps grid, non-uniform rectilinear),
   the nearest edge's Q outside it. A schedule needs Q at every tuned node: a tuner that did not tune them
   all (``bo`` with baselines.bo_nodes, ``dataset_best`` where a node had no standing rollout) is refused

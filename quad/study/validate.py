@@ -6,7 +6,7 @@ to the initial joint angles (the simulator's ``sim.initial_joint_noise_rad``, se
 the collection keeps its own). Seed k is the same for every method (paired), so differences are taken
 per seed before averaging (quad.compare.stats gives the CIs). Methods:
 
-- ``optimised``: the Q schedule of the optimise stage (quad.study.optimise.QSchedule). Under
+- ``optimised``: the Q schedule of the optimise stage (quad.store.q_table.QSchedule). Under
   a constant command the schedule gives one Q, so each rollout runs that Q throughout (settling
   included);
 - each name in validate.baselines (mpc.q_sets): ``manual`` is Table II's, the paper's baseline;
