@@ -352,6 +352,10 @@ def _submit_ray(fn, tasks, spec: ExecutorSpec, on_done) -> RunStats:
                 stats.done += 1
         return stats
     except BaseException:
+        # force=False (a KeyboardInterrupt in the task's worker): a forced cancel kills the worker while
+        # its reply may be on its way, and Ray 2.60's driver then aborts on "Tried to complete task that
+        # was not pending" (task_manager.cc; seen once in CI, a SIGTERM mid-collection).
+        # A local Ray started for this run is stopped by ray.shutdown (ray_session) right after anyway.
         for ref in list(in_flight):
-            ray.cancel(ref, force=True)
+            ray.cancel(ref, force=False)
         raise
