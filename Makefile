@@ -26,7 +26,7 @@ $(STAMP): pyproject.toml
 
 test: $(STAMP)
 	$(BIN)/ruff check .
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n 2 --dist loadgroup
 
 # dvc stages run `python`: put the venv's first on PATH (dvc.yaml stays free of machine paths).
 repro: $(STAMP)
