@@ -30,6 +30,8 @@ stages:
       - quad/control/conditioning.py
       - quad/control/srbd.py
       - quad/float_paths.py
+      - quad/robot/mjcf.py
+      - quad/robot/srbd.py
       - quad/sources.py
       - quad/stage.py
       - quad/store/io.py
@@ -154,14 +156,12 @@ stages:
       - quad/parallel.py
       - quad/recording/mcap_log.py
       - quad/recording/schema.py
-      - quad/sampling.py
       - quad/sources.py
       - quad/stage.py
       - quad/store/io.py
       - quad/store/lock.py
       - quad/store/rollout_jobs.py
       - quad/store/shards.py
-      - quad/study/collect.py
       - quad/study/dataset.py
       - data/rollouts
     params:
@@ -187,6 +187,8 @@ stages:
       - quad/control/conditioning.py
       - quad/control/srbd.py
       - quad/float_paths.py
+      - quad/robot/mjcf.py
+      - quad/robot/srbd.py
       - quad/sources.py
       - quad/stage.py
       - quad/store/io.py
@@ -229,6 +231,8 @@ stages:
       - quad/control/conditioning.py
       - quad/control/srbd.py
       - quad/float_paths.py
+      - quad/robot/mjcf.py
+      - quad/robot/srbd.py
       - quad/sources.py
       - quad/stage.py
       - quad/store/io.py
@@ -254,10 +258,11 @@ stages:
       - quad/control/conditioning.py
       - quad/control/srbd.py
       - quad/float_paths.py
+      - quad/robot/mjcf.py
+      - quad/robot/srbd.py
       - quad/sources.py
       - quad/stage.py
       - quad/store/io.py
-      - quad/store/q_table.py
       - quad/study/optimise.py
       - quad/surrogate/ensemble.py
       - quad/surrogate/model_file.py
@@ -308,13 +313,8 @@ stages:
       - quad/store/q_table.py
       - quad/store/rollout_jobs.py
       - quad/store/shards.py
-      - quad/study/collect.py
       - quad/study/dataset.py
-      - quad/study/optimise.py
       - quad/study/validate.py
-      - quad/surrogate/ensemble.py
-      - quad/surrogate/model_file.py
-      - quad/surrogate/network.py
       - data/grid.parquet
     params:
       - robot
@@ -387,7 +387,6 @@ stages:
       - quad/store/q_table.py
       - quad/store/rollout_jobs.py
       - quad/store/shards.py
-      - quad/study/collect.py
       - quad/study/dataset.py
       - quad/study/optimise.py
       - quad/study/validate.py
@@ -483,10 +482,8 @@ stages:
       - quad/store/q_table.py
       - quad/store/rollout_jobs.py
       - quad/store/shards.py
-      - quad/study/collect.py
       - quad/study/dataset.py
       - quad/study/grid.py
-      - quad/study/optimise.py
       - quad/study/validate.py
       - quad/study/validate_report.py
       - quad/surrogate/ensemble.py
@@ -556,10 +553,6 @@ stages:
       - quad/store/io.py
       - quad/store/lock.py
       - quad/store/q_table.py
-      - quad/study/optimise.py
-      - quad/surrogate/ensemble.py
-      - quad/surrogate/model_file.py
-      - quad/surrogate/network.py
       - data/optimised_q.parquet
       - data/refined_q.parquet
       - data/baselines/tuned_q.parquet
@@ -619,10 +612,6 @@ stages:
       - quad/store/io.py
       - quad/store/lock.py
       - quad/store/q_table.py
-      - quad/study/optimise.py
-      - quad/surrogate/ensemble.py
-      - quad/surrogate/model_file.py
-      - quad/surrogate/network.py
       - data/optimised_q.parquet
       - data/refined_q.parquet
       - data/baselines/tuned_q.parquet

@@ -1,8 +1,15 @@
 # params.yaml: every number a user may change, with its unit. Loaded and validated
 # once by quad.config (unknown keys, wrong types and out-of-range values are errors).
 
-robot:                              # the MPC's model of the robot: Table I of the paper
-  mass_kg: 15.098
+robot:                              # the robot and the MPC's model of it (docs/robots.md)
+  model: go2                        # go2 | a1 (packaged) | the path of an MJCF file
+  names:                            # how the MJCF names what the controller needs (Unitree's, Menagerie's)
+    legs: [FL, FR, RL, RR]          # the file's names of front-left, front-right, rear-left, rear-right
+    parts: [hip, thigh, calf]       # the file's names of the abduction, hip and knee joints
+    joint: "{leg}_{part}_joint"
+    foot_site: "{leg}_foot"         # added at the foot sphere's centre when the file has none
+  stand_joint_rad: [0.0, 0.9, -1.8] # hip, thigh, calf: the standing pose the feet are placed from
+  mass_kg: 15.098                   # the SRBD figures: Table I of the paper; null: derived from the MJCF
   com_B_m: [-0.01, 0.0, -0.021]     # COM in the trunk frame
   inertia_B_kgm2: [0.19, 0.49, 0.53]
   joint_damping_Nms_per_rad: 2.0    # fed forward at the planned joint velocity (the MJCF's damping)

@@ -2,7 +2,8 @@
 
     quad sim (--vx VX --vy VY | --profile ramp|steps|figure8|FILE) [--duration S]
              [--q manual|reference|Q1,...,Q12 | --q-schedule FILE] [--params FILE] [--seed N] [--json]
-             [--payload KG] [--friction MU] [--push NS] [--mcap OUT.mcap] [--rrd OUT.rrd] [--force]
+             [--payload KG] [--friction MU] [--push NS] [--robot NAME|PATH] [--mcap OUT.mcap] [--rrd OUT.rrd]
+             [--force]
     quad view LOG.mcap [--rollout ID] [--rrd OUT.rrd] [--force] [--bind ADDR] [--port PORT]
 
 Bad input (a params file that does not validate, a malformed --q, a command or duration out of
@@ -14,6 +15,7 @@ check of `quad sim` is in quad.cli_checks.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import hashlib
 import json
 import signal
@@ -23,15 +25,19 @@ from pathlib import Path
 import numpy as np
 
 from quad import cli_checks
-from quad.cli_checks import check_outputs, check_sim_args, with_disturbance_options
+from quad.cli_checks import check_outputs, check_sim_args, with_disturbance_options, with_robot_option
 from quad.config import ConfigError, Params, load_params
 from quad.config.fields import short
 from quad.store.io import InputFileError, atomic_path, read_input_bytes, special_kind
 
 
 def _sim(args: argparse.Namespace) -> int:
-    params = with_disturbance_options(load_params(args.params), args)
+    params = with_disturbance_options(with_robot_option(load_params(args.params), args), args)
     q, schedule, profile, command = check_sim_args(args, params)
+    from quad.robot.mjcf import load_robot
+
+    for note in load_robot(params.robot.model, params.robot.names).layout.notes:
+        print(f"robot: {params.robot.model}: {note}", file=sys.stderr)
     from quad.sim.rollout import rollout
     from quad.sim.summary import summarize
 
@@ -56,7 +62,8 @@ def _write_logs(args: argparse.Namespace, params: Params, result, q: np.ndarray,
 
     meta = {"q": [float(v) for v in q], "command": list(command), "seed": args.seed,
             "status": "fell" if result.fell else "ok", "fell": bool(result.fell),
-            "params_hash": params_hash(args.params), "q_schedule": args.q_schedule, "profile": args.profile}
+            "params_hash": params_hash(args.params), "q_schedule": args.q_schedule, "profile": args.profile,
+            "robot": params.robot.model, "robot_names": dataclasses.asdict(params.robot.names)}
     log = from_result(result, every_ticks=params.recording.single_run_every_ticks, meta=meta)
     if args.mcap:
         with atomic_path(args.mcap, overwrite=args.force) as tmp, ShardWriter(tmp) as writer:
@@ -67,7 +74,8 @@ def _write_logs(args: argparse.Namespace, params: Params, result, q: np.ndarray,
         tag = f"{command[0]:+.2f}-{command[1]:+.2f}" if profile is None else f"profile-{Path(profile.name).stem}"
         recording_id = f"quad-sim-{params_hash(args.params)[:8]}-{tag}"
         with atomic_path(args.rrd, overwrite=args.force) as tmp:
-            write_rrd(log, tmp, recording_id=recording_id, tick_s=params.sim.control_tick_s)
+            write_rrd(log, tmp, recording_id=recording_id, tick_s=params.sim.control_tick_s,
+                      robot_model=params.robot.model, names=params.robot.names)
 
 
 def params_hash(path: str) -> str:
@@ -78,6 +86,24 @@ def params_hash(path: str) -> str:
         return hashlib.sha256(read_input_bytes(path, what="params file", max_bytes=MAX_BYTES)).hexdigest()
     except InputFileError as exc:
         raise ConfigError(str(exc)) from None
+
+
+def _logged_robot(meta: dict):
+    """(robot.model, robot.names) of a logged rollout: quad sim records them; a collection's shards are
+    of the study's robot (params.yaml's: pass that file's model if it is not the Go2)."""
+    from quad.config.controller import RobotNamesConfig
+    from quad.robot.mjcf import MENAGERIE_NAMES, load_robot
+
+    model = meta.get("robot", "go2")
+    names = meta.get("robot_names")
+    try:
+        names = MENAGERIE_NAMES if names is None else RobotNamesConfig(
+            legs=tuple(names["legs"]), parts=tuple(names["parts"]), joint=str(names["joint"]),
+            foot_site=str(names["foot_site"]))
+        load_robot(str(model), names)
+    except (KeyError, TypeError) as exc:
+        raise ConfigError(f"the log's robot_names: {short(names)} ({exc})") from None
+    return str(model), names
 
 
 def _view(args: argparse.Namespace) -> int:
@@ -103,9 +129,10 @@ def _view(args: argparse.Namespace) -> int:
     except RecordingError as exc:
         raise ConfigError(str(exc)) from None
     recording_id = f"quad-{log_path.stem}-rollout-{rollout_id}"
+    robot = _logged_robot(metas[rollout_id])
     if args.rrd:
         with atomic_path(args.rrd, overwrite=args.force) as tmp:
-            write_rrd(log, tmp, recording_id=recording_id)
+            write_rrd(log, tmp, recording_id=recording_id, robot_model=robot[0], names=robot[1])
         print(f"wrote {args.rrd} (rollout {rollout_id} of {args.log}); open it with: rerun {args.rrd}")
         return 0
     import rerun as rr
@@ -122,7 +149,7 @@ def _view(args: argparse.Namespace) -> int:
     rec = rr.RecordingStream("quad", recording_id=recording_id)
     rec.connect_grpc(url)
     rec.send_blueprint(blueprint())
-    log_to(rec, log)
+    log_to(rec, log, robot_model=robot[0], names=robot[1])
     rec.flush(timeout_sec=30.0)
     print(f"sent rollout {rollout_id} of {args.log} to the viewer at {url}")
     return 0
@@ -165,6 +192,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub = ap.add_subparsers(dest="command", required=True)
     vb, (dlo, dhi) = cli_checks.VELOCITY_BOUND_MPS, cli_checks.DURATION_BOUNDS_S
     sim = sub.add_parser("sim", help="simulate one closed-loop rollout and print its summary")
+    sim.add_argument("--robot", default=None, metavar="NAME|PATH",
+                     help="robot.model for this run: go2, a1 or an MJCF file (its SRBD figures derived from it)")
     sim.add_argument("--vx", type=float, default=None, help=f"commanded COM velocity x, m/s (world), |vx| <= {vb:g}")
     sim.add_argument("--vy", type=float, default=None, help=f"commanded COM velocity y, m/s (world), |vy| <= {vb:g}")
     _add_adaptation_options(sim)

@@ -11,12 +11,29 @@ from quad.config.fields import Q_MAX, param
 
 
 @dataclasses.dataclass(frozen=True)
-class RobotConfig:
-    """The controller's model of the robot (Table I) and what it compensates."""
+class RobotNamesConfig:
+    """How the MJCF names legs, joints and foot sites (quad.robot.mjcf: Unitree's and Menagerie's by default)."""
 
-    mass_kg: float = param("kg", 1.0, 200.0, "single-rigid-body mass of the MPC model")
-    com_B_m: tuple[float, ...] = param("m", -0.5, 0.5, "model COM in the trunk frame", length=3)
-    inertia_B_kgm2: tuple[float, ...] = param("kg m^2", 1e-4, 10.0, "principal inertia about the COM", length=3)
+    legs: tuple[str, ...] = param("-", doc="the file's names of the FL, FR, RL, RR legs", length=4)
+    parts: tuple[str, ...] = param("-", doc="the file's names of the abduction, hip and knee joints", length=3)
+    joint: str = param("-", doc="a leg joint's name, from {leg} and {part}")
+    foot_site: str = param("-", doc="a foot site's name, from {leg} (added at the foot sphere when absent)")
+
+
+@dataclasses.dataclass(frozen=True)
+class RobotConfig:
+    """The robot (its MJCF) and the controller's model of it; a figure left null is derived from the
+    MJCF at the standing pose (quad.robot.srbd), a number overrides it (the Go2's: Table I)."""
+
+    model: str = param("-", doc="go2 | a1 (packaged) | the path of an MJCF file")
+    names: RobotNamesConfig
+    stand_joint_rad: tuple[float, ...] = param("rad", -3.2, 3.2, "hip, thigh, calf angles of the standing pose "
+                                               "the feet are placed from (and the derived figures' stance)", length=3)
+    mass_kg: float | None = param("kg", 1.0, 200.0, "single-rigid-body mass of the MPC model (null: derived)")
+    com_B_m: tuple[float, ...] | None = param("m", -0.5, 0.5, "model COM in the trunk frame (null: derived)",
+                                              length=3)
+    inertia_B_kgm2: tuple[float, ...] | None = param("kg m^2", 1e-4, 10.0, "principal inertia about the COM "
+                                                     "(null: the derived composite's diagonal)", length=3)
     joint_damping_Nms_per_rad: float = param(
         "N m s/rad", 0.0, 20.0, "joint damping fed forward at the planned joint velocity")
 
@@ -126,7 +143,8 @@ class DaqpConfig:
 class MpcConfig:
     horizon_steps: int = param("steps", 1, 100)
     step_s: float = param("s", 1e-3, 0.2)
-    desired_height_m: float = param("m", 0.1, 0.6, "desired COM height (the MPC state p_z)")
+    desired_height_m: float | None = param("m", 0.1, 0.6, "desired COM height (the MPC state p_z; null: the "
+                                           "robot's standing COM height, quad.robot.srbd)")
     friction_coefficient: float = param("-", 0.05, 2.0, "friction pyramid slope")
     force_z_min_N: float = param("N", 0.0, 1000.0)
     force_z_max_N: float = param("N", 1.0, 2000.0)

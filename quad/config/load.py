@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import types
 import typing
 from pathlib import Path
 from typing import Any, Literal, get_args, get_origin
@@ -43,6 +44,9 @@ def params_from_dict(raw: Any) -> Params:
     if not isinstance(raw, dict):
         raise ConfigError(f"top level must be a mapping, got {type(raw).__name__} {short(raw)}")
     params = _build(Params, raw, "")
+    from quad.robot.srbd import resolved  # the robot's figures (quad.robot imports quad.config)
+
+    params = resolved(params)
     check_cross_fields(params)
     return params
 
@@ -81,6 +85,11 @@ def _leaf(tp: Any, meta: Any, value: Any, key: str) -> Any:
     if dataclasses.is_dataclass(tp):
         return _build(tp, value, key)
     origin = get_origin(tp)
+    if origin in (types.UnionType, typing.Union):      # X | None: null allowed (a figure derived elsewhere)
+        if value is None:
+            return None
+        (inner,) = (a for a in get_args(tp) if a is not type(None))
+        return _leaf(inner, meta, value, key)
     if origin is Literal:
         allowed = get_args(tp)
         if value not in allowed:

@@ -18,8 +18,10 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from quad.config import LEG_NAMES, STATE_NAMES
+from quad.config.controller import RobotNamesConfig
 from quad.recording.mcap_log import LoggedRollout
-from quad.robot.model import JOINTS_PER_LEG, Robot, load_model
+from quad.robot.mjcf import MENAGERIE_NAMES
+from quad.robot.model import JOINTS_PER_LEG, Robot, robot_of
 from quad.store.io import check_replaceable
 
 ARROW_M_PER_N = 0.004
@@ -30,10 +32,10 @@ def _xyzw(wxyz: np.ndarray) -> np.ndarray:
     return np.asarray(wxyz)[..., [1, 2, 3, 0]]
 
 
-def body_poses(model: mujoco.MjModel, log: LoggedRollout) -> tuple[np.ndarray, np.ndarray]:
+def body_poses(robot: Robot, log: LoggedRollout) -> tuple[np.ndarray, np.ndarray]:
     """World positions (K, nbody, 3) and quaternions (K, nbody, 4, wxyz) at each logged step."""
+    model = robot.model
     data = mujoco.MjData(model)
-    robot = Robot(model)
     k = log.time_s.size
     pos = np.empty((k, model.nbody, 3))
     quat = np.empty((k, model.nbody, 4))
@@ -44,6 +46,11 @@ def body_poses(model: mujoco.MjModel, log: LoggedRollout) -> tuple[np.ndarray, n
         mujoco.mj_kinematics(model, data)
         pos[i], quat[i] = data.xpos, data.xquat
     return pos, quat
+
+
+def _body_entity(model: mujoco.MjModel, b: int) -> str:
+    """A body's entity name: its name, or body_<id> for an unnamed one (a user's MJCF may have those)."""
+    return model.body(b).name or f"body_{b}"
 
 
 def _geometry(model: mujoco.MjModel, g: int):
@@ -80,7 +87,8 @@ def blueprint() -> rrb.Blueprint:
     )
 
 
-def write_rrd(log: LoggedRollout, path: str | Path, *, recording_id: str, tick_s: float = 0.0018) -> Path:
+def write_rrd(log: LoggedRollout, path: str | Path, *, recording_id: str, tick_s: float = 0.0018,
+              robot_model: str = "go2", names: RobotNamesConfig = MENAGERIE_NAMES) -> Path:
     """Write ``log`` as an .rrd recording with an explicit recording id.
 
     A ``path`` that exists and is not a regular file (or a symlink to one) is never replaced
@@ -93,7 +101,7 @@ def write_rrd(log: LoggedRollout, path: str | Path, *, recording_id: str, tick_s
     rec = rr.RecordingStream("quad", recording_id=recording_id, send_properties=False)
     rec.save(str(partial))
     rec.send_blueprint(blueprint())
-    log_to(rec, log, tick_s=tick_s)
+    log_to(rec, log, tick_s=tick_s, robot_model=robot_model, names=names)
     rec.flush()
     rec.disconnect()
     check_replaceable(path)
@@ -101,20 +109,22 @@ def write_rrd(log: LoggedRollout, path: str | Path, *, recording_id: str, tick_s
     return path
 
 
-def log_to(rec: rr.RecordingStream, log: LoggedRollout, *, tick_s: float = 0.0018) -> None:
-    """Log a rollout into an open recording stream."""
-    model = load_model(tick_s)
+def log_to(rec: rr.RecordingStream, log: LoggedRollout, *, tick_s: float = 0.0018, robot_model: str = "go2",
+           names: RobotNamesConfig = MENAGERIE_NAMES) -> None:
+    """Log a rollout of robot_model (robot.model, named by robot.names) into an open recording stream."""
+    robot = robot_of(tick_s, robot_model, names)
+    model = robot.model
     times = rr.TimeColumn(TIMELINE, duration=log.time_s)
     rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     # Static geometry, each geom under its body with its local pose.
-    floor = model.geom("floor").id
+    floor = robot.floor_geom
     for g in range(model.ngeom):
         if g == floor:
             continue
         shape = _geometry(model, g)
         if shape is None:
             continue
-        body = model.body(model.geom_bodyid[g]).name
+        body = _body_entity(model, int(model.geom_bodyid[g]))
         entity = f"world/robot/{body}/geom_{g}"
         rec.log(entity, rr.Transform3D(translation=model.geom_pos[g], quaternion=_xyzw(model.geom_quat[g])),
                 static=True)
@@ -122,9 +132,9 @@ def log_to(rec: rr.RecordingStream, log: LoggedRollout, *, tick_s: float = 0.001
     rec.log("world/floor", rr.Boxes3D(half_sizes=[[3.0, 3.0, 0.001]], centers=[[0, 0, -0.001]],
                                       colors=[[90, 100, 110]], fill_mode="solid"), static=True)
     # Moving bodies.
-    pos, quat = body_poses(model, log)
+    pos, quat = body_poses(robot, log)
     for b in range(1, model.nbody):
-        rec.send_columns(f"world/robot/{model.body(b).name}", indexes=[times],
+        rec.send_columns(f"world/robot/{_body_entity(model, b)}", indexes=[times],
                          columns=rr.Transform3D.columns(translation=pos[:, b], quaternion=_xyzw(quat[:, b])))
     # Feet, forces, footholds, paths (one row per logged step).
     contact_colors = np.where(log.contact[..., None], [40, 200, 80], [200, 60, 60]).astype(np.uint8)

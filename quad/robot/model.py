@@ -1,36 +1,36 @@
-"""The Go2 MJCF shipped with the package and a Robot view that resolves legs by name."""
+"""The robot's MjModel (quad.robot.mjcf: a packaged robot or a user's MJCF) and a Robot view of its layout."""
 
 from __future__ import annotations
 
+import copy
 import functools
-from importlib import resources
-from pathlib import Path
 
 import mujoco
 import numpy as np
 
-from quad.config import LEG_NAMES
+from quad.config.controller import RobotNamesConfig
 from quad.control import layout
 from quad.control.layout import INT
+from quad.robot.mjcf import MENAGERIE_NAMES, RobotLayout, load_robot, mjcf_source
 
 JOINTS_PER_LEG = ("hip", "thigh", "calf")
 
 
-def mjcf_path() -> Path:
-    """Path of the packaged Go2 MJCF (floor scene included)."""
-    return Path(str(resources.files("quad.robot") / "go2.xml"))
+def mjcf_path(model: str = "go2") -> str:
+    """Path of robot.model's MJCF (a packaged robot's, floor scene included, or the path given)."""
+    return str(mjcf_source(model))
 
 
-@functools.lru_cache(maxsize=1)
-def _mjcf_text() -> str:
-    return mjcf_path().read_text()
+def load_model(timestep_s: float, model: str = "go2", names: RobotNamesConfig = MENAGERIE_NAMES) -> mujoco.MjModel:
+    """A new model of robot.model (own memory) with the given physics timestep (s)."""
+    out = copy.copy(load_robot(model, names).model)
+    out.opt.timestep = timestep_s
+    return out
 
 
-def load_model(timestep_s: float) -> mujoco.MjModel:
-    """A new Go2 model (own memory) with the given physics timestep (s)."""
-    model = mujoco.MjModel.from_xml_string(_mjcf_text())
-    model.opt.timestep = timestep_s
-    return model
+def robot_of(timestep_s: float, model: str = "go2", names: RobotNamesConfig = MENAGERIE_NAMES) -> Robot:
+    """A Robot on a new model of robot.model (:func:`load_model`)."""
+    return Robot(load_model(timestep_s, model, names), load_robot(model, names).layout)
 
 
 def observe_index_table(chain_width: int, nv: int, nnz: int) -> tuple:
@@ -46,25 +46,28 @@ def observe_index_table(chain_width: int, nv: int, nnz: int) -> tuple:
 
 
 class Robot:
-    """Name-resolved indices into a Go2 MjModel, legs in LEG_NAMES order.
+    """A model's layout (quad.robot.mjcf.RobotLayout) as the controller reads it, legs in LEG_NAMES order.
 
-    qpos_idx, dof_idx, actuator_idx: (4, 3) int, joints hip/thigh/calf; foot_site (4,);
-    shoulder_body (4,) thigh bodies; torque_limit_Nm (12,) from the actuators' ctrlrange.
+    qpos_idx, dof_idx, actuator_idx: (4, 3) int, joints hip/thigh/calf; foot_site, foot_geom (4,);
+    shoulder_body (4,) thigh bodies; torque_limit_Nm (12,) from the actuators' ctrlrange (torque
+    motors of gear 1: the loader makes them so); foot_radius_m of the FL foot sphere.
     """
 
-    def __init__(self, model: mujoco.MjModel):
+    def __init__(self, model: mujoco.MjModel, robot_layout: RobotLayout):
         self.model = model
-        self.base_body = model.body("base").id
-        self.free_qpos = int(model.jnt_qposadr[model.joint("root").id])
-        self.free_dof = int(model.jnt_dofadr[model.joint("root").id])
-        joints = [[model.joint(f"{leg}_{j}_joint").id for j in JOINTS_PER_LEG] for leg in LEG_NAMES]
-        self.qpos_idx = np.array([[model.jnt_qposadr[j] for j in leg] for leg in joints])
-        self.dof_idx = np.array([[model.jnt_dofadr[j] for j in leg] for leg in joints])
-        self.actuator_idx = np.array([[model.actuator(f"{leg}_{j}").id for j in JOINTS_PER_LEG] for leg in LEG_NAMES])
-        self.leg_rows = np.arange(len(LEG_NAMES))[:, None]  # for gathering per-leg Jacobian columns
-        self.foot_site = np.array([model.site(f"{leg}_foot").id for leg in LEG_NAMES])
-        self.foot_geom = np.array([model.geom(leg).id for leg in LEG_NAMES])
-        self.shoulder_body = np.array([model.body(f"{leg}_thigh").id for leg in LEG_NAMES])
+        self.layout = robot_layout
+        self.base_body = robot_layout.trunk_body
+        self.free_qpos = int(model.jnt_qposadr[robot_layout.free_joint])
+        self.free_dof = int(model.jnt_dofadr[robot_layout.free_joint])
+        joints = robot_layout.joints
+        self.qpos_idx = model.jnt_qposadr[joints].astype(np.int64)
+        self.dof_idx = model.jnt_dofadr[joints].astype(np.int64)
+        self.actuator_idx = robot_layout.actuators.copy()
+        self.leg_rows = np.arange(4)[:, None]  # for gathering per-leg Jacobian columns
+        self.foot_site = robot_layout.foot_site.copy()
+        self.foot_geom = robot_layout.foot_geom.copy()
+        self.floor_geom = robot_layout.floor_geom
+        self.shoulder_body = robot_layout.thigh_body.copy()
         self.torque_limit_Nm = model.actuator_ctrlrange[self.actuator_idx.ravel(), 1].copy()
         self.foot_radius_m = float(model.geom_size[self.foot_geom[0], 0])
 
@@ -103,7 +106,7 @@ class Robot:
     def hip_positions(self, data: mujoco.MjData) -> np.ndarray:
         """Hip points (4, 3), world frame (a copy): the thigh-joint centres, where a foot stands under.
 
-        This is the abduction joint offset sideways by the hip link (0.0955 m), so footholds
+        This is the abduction joint offset sideways by the hip link (the Go2's: 0.0955 m), so footholds
         planned from it keep the stance width of the standing pose.
         """
         return data.xpos[self.shoulder_body].copy()

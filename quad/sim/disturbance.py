@@ -56,8 +56,7 @@ def edit_model(robot: Robot, cfg: DisturbanceConfig) -> None:
     if cfg.payload_kg > 0:
         add_point_mass(model, robot.base_body, cfg.payload_kg, np.asarray(cfg.payload_offset_B_m, dtype=float))
     if cfg.friction_coefficient > 0:
-        floor = model.geom("floor").id
-        for geom in (*robot.foot_geom.tolist(), floor):
+        for geom in (*robot.foot_geom.tolist(), robot.floor_geom):
             model.geom_friction[geom, 0] = cfg.friction_coefficient
 
 

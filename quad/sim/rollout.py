@@ -1,4 +1,4 @@
-"""Closed-loop rollouts of the Go2 in MuJoCo under the locomotion controller.
+"""Closed-loop rollouts of the robot (robot.model: quad.robot.mjcf) in MuJoCo under the locomotion controller.
 
 The simulator owns MjModel/MjData; the controller sees only the copies in an
 :class:`~quad.control.types.Observation`. A rollout starts standing at the
@@ -25,7 +25,7 @@ from quad.control import layout
 from quad.control.compiled import bind_kernel
 from quad.control.locomotion import LocomotionController, TickBuffers
 from quad.control.types import Observation
-from quad.robot.model import Robot, load_model
+from quad.robot.model import Robot, robot_of
 from quad.sim import disturbance, observe_kernel
 from quad.sim.profile import CommandProfile
 
@@ -140,17 +140,19 @@ def rpy_from_matrix(R: np.ndarray) -> np.ndarray:
     return np.array([math.atan2(r[7], r[8]), -math.asin(min(max(r[6], -1.0), 1.0)), math.atan2(r[3], r[0])])
 
 
-def stand_pose(robot: Robot, data: mujoco.MjData, *, base_height_m: float, iterations: int = 60) -> None:
+def stand_pose(robot: Robot, data: mujoco.MjData, *, base_height_m: float,
+               stand_joint_rad: tuple[float, ...] = (0.0, 0.9, -1.8), iterations: int = 60) -> None:
     """Put the robot level at ``base_height_m`` with each foot under its thigh joint, on the floor.
 
-    Damped least squares on the foot sites, leg joints only; leaves ``data`` after mj_forward.
+    Damped least squares on the foot sites, leg joints only, from stand_joint_rad (hip, thigh,
+    calf: robot.stand_joint_rad); leaves ``data`` after mj_forward.
     """
     model = robot.model
     qp = robot.free_qpos
     data.qpos[:] = model.qpos0
     data.qpos[qp:qp + 3] = [0.0, 0.0, base_height_m]
     data.qpos[qp + 3:qp + 7] = [1.0, 0.0, 0.0, 0.0]
-    data.qpos[robot.qpos_idx.ravel()] = np.tile([0.0, 0.9, -1.8], 4)
+    data.qpos[robot.qpos_idx.ravel()] = np.tile(list(stand_joint_rad), 4)
     data.qvel[:] = 0.0
     mujoco.mj_kinematics(model, data)
     target = robot.hip_positions(data)
@@ -168,17 +170,18 @@ def stand_pose(robot: Robot, data: mujoco.MjData, *, base_height_m: float, itera
 
 
 def standing_robot(params: Params, *, own_model: bool = True) -> tuple[Robot, mujoco.MjData]:
-    """A Go2 (model and fresh data) standing level with its COM at the desired height, at rest.
+    """The robot (robot.model: model and fresh data) standing level with its COM at the desired height, at rest.
 
     The model is compiled once per physics timestep, and the standing pose is solved once per
     (timestep, height): both are deterministic, and a collection worker would otherwise spend
     about 10 ms of every rollout on them. own_model: the caller gets a copy of that model it may
     edit; False: the process's shared model (and its Robot), which nobody may edit (a rollout
     without disturbances: 0.5 ms a rollout less)."""
-    sim = params.sim
-    template, qpos = _standing_pose(sim.control_tick_s / sim.physics_steps_per_tick,
-                                    params.mpc.desired_height_m - params.robot.com_B_m[2])
-    robot = Robot(copy.copy(template.model)) if own_model else template
+    sim, r = params.sim, params.robot
+    template, qpos = _standing_pose(r.model, r.names, r.stand_joint_rad,
+                                    sim.control_tick_s / sim.physics_steps_per_tick,
+                                    params.mpc.desired_height_m - r.com_B_m[2])
+    robot = Robot(copy.copy(template.model), template.layout) if own_model else template
     data = mujoco.MjData(robot.model)
     data.qpos[:] = qpos
     mujoco.mj_forward(robot.model, data)
@@ -197,10 +200,11 @@ def simulated_robot(params: Params) -> tuple[Robot, mujoco.MjData]:
 
 
 @functools.lru_cache(maxsize=4)
-def _standing_pose(timestep_s: float, base_height_m: float) -> tuple[Robot, np.ndarray]:
-    robot = Robot(load_model(timestep_s))
+def _standing_pose(model: str, names, stand_joint_rad: tuple[float, ...], timestep_s: float,
+                   base_height_m: float) -> tuple[Robot, np.ndarray]:
+    robot = robot_of(timestep_s, model, names)
     data = mujoco.MjData(robot.model)
-    stand_pose(robot, data, base_height_m=base_height_m)
+    stand_pose(robot, data, base_height_m=base_height_m, stand_joint_rad=stand_joint_rad)
     qpos = data.qpos.copy()
     qpos.flags.writeable = False
     return robot, qpos

@@ -35,6 +35,7 @@ import polars as pl
 from quad.columns import Q_COLUMNS
 from quad.config import Params
 from quad.recording.mcap_log import ShardWriter, from_result
+from quad.robot.mjcf import PACKAGED, load_robot
 from quad.sim.rollout import rollout
 from quad.sources import PACKAGE, ROLLOUT_SOURCES, source_digest
 
@@ -123,6 +124,8 @@ def rollout_fingerprint(params: Params) -> str:
     parts["recording"] = {"every_ticks": params.recording.collection_every_ticks,
                           "foxglove": params.recording.foxglove_in_collections}
     parts["code"] = code_fingerprint()
+    if params.robot.model not in PACKAGED:       # a user's MJCF: its bytes (a packaged one's are in the code's)
+        parts["mjcf"] = load_robot(params.robot.model, params.robot.names).digest
     return hashlib.sha256(json.dumps(parts, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
