@@ -107,7 +107,7 @@ def resolved(params: Params) -> Params:
 
 
 def _figure(name: str, v: float) -> str:
-    return f"{v + 0.0:.4f}" if name == "com_B_m" else f"{v:.4g}"      # + 0.0: no "-0.0000"
+    return f"{round(v, 4) + 0.0:.4f}" if name == "com_B_m" else f"{v:.4g}"      # + 0.0: no "-0.0000"
 
 
 def figures_table(params: Params, raw_robot: dict) -> str:
@@ -117,7 +117,7 @@ def figures_table(params: Params, raw_robot: dict) -> str:
     rows = [("mass_kg", [f.mass_kg], raw_robot.get("mass_kg")),
             ("com_B_m", list(f.com_B_m), raw_robot.get("com_B_m")),
             ("inertia_B_kgm2 (diagonal)", list(np.diag(f.inertia_B_kgm2)), raw_robot.get("inertia_B_kgm2"))]
-    lines = ["| figure | derived from the MJCF | params.yaml | difference |", "|---|---|---|---|"]
+    lines = ["| figure | derived from the MJCF | params.yaml | params.yaml - derived |", "|---|---|---|---|"]
     for name, derived, given in rows:
         shown = ", ".join(_figure(name, v) for v in derived)
         if given is None:
