@@ -35,6 +35,8 @@ from quad.surrogate.network import Normalisation, Surrogate, build_network
 
 REPO = Path(__file__).resolve().parents[1]
 GOOD = (REPO / "params.yaml").read_text()
+_MASS_LINE = next(i for i, ln in enumerate(GOOD.splitlines(), 1) if ln.startswith("  mass_kg:"))
+"""The line of robot.mass_kg in params.yaml: dup_key.yaml repeats it there."""
 CLI = ("-m", "quad.cli")
 SIM = (*CLI, "sim", "--vx", "0.1", "--vy", "0")
 Q_COLS = [f"q_{s}" for s in STATE_NAMES]
@@ -294,7 +296,7 @@ _OUT3 = ("out/d", "out/r.md", "out/m.json")
 CASES: list[tuple[str, tuple[str, ...], str]] = [
     # params files, through quad sim --params
     *[(f"params-{n}", (*SIM, "--params", n), p) for n, p in [
-        ("dup_key.yaml", "'mass_kg': duplicate key (lines 5 and 6)"),
+        ("dup_key.yaml", f"'mass_kg': duplicate key (lines {_MASS_LINE} and {_MASS_LINE + 1})"),
         ("dup_section.yaml", "'robot': duplicate key"),
         ("dup_q_set.yaml", "'manual': duplicate key"),
         ("alias_bomb.yaml", "YAML anchor 'l0' refused"),
