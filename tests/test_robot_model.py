@@ -275,3 +275,25 @@ def test_a1_torques_within_its_limits_and_it_stands_at_its_height(a1_walk):
     assert np.all(np.abs(walk.tau_Nm) <= 33.5 + 1e-12)
     assert walk.state[0, 5] == pytest.approx(a1.mpc.desired_height_m, abs=2e-3)
     assert abs(walk.state[-200:, 5].mean() - a1.mpc.desired_height_m) < 0.03
+
+
+def test_a_quad_sim_log_records_its_robot_and_quad_view_draws_it(tmp_path):
+    """quad sim --robot a1 --mcap: the log's metadata names the robot, and quad view --rrd rebuilds that robot."""
+    from quad.recording.mcap_log import list_rollouts
+
+    run = [sys.executable, "-m", "quad.cli_entry"]
+    done = subprocess.run([*run, "sim", "--robot", "a1", "--vx", "0.3", "--vy", "0", "--duration", "0.5", "--params",
+                           str(REPO / "params.yaml"), "--mcap", str(tmp_path / "a1.mcap")],
+                          capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    meta = list_rollouts(tmp_path / "a1.mcap")[0]
+    assert meta["robot"] == "a1" and meta["robot_names"]["legs"] == ["FL", "FR", "RL", "RR"]
+    from quad.cli import _logged_robot
+
+    assert _logged_robot(meta) == ("a1", MENAGERIE_NAMES)                  # what quad view draws
+    with pytest.raises(ConfigError, match=r"robot\.model: 'gone\.xml' is neither"):
+        _logged_robot({**meta, "robot": "gone.xml"})
+    shown = subprocess.run([*run, "view", str(tmp_path / "a1.mcap"), "--rrd", str(tmp_path / "a1.rrd")],
+                           capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert shown.returncode == 0, shown.stderr
+    assert (tmp_path / "a1.rrd").stat().st_size > 0
