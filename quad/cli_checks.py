@@ -148,23 +148,27 @@ def check_outputs(outputs: dict[str, str | None], *, inputs: tuple[str | None, .
             raise ConfigError(f"{option}: cannot write in {short(str(folder))} ({exc.strerror or exc})") from None
 
 
-def with_robot_option(params: Params, args: argparse.Namespace) -> Params:
-    """params with robot.model replaced by --robot NAME|PATH (a packaged robot or an MJCF file). Another
-    robot than params.yaml's gets its own SRBD figures and standing height, derived from its MJCF
-    (params.yaml's numbers are those of its own robot); the same robot keeps params.yaml's."""
-    if args.robot is None or args.robot == params.robot.model:
-        return params
+def on_robot(params: Params, model: str) -> Params:
+    """params on robot.model ``model`` with its SRBD figures and standing height derived from its MJCF
+    (params.yaml's numbers are those of its own robot), checked across sections."""
     from quad.config.tree import check_cross_fields
     from quad.robot.srbd import resolved
 
-    robot = dataclasses.replace(params.robot, model=args.robot, mass_kg=None, com_B_m=None, inertia_B_kgm2=None)
-    mpc = dataclasses.replace(params.mpc, desired_height_m=None)
+    robot = dataclasses.replace(params.robot, model=model, mass_kg=None, com_B_m=None, inertia_B_kgm2=None)
+    out = resolved(dataclasses.replace(params, robot=robot, mpc=dataclasses.replace(params.mpc, desired_height_m=None)))
+    check_cross_fields(out)
+    return out
+
+
+def with_robot_option(params: Params, args: argparse.Namespace) -> Params:
+    """params with robot.model replaced by --robot NAME|PATH (:func:`on_robot`); the same robot as
+    params.yaml's keeps params.yaml's figures."""
+    if args.robot is None or args.robot == params.robot.model:
+        return params
     try:
-        out = resolved(dataclasses.replace(params, robot=robot, mpc=mpc))
-        check_cross_fields(out)
+        return on_robot(params, args.robot)
     except ConfigError as exc:
         raise ConfigError(f"--robot: {exc}") from None
-    return out
 
 
 DISTURBANCE_OPTIONS = {"payload": "payload_kg", "friction": "friction_coefficient", "push": "push_impulse_Ns"}

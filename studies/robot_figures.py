@@ -11,12 +11,12 @@ docs/robots.md shows the output.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 
 import yaml
 
+from quad.cli_checks import on_robot
 from quad.config import load_params
-from quad.robot.srbd import figures_table, resolved
+from quad.robot.srbd import figures_table
 
 
 def main() -> None:
@@ -31,10 +31,7 @@ def main() -> None:
         if name == params.robot.model:
             p, given = params, raw
         else:
-            robot = dataclasses.replace(params.robot, model=name, mass_kg=None, com_B_m=None, inertia_B_kgm2=None)
-            p = resolved(dataclasses.replace(params, robot=robot,
-                                             mpc=dataclasses.replace(params.mpc, desired_height_m=None)))
-            given = {}
+            p, given = on_robot(params, name), {}
         print(f"### {name}\n\n{figures_table(p, given)}\n")
 
 

@@ -14,6 +14,7 @@ import pytest
 from robot_variants import ANYMAL_LEGS, ANYMAL_PARTS, edited, menagerie_like
 from tiny_config import REPO
 
+from quad.cli_checks import on_robot
 from quad.config import ConfigError, q_from_set
 from quad.config.controller import RobotNamesConfig
 from quad.robot.mjcf import MENAGERIE_NAMES, RobotModelError, load_robot
@@ -21,12 +22,9 @@ from quad.robot.srbd import figures, resolved
 from quad.sim.rollout import rollout, standing_robot
 
 
-def _with_robot(params, model: str, names: RobotNamesConfig = MENAGERIE_NAMES):
+def _with_robot(params, model: str):
     """params on another robot, its figures derived (what quad sim --robot does)."""
-    robot = dataclasses.replace(params.robot, model=model, names=names, mass_kg=None, com_B_m=None,
-                                inertia_B_kgm2=None)
-    return resolved(dataclasses.replace(params, robot=robot,
-                                        mpc=dataclasses.replace(params.mpc, desired_height_m=None)))
+    return on_robot(params, model)
 
 
 TWO_BOXES = """
