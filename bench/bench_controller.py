@@ -3,12 +3,16 @@
     .venv/bin/python bench/bench_controller.py [--params params.yaml] [--repeats 5]
 
 For control.stance = jtf and wbic it prints, from the same process and the same rollouts:
-  * median MPC build + solve time at the configured horizon (target <= 0.5 ms);
-  * median controller cost of a tick without an MPC solve (gait, swing, stance or WBIC);
+  * median MPC build + solve time at the configured horizon (target <= 0.08 ms), with the
+    open-loop physics tick of the same rollouts beside it;
+  * the mean cost of the rollout's two compiled calls per tick (quad.sim.loop_kernels: observation
+    and the controller's first half-tick; its second half, the torques into ctrl, the log row), and
+    of the MPC amortised over its ticks, from a second pass over the same rollouts with those
+    calls timed (the first pass, untimed, gives the rollout figures);
   * wall time of a 2 s closed-loop rollout (median over repeats);
   * wall time of replaying that rollout's recorded joint torques open loop through
     MuJoCo for the same number of steps (mujoco.rollout: the cost of the physics alone);
-  * their ratio (target <= 4).
+  * their ratio (target <= 1.6).
 """
 
 from __future__ import annotations
@@ -21,8 +25,10 @@ import numpy as np
 from mujoco import rollout as mj_rollout
 
 from quad.config import load_params, q_from_set
-from quad.control.locomotion import BoundTick
+from quad.sim import rollout as rollout_module
 from quad.sim.rollout import rollout, standing_robot
+
+TICK_CALLS = rollout_module._tick_calls
 
 COMMANDS = ((0.5, 0.3), (0.7, 0.0), (0.0, -0.6), (-0.35, 0.3), (0.0, 0.0))
 
@@ -46,19 +52,25 @@ def replay(params, tau_Nm: np.ndarray, *, jacobian: int | None = None) -> tuple[
     return wall_s, states[0, :, 1:1 + model.nq]
 
 
-def timed_step_costs() -> list[float]:
-    """Wrap BoundTick.__call__ to collect the wall time of ticks without an MPC solve."""
-    costs: list[float] = []
-    original = BoundTick.__call__
+def timed_tick_halves() -> dict[str, list[float]]:
+    """Wrap the rollout's two per-tick calls (quad.sim.rollout._tick_calls: observation + first
+    half-tick; second half-tick + ctrl + log row) to collect their wall times, in seconds."""
+    costs: dict[str, list[float]] = {"before": [], "after": []}
+    original = rollout_module._tick_calls
 
-    def call(self, tick):
-        start = time.perf_counter()
-        solved = original(self, tick)
-        if not solved:
-            costs.append(time.perf_counter() - start)
-        return solved
+    def timed(fn, into):
+        def call(tick, *args):
+            start = time.perf_counter()
+            out = fn(tick, *args)
+            into.append(time.perf_counter() - start)
+            return out
+        return call
 
-    BoundTick.__call__ = call
+    def tick_calls(*args, **kwargs):
+        before, before_args, after, after_args = original(*args, **kwargs)
+        return timed(before, costs["before"]), before_args, timed(after, costs["after"]), after_args
+
+    rollout_module._tick_calls = tick_calls
     return costs
 
 
@@ -70,13 +82,11 @@ def main() -> None:
     args = ap.parse_args()
     base = load_params(args.params)
     q = np.array(q_from_set(base, args.q))
-    step_costs = timed_step_costs()
     print(f"horizon {base.mpc.horizon_steps}, Q={args.q}, {args.repeats} rollouts of 2 s per controller "
           f"(default control.stance = {base.control.stance})")
     for kind in ("jtf", "wbic"):
         params = base.with_stance(kind)
         rollout(params=params, q_diag=q, command_xy=(0.5, 0.3), duration_s=0.5)  # compile and warm caches
-        step_costs.clear()
         walls, raws, solves = [], [], []
         for i in range(args.repeats):
             result = rollout(params=params, q_diag=q, command_xy=COMMANDS[i % len(COMMANDS)], duration_s=2.0)
@@ -85,13 +95,21 @@ def main() -> None:
             solves.append(result.mpc_solve_s)
         ticks = len(result.time_s)
         wall, raw = float(np.median(walls)), float(np.median(raws))
+        costs = timed_tick_halves()            # then the same rollouts once more, their two per-tick calls timed
+        for i in range(args.repeats):
+            rollout(params=params, q_diag=q, command_xy=COMMANDS[i % len(COMMANDS)], duration_s=2.0)
+        rollout_module._tick_calls = TICK_CALLS
+        mpc_ms = np.median(np.concatenate(solves)) * 1e3
+        mean_mpc_us = np.mean(np.concatenate(solves)) * 1e6 / params.ticks_per_mpc
+        before_us, after_us = (np.mean(costs[k]) * 1e6 for k in ("before", "after"))
         print(f"\n[{kind}] {ticks} ticks per rollout")
-        print(f"  MPC build+solve median      {np.median(np.concatenate(solves)) * 1e3:8.3f} ms   (target <= 0.5)")
-        print(f"  controller tick (no MPC)    {np.median(step_costs) * 1e6:8.1f} us   median")
+        print(f"  MPC build+solve median      {mpc_ms:8.3f} ms   (target <= 0.08); "
+              f"physics tick {raw / ticks * 1e3:.3f} ms")
+        print(f"  per tick, mean: observation + first half-tick {before_us:.1f} us, second half + ctrl + log row "
+              f"{after_us:.1f} us, MPC amortised {mean_mpc_us:.1f} us")
         print(f"  closed-loop 2 s rollout     {wall * 1e3:8.1f} ms   ({wall / ticks * 1e6:.0f} us per tick)")
         print(f"  open-loop physics replay    {raw * 1e3:8.1f} ms   ({raw / ticks * 1e6:.0f} us per tick)")
-        print(f"  rollout / physics ratio     {wall / raw:8.2f}      (target <= 4)")
-
+        print(f"  rollout / physics ratio     {wall / raw:8.2f}      (target <= 1.6)")
 
 if __name__ == "__main__":
     main()

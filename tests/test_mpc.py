@@ -129,6 +129,30 @@ def test_solution_respects_cone_bounds_and_swing(params, qp_solver):
         assert np.all(fz[prob["contacts"]].sum() > 0)
 
 
+def test_fused_plan_gives_the_bytes_of_the_step_by_step_solve(params):
+    """ConvexMpc's one compiled call (build, scale, unconstrained step, row check, unscaling) against
+    the same steps one call each (fused=False), over a closed-loop-like sequence (warm starts carried)
+    whose solves take both ways: the unconstrained step kept, and DAQP on the violated rows."""
+    rng = np.random.default_rng(21)
+    gait = Gait.from_config(params.gait, params.ticks_per_mpc)
+    fused, steps = ConvexMpc(params.robot, params.mpc), ConvexMpc(params.robot, params.mpc, fused=False)
+    assert fused.fused and not steps.fused
+    kinds = set()
+    for i in range(60):
+        prob = _problem(rng, params.mpc.horizon_steps, all_random_contacts=False)
+        prob["contacts"] = gait.horizon_contacts(13 * i, params.mpc.horizon_steps)
+        if i % 3 == 0:   # a hard push sideways: forces at the pyramid's edge
+            prob["x_ref"][:, 10] = rng.choice([-1.0, 1.0]) * 3.0
+        if i == 30:
+            prob["contacts"][:] = False
+        a, b = fused.solve(**prob), steps.solve(**prob)
+        assert a.forces_W.tobytes() == b.forces_W.tobytes(), i
+        assert (a.status, a.ok, a.iterations) == (b.status, b.ok, b.iterations), i
+        assert fused.last_duals.tobytes() == steps.last_duals.tobytes(), i
+        kinds.add("no stance" if a.status == "no stance" else "daqp" if a.iterations else "unconstrained")
+    assert kinds == {"no stance", "daqp", "unconstrained"}
+
+
 def test_failed_solve_keeps_previous_forces_and_counts(params):
     """OSQP stopped after one iteration (DAQP's infeasible case: tests/test_qp.py)."""
     rng = np.random.default_rng(9)
@@ -148,26 +172,27 @@ def test_failed_solve_keeps_previous_forces_and_counts(params):
 
 
 def test_compiled_warm_start_and_unscaling_match_numpy():
-    """mpc._warm_start and mpc._accept against the numpy expressions they replace (shift by one
+    """mpc_kernels.warm_start and mpc_kernels.accept against the numpy expressions they replace (shift by one
     step, boolean-mask gather and scatter, project_to_cone)."""
-    from quad.control.mpc import _accept, _stance_columns, _warm_start, project_to_cone
+    from quad.control.mpc import project_to_cone
+    from quad.control.mpc_kernels import accept, stance_columns, warm_start
 
     rng = np.random.default_rng(5)
     n_steps, mu = 15, 0.6
     for _ in range(5):
         contacts = rng.random((n_steps, 4)) < 0.5
-        columns = _stance_columns(contacts)
+        columns = stance_columns(contacts)
         np.testing.assert_array_equal(columns, np.flatnonzero(np.repeat(contacts.ravel(), 3)))
         d = np.repeat(rng.uniform(0.5, 2.0, columns.size // 3), 3)
         last_f, last_y = rng.normal(size=(n_steps, 4, 3)), rng.normal(size=(n_steps, 4, 5))
-        x_w, y_w = _warm_start(last_f, last_y, contacts, columns, d)
+        x_w, y_w = warm_start(last_f, last_y, contacts, columns, d)
         shifted = np.concatenate([last_f[1:], last_f[-1:]])
         shifted_y = np.concatenate([last_y[1:], last_y[-1:]])[contacts]
         np.testing.assert_array_equal(x_w, shifted.reshape(-1)[columns] / d)
         np.testing.assert_array_equal(y_w, (shifted_y * d[::3, None]).ravel())
         x, y = rng.normal(0.0, 50.0, columns.size), rng.normal(size=5 * (columns.size // 3))
         forces = np.empty(n_steps * 12)
-        duals = _accept(x, y, d, columns, contacts, mu, 0.0, 150.0, forces)
+        duals = accept(x, y, d, columns, contacts, mu, 0.0, 150.0, forces)
         expected = np.zeros(n_steps * 12)
         expected[columns] = x * d
         np.testing.assert_array_equal(forces, project_to_cone(expected, mu, 0.0, 150.0, contacts))

@@ -11,7 +11,8 @@ from test_mpc import _problem, _sparse_reference_forces
 
 from quad.config import q_from_set
 from quad.control.gait import Gait
-from quad.control.mpc import ConvexMpc, _scaled_qp, condense
+from quad.control.mpc import ConvexMpc, condense
+from quad.control.mpc_kernels import scaled_qp
 from quad.control.pyramid import dense_friction_matrix, friction_matrix
 from quad.control.qp import DaqpSolver, OsqpSolver, make_solver
 from quad.sampling import draw_q_and_command
@@ -25,7 +26,7 @@ def _scaled(params, prob):
     cfg = params.mpc
     qp = condense(**prob, r_weight=cfg.r_weight, mass_kg=params.robot.mass_kg,
                   inertia_B=np.diag(params.robot.inertia_B_kgm2), dt=cfg.step_s)
-    d, P, q, lower, upper = _scaled_qp(qp.P, qp.q, cfg.force_z_min_N, cfg.force_z_max_N)
+    d, P, q, lower, upper = scaled_qp(qp.P, qp.q, cfg.force_z_min_N, cfg.force_z_max_N)
     return d, P, q, lower, upper, friction_matrix(q.size // 3, cfg.friction_coefficient).toarray()
 
 
@@ -182,6 +183,7 @@ def test_cached_dense_friction_rows_are_the_sparse_rows_and_no_solve_writes_them
     assert mpc._rows(90) is rows
     before = dense_friction_matrix.cache_info().hits
     rollout(params=params, q_diag=np.array(q_from_set(params, "manual")), command_xy=(0.5, 0.2), duration_s=0.5)
-    assert dense_friction_matrix.cache_info().hits > before + 10       # the solves took the shared arrays
+    # the solves that ran DAQP took the shared arrays (the others, the unconstrained step kept, need no rows)
+    assert dense_friction_matrix.cache_info().hits > before
     for n in range(1, 4 * params.mpc.horizon_steps + 1):
         np.testing.assert_array_equal(dense_friction_matrix(n, mu), friction_matrix(n, mu).toarray())

@@ -38,6 +38,22 @@ def test_plain_dispatch_gives_the_same_bytes(params, walk, monkeypatch):
         assert getattr(plain, name).tobytes() == getattr(walk, name).tobytes(), name
 
 
+def test_fused_tick_calls_give_the_same_bytes(params, walk):
+    """The rollout's two compiled calls a tick (quad.sim.loop_kernels) against the kernels they join,
+    one call each (fused=False): the same rollout, bit for bit, and the same on a fall."""
+    q = np.array(q_from_set(params, "reference"))
+    apart = rollout(params=params, q_diag=q, command_xy=(0.5, -0.3), duration_s=1.0, fused=False)
+    for field in dataclasses.fields(walk):
+        a, b = getattr(walk, field.name), getattr(apart, field.name)
+        if field.name in ("wall_s", "mpc_solve_s", "mpc_solve_s_tick"):  # timings
+            continue
+        assert (a.tobytes() == b.tobytes()) if isinstance(a, np.ndarray) else (a == b), field.name
+    weak = np.full(12, 1e-3)
+    falls = [rollout(params=params, q_diag=weak, command_xy=(0.7, 0.6), duration_s=2.0, fused=f) for f in (True, False)]
+    assert falls[0].fell and falls[0].fall_time_s == falls[1].fall_time_s
+    assert falls[0].state.tobytes() == falls[1].state.tobytes()
+
+
 def test_bound_tick_reads_the_command_in_place_and_refuses_a_reset(params):
     """A bound tick reads the command array's contents at every call (a command written into it
     takes effect at the next tick) and refuses to run after the controller was reset."""
@@ -224,7 +240,7 @@ def test_compiled_mpc_problem_matches_the_numpy_reference(params):
     from quad.reference.locomotion import mpc_problem_reference
 
     seen = []
-    original = locomotion.BoundTick._solve
+    original = locomotion.BoundTick.solve_mpc
 
     def solve(self, tick):
         expected = mpc_problem_reference(self.controller, self._packed_obs, tick, self.buf.state, self.v_cmd_W,
@@ -244,11 +260,11 @@ def test_compiled_mpc_problem_matches_the_numpy_reference(params):
         seen.append((expected, captured))
 
     try:
-        locomotion.BoundTick._solve = solve
+        locomotion.BoundTick.solve_mpc = solve
         rollout(params=params, q_diag=np.array(q_from_set(params, "reference")), command_xy=(0.6, -0.4),
                 duration_s=0.8)
     finally:
-        locomotion.BoundTick._solve = original
+        locomotion.BoundTick.solve_mpc = original
     assert len(seen) > 20
     for expected, got in seen:
         for name in ("x0", "x_ref", "r_W"):

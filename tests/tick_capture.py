@@ -1,8 +1,9 @@
 """Record the compiled control tick along a real rollout (tests only).
 
-:func:`capture_end_tick` wraps quad.control.tick_kernel.end_tick (looked up by the controller
-when it binds a rollout's tick) and names what it read and wrote at each tick (the fields of the
-observation's, tick buffers', memory's and gains' records), so they can be checked against the
+:func:`capture_end_tick` wraps quad.control.tick_kernel.end_tick (looked up at every tick by a
+rollout run with fused=False, whose results are those of the fused one) and names what it read
+and wrote at each tick (the fields of the observation's, tick buffers', memory's and gains'
+records), so they can be checked against the
 numpy references of quad.reference (reference_leg_control, Wbic.solve_reference).
 """
 
@@ -70,7 +71,7 @@ def capture_end_tick(params, *, q_diag, command_xy, duration_s, every=1):
     try:
         tick_kernel.end_tick = end_tick
         LocomotionController.__init__ = init
-        rollout(params=params, q_diag=q_diag, command_xy=command_xy, duration_s=duration_s)
+        rollout(params=params, q_diag=q_diag, command_xy=command_xy, duration_s=duration_s, fused=False)
     finally:
         tick_kernel.end_tick = original
         LocomotionController.__init__ = original_init

@@ -1,10 +1,10 @@
-"""Compiled per-tick leg control: the fast path of swing.py + stance.py.
+"""Compiled per-tick leg control: the fast path of swing.py + quad/reference/stance.py.
 
 One call per control tick does, for the four legs, what these pure functions do
 one numpy operation at a time: :func:`quad.control.swing.footholds`,
 :func:`~quad.control.swing.trajectory`, :func:`~quad.control.swing.pd_force`,
-:func:`~quad.control.stance.jtf_foot_forces`, :func:`~quad.control.stance.joint_torques`
-and :func:`~quad.control.stance.planned_joint_velocity`, plus the damping and
+:func:`~quad.reference.stance.jtf_foot_forces`, :func:`~quad.reference.stance.joint_torques`
+and :func:`~quad.reference.stance.planned_joint_velocity`, plus the damping and
 bias feed-forward and the torque clamp. Those functions stay the reference:
 tests check this kernel against them. (A numpy version of the tick costs about
 100 us in small-array overhead; this one a few us.)

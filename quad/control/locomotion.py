@@ -211,6 +211,11 @@ class BoundTick:
     raises. The kernels' arguments, the arrays tick_kernel.mpc_problem writes the MPC's inputs
     into, and the kernels' compiled entry points (quad.control.compiled.bind_kernel) are made
     here once.
+
+    A runner that joins the kernels with its own compiled work (quad.sim.loop_kernels) calls, per
+    tick, tick_kernel.begin_tick(tick, *begin_args), :meth:`solve_mpc` at every ticks_per_mpc-th
+    tick, then tick_kernel.end_tick(*end_args) (counting a False in the controller's
+    wbic_failures): what ``bound(tick)`` does, when obs is packed (``copies_observation`` False).
     """
 
     def __init__(self, controller: LocomotionController, obs: Observation, buf: TickBuffers, v_cmd_W: np.ndarray,
@@ -228,17 +233,18 @@ class BoundTick:
         # The observation the kernels read: obs itself, or a packed copy refilled every call.
         self._copy = None if _packed_observation(obs, nv) else _empty_observation(nv)
         packed_obs = obs if self._copy is None else self._copy
+        self.copies_observation = self._copy is not None
         self._packed_obs = packed_obs
-        self._begin_args = (packed_obs.packed, buf.packed, st.memory, controller.leg_gains, v_cmd_W)
-        self._end_args = (controller.use_wbic, packed_obs.packed, buf.packed, st.memory, controller.leg_gains,
+        self.begin_args = (packed_obs.packed, buf.packed, st.memory, controller.leg_gains, v_cmd_W)
+        self.end_args = (controller.use_wbic, packed_obs.packed, buf.packed, st.memory, controller.leg_gains,
                           controller.wbic_gains, v_cmd_W)
         # The MPC's inputs, written by tick_kernel.mpc_problem at every solve: x0, x_ref, r_W, contacts.
         n, cfg = controller.params.mpc.horizon_steps, controller.params.mpc
         self._mpc_inputs = (np.empty(13), np.empty((n, 12)), np.empty((n, 4, 3)), np.empty((n, 4), dtype=bool))
         self._problem_args = (packed_obs.packed, buf.packed, st.memory, controller.leg_gains, v_cmd_W,
                               controller.ticks_per_mpc, cfg.step_s, STANDARD_GRAVITY_MPS2, *self._mpc_inputs)
-        self._begin = bind_kernel(tick_kernel.begin_tick, (0, *self._begin_args), plain=plain_dispatch)
-        self._end = bind_kernel(tick_kernel.end_tick, self._end_args, plain=plain_dispatch)
+        self._begin = bind_kernel(tick_kernel.begin_tick, (0, *self.begin_args), plain=plain_dispatch)
+        self._end = bind_kernel(tick_kernel.end_tick, self.end_args, plain=plain_dispatch)
         self._problem = bind_kernel(tick_kernel.mpc_problem, (0, *self._problem_args), plain=plain_dispatch)
 
     def __call__(self, tick: int) -> bool:
@@ -247,15 +253,15 @@ class BoundTick:
             raise RuntimeError("BoundTick: the controller was reset since bind(); bind again")
         if self._copy is not None:
             _copy_observation(self.obs, self._copy)
-        self._begin(tick, *self._begin_args)
+        self._begin(tick, *self.begin_args)
         solved = tick % controller.ticks_per_mpc == 0
         if solved:
-            self._solve(tick)
-        if not self._end(*self._end_args):
+            self.solve_mpc(tick)
+        if not self._end(*self.end_args):
             controller.wbic_failures += 1
         return solved
 
-    def _solve(self, tick: int) -> None:
+    def solve_mpc(self, tick: int) -> None:
         """Build the MPC's inputs at ``tick`` (tick_kernel.mpc_problem, from the packed observation
         and buffers, into arrays made at bind) and solve it (LocomotionController._solve_mpc)."""
         self._problem(tick, *self._problem_args)

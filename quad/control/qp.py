@@ -47,6 +47,7 @@ DAQP_STATUS = {1: "solved", 2: "solved (soft)", -1: "primal infeasible", -2: "cy
 DAQP_OK = (1, 2)                # optimal, soft optimal
 DAQP_OVERDETERMINED = -6        # the initial (warm-start) active set is linearly dependent
 _ACTIVE, _LOWER = 1, 2          # DAQP's constraint-state bits (sense)
+COMPUTE_STEP = object()         # DaqpSolver.solve's default: compute the unconstrained step itself
 
 
 @dataclasses.dataclass(frozen=True)
@@ -96,13 +97,15 @@ class DaqpSolver:
         self.cfg, self.rows, self.warm, self.unconstrained_first = cfg, rows, warm, unconstrained_first
         self.cold_retries = 0
 
-    def solve(self, P, q, lower, upper, x_warm, y_warm) -> QpResult:
+    def solve(self, P, q, lower, upper, x_warm, y_warm, *, step=COMPUTE_STEP) -> QpResult:
+        """step: the unconstrained step -P^-1 q if the caller has computed it (None: P is not positive
+        definite), as quad.control.mpc's compiled plan does; by default it is computed here."""
         n, m, c = q.size, lower.size, self.cfg
         A = self.rows(n)        # C-contiguous float64, writable (daqp.solve's buffer type); DAQP only reads it
         if (lower > upper).any():   # DAQP does not check this itself
             return QpResult(status="primal infeasible", ok=False, iterations=0, x=np.full(n, np.nan),
                             y=np.zeros(m))
-        z = unconstrained_step(P, q) if self.unconstrained_first else None
+        z = step if step is not COMPUTE_STEP else unconstrained_step(P, q) if self.unconstrained_first else None
         work = None if z is None else _violated(A, z, lower, upper, c.primal_tol)
         if work is not None and not work.any():
             return QpResult(status="solved", ok=True, iterations=0, x=z, y=np.zeros(m))
@@ -142,13 +145,13 @@ class DaqpSolver:
 def unconstrained_step(P: np.ndarray, q: np.ndarray) -> np.ndarray | None:
     """argmin 1/2 z'Pz + q'z = -P^-1 q (n,) for P (n, n) symmetric positive definite; None if it is not."""
     try:
-        return _cholesky_solve(P, q)
+        return cholesky_solve(P, q)
     except np.linalg.LinAlgError:
         return None
 
 
 @njit(cache=True)
-def _cholesky_solve(P, q):
+def cholesky_solve(P, q):
     """-P^-1 q by P = L L' (LAPACK) and two triangular substitutions."""
     L = np.linalg.cholesky(P)
     n = q.size

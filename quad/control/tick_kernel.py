@@ -5,7 +5,7 @@ in two calls, one before and one after the (every ``ticks_per_mpc``-th) MPC solv
 lift-off points; :func:`end_tick` runs the leg control of :func:`quad.control.kernels.leg_control`
 and, for control.stance = wbic, :func:`quad.control.wbic.kernel.wbic`, then advances the
 desired xy position; :func:`mpc_problem` builds the MPC's inputs at a solve. Inside one compiled
-call these cost no Python dispatch; the pure numpy functions of body_state, swing.py and stance.py,
+call these cost no Python dispatch; the pure numpy functions of body_state, swing.py and quad/reference/stance.py,
 and the oracles of quad.reference (locomotion.mpc_problem_reference, reference_leg_control,
 wbic.Wbic.solve_reference) are what they are tested against.
 

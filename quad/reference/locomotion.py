@@ -10,9 +10,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from quad.control import stance, swing
+from quad.control import swing
 from quad.control.locomotion import STANDARD_GRAVITY_MPS2, LocomotionController
 from quad.control.types import Observation
+from quad.reference import stance
 
 
 def mpc_problem_reference(controller: LocomotionController, obs: Observation, tick: int, x: np.ndarray,

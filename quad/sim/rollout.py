@@ -18,15 +18,14 @@ from collections.abc import Callable
 
 import mujoco
 import numpy as np
-from numba import njit
 
 from quad.config import Params
-from quad.control import layout
+from quad.control import layout, tick_kernel
 from quad.control.compiled import bind_kernel
-from quad.control.locomotion import LocomotionController, TickBuffers
+from quad.control.locomotion import BoundTick, LocomotionController, TickBuffers
 from quad.control.types import Observation
 from quad.robot.model import Robot, robot_of
-from quad.sim import disturbance, observe_kernel
+from quad.sim import disturbance, loop_kernels, observe_kernel
 from quad.sim.profile import CommandProfile
 
 
@@ -212,7 +211,7 @@ def _standing_pose(model: str, names, stand_joint_rad: tuple[float, ...], timest
 
 def rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[float, float], duration_s: float,
             seed: int = 0, q_schedule: Callable[[np.ndarray], np.ndarray] | None = None,
-            profile: CommandProfile | None = None) -> RolloutResult:
+            profile: CommandProfile | None = None, fused: bool = True) -> RolloutResult:
     """Simulate one closed-loop rollout. See :class:`RolloutResult` for the arrays returned.
 
     q_diag (12,) MPC state weights (eq. 6 order); command_xy (vx, vy) world-frame COM velocity,
@@ -221,6 +220,8 @@ def rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[float, floa
     to Q (12,) before every MPC solve (then q_diag is only the settling Q). profile, if given,
     sets the command at every tick (quad.sim.profile; command_xy is then only the result's
     ``command``). sim.disturbance (quad.sim.disturbance) edits the model and pushes the trunk.
+    fused: a tick's work outside MuJoCo in two compiled calls (quad.sim.loop_kernels); False: the
+    kernels they join, one call each (the same bytes: tests/test_rollout.py).
     """
     start = time.perf_counter()
     sim = params.sim
@@ -248,28 +249,30 @@ def rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[float, floa
     buf = TickBuffers.empty(model.nv)
     v_cmd_W = np.array([command[0], command[1], 0.0])
     obs_args = observation_args(robot, mj_views(data), obs)
-    observe_into = bind_kernel(observe_kernel.observe_into, obs_args)
-    observe_into(*obs_args)
+    observe_kernel.observe_into(*obs_args)
     controller.reset(obs)                      # from the robot as it stands now
-    control_tick = controller.bind(obs, buf, v_cmd_W)
+    bound = controller.bind(obs, buf, v_cmd_W)
     base_quat = data.qpos[robot.free_qpos + 3:robot.free_qpos + 7]
+    before, before_args, after, after_args = _tick_calls(bound, obs_args, log.columns(obs, buf, base_quat),
+                                                         data.ctrl, actuators, fused=fused)
     ticks_per_mpc = params.ticks_per_mpc
     # The profile's command at every tick, as Python floats (two scalar stores a tick).
     commands = None if profile is None else profile.sample(np.arange(n_ticks) * sim.control_tick_s).tolist()
     push = disturbance.plan_push(sim.disturbance, seed=seed, tick_s=sim.control_tick_s, n_ticks=n_ticks)
-    record, record_args = log.bind(obs, buf, base_quat)
     ticks_run = n_ticks
     for tick in range(n_ticks):
-        observe_into(*obs_args)
         if commands is not None:
             v_cmd_W[0], v_cmd_W[1] = commands[tick]
-        if q_schedule is not None and tick % ticks_per_mpc == 0:
-            controller.set_q(q_schedule(v_cmd_W[:2]))
-        solved = control_tick(tick)
-        data.ctrl[actuators] = buf.tau_Nm
-        if solved:
+        before(tick, *before_args)             # observation, then the controller's first half-tick
+        if tick % ticks_per_mpc == 0:
+            if q_schedule is not None:
+                controller.set_q(q_schedule(v_cmd_W[:2]))
+            bound.solve_mpc(tick)
             log.solved(tick, controller)
-        if record(tick, *record_args):         # row `tick` of the log; whether the robot has fallen
+        outcome = after(tick, *after_args)     # second half-tick, torques into ctrl, log row, fall check
+        if outcome & loop_kernels.WBIC_FAILED:
+            controller.wbic_failures += 1
+        if outcome & loop_kernels.FELL:
             ticks_run = tick + 1
             fell_at = tick * sim.control_tick_s
             break
@@ -279,6 +282,37 @@ def rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[float, floa
             mujoco.mj_step(model, data)
     return log.result(params, controller, ticks_run, fell_at, n_ticks * sim.control_tick_s,
                       time.perf_counter() - start, command)
+
+
+def _tick_calls(bound: BoundTick, obs_args: tuple, log_columns: tuple, ctrl: np.ndarray, actuators: np.ndarray, *,
+                fused: bool) -> tuple[Callable, tuple, Callable, tuple]:
+    """(before, before_args, after, after_args): ``before(tick, *before_args)`` observes and runs
+    the controller's first half-tick; ``after(tick, *after_args)`` its second, writes the torques
+    into ctrl and the log row, and returns loop_kernels' WBIC_FAILED | FELL bits. fused: the two
+    compiled kernels of quad.sim.loop_kernels (through their bound entry points); else the
+    kernels they join, one call each."""
+    if bound.copies_observation or bound.begin_args[0] is not obs_args[-1]:
+        raise ValueError("_tick_calls: the controller must be bound to the observation record that obs_args fill")
+    arrays, (obs_record, buf_record, quat, *fall) = log_columns[:12], log_columns[12:]
+    if bound.end_args[1] is not obs_record or bound.end_args[2] is not buf_record:
+        raise ValueError("_tick_calls: the log must copy the records the controller is bound to")
+    after_args = (*bound.end_args, ctrl, actuators, *arrays, quat, *fall)
+    if fused:
+        before_args = (*obs_args, *bound.begin_args[1:])   # begin_args[0] is the observation record
+        return (bind_kernel(loop_kernels.observe_begin, (0, *before_args)), before_args,
+                bind_kernel(loop_kernels.end_record, (0, *after_args)), after_args)
+
+    def before(tick, *_):
+        observe_kernel.observe_into(*obs_args)
+        tick_kernel.begin_tick(tick, *bound.begin_args)
+
+    def after(tick, *_):
+        failed = 0 if tick_kernel.end_tick(*bound.end_args) else loop_kernels.WBIC_FAILED
+        ctrl[actuators] = bound.buf.tau_Nm
+        fell = loop_kernels.record_row(tick, *log_columns)
+        return failed | (loop_kernels.FELL if fell else 0)
+
+    return before, (), after, ()
 
 
 def _settle(params: Params, robot: Robot, data: mujoco.MjData, q_diag: np.ndarray, actuators: np.ndarray) -> None:
@@ -291,23 +325,6 @@ def _settle(params: Params, robot: Robot, data: mujoco.MjData, q_diag: np.ndarra
         data.ctrl[actuators] = out.tau_Nm
         for _ in range(params.sim.physics_steps_per_tick):
             mujoco.mj_step(robot.model, data)
-
-
-@njit(cache=True)
-def _record(i, state, reference, forces, contact, tau, forces_mpc, foothold, base_pos, base_quat, q, qd, p_foot,
-            obs, buf, quat, fall_height_m, fall_tilt_rad):
-    """Row i of each log array from this tick's observation and outputs (their records,
-    quad.control.layout), in one compiled call; returns whether the robot has fallen (trunk
-    origin below ``fall_height_m``, |roll| or |pitch| above ``fall_tilt_rad``, or a non-finite value)."""
-    o, b = obs[0], buf[0]
-    x, p = b.state, o.p_base_W
-    state[i], reference[i], forces[i], tau[i], forces_mpc[i] = x, b.reference, b.forces_W, b.tau_Nm, b.forces_mpc_W
-    foothold[i], base_pos[i], base_quat[i], q[i], qd[i], p_foot[i] = b.foothold_W, p, quat, o.q, o.qd, o.p_foot_W
-    for leg in range(4):
-        contact[i, leg] = b.contact[leg] != 0
-    roll, pitch, yaw, height = x[0], x[1], x[2], p[2]
-    return (height < fall_height_m or abs(roll) > fall_tilt_rad or abs(pitch) > fall_tilt_rad
-            or not math.isfinite(roll + pitch + yaw + height))
 
 
 class _Log:
@@ -337,13 +354,12 @@ class _Log:
         self.mpc_ok: list[bool] = []
         self.mpc_q: list[np.ndarray] = []
 
-    def bind(self, obs: Observation, buf: TickBuffers, base_quat_WB: np.ndarray) -> tuple[Callable, tuple]:
-        """(record, args): ``record(i, *args)`` copies this tick's observation, outputs and trunk
-        quaternion into row i and returns whether the robot has fallen (:func:`_record`)."""
-        args = (self.state, self.reference, self.forces, self.contact, self.tau, self.forces_mpc, self.foothold,
+    def columns(self, obs: Observation, buf: TickBuffers, base_quat_WB: np.ndarray) -> tuple:
+        """The arguments after ``i`` of quad.sim.loop_kernels.record_row, which copies this tick's
+        observation, outputs and trunk quaternion into row i and checks for a fall."""
+        return (self.state, self.reference, self.forces, self.contact, self.tau, self.forces_mpc, self.foothold,
                 self.base_pos, self.base_quat, self.q, self.qd, self.p_foot, obs.packed, buf.packed, base_quat_WB,
                 self.fall_height_m, self.fall_tilt_rad)
-        return bind_kernel(_record, (0, *args)), args
 
     def solved(self, tick: int, controller: LocomotionController) -> None:
         """Keep the MPC solve made at ``tick``: its wall time, status, usability and Q."""

@@ -1,0 +1,59 @@
+"""The rollout's per-tick work outside MuJoCo in two compiled calls, one before and one after the MPC.
+
+:func:`observe_begin` is the observation (quad.sim.observe_kernel.observe_into) followed by the
+controller's first half-tick (quad.control.tick_kernel.begin_tick); :func:`end_record` is its
+second half (tick_kernel.end_tick), the torques written into MjData's ctrl, and row ``i`` of the
+rollout's log with the fall check (:func:`record_row`). Each is exactly the calls it joins, in the
+same order, so a rollout is the same bit for bit whichever way it is run
+(quad.sim.rollout.rollout(fused=False) runs them one by one, the way the tests compare).
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+from quad.control.tick_kernel import begin_tick, end_tick
+from quad.sim.observe_kernel import observe_into
+
+WBIC_FAILED, FELL = 1, 2     # bits of end_record's result
+
+
+@njit(cache=True)
+def observe_begin(tick, qpos, qvel, xmat, xpos, site_xpos, cdof, subtree_com, M_csr, qfrc_bias, index, obs, buf, mem,
+                  lg, v_cmd_W):
+    """observe_into(qpos .. index, obs), then begin_tick(tick, obs, buf, mem, lg, v_cmd_W)."""
+    observe_into(qpos, qvel, xmat, xpos, site_xpos, cdof, subtree_com, M_csr, qfrc_bias, index, obs)
+    begin_tick(tick, obs, buf, mem, lg, v_cmd_W)
+
+
+@njit(cache=True)
+def end_record(i, use_wbic, obs, buf, mem, lg, wg, v_cmd_W, ctrl, actuators, state, reference, forces, contact, tau,
+               forces_mpc, foothold, base_pos, base_quat, q, qd, p_foot, quat, fall_height_m, fall_tilt_rad):
+    """end_tick(use_wbic, obs, buf, mem, lg, wg, v_cmd_W); ctrl[actuators[j]] = tau_Nm[j] (12,); then
+    record_row(i, ...). Returns WBIC_FAILED | FELL bits."""
+    ok = end_tick(use_wbic, obs, buf, mem, lg, wg, v_cmd_W)
+    tau_Nm = buf[0].tau_Nm
+    for j in range(actuators.size):
+        ctrl[actuators[j]] = tau_Nm[j]
+    fell = record_row(i, state, reference, forces, contact, tau, forces_mpc, foothold, base_pos, base_quat, q, qd,
+                      p_foot, obs, buf, quat, fall_height_m, fall_tilt_rad)
+    return (0 if ok else WBIC_FAILED) | (FELL if fell else 0)
+
+
+@njit(cache=True)
+def record_row(i, state, reference, forces, contact, tau, forces_mpc, foothold, base_pos, base_quat, q, qd, p_foot,
+               obs, buf, quat, fall_height_m, fall_tilt_rad):
+    """Row i of each log array from this tick's observation and outputs (their records,
+    quad.control.layout), in one compiled call; returns whether the robot has fallen (trunk
+    origin below ``fall_height_m``, |roll| or |pitch| above ``fall_tilt_rad``, or a non-finite value)."""
+    o, b = obs[0], buf[0]
+    x, p = b.state, o.p_base_W
+    state[i], reference[i], forces[i], tau[i], forces_mpc[i] = x, b.reference, b.forces_W, b.tau_Nm, b.forces_mpc_W
+    foothold[i], base_pos[i], base_quat[i], q[i], qd[i], p_foot[i] = b.foothold_W, p, quat, o.q, o.qd, o.p_foot_W
+    for leg in range(4):
+        contact[i, leg] = b.contact[leg] != 0
+    roll, pitch, yaw, height = x[0], x[1], x[2], p[2]
+    return (height < fall_height_m or abs(roll) > fall_tilt_rad or abs(pitch) > fall_tilt_rad
+            or not math.isfinite(roll + pitch + yaw + height))
