@@ -94,6 +94,12 @@ mpc:
       {px: 30, py: 30, pz: 400, vx: 70, vy: 70, vz: 50, roll: 100, pitch: 100, yaw: 100, wx: 7, wy: 7, wz: 1}
     reference:                      # hand-tuned here: studies/tune_reference_q.py (README)
       {roll: 25, pitch: 33.33, yaw: 3.333, px: 30, py: 10, pz: 20, wx: 9, wy: 3, wz: 9, vx: 1.667, vy: 5, vz: 1.0}
+    reference_pace:                 # gait.kind pace: the same search, the height weighted (docs/controller.md, "Gaits")
+      {roll: 12.5, pitch: 16.67, yaw: 0.2083, px: 30, py: 2.5, pz: 100, wx: 2.25, wy: 0.75, wz: 2.25, vx: 1.667,
+       vy: 1.25, vz: 5}
+    reference_bound:                # gait.kind bound, |vy| <= 0.3 m/s (docs/controller.md, "Gaits")
+      {roll: 50, pitch: 33.34, yaw: 0.8332, px: 15, py: 5, pz: 100, wx: 1.125, wy: 0.375, wz: 1.125, vx: 1.667,
+       vy: 0.625, vz: 5}
 
 recording:                          # MCAP logging rate, in control ticks between logged steps
   collection_every_ticks: 13        # one MPC step: 45,000 x 2 s rollouts stay under 2 GB
@@ -106,6 +112,8 @@ controller_report:                  # stage `controller_report`: the walking tab
   duration_s: 10.0
   vx_mps: [-0.7, -0.35, 0.0, 0.35, 0.7]
   vy_mps: [-0.6, -0.3, 0.0, 0.3, 0.6]
+  gaits: [pace, bound]              # walked too, under WBIC, each with its Q set (the bound refuses |vy| > 0.3)
+  gait_q_sets: [reference_pace, reference_bound]
   workers: 0                        # 0: one process per core
 
 collect:                            # stage `collect`: §IV-A of the paper

@@ -15,7 +15,7 @@ import numpy as np
 
 from quad.config import STATE_NAMES, CollectConfig, ConfigError, Params, q_from_set
 from quad.config.fields import Q_MAX, short
-from quad.config.tree import check_stand_command, qp_problem
+from quad.config.tree import check_gait_command, qp_problem
 from quad.store.io import special_kind
 
 _COLLECT = {f.name: f.metadata for f in dataclasses.fields(CollectConfig)}
@@ -78,7 +78,7 @@ def check_sim_args(args: argparse.Namespace, params: Params):
         if max(abs(vx), abs(vy)) > VELOCITY_BOUND_MPS:
             raise ConfigError(f"{where}: command ({vx:g}, {vy:g}) m/s is outside [-{VELOCITY_BOUND_MPS:g}, "
                               f"{VELOCITY_BOUND_MPS:g}] m/s")
-    check_stand_command(params, commands, where)
+    check_gait_command(params, commands, where)
     check_outputs({"--mcap": args.mcap, "--rrd": args.rrd}, inputs=(args.params, args.q_schedule), force=args.force)
     if args.q is not None and args.q_schedule is not None:
         raise ConfigError("--q and --q-schedule: give one of them, not both")

@@ -164,13 +164,27 @@ def test_messages_show_a_short_excerpt_of_a_huge_value(tmp_path, params_path):
     assert str(err.value).startswith(f"{bad}: gait.kind: [1, 1") and len(str(err.value)) < 300
 
 
+def test_bound_refuses_a_lateral_command_beyond_its_range(params):
+    import dataclasses
+
+    from quad.config.tree import GAIT_MAX_VY_MPS, check_gait_command
+
+    bound = dataclasses.replace(params, gait=dataclasses.replace(params.gait, kind="bound"))
+    limit = GAIT_MAX_VY_MPS["bound"]
+    check_gait_command(bound, [(0.7, limit), (-0.7, -limit), (0.0, 0.0)], "--vx/--vy")
+    check_gait_command(params, [(0.7, 0.6)], "--vx/--vy")           # trot: any lateral command
+    with pytest.raises(ConfigError, match=r"^collect.vy_range_mps: gait.kind is bound, which follows \|vy\| up to "
+                                          r"0.3 m/s, not the command \(0, -0.6\) m/s"):
+        check_gait_command(bound, [(0.0, 0.0), (0.0, -0.6)], "collect.vy_range_mps")
+
+
 def test_stand_refuses_a_moving_command(params):
     import dataclasses
 
-    from quad.config.tree import check_stand_command
+    from quad.config.tree import check_gait_command
 
     stand = dataclasses.replace(params, gait=dataclasses.replace(params.gait, kind="stand"))
-    check_stand_command(stand, [(0.0, 0.0)], "--vx/--vy")
-    check_stand_command(params, [(0.5, 0.2)], "--vx/--vy")
+    check_gait_command(stand, [(0.0, 0.0)], "--vx/--vy")
+    check_gait_command(params, [(0.5, 0.2)], "--vx/--vy")
     with pytest.raises(ConfigError, match=r"--vx/--vy: gait.kind is stand .* \(0.5, 0\) m/s"):
-        check_stand_command(stand, [(0.0, 0.0), (0.5, 0.0)], "--vx/--vy")
+        check_gait_command(stand, [(0.0, 0.0), (0.5, 0.0)], "--vx/--vy")

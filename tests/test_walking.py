@@ -16,6 +16,7 @@ from quad.config import load_params, q_from_set
 from quad.sampling import draw_q_and_command
 from quad.sim.rollout import rollout
 from quad.sim.summary import summarize, walks
+from quad.study.controller_report import with_gait
 
 pytestmark = pytest.mark.slow
 PARAMS = str(Path(__file__).resolve().parents[1] / "params.yaml")
@@ -23,8 +24,10 @@ GRID = [(vx, vy) for vx in (-0.7, -0.35, 0.0, 0.35, 0.7) for vy in (-0.6, -0.3, 
 
 
 def _walk(job):
-    q_name, command, duration = job
+    q_name, command, duration, *gait = job
     params = load_params(PARAMS)
+    if gait:
+        params = with_gait(params, gait[0])
     s = summarize(rollout(params=params, q_diag=np.array(q_from_set(params, q_name)), command_xy=command,
                           duration_s=duration), params)
     return command, s, walks(s, command)
@@ -69,3 +72,13 @@ def test_random_q_rollouts_never_raise_or_nan(pool, duration):
     results = list(pool.map(_random_q, [(i, duration) for i in range(200)], chunksize=5))
     assert len(results) == 200
     assert all(finite for _, finite in results)
+
+
+@pytest.mark.parametrize(("gait", "commands"), [
+    ("pace", [(0.0, 0.0), (0.7, 0.6), (-0.7, -0.6), (0.7, -0.6), (-0.35, 0.3)]),
+    ("bound", [(0.0, 0.0), (0.7, 0.3), (-0.7, -0.3), (0.35, 0.0), (-0.35, 0.3)]),   # |vy| <= 0.3: its range
+])
+def test_pace_and_bound_walk_with_their_q_sets(pool, gait, commands):
+    """No fall (the bound at (0, 0) fell under the trot's Q), height within 0.03 m, the commands tracked."""
+    failures = [(c, p) for c, _, p in pool.map(_walk, [(f"reference_{gait}", c, 10.0, gait) for c in commands]) if p]
+    assert not failures, failures

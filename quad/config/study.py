@@ -19,6 +19,8 @@ class ControllerReportConfig:
     duration_s: float = param("s", 0.5, 120.0, "rollout length (rounded to whole gait cycles)")
     vx_mps: tuple[float, ...] = param("m/s", -2.0, 2.0, "grid of commanded vx")
     vy_mps: tuple[float, ...] = param("m/s", -2.0, 2.0, "grid of commanded vy")
+    gaits: tuple[str, ...] = param("-", doc="more gaits (gait.kind) to walk the grid under WBIC, each with its Q set")
+    gait_q_sets: tuple[str, ...] = param("-", doc="the Q set (mpc.q_sets) of each of gaits, in the same order")
     workers: int = param("processes", 0, 256, "0: one per core")
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import typing
 
 import numpy as np
 
@@ -192,18 +193,41 @@ def check_schedules(p: Params, key: str, names: tuple[str, ...]) -> None:
         raise ConfigError(f"{key}: {short(list(names), 120)} names a schedule twice")
 
 
-def check_stand_command(p: Params, commands: list[tuple[float, float]], where: str) -> None:
-    """gait.kind stand keeps every foot on the ground: it cannot follow a non-zero velocity command.
+GAIT_KINDS: tuple[str, ...] = typing.get_args(typing.get_type_hints(GaitConfig)["kind"])
 
-    Measured: the robot slides and falls. Every place that takes a command from the user (quad sim,
-    the controller_report grid) refuses the combination with this one line.
+# The lateral command each gait can follow, |vy| in m/s (absent: any the commands' own bounds allow),
+# measured with the gait's reference Q (reports/controller.md): the bound, a sagittal gait with its
+# two feet of a pair side by side, rolls over and falls at (0.7, +-0.6) m/s.
+GAIT_MAX_VY_MPS: dict[str, float] = {"bound": 0.3}
+
+
+def gait_refusal(kind: str, command: tuple[float, float]) -> str | None:
+    """Why gait ``kind`` cannot follow ``command`` (vx, vy) m/s, or None if it can.
+
+    gait.kind stand keeps every foot on the ground: it cannot follow a non-zero velocity command
+    (measured: the robot slides and falls). A gait in GAIT_MAX_VY_MPS cannot follow a larger |vy|.
     """
-    moving = [c for c in commands if c[0] != 0.0 or c[1] != 0.0]
-    if p.gait.kind == "stand" and moving:
-        raise ConfigError(f"{where}: gait.kind is stand (every foot always on the ground), which cannot follow the "
-                          f"non-zero command ({moving[0][0]:g}, {moving[0][1]:g}) m/s: command (0, 0) or choose a "
-                          "walking gait")
+    vx, vy = command
+    if kind == "stand" and (vx != 0.0 or vy != 0.0):
+        return (f"gait.kind is stand (every foot always on the ground), which cannot follow the non-zero command "
+                f"({vx:g}, {vy:g}) m/s: command (0, 0) or choose a walking gait")
+    limit = GAIT_MAX_VY_MPS.get(kind)
+    if limit is not None and abs(vy) > limit:
+        return (f"gait.kind is {kind}, which follows |vy| up to {limit:g} m/s, not the command ({vx:g}, {vy:g}) m/s: "
+                f"keep |vy| <= {limit:g} or choose trot or pace")
+    return None
 
+
+def check_gait_command(p: Params, commands: list[tuple[float, float]], where: str) -> None:
+    """Refuse, in one line, the first command that gait.kind cannot follow (:func:`gait_refusal`).
+
+    Every place that takes a command from the user (quad sim, the controller_report grid, the
+    ranges of collect and grid) refuses the combination with this one line.
+    """
+    for command in commands:
+        reason = gait_refusal(p.gait.kind, command)
+        if reason is not None:
+            raise ConfigError(f"{where}: {reason}")
 
 
 def check_study(p: Params) -> None:
@@ -211,11 +235,27 @@ def check_study(p: Params) -> None:
     the commands each stage will give (controller_report's grid, collect's and the grid's ranges)
     against the gait. With load_params' checks, nothing a stage would refuse later is left."""
     r, c, g = p.controller_report, p.collect, p.grid
-    check_stand_command(p, [(vx, vy) for vx in r.vx_mps for vy in r.vy_mps], "controller_report.vx_mps/vy_mps")
-    check_stand_command(p, [(vx, vy) for vx in c.vx_range_mps for vy in c.vy_range_mps],
+    check_gait_command(p, [(vx, vy) for vx in r.vx_mps for vy in r.vy_mps], "controller_report.vx_mps/vy_mps")
+    check_report_gaits(p)
+    check_gait_command(p, [(vx, vy) for vx in c.vx_range_mps for vy in c.vy_range_mps],
                         "collect.vx_range_mps/vy_range_mps")
-    check_stand_command(p, [(vx, vy) for vx in g.vx_range_mps for vy in g.vy_range_mps],
+    check_gait_command(p, [(vx, vy) for vx in g.vx_range_mps for vy in g.vy_range_mps],
                         "grid.vx_range_mps/vy_range_mps")
+
+
+def check_report_gaits(p: Params) -> None:
+    """controller_report.gaits: walking gaits, one Q set of mpc.q_sets each (gait_q_sets, in order)."""
+    r = p.controller_report
+    walking = [k for k in GAIT_KINDS if k != "stand"]
+    bad = [k for k in r.gaits if k not in walking]
+    if bad:
+        raise ConfigError(f"controller_report.gaits: {bad[0]!r} is not a walking gait (one of {', '.join(walking)})")
+    if len(r.gait_q_sets) != len(r.gaits):
+        raise ConfigError(f"controller_report.gait_q_sets: {len(r.gait_q_sets)} Q sets for the "
+                          f"{len(r.gaits)} gaits of controller_report.gaits (one each, in order)")
+    missing = [q for q in r.gait_q_sets if q not in p.mpc.q_sets]
+    if missing:
+        raise ConfigError(f"controller_report.gait_q_sets: no Q set named {missing[0]!r} in mpc.q_sets")
 
 
 def check_refine(p: Params) -> None:
