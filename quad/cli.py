@@ -199,7 +199,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_adaptation_options(sim)
     sim.add_argument("--duration", type=float, default=10.0,
                      help=f"seconds in [{dlo:g}, {dhi:g}], rounded to whole gait cycles")
-    sim.add_argument("--q", default=None, help="Q set name, or 12 weights in eq. 6 order (default: reference)")
+    sim.add_argument("--q", default=None, help="Q set name, or 12 weights in eq. 6 order (default: the robot's and "
+                     "gait's reference Q set: reference, reference_a1, reference_pace, reference_bound)")
     sim.add_argument("--q-schedule", default=None, metavar="FILE",
                      help="Q from the optimise stage's table (data/optimised_q.parquet), interpolated at the command")
     sim.add_argument("--params", default="params.yaml", help="params file (default ./params.yaml)")

@@ -15,7 +15,7 @@ import numpy as np
 
 from quad.config import STATE_NAMES, CollectConfig, ConfigError, Params, q_from_set
 from quad.config.fields import Q_MAX, short
-from quad.config.tree import check_gait_command, qp_problem
+from quad.config.tree import check_gait_command, qp_problem, reference_q_set
 from quad.store.io import special_kind
 
 _COLLECT = {f.name: f.metadata for f in dataclasses.fields(CollectConfig)}
@@ -91,7 +91,7 @@ def check_sim_args(args: argparse.Namespace, params: Params):
         except ValueError as exc:
             raise ConfigError(f"--q-schedule: {exc}") from None
         schedule = QSchedule(table, args.q_schedule)
-    q = parse_q("reference" if args.q is None else args.q, params) if schedule is None else None
+    q = parse_q(reference_q_set(params) if args.q is None else args.q, params) if schedule is None else None
     problem = qp_problem(params, schedule.q_max() if schedule is not None else q,
                          "--q-schedule" if schedule is not None else "--q")
     if problem:

@@ -164,6 +164,25 @@ def test_messages_show_a_short_excerpt_of_a_huge_value(tmp_path, params_path):
     assert str(err.value).startswith(f"{bad}: gait.kind: [1, 1") and len(str(err.value)) < 300
 
 
+def test_a_run_takes_its_robots_and_gaits_reference_q_set(params):
+    import dataclasses
+
+    from quad.config.tree import reference_q_set
+
+    def on(model="go2", gait="trot", q_sets=params.mpc.q_sets):
+        return dataclasses.replace(params, robot=dataclasses.replace(params.robot, model=model),
+                                   gait=dataclasses.replace(params.gait, kind=gait),
+                                   mpc=dataclasses.replace(params.mpc, q_sets=q_sets))
+
+    assert reference_q_set(params) == "reference"
+    assert reference_q_set(on(model="a1")) == "reference_a1"
+    assert reference_q_set(on(gait="bound")) == "reference_bound"
+    assert reference_q_set(on(model="a1", gait="pace")) == "reference_a1"            # the robot's set first
+    assert reference_q_set(on(model="my_robot.xml", gait="pace")) == "reference_pace"
+    without = {k: v for k, v in params.mpc.q_sets.items() if k != "reference_bound"}
+    assert reference_q_set(on(gait="bound", q_sets=without)) == "reference"
+
+
 def test_bound_refuses_a_lateral_command_beyond_its_range(params):
     import dataclasses
 

@@ -218,6 +218,18 @@ def gait_refusal(kind: str, command: tuple[float, float]) -> str | None:
     return None
 
 
+def reference_q_set(p: Params) -> str:
+    """The Q set a run takes when it names none: the first of ``reference_<robot>_<gait>``,
+    ``reference_<robot>``, ``reference_<gait>`` that mpc.q_sets holds, else ``reference`` (robot: a
+    packaged robot other than the Go2, for which ``reference`` was tuned; gait: other than trot).
+    Each was tuned for its robot or gait (studies/tune_reference_q.py; docs/controller.md, "Gaits",
+    and docs/robots.md)."""
+    robot = p.robot.model if p.robot.model in ("a1",) else None      # the packaged robots but the Go2
+    gait = p.gait.kind if p.gait.kind != "trot" else None
+    names = [f"reference_{robot}_{gait}", f"reference_{robot}", f"reference_{gait}"]
+    return next((n for n in names if "None" not in n and n in p.mpc.q_sets), "reference")
+
+
 def check_gait_command(p: Params, commands: list[tuple[float, float]], where: str) -> None:
     """Refuse, in one line, the first command that gait.kind cannot follow (:func:`gait_refusal`).
 
