@@ -29,8 +29,10 @@ test: $(STAMP)
 	$(BIN)/python -m pytest -q -n 2 --dist loadgroup
 
 # dvc stages run `python`: put the venv's first on PATH (dvc.yaml stays free of machine paths).
+# Each stage that ends well appends its wall time to data/.stage-times.jsonl (a measurement, not a DVC
+# output): .venv/bin/python bench/bench_stages.py --times data/.stage-times.jsonl prints them.
 repro: $(STAMP)
-	PATH=$(CURDIR)/$(BIN):$$PATH $(BIN)/dvc repro
+	PATH=$(CURDIR)/$(BIN):$$PATH QUAD_STAGE_TIMES=$(CURDIR)/data/.stage-times.jsonl $(BIN)/dvc repro
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

@@ -25,10 +25,12 @@ from __future__ import annotations
 import atexit
 import contextlib
 import inspect
+import json
 import os
 import signal
 import sys
 import threading
+import time
 from collections.abc import Callable, Iterator
 
 from quad.config import ConfigError
@@ -232,6 +234,7 @@ def run_stage(name: str, main: Callable[..., object], usage: str, argv: list[str
     args = sys.argv[1:] if argv is None else list(argv)
     interrupts = Interrupts(name)
     _ACTIVE.append(interrupts)
+    start = time.perf_counter()
     try:
         status = _run(name, main, usage, args, interrupts)
     finally:
@@ -239,9 +242,33 @@ def run_stage(name: str, main: Callable[..., object], usage: str, argv: list[str
         _ACTIVE.remove(interrupts)
         if argv is not None:
             interrupts.restore()
+    if status == 0:
+        record_stage_time(name, time.perf_counter() - start)
     if argv is None:
         finish(status)
     return status
+
+
+STAGE_TIMES_ENV = "QUAD_STAGE_TIMES"
+"""If set, the path of a JSON-lines file to which every stage that ends well appends its wall time
+(``make repro`` sets data/.stage-times.jsonl; bench/bench_study.py reads it). A measurement, so never a
+DVC output: the same study gives the same outputs whatever it records."""
+
+
+def record_stage_time(name: str, wall_s: float) -> None:
+    """Append {"stage", "wall_s", "end_utc"} to the file named by QUAD_STAGE_TIMES, if set; a failure to
+    write it is one warning line, never the stage's failure."""
+    path = os.environ.get(STAGE_TIMES_ENV)
+    if not path:
+        return
+    line = json.dumps({"stage": name, "wall_s": round(wall_s, 3),
+                       "end_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())})
+    try:
+        os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+        with open(path, "a") as f:
+            f.write(line + "\n")
+    except OSError as exc:
+        print(f"{name}: could not record its time in {path} ({STAGE_TIMES_ENV}): {exc}", file=sys.stderr)
 
 
 def finish(status: int) -> None:

@@ -109,6 +109,7 @@ BENCHES = {
     "bench_qp.py": ["--rollouts", "1", "--capture", "qp_capture.npz"],
     "bench_refine.py": ["--nodes", "2", "--train-rows", "64"],
     "bench_robustness.py": ["--sample", "2"],
+    "bench_stages.py": ["--times", "data/.stage-times.jsonl"],   # the tiny repro's own record (tiny_config.run_dvc)
     "bench_study.py": ["--rollouts", "1", "--bo-trials", "4"],
     "bench_train.py": ["--max-epochs", "1"],
 }
