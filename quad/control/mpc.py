@@ -91,7 +91,7 @@ def condense(*, x0: np.ndarray, x_ref: np.ndarray, r_W: np.ndarray, contacts: np
     x0, x_ref, r_W, q_diag = (np.ascontiguousarray(a, dtype=float) for a in (x0, x_ref, r_W, q_diag))
     columns = stance_columns(np.ascontiguousarray(contacts, dtype=np.bool_))
     hessian, gradient = condense_kernel(x0, x_ref, r_W, columns, float(yaw), q_diag, float(r_weight), float(mass_kg),
-                                         inv_inertia_B, float(dt))
+                                        inv_inertia_B, float(dt))
     return CondensedQp(P=hessian, q=gradient, columns=columns)
 
 
@@ -170,7 +170,7 @@ class ConvexMpc:
             status, iterations, ok = res.status, res.iterations, res.ok and bool(np.isfinite(res.x).all())
             if ok:
                 self.last_duals = accept(res.x, res.y, d, columns, contacts, cfg.friction_coefficient,
-                                          cfg.force_z_min_N, cfg.force_z_max_N, forces)
+                                         cfg.force_z_min_N, cfg.force_z_max_N, forces)
             else:
                 forces = shifted(self.last_forces_W, contacts).ravel()
                 self.failures += 1

@@ -159,8 +159,8 @@ def scaled_qp(P, q, fz_min, fz_max):
 
 @njit(cache=True)
 def unconstrained_plan(x0, x_ref, r_W, contacts, yaw, q, r_weight, mass, inv_inertia_B, dt, fz_min, fz_max, mu,
-                        primal_tol, out_forces):
-    """The scaled QP of a solve and its unconstrained step, in one call: what :func:`condense`,
+                       primal_tol, out_forces):
+    """The scaled QP of a solve and its unconstrained step, in one call: what quad.control.mpc.condense,
     :func:`scaled_qp` and DaqpSolver's first step (quad.control.qp.unconstrained_step, then the
     check of every row to ``primal_tol``) compute, the same operations in the same order.
 
@@ -249,7 +249,7 @@ def warm_start(last_forces_W, last_duals, contacts, columns, d):
 @njit(cache=True)
 def accept(x, y, d, columns, contacts, mu, fz_min, fz_max, out_forces):
     """Unscale the solver's solution into out_forces (N * 12,), projected onto the bounds and the pyramid
-    exactly (as :func:`project_to_cone`); returns the duals (N, 4, 5) in force units."""
+    exactly (as quad.control.mpc.project_to_cone); returns the duals (N, 4, 5) in force units."""
     n_steps = contacts.shape[0]
     out_forces[:] = 0.0
     for v in range(columns.size):
