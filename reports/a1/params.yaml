@@ -1,0 +1,346 @@
+# params.yaml: every number a user may change, with its unit. Loaded and validated
+# once by quad.config (unknown keys, wrong types and out-of-range values are errors).
+
+robot:                              # the robot and the MPC's model of it (docs/robots.md)
+  model: a1                         # go2 | a1 (packaged) | the path of an MJCF file
+  names:                            # how the MJCF names what the controller needs (Unitree's, Menagerie's)
+    legs:                           # the file's names of front-left, front-right, rear-left, rear-right
+    - FL
+    - FR
+    - RL
+    - RR
+    parts:                          # the file's names of the abduction, hip and knee joints
+    - hip
+    - thigh
+    - calf
+    joint: '{leg}_{part}_joint'
+    foot_site: '{leg}_foot'         # added at the foot sphere's centre when the file has none
+  stand_joint_rad:                  # hip, thigh, calf: the standing pose the feet are placed from
+  - 0.0
+  - 0.9
+  - -1.8
+  mass_kg:                          # the SRBD figures: Table I of the paper; null: derived from the MJCF
+  com_B_m:                          # COM in the trunk frame
+  inertia_B_kgm2:
+  joint_damping_Nms_per_rad: 2.0    # fed forward at the planned joint velocity (the MJCF's damping)
+
+sim:
+  control_tick_s: 0.0018            # 13 ticks = one MPC step of 0.0234 s
+  physics_steps_per_tick: 1
+  settle_s: 0.0                     # standing time before t = 0, not recorded
+  fall_height_m: 0.15               # trunk origin below this: fall
+  fall_tilt_rad: 0.8                # |roll| or |pitch| above this: fall
+  initial_joint_noise_rad: 0.0      # std of seeded noise on the initial joint angles
+  disturbance:                      # perturbations the MPC's model does not see (README); all off
+    payload_kg: 0.0                 # point mass on the trunk
+    payload_offset_B_m:                   # where, trunk frame, from the trunk origin
+    - 0.0
+    - 0.0
+    - 0.0
+    friction_coefficient: 0.0       # feet and floor sliding friction; 0: the MJCF's (0.8 at the feet)
+    push_impulse_Ns: 0.0            # horizontal impulse on the trunk
+    push_time_s: 1.0                # push start, s from t = 0
+    push_duration_s: 0.05           # window; force = impulse / window
+    push_direction_deg: 90.0        # world xy, from +x toward +y
+    push_random_direction: false    # true: direction ~ U[0, 360) deg from the rollout's seed
+
+control:
+  stance: wbic                      # wbic: whole-body impulse control (default, README) | jtf: tau = J^T R^T f (eq. 14)
+
+gait:
+  kind: trot                        # trot | pace | bound | stand
+  cycle_segments: 10                # MPC steps per gait cycle (0.234 s)
+  stance_segments: 5                # MPC steps of stance per foot and cycle
+
+swing:
+  apex_height_m: 0.07
+  raibert_gain_s: 0.03
+  foothold_max_offset_m: 0.15
+  kp_B_N_per_m:
+  - 700.0
+  - 700.0
+  - 150.0
+  kd_B_Ns_per_m:
+  - 7.0
+  - 7.0
+  - 7.0
+
+stance:                             # gains of the ground-force controllers (the one in use: control.stance)
+  kd_N_s_per_m: 2.0                 # jtf: light damping of stance-foot velocity
+  wbic:                             # gains of the order of the MIT Cheetah software's (README)
+    kp_orientation: 100.0           # 1/s^2
+    kd_orientation: 10.0            # 1/s
+    kp_position: 100.0              # 1/s^2
+    kd_position: 10.0               # 1/s
+    kp_swing: 500.0                 # 1/s^2
+    kd_swing: 10.0                  # 1/s
+    weight_floating_base:
+    - 0.1
+    - 0.1
+    - 0.1
+    - 0.1
+    - 0.1
+    - 0.1
+    weight_reaction_force: 1.0
+    kp_joint_Nm_per_rad:
+    - 3.0
+    - 3.0
+    - 3.0
+    kd_joint_Nms_per_rad:
+    - 1.0
+    - 0.2
+    - 0.2
+    pinv_damping: 1.0e-6
+    max_qp_iterations: 50           # active-set iterations of the relaxation QP
+
+mpc:
+  horizon_steps: 15                 # Table I
+  step_s: 0.0234                    # Table I
+  desired_height_m:                 # COM height
+  friction_coefficient: 0.6
+  force_z_min_N: 0.0
+  force_z_max_N: 150.0
+  r_weight: 1.0e-5
+  position_error_clamp_m: 0.1
+  qp_solver: daqp                   # daqp (dense dual active set, exact) | osqp (ADMM, the earlier solver)
+  daqp:                             # bench/bench_qp.py: the choice and its accuracy (README)
+    primal_tol: 1.0e-6
+    dual_tol: 1.0e-12
+    iter_limit: 1000
+    row_rounds: 4                   # solves on the violated rows (growing) before one on all rows (qp.py)
+  osqp:
+    eps_abs: 1.0e-3
+    eps_rel: 1.0e-3
+    rho: 0.1
+    max_iter: 200
+    adaptive_rho_interval: 25
+    scaling: 0
+    check_termination: 5
+  q_sets:
+    manual: {roll: 30, pitch: 30, yaw: 400, px: 70, py: 70, pz: 50, wx: 100, wy: 
+        100, wz: 100, vx: 7, vy: 7, vz: 1} # Table II's Q_1..Q_12 in eq. 6 order: the reading the evidence supports (README)
+    reference_jtf: {roll: 25, pitch: 100, yaw: 30, px: 90, py: 30, pz: 16.67, wx: 
+        3, wy: 3, wz: 9, vx: 5, vy: 5, vz: 0.3333} # the same search under control.stance = jtf (README)
+    manual_tables_order: {px: 30, py: 30, pz: 400, vx: 70, vy: 70, vz: 50, roll: 
+        100, pitch: 100, yaw: 100, wx: 7, wy: 7, wz: 1} # the other reading: Table II in the order of Tables III/V (p, v, rpy, w)
+    reference: {roll: 25, pitch: 33.33, yaw: 3.333, px: 30, py: 10, pz: 20, wx: 
+        9, wy: 3, wz: 9, vx: 1.667, vy: 5, vz: 1.0} # hand-tuned here: studies/tune_reference_q.py (README)
+    reference_a1: {roll: 100, pitch: 8.332, yaw: 3.333, px: 60, py: 5, pz: 10, 
+        wx: 2.25, wy: 6, wz: 18, vx: 3.334, vy: 10, vz: 1} # robot.model a1 (quad sim --robot a1): the same search on the A1 (docs/robots.md)
+    reference_pace: {roll: 12.5, pitch: 16.67, yaw: 0.2083, px: 30, py: 2.5, pz: 
+        100, wx: 2.25, wy: 0.75, wz: 2.25, vx: 1.667, vy: 1.25, vz: 5} # gait.kind pace: the same search, the height weighted (docs/controller.md, "Gaits")
+    reference_bound: {roll: 50, pitch: 33.34, yaw: 0.8332, px: 15, py: 5, pz: 
+        100, wx: 1.125, wy: 0.375, wz: 1.125, vx: 1.667, vy: 0.625, vz: 5} # gait.kind bound, |vy| <= 0.3 m/s (docs/controller.md, "Gaits")
+
+recording:                          # MCAP logging rate, in control ticks between logged steps
+  collection_every_ticks: 13        # one MPC step: 45,000 x 2 s rollouts stay under 2 GB
+  single_run_every_ticks: 1         # quad sim --mcap / --rrd
+  foxglove_in_collections: false    # Foxglove transform and arrow channels in collection shards (x2 size)
+
+controller_report:                  # stage `controller_report`: the walking tables of the README
+  q_sets:
+  - reference_a1
+  - manual
+  - reference_jtf
+  stance_kinds:
+  - wbic
+  - jtf
+  duration_s: 10.0
+  vx_mps:
+  - -0.7
+  - -0.35
+  - 0.0
+  - 0.35
+  - 0.7
+  vy_mps:
+  - -0.6
+  - -0.3
+  - 0.0
+  - 0.3
+  - 0.6
+  gaits:                            # walked too, under WBIC, each with its Q set (the bound refuses |vy| > 0.3)
+  - pace
+  - bound
+  gait_q_sets:
+  - reference_pace
+  - reference_bound
+  workers: 0                        # 0: one process per core
+
+collect:                            # stage `collect`: §IV-A of the paper
+  rollouts: 5000
+  duration_s: 2.0                   # rounded to whole gait cycles: 9 x 0.234 s = 2.106 s
+  seed: 0
+  q_range:
+  - 0.1
+  - 100.0
+  vx_range_mps:
+  - -0.7
+  - 0.7
+  vy_range_mps:
+  - -0.6
+  - 0.6
+  shard_size: 250                   # rollouts per MCAP shard: the unit of work and of resume
+  executor: local                   # local | ray
+  workers: 0                        # 0: one per core (local) / all CPUs of the cluster (ray)
+  ray_address: ''                   # "": start a local Ray; "auto" or "ray://HOST:10001": join a cluster
+  ray_connect_timeout_s: 30.0       # joining ray_address gives up after this long (exit 2, one line)
+  max_in_flight_per_worker: 2
+  max_retries: 2                    # a shard whose worker died is run again at most this often
+
+dataset:                            # stage `dataset`: §IV-B
+  seed: 0
+  val_fraction: 0.1
+  test_fraction: 0.1
+
+train:                              # stage `train`: §III-A, §IV-C (24 -> 4 x 256 ReLU -> 13 sigmoid)
+  hidden_layers: 4
+  hidden_units: 256
+  learning_rate: 1.0e-3
+  weight_decay: 0.0
+  batch_size: 256
+  max_epochs: 300
+  patience: 20
+  seed: 0
+  threads: 2                        # members train min(threads, ensemble) at a time, one process each (quad.study.train)
+  include_fallen: true
+  ensemble: 5                       # networks, member k with seed train.seed + k (member 0: data/model.npz)
+
+grid:                               # stage `grid`: §IV-D
+  step_mps: 0.1
+  vx_range_mps:
+  - -0.7
+  - 0.7
+  vy_range_mps:
+  - -0.6
+  - 0.6
+
+optimise:                           # stage `optimise`: §IV-E
+  objective: match_best             # match_best (the paper) | composite
+  initial_q_set: manual
+  iterations: 1000
+  learning_rate: 0.02
+  smoothness_weight: 0.01
+  q_range:
+  - 0.1
+  - 100.0
+  uncertainty_weight: 0.0           # pessimism x the members' std: 0 validated best of 0-4 (studies/uncertainty_weight.py, README)
+
+validate:                           # stage `validate`: §IV-F
+  duration_s: 2.0
+  baselines:
+  - manual
+  - reference
+  paper_nodes_vx_mps:
+  - 0.7
+  - 0.0
+  paper_nodes_vy_mps:
+  - 0.0
+  - 0.2
+  workers: 0
+  seeds: 10                         # rollouts per method and node, paired by seed across methods
+  seed: 0
+  initial_joint_noise_rad: 0.02     # composite spread 1.8-3.1 % (std/mean) at 3 nodes, no falls (README)
+
+baselines:                          # stage `baselines`: tuners with the collection's rollouts per node
+  tuners:
+  - dataset_best
+  - random
+  - cmaes
+  - bo
+  budget: 50                        # rollouts per node and tuner: the refined method's (45,000 + 7,800) / 195, rounded
+  nodes_vx_mps:                               # 5 x 5 nodes, the paper's (0.7, 0) and (0, 0.2) among them
+  - -0.7
+  - -0.3
+  - 0.0
+  - 0.3
+  - 0.7
+  nodes_vy_mps:
+  - -0.6
+  - -0.2
+  - 0.0
+  - 0.2
+  - 0.6
+  bo_nodes: 2                       # BO only at the first 2 tuned nodes: the paper's (0.7, 0), (0, 0.2) (its GP is slow)
+  seed: 0
+  q_range:
+  - 0.1
+  - 100.0
+  cmaes_population: 11              # 4 + 3 ln 12, the default for 12 dimensions
+  cmaes_sigma: 1.15                 # on ln Q: a quarter of the range (ln 1000 / 6)
+  bo_startup_trials: 20
+  batch: 8                          # evaluations asked per round by random and BO
+  workers: 0
+
+profiles:                           # stage `profiles`: the Q schedule under commands that change over time
+  names:                            # built-ins of quad.sim.profile (README)
+  - ramp
+  - steps
+  - figure8
+  baselines:
+  - manual
+  - reference
+  schedules:                        # run beside the optimised schedule: refined or a tuner of baselines.tuners (README)
+  - refined
+  - cmaes
+  duration_s: 10.0
+  seeds: 8                          # paired across methods
+  seed: 0
+  initial_joint_noise_rad: 0.02     # what makes seeds differ
+  workers: 0
+
+robustness:                         # stage `robustness`: tuned Q vs baselines under sim.disturbance, one kind at a time
+  baselines:
+  - manual
+  - reference
+  schedules:                        # as profiles.schedules: Q of these schedules at the command
+  - refined
+  - cmaes
+  commands_vx_mps:                           # the paper's two first
+  - 0.7
+  - 0.0
+  - 0.35
+  - -0.35
+  commands_vy_mps:
+  - 0.0
+  - 0.2
+  - 0.3
+  - 0.0
+  payload_kg:                       # at sim.disturbance.payload_offset_B_m (0: the undisturbed reference)
+  - 0.0
+  - 1.0
+  - 2.5
+  - 5.0
+  friction_coefficient:
+  - 0.3
+  - 0.45
+  - 0.6
+  - 1.0
+  push_impulse_Ns:                           # at sim.disturbance.push_time_s, direction ~ U[0, 360) deg per seed
+  - 5.0
+  - 10.0
+  - 20.0
+  - 30.0
+  duration_s: 3.0                   # push at 1 s, 2 s to recover
+  seeds: 6                          # paired across methods (bench/bench_robustness.py: <= 10 min on 2 cores)
+  seed: 0
+  initial_joint_noise_rad: 0.02
+  workers: 0
+
+refine:                             # stage `refine`: model-based refinement of the surrogate (README)
+  rounds: 3
+  per_node: 8                       # 195 nodes x 8 x 5 rounds = 7,800 rollouts
+  kappa: 1.0                        # LCB: mean - kappa x ensemble std of the predicted composite
+  objective: composite              # composite | match_best: composite won on a small configuration (README)
+  ensemble: 5                       # members: the train stage's ensemble (more: bootstrap warm starts of it)
+  random_starts: 10                 # per node, besides the tuned Q and the best seen (12 candidates, 8 kept)
+  iterations: 30                    # Adam steps on ln Q per proposal round (0.05 x 30 crosses the trust region)
+  learning_rate: 0.05
+  trust_radius: 1.0                 # ln Q: a proposal stays within a factor e of its start, per element
+  min_distance: 0.5                 # ln Q (Euclidean): proposals of a node kept apart
+  epochs: 4                         # warm-start epochs per member and round (bench/bench_refine.py)
+  train_learning_rate: 3.0e-4
+  replay_rows: 8000                 # collection rows replayed per member and round, with every refinement row
+  seed: 0
+  shard_size: 250
+  threads: 1                        # torch threads: 2 ran 100x slower than 1 on this loaded 2-core machine
+  workers: 0
