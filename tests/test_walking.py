@@ -67,9 +67,10 @@ def test_manual_q_walks_10_s_at_the_paper_nodes(pool):
         assert abs(s["mean_velocity"][0] - command[0]) < 0.1 and abs(s["mean_velocity"][1] - command[1]) < 0.1
 
 
-@pytest.mark.parametrize("duration", [2.0, 5.0])
-def test_random_q_rollouts_never_raise_or_nan(pool, duration):
-    results = list(pool.map(_random_q, [(i, duration) for i in range(200)], chunksize=5))
+def test_random_q_rollouts_never_raise_or_nan(pool):
+    """200 random Q for 5 s: a rollout is deterministic, so each holds the collection's 2 s rollout of the
+    same job as its first ticks (the 2 s runs of this test were a prefix of these)."""
+    results = list(pool.map(_random_q, [(i, 5.0) for i in range(200)], chunksize=5))
     assert len(results) == 200
     assert all(finite for _, finite in results)
 

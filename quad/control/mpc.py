@@ -119,9 +119,20 @@ class ConvexMpc:
         self._inv_inertia_B = inverse_inertia(self.inertia_B)
         self.qp: QpSolver = make_solver(cfg, self._rows, direct=direct)
         self.fused = fused and isinstance(self.qp, DaqpSolver) and self.qp.unconstrained_first
+        self._workspaces: dict[int, tuple[np.ndarray, ...]] = {}
         self.last_forces_W = np.zeros((cfg.horizon_steps, 4, 3))
         self.last_duals = np.zeros((cfg.horizon_steps, 4, 5))  # per force row, unscaled (force units)
         self.failures = 0
+
+    def _workspace(self, n_steps: int) -> tuple[np.ndarray, ...]:
+        """The fused plan's output arrays for a horizon of n_steps (made once per horizon): P (n, n),
+        q, d, lower, upper (5 n / 3), columns (int), step, for n = 12 n_steps variables at most."""
+        ws = self._workspaces.get(n_steps)
+        if ws is None:
+            n = 12 * n_steps
+            ws = self._workspaces[n_steps] = (np.empty((n, n)), np.empty(n), np.empty(n), np.empty(5 * n // 3),
+                                              np.empty(5 * n // 3), np.empty(n, dtype=np.int64), np.empty(n))
+        return ws
 
     def _rows(self, n: int) -> np.ndarray:
         """Dense constraint rows (5 n / 3, n) of a QP with n variables: the friction pyramid's
@@ -143,12 +154,18 @@ class ConvexMpc:
         forces = np.zeros(self.last_forces_W.size)
         ok, iterations, step = True, 0, COMPUTE_STEP
         if self.fused:
-            x0, x_ref, r_W, q_diag = (np.ascontiguousarray(a, dtype=float) for a in (x0, x_ref, r_W, q_diag))
-            plan, d, p_scaled, q_scaled, lower, upper, columns, z = unconstrained_plan(
-                x0, x_ref, r_W, contacts, float(yaw), q_diag, float(cfg.r_weight), float(self.mass_kg),
-                self._inv_inertia_B, float(cfg.step_s), float(cfg.force_z_min_N), float(cfg.force_z_max_N),
-                float(cfg.friction_coefficient), float(cfg.daqp.primal_tol), forces)
-            step = None if plan == PLAN_NOT_DEFINITE else z
+            ws = self._workspace(contacts.shape[0])
+            plan, n, n_z = unconstrained_plan(
+                np.ascontiguousarray(x0, dtype=float), np.ascontiguousarray(x_ref, dtype=float),
+                np.ascontiguousarray(r_W, dtype=float), contacts, float(yaw), np.ascontiguousarray(q_diag, dtype=float),
+                float(cfg.r_weight), float(self.mass_kg), self._inv_inertia_B, float(cfg.step_s),
+                float(cfg.force_z_min_N), float(cfg.force_z_max_N), float(cfg.friction_coefficient),
+                float(cfg.daqp.primal_tol), forces, *ws)
+            if plan in (PLAN_SOLVE, PLAN_NOT_DEFINITE):   # the QP for the solver, from the workspace
+                m = 5 * (n // 3)
+                p_scaled, q_scaled, d = np.ascontiguousarray(ws[0][:n, :n]), ws[1][:n], ws[2][:n]
+                lower, upper, columns = ws[3][:m], ws[4][:m], ws[5][:n]
+                step = None if plan == PLAN_NOT_DEFINITE else ws[6][:n_z]
         else:
             qp = condense(x0=x0, x_ref=x_ref, r_W=r_W, contacts=contacts, yaw=yaw, q_diag=q_diag,
                           r_weight=cfg.r_weight, mass_kg=self.mass_kg, inv_inertia_B=self._inv_inertia_B,

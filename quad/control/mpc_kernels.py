@@ -159,39 +159,45 @@ def scaled_qp(P, q, fz_min, fz_max):
 
 @njit(cache=True)
 def unconstrained_plan(x0, x_ref, r_W, contacts, yaw, q, r_weight, mass, inv_inertia_B, dt, fz_min, fz_max, mu,
-                       primal_tol, out_forces):
+                       primal_tol, out_forces, ws_P, ws_q, ws_d, ws_lower, ws_upper, ws_columns, ws_z):
     """The scaled QP of a solve and its unconstrained step, in one call: what quad.control.mpc.condense,
     :func:`scaled_qp` and DaqpSolver's first step (quad.control.qp.unconstrained_step, then the
     check of every row to ``primal_tol``) compute, the same operations in the same order.
 
-    Returns (plan, d, P, q, lower, upper, columns, z). plan PLAN_ACCEPTED: z meets every row, and
-    out_forces (N * 12,) holds it unscaled and projected (as :func:`accept` with zero multipliers);
-    PLAN_SOLVE: a row is violated (or z is not finite, or lower > upper somewhere): the solver must
-    run on (P, q, lower, upper), z is its unconstrained step; PLAN_NOT_DEFINITE: P is not positive
-    definite (z empty); PLAN_NO_STANCE: no stance force in the horizon (the rest empty).
+    Returns (plan, n, n_z): n variables, a step of n_z (n, or 0 when there is none). plan
+    PLAN_ACCEPTED: the step meets every row, and out_forces (N * 12,) holds it unscaled and projected
+    (as :func:`accept` with zero multipliers). Otherwise the workspace ``ws_*`` (sized for N * 12
+    variables) holds the QP for the solver, in its first n (rows: 5 n / 3) entries: P (n, n) in
+    ws_P[:n, :n], q, d, lower, upper, columns, and the step in ws_z[:n_z]: PLAN_SOLVE, a row is
+    violated (or the step is not finite, or lower > upper somewhere: then n_z = 0);
+    PLAN_NOT_DEFINITE, P is not positive definite (n_z = 0); PLAN_NO_STANCE, no stance force in the
+    horizon (n = 0). Only these three small numbers are returned: an array returned to Python costs
+    a boxing each, and most solves (the accepted ones) need none.
     """
     columns = stance_columns(contacts)
     n = columns.size
     if n == 0:
-        e = np.empty(0)
-        return PLAN_NO_STANCE, e, np.empty((0, 0)), e, e, e, columns, e
+        return PLAN_NO_STANCE, 0, 0
     hessian, gradient = condense_kernel(x0, x_ref, r_W, columns, yaw, q, r_weight, mass, inv_inertia_B, dt)
     d, p_scaled, q_scaled, lower, upper = scaled_qp(hessian, gradient, fz_min, fz_max)
-    if np.any(lower > upper):
-        return PLAN_SOLVE, d, p_scaled, q_scaled, lower, upper, columns, np.empty(0)
-    try:
-        z = cholesky_solve(p_scaled, q_scaled)
-    except Exception:  # LinAlgError: not positive definite
-        return PLAN_NOT_DEFINITE, d, p_scaled, q_scaled, lower, upper, columns, np.empty(0)
-    if pyramid_violated(z, lower, upper, mu, primal_tol):
-        return PLAN_SOLVE, d, p_scaled, q_scaled, lower, upper, columns, z
-    out_forces[:] = 0.0
-    for v in range(n):
-        out_forces[columns[v]] = z[v] * d[v]
-    for k in range(contacts.shape[0]):
-        for leg in range(4):
-            project_force(out_forces, 12 * k + 3 * leg, contacts[k, leg], mu, fz_min, fz_max)
-    return PLAN_ACCEPTED, d, p_scaled, q_scaled, lower, upper, columns, z
+    plan, z = PLAN_SOLVE, np.empty(0)
+    if not np.any(lower > upper):
+        try:
+            z = cholesky_solve(p_scaled, q_scaled)
+        except Exception:  # LinAlgError: not positive definite
+            plan = PLAN_NOT_DEFINITE
+        if plan == PLAN_SOLVE and not pyramid_violated(z, lower, upper, mu, primal_tol):
+            out_forces[:] = 0.0
+            for v in range(n):
+                out_forces[columns[v]] = z[v] * d[v]
+            for k in range(contacts.shape[0]):
+                for leg in range(4):
+                    project_force(out_forces, 12 * k + 3 * leg, contacts[k, leg], mu, fz_min, fz_max)
+            return PLAN_ACCEPTED, n, n
+    ws_P[:n, :n] = p_scaled
+    ws_q[:n], ws_d[:n], ws_columns[:n], ws_z[:z.size] = q_scaled, d, columns, z
+    ws_lower[:lower.size], ws_upper[:upper.size] = lower, upper
+    return plan, n, z.size
 
 
 @njit(cache=True)
