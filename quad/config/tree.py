@@ -196,8 +196,8 @@ def check_schedules(p: Params, key: str, names: tuple[str, ...]) -> None:
 GAIT_KINDS: tuple[str, ...] = typing.get_args(typing.get_type_hints(GaitConfig)["kind"])
 
 # The lateral command each gait can follow, |vy| in m/s (absent: any the commands' own bounds allow),
-# measured with the gait's reference Q (reports/controller.md): the bound, a sagittal gait with its
-# two feet of a pair side by side, rolls over and falls at (0.7, +-0.6) m/s.
+# measured with the gait's reference Q (docs/controller.md, "Gaits"): the bound, a sagittal gait with
+# the two feet of a pair side by side, falls at (0.7, -0.6) m/s and sinks to 0.17 m at (0.7, 0.6).
 GAIT_MAX_VY_MPS: dict[str, float] = {"bound": 0.3}
 
 
@@ -250,9 +250,9 @@ def check_study(p: Params) -> None:
     check_gait_command(p, [(vx, vy) for vx in r.vx_mps for vy in r.vy_mps], "controller_report.vx_mps/vy_mps")
     check_report_gaits(p)
     check_gait_command(p, [(vx, vy) for vx in c.vx_range_mps for vy in c.vy_range_mps],
-                        "collect.vx_range_mps/vy_range_mps")
+                       "collect.vx_range_mps/vy_range_mps")
     check_gait_command(p, [(vx, vy) for vx in g.vx_range_mps for vy in g.vy_range_mps],
-                        "grid.vx_range_mps/vy_range_mps")
+                       "grid.vx_range_mps/vy_range_mps")
 
 
 def check_report_gaits(p: Params) -> None:

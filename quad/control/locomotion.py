@@ -237,7 +237,7 @@ class BoundTick:
         self._packed_obs = packed_obs
         self.begin_args = (packed_obs.packed, buf.packed, st.memory, controller.leg_gains, v_cmd_W)
         self.end_args = (controller.use_wbic, packed_obs.packed, buf.packed, st.memory, controller.leg_gains,
-                          controller.wbic_gains, v_cmd_W)
+                         controller.wbic_gains, v_cmd_W)
         # The MPC's inputs, written by tick_kernel.mpc_problem at every solve: x0, x_ref, r_W, contacts.
         n, cfg = controller.params.mpc.horizon_steps, controller.params.mpc
         self._mpc_inputs = (np.empty(13), np.empty((n, 12)), np.empty((n, 4, 3)), np.empty((n, 4), dtype=bool))

@@ -329,10 +329,11 @@ def _settle(params: Params, robot: Robot, data: mujoco.MjData, q_diag: np.ndarra
 
 class _Log:
     """Preallocated per-tick arrays, trimmed on a fall. Row ``tick`` is written by the compiled
-    row copy (:meth:`bind`: its arguments made once, every tick from the same observation and
-    buffers, refilled in place by the rollout loop); :meth:`result` keeps the first ``n`` rows, the
-    ticks run. The MPC's status and solve time are kept per solve (:meth:`solved`) and spread over the ticks at
-    the end (they change only at a solve)."""
+    row copy (quad.sim.loop_kernels.record_row, on the arguments :meth:`columns` gives once, every
+    tick from the same observation and buffers, refilled in place by the rollout loop);
+    :meth:`result` keeps the first ``n`` rows, the ticks run. The MPC's status and solve time are
+    kept per solve (:meth:`solved`) and spread over the ticks at the end (they change only at a
+    solve)."""
 
     def __init__(self, n: int, *, fall_height_m: float, fall_tilt_rad: float):
         self.fall_height_m, self.fall_tilt_rad = fall_height_m, fall_tilt_rad
