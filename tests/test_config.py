@@ -178,6 +178,7 @@ def test_a_run_takes_its_robots_and_gaits_reference_q_set(params):
     assert reference_q_set(on(model="a1")) == "reference_a1"
     assert reference_q_set(on(gait="bound")) == "reference_bound"
     assert reference_q_set(on(model="a1", gait="pace")) == "reference_a1"            # the robot's set first
+    assert reference_q_set(on(model="a1", gait="bound")) == "reference_a1_bound"     # its gait's, if there is one
     assert reference_q_set(on(model="my_robot.xml", gait="pace")) == "reference_pace"
     without = {k: v for k, v in params.mpc.q_sets.items() if k != "reference_bound"}
     assert reference_q_set(on(gait="bound", q_sets=without)) == "reference"
