@@ -34,7 +34,7 @@ import proxsuite
 import scipy.sparse as sp
 
 from quad.config import load_params, q_from_set
-from quad.control import mpc_kernels as mpc_module
+from quad.control import mpc_kernels
 from quad.control.mpc import ConvexMpc, condense
 from quad.control.pyramid import friction_matrix
 from quad.control.qp import DaqpSolver, OsqpSolver
@@ -97,7 +97,7 @@ def build(params, prob: dict) -> Built:
     cfg = params.mpc
     qp = condense(**prob, r_weight=cfg.r_weight, mass_kg=params.robot.mass_kg,
                   inertia_B=np.diag(params.robot.inertia_B_kgm2), dt=cfg.step_s)
-    d, p, q, lo, hi = mpc_module.scaled_qp(qp.P, qp.q, cfg.force_z_min_N, cfg.force_z_max_N)
+    d, p, q, lo, hi = mpc_kernels.scaled_qp(qp.P, qp.q, cfg.force_z_min_N, cfg.force_z_max_N)
     A = friction_matrix(q.size // 3, cfg.friction_coefficient).toarray()
     return Built(np.ascontiguousarray(prob["contacts"], dtype=bool), qp.columns, d, p, q, lo, hi, A)
 
@@ -210,7 +210,7 @@ def run_solver(solver, seqs_built, refs):
         n_steps = seq[0].contacts.shape[0]
         last_f, last_y = np.zeros((n_steps, 4, 3)), np.zeros((n_steps, 4, 5))
         for b in seq:
-            x_w, y_w = mpc_module.warm_start(last_f, last_y, b.contacts, b.columns, b.d)
+            x_w, y_w = mpc_kernels.warm_start(last_f, last_y, b.contacts, b.columns, b.d)
             start = time.perf_counter()
             ok, it, z, y = solver.solve(b.P, b.q, b.lower, b.upper, x_w, y_w, b.A)
             times.append(time.perf_counter() - start)
@@ -220,14 +220,14 @@ def run_solver(solver, seqs_built, refs):
             i += 1
             if not ok or not np.all(np.isfinite(z)):
                 fails += 1
-                last_f = mpc_module.shifted(last_f, b.contacts)
+                last_f = mpc_kernels.shifted(last_f, b.contacts)
                 continue
             j, v, act = measures(b, z)
             gaps.append((j - j_ref) / max(abs(j_ref), 1e-12))
             viols.append(v)
             same_as += bool(np.array_equal(act, act_ref))
             forces = np.empty(n_steps * 12)
-            last_y = mpc_module.accept(z, y, b.d, b.columns, b.contacts, 0.6, 0.0, 150.0, forces)
+            last_y = mpc_kernels.accept(z, y, b.d, b.columns, b.contacts, 0.6, 0.0, 150.0, forces)
             last_f = forces.reshape(n_steps, 4, 3)
     t = np.array(times) * 1e3
     g = np.array(gaps)
