@@ -224,10 +224,11 @@ def reference_q_set(p: Params) -> str:
     packaged robot other than the Go2, for which ``reference`` was tuned; gait: other than trot).
     Each was tuned for its robot or gait (studies/tune_reference_q.py; docs/controller.md, "Gaits",
     and docs/robots.md)."""
-    robot = p.robot.model if p.robot.model in ("a1",) else None      # the packaged robots but the Go2
-    gait = p.gait.kind if p.gait.kind != "trot" else None
-    names = [f"reference_{robot}_{gait}", f"reference_{robot}", f"reference_{gait}"]
-    return next((n for n in names if "None" not in n and n in p.mpc.q_sets), "reference")
+    robot = p.robot.model in ("a1",)                  # the packaged robots but the Go2
+    gait = p.gait.kind != "trot"
+    names = ([f"reference_{p.robot.model}_{p.gait.kind}"] if robot and gait else []) + \
+        ([f"reference_{p.robot.model}"] if robot else []) + ([f"reference_{p.gait.kind}"] if gait else [])
+    return next((n for n in names if n in p.mpc.q_sets), "reference")
 
 
 def check_gait_command(p: Params, commands: list[tuple[float, float]], where: str) -> None:
