@@ -647,3 +647,105 @@ stages:
     metrics:
       - reports/robustness.json:
           cache: false
+
+  # The robust study (docs/robust.md): stages after the nominal paper study, which they leave alone.
+  robust_collect:
+    # As collect (the same work folder, keyed by what a rollout is and by the distribution), every
+    # rollout under its own disturbance drawn from robust.disturbances.
+    cmd: python stages/robust_collect.py params.yaml data/robust_rollouts data/.collect-work
+      reports/robust_collect.json reports/robust_collect_run.json
+    deps:  # = quad.sources.ROBUST_COLLECT_DEPS (tests/test_store.py)
+      - data/params_checked.txt
+      - stages/robust_collect.py
+      - quad/config/fields.py
+      - quad/config/controller.py
+      - quad/config/load.py
+      - quad/config/yaml_strict.py
+      - quad/robot
+      - quad/control
+      - quad/sim
+      - quad/recording/mcap_log.py
+      - quad/recording/schema.py
+      - quad/store/rollout_jobs.py
+      - quad/columns.py
+      - quad/float_paths.py
+      - quad/__init__.py
+      - quad/sources.py
+      - quad/sampling.py
+      - quad/parallel.py
+      - quad/store/io.py
+      - quad/store/lock.py
+      - quad/store/shards.py
+      - quad/study/collect.py
+      - quad/stage.py
+      - quad/config/robust.py
+    params:
+      - robot
+      - sim
+      - control
+      - gait
+      - swing
+      - stance
+      - mpc.horizon_steps
+      - mpc.step_s
+      - mpc.desired_height_m
+      - mpc.friction_coefficient
+      - mpc.force_z_min_N
+      - mpc.force_z_max_N
+      - mpc.r_weight
+      - mpc.position_error_clamp_m
+      - mpc.qp_solver
+      - mpc.daqp
+      - mpc.osqp
+      - recording.collection_every_ticks
+      - recording.foxglove_in_collections
+      - collect.duration_s
+      - collect.q_range
+      - collect.vx_range_mps
+      - collect.vy_range_mps
+      - collect.shard_size
+      - robust.disturbances
+      - robust.collect
+    outs:
+      - data/robust_rollouts
+    metrics:
+      - reports/robust_collect.json:
+          cache: false
+      - reports/robust_collect_run.json:
+          cache: false
+
+  robust_dataset:
+    cmd: python stages/robust_dataset.py params.yaml data/robust_rollouts data/robust_dataset.parquet
+    deps:
+      - data/params_checked.txt
+      - stages/robust_dataset.py
+      - quad/config
+      - quad/control
+      - quad/robot
+      - quad/sim
+      - quad/__init__.py
+      - quad/columns.py
+      - quad/float_paths.py
+      - quad/metrics.py
+      - quad/parallel.py
+      - quad/recording/mcap_log.py
+      - quad/recording/schema.py
+      - quad/sources.py
+      - quad/stage.py
+      - quad/store/io.py
+      - quad/store/lock.py
+      - quad/store/rollout_jobs.py
+      - quad/store/shards.py
+      - quad/study/dataset.py
+      - data/robust_rollouts
+    params:
+      - dataset.seed
+      - dataset.val_fraction
+      - dataset.test_fraction
+      - mpc.step_s
+      - mpc.desired_height_m
+      - sim.control_tick_s
+      - recording.collection_every_ticks
+      - robust.collect
+    outs:
+      - data/robust_dataset.parquet

@@ -234,3 +234,22 @@ refine:                             # stage `refine`: model-based refinement of 
   shard_size: 250
   threads: 1                        # torch threads: 2 ran 100x slower than 1 on this loaded 2-core machine
   workers: 0
+
+robust:                             # the robust study (docs/robust.md): rollouts under a distribution of disturbances
+  disturbances:                     # each kind on with its probability, then uniform in its ranges; kinds independent
+    payload:                        # a point mass on the trunk
+      probability: 0.75
+      mass_kg: [0.0, 10.0]
+      offset_lo_B_m: [-0.1, -0.05, 0.0]   # the box it sits in: trunk frame, from the trunk origin
+      offset_hi_B_m: [0.1, 0.05, 0.06]
+    friction:                       # feet and floor sliding friction (else the MJCF's: 0.8 at the feet)
+      probability: 0.5
+      coefficient: [0.3, 1.0]
+    push:                           # a horizontal impulse on the trunk, direction ~ U[0, 360) deg
+      probability: 0.5
+      impulse_Ns: [0.0, 30.0]
+      time_s: [0.2, 1.5]            # start, from t = 0: within the 2.1 s rollout, time left to recover
+      duration_s: 0.05
+  collect:                          # stage `robust_collect`: collect's ranges and shards, its own size and seed
+    rollouts: 15000
+    seed: 1

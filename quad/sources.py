@@ -32,5 +32,8 @@ COLLECT_DRIVER_SOURCES = ("__init__.py", "sources.py", "sampling.py", "parallel.
                           "store/lock.py", "store/shards.py", "study/collect.py", "stage.py")
 # dvc.yaml's collect deps, exactly (tests/test_store.py checks it): the stage script and both lists.
 COLLECT_DEPS = ("stages/collect.py", *(f"quad/{p}" for p in (*ROLLOUT_SOURCES, *COLLECT_DRIVER_SOURCES)))
+# dvc.yaml's robust_collect deps, exactly: collect's, its own script, and the distribution's section.
+ROBUST_COLLECT_DEPS = ("stages/robust_collect.py",
+                       *(f"quad/{p}" for p in (*ROLLOUT_SOURCES, *COLLECT_DRIVER_SOURCES, "config/robust.py")))
 PARAMS_STAMP = "data/params_checked.txt"
 """The check_params stage's output: the first dependency of every other stage in dvc.yaml."""

@@ -3,7 +3,7 @@ simulates, on every param that changes a rollout.
 
 A stage's code is the closure of the ``quad`` modules its script imports, found statically (every
 ``import`` in a module, those inside functions included, so lazy imports count), less the
-validation code of the config tree (quad/config/__init__.py, study.py, tree.py): the values it
+validation code of the config tree (quad/config/__init__.py, study.py, tree.py, robust.py): the values it
 checks are tracked as params, and the check_params stage, which every stage waits for, depends on
 it. The params that change a rollout are every leaf of the sections that
 quad.store.rollout_jobs.rollout_fingerprint hashes: robot, sim, control, gait, swing, stance and
@@ -28,9 +28,10 @@ PIPELINE = yaml.safe_load((REPO / "dvc.yaml").read_text())["stages"]
 ROLLOUT_SECTIONS = ("robot", "sim", "control", "gait", "swing", "stance", "mpc")
 NOT_ROLLOUT = {"mpc.q_sets"}
 COLLECTION_LOG_PARAMS = {"recording.collection_every_ticks", "recording.foxglove_in_collections"}
-SIMULATING = ("controller_report", "collect", "baselines", "refine", "validate", "profiles", "robustness")
+SIMULATING = ("controller_report", "collect", "baselines", "refine", "validate", "profiles", "robustness",
+              "robust_collect")
 """The stages that run closed-loop rollouts (quad.sim.rollout)."""
-CONFIG_VALIDATION = {REPO / "quad" / "config" / name for name in ("__init__.py", "study.py", "tree.py")}
+CONFIG_VALIDATION = {REPO / "quad" / "config" / name for name in ("__init__.py", "study.py", "tree.py", "robust.py")}
 STAMP = PARAMS_STAMP
 
 
@@ -136,7 +137,7 @@ def test_the_simulating_stages_are_the_ones_that_import_the_rollout():
 def test_every_simulating_stage_depends_on_every_rollout_param(name):
     stage = PIPELINE[name]
     declared = declared_params(stage)
-    wanted = rollout_params() | (COLLECTION_LOG_PARAMS if name == "collect" else set())
+    wanted = rollout_params() | (COLLECTION_LOG_PARAMS if name in ("collect", "robust_collect") else set())
     missing = sorted(k for k in wanted if not depends_on(k, declared))
     assert not missing, f"{name} simulates but does not depend on {missing}"
 

@@ -18,7 +18,14 @@ from tiny_config import REPO, tiny_raw, write_tiny
 
 from quad.config import params_from_dict
 from quad.parallel import ExecutorSpec
-from quad.sources import COLLECT_DEPS, COLLECT_DRIVER_SOURCES, PACKAGE, PARAMS_STAMP, ROLLOUT_SOURCES
+from quad.sources import (
+    COLLECT_DEPS,
+    COLLECT_DRIVER_SOURCES,
+    PACKAGE,
+    PARAMS_STAMP,
+    ROBUST_COLLECT_DEPS,
+    ROLLOUT_SOURCES,
+)
 from quad.store.lock import DirectoryLock, DirectoryLockedError, lock_path
 from quad.store.rollout_jobs import INDEX_SCHEMA, RolloutJob, RolloutMeta
 from quad.store.shards import CollectionError, simulate_jobs
@@ -40,8 +47,10 @@ def _files(directory: Path) -> dict[str, bytes]:
 
 
 def test_collect_sources_agree_with_dvc_yaml_and_the_imports():
-    stage = yaml.safe_load((REPO / "dvc.yaml").read_text())["stages"]["collect"]
+    stages = yaml.safe_load((REPO / "dvc.yaml").read_text())["stages"]
+    stage = stages["collect"]
     assert stage["deps"] == [PARAMS_STAMP, *COLLECT_DEPS]
+    assert stages["robust_collect"]["deps"] == [PARAMS_STAMP, *ROBUST_COLLECT_DEPS]
     assert "persist" not in json.dumps(stage["outs"])
     for rel in (*ROLLOUT_SOURCES, *COLLECT_DRIVER_SOURCES):
         assert (PACKAGE / rel).exists(), rel
@@ -51,7 +60,7 @@ def test_collect_sources_agree_with_dvc_yaml_and_the_imports():
             "print('\\n'.join(m.__file__ for n, m in sys.modules.items() if n.startswith('quad') and m.__file__))")
     loaded = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
     listed = [PACKAGE / rel for rel in (*ROLLOUT_SOURCES, *COLLECT_DRIVER_SOURCES)]
-    exempt = {PACKAGE / "config" / name for name in ("__init__.py", "study.py", "tree.py")}
+    exempt = {PACKAGE / "config" / name for name in ("__init__.py", "study.py", "tree.py", "robust.py")}
     for file in map(Path, loaded):
         if file in exempt or file.stat().st_size == 0:          # empty package markers
             continue

@@ -18,6 +18,7 @@ from quad.config.controller import (
     SwingConfig,
 )
 from quad.config.fields import STATE_NAMES, ConfigError, short
+from quad.config.robust import KIND_RANGES, RobustConfig
 from quad.config.study import (
     BaselinesConfig,
     CollectConfig,
@@ -55,6 +56,7 @@ class Params:
     profiles: ProfilesConfig
     robustness: RobustnessConfig
     refine: RefineConfig
+    robust: RobustConfig
 
     @property
     def ticks_per_mpc(self) -> int:
@@ -63,6 +65,12 @@ class Params:
     def with_stance(self, kind: str) -> Params:
         """The same params with another ground-force controller (jtf or wbic)."""
         return dataclasses.replace(self, control=dataclasses.replace(self.control, stance=kind))
+
+    def robust_collection(self) -> Params:
+        """The same params with the robust collection's collect section: collect's ranges, duration,
+        shards and executor, with robust.collect's size and seed (stages robust_collect, robust_dataset)."""
+        r = self.robust.collect
+        return dataclasses.replace(self, collect=dataclasses.replace(self.collect, rollouts=r.rollouts, seed=r.seed))
 
 
 
@@ -109,6 +117,7 @@ def check_cross_fields(p: Params) -> None:
     check_baselines(p)
     check_adaptation(p)
     check_refine(p)
+    check_robust(p)
     check_qp_conditioning(p)
     if p.mpc.force_z_min_N >= p.mpc.force_z_max_N:
         raise ConfigError(
@@ -269,6 +278,25 @@ def check_report_gaits(p: Params) -> None:
     missing = [q for q in r.gait_q_sets if q not in p.mpc.q_sets]
     if missing:
         raise ConfigError(f"controller_report.gait_q_sets: no Q set named {missing[0]!r} in mpc.q_sets")
+
+
+def check_robust(p: Params) -> None:
+    """robust.disturbances: each range [lo, hi] with lo <= hi (lo == hi: a fixed value), the payload's
+    offset box likewise per axis, and pushes that start within a collected rollout."""
+    d = p.robust.disturbances
+    for kind, names in KIND_RANGES.items():
+        for name in names:
+            lo, hi = getattr(getattr(d, kind), name)
+            if lo > hi:
+                raise ConfigError(f"robust.disturbances.{kind}.{name}: [{lo!r}, {hi!r}] is inverted (lo must not "
+                                  "exceed hi)")
+    for axis, lo, hi in zip("xyz", d.payload.offset_lo_B_m, d.payload.offset_hi_B_m, strict=True):
+        if lo > hi:
+            raise ConfigError(f"robust.disturbances.payload.offset_lo_B_m: {lo!r} exceeds offset_hi_B_m = {hi!r} "
+                              f"on the {axis} axis")
+    if d.push.probability > 0 and d.push.time_s[1] >= p.collect.duration_s:
+        raise ConfigError(f"robust.disturbances.push.time_s: {d.push.time_s[1]!r} s is not within a collected rollout "
+                          f"(collect.duration_s = {p.collect.duration_s!r} s)")
 
 
 def check_refine(p: Params) -> None:

@@ -1,7 +1,10 @@
 """What one rollout job is, what is recorded about it, and the worker that simulates a shard of them.
 
 - :class:`RolloutJob`: everything that, with the params, decides a rollout: its id, the Q
-  diagonal (12,) in eq. 6 order, the command (vx, vy) in m/s, the simulator seed, the duration.
+  diagonal (12,) in eq. 6 order, the command (vx, vy) in m/s, the simulator seed, the duration,
+  and (robust rollouts only) its disturbance draw (quad.sim.disturbance_draw), which replaces
+  params.sim.disturbance for that rollout. A job without one records no disturbance key at all,
+  so a nominal shard and index are what they were before draws existed.
   Callers derive the seed from their own keys with :func:`derive_seed` (collect: (seed, id);
   a tuner: (seed, node, evaluation index)), so a rollout never depends on sharding or order.
 - :class:`RolloutMeta`: the one record of a finished rollout: the job, the fingerprint of
@@ -36,6 +39,7 @@ from quad.columns import Q_COLUMNS
 from quad.config import Params
 from quad.recording.mcap_log import ShardWriter, from_result
 from quad.robot.mjcf import PACKAGED, load_robot
+from quad.sim.disturbance_draw import DRAW_COLUMNS, DisturbanceDraw
 from quad.sim.rollout import rollout
 from quad.sources import PACKAGE, ROLLOUT_SOURCES, source_digest
 
@@ -50,13 +54,20 @@ class RolloutJob:
     vy: float
     sim_seed: int
     duration_s: float
+    disturbance: DisturbanceDraw | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "q", tuple(float(v) for v in self.q))
+        if isinstance(self.disturbance, dict):                  # read back from a metadata record
+            object.__setattr__(self, "disturbance", DisturbanceDraw.from_record(self.disturbance))
         if len(self.q) != 12 or not all(np.isfinite(self.q)):
             raise ValueError(f"rollout {self.rollout_id}: q must be 12 finite weights, got {self.q}")
         if self.rollout_id < 0:
             raise ValueError(f"rollout id {self.rollout_id}: ids are non-negative")
+
+    def base_fields(self) -> dict:
+        """The job's fields by name, the draw kept as a DisturbanceDraw (not asdict's plain dict)."""
+        return {name: getattr(self, name) for name in JOB_FIELDS}
 
 
 JOB_FIELDS = tuple(f.name for f in dataclasses.fields(RolloutJob))
@@ -78,24 +89,33 @@ class RolloutMeta(RolloutJob):
     every_ticks: int = 0
 
     def job(self) -> RolloutJob:
-        return RolloutJob(**{name: getattr(self, name) for name in JOB_FIELDS})
+        return RolloutJob(**self.base_fields())
 
     def to_record(self) -> dict:
-        """The MCAP metadata (JSON values by field name; the writer adds ``id``)."""
-        return {**dataclasses.asdict(self), "q": list(self.q)}
+        """The MCAP metadata (JSON values by field name; the writer adds ``id``); no ``disturbance``
+        key for a nominal rollout."""
+        record = {**dataclasses.asdict(self), "q": list(self.q)}
+        if self.disturbance is None:
+            del record["disturbance"]
+        else:
+            record["disturbance"]["payload_offset_B_m"] = list(self.disturbance.payload_offset_B_m)
+        return record
 
     @classmethod
     def from_record(cls, record: dict) -> RolloutMeta:
         names = {f.name for f in dataclasses.fields(cls)}
-        missing = names - set(record)
+        missing = names - set(record) - {"disturbance"}
         if missing:
             raise KeyError(f"metadata without {sorted(missing)} (written by older code?)")
         return cls(**{k: v for k, v in record.items() if k in names})
 
     def index_row(self, shard: str) -> dict:
+        """The index row: INDEX_SCHEMA's columns, and DRAW_COLUMNS' for a disturbed rollout."""
         row = {"rollout_id": self.rollout_id, "shard": shard, **dict(zip(Q_COLUMNS, self.q, strict=True))}
         row.update({f.name: getattr(self, f.name) for f in dataclasses.fields(self)
-                    if f.name not in ("rollout_id", "q")})
+                    if f.name not in ("rollout_id", "q", "disturbance")})
+        if self.disturbance is not None:
+            row.update(self.disturbance.columns())
         return row
 
 
@@ -103,12 +123,22 @@ _POLARS = {"int": pl.Int64, "float": pl.Float64, "str": pl.String, "bool": pl.Bo
            "float | None": pl.Float64, "str | None": pl.String}
 INDEX_SCHEMA = {"rollout_id": pl.Int64, "shard": pl.String, **{c: pl.Float64 for c in Q_COLUMNS},
                 **{f.name: _POLARS[f.type] for f in dataclasses.fields(RolloutMeta)
-                   if f.name not in ("rollout_id", "q")}}
+                   if f.name not in ("rollout_id", "q", "disturbance")}}
+DRAW_SCHEMA = {c: pl.Float64 for c in DRAW_COLUMNS}
+"""The index's columns of a disturbed collection, after INDEX_SCHEMA's."""
+
+
+def index_schema(rows: list[dict]) -> dict:
+    """INDEX_SCHEMA, with DRAW_SCHEMA when the rows carry disturbance draws (all or none may)."""
+    drawn = {DRAW_COLUMNS[0] in row for row in rows}
+    if len(drawn) > 1:
+        raise ValueError("an index of disturbed and nominal rollouts together: one collection is one or the other")
+    return {**INDEX_SCHEMA, **DRAW_SCHEMA} if drawn == {True} else INDEX_SCHEMA
 
 
 def index_frame(rows: list[dict]) -> pl.DataFrame:
     """The index (one row per rollout, sorted by id) from RolloutMeta.index_row rows."""
-    return pl.DataFrame(rows, schema=INDEX_SCHEMA).sort("rollout_id")
+    return pl.DataFrame(rows, schema=index_schema(rows)).sort("rollout_id")
 
 
 def code_fingerprint(package: Path = PACKAGE) -> str:
@@ -159,10 +189,11 @@ def simulate_shard(task: ShardTask) -> ShardOutput:
         path = Path(tmp) / task.name
         with ShardWriter(path, foxglove=params.recording.foxglove_in_collections) as writer:
             for job in task.jobs:
-                base = dict(dataclasses.asdict(job), fingerprint=task.fingerprint, stance=params.control.stance,
+                base = dict(job.base_fields(), fingerprint=task.fingerprint, stance=params.control.stance,
                             every_ticks=every)
+                run_params = params if job.disturbance is None else job.disturbance.applied(params)
                 try:
-                    result = task.rollout_fn(params=params, q_diag=np.array(job.q), command_xy=(job.vx, job.vy),
+                    result = task.rollout_fn(params=run_params, q_diag=np.array(job.q), command_xy=(job.vx, job.vy),
                                              duration_s=job.duration_s, seed=job.sim_seed)
                     problem = _non_finite(result)
                 except Exception as exc:  # a diverging or failing rollout is data, not a crash of the run

@@ -48,12 +48,14 @@ import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from quad.columns import Q_COLUMNS
 from quad.config import Params
 from quad.config.tree import check_gait_command
 from quad.parallel import ExecutorSpec
 from quad.sampling import derive_seed, draw_q_and_command
+from quad.sim.disturbance_draw import draw_disturbance
 from quad.sim.rollout import rollout
 from quad.sources import source_digest
 from quad.store.io import DATA_MAX_BYTES, open_input_file, special_kind, write_text_atomic
@@ -69,6 +71,9 @@ from quad.store.shards import (
     shard_name,
     simulate_jobs,
 )
+
+if TYPE_CHECKING:
+    from quad.config.robust import DisturbanceDistributionConfig
 
 __all__ = [
     "INDEX_NAME",
@@ -97,23 +102,27 @@ def sim_seed(seed: int, rollout_id: int) -> int:
     return derive_seed(seed, rollout_id, 1)
 
 
-def collect_jobs(params: Params) -> list[RolloutJob]:
-    """The collection's jobs: rollout i's Q and command drawn from (collect.seed, i)."""
+def collect_jobs(params: Params, disturbances: DisturbanceDistributionConfig | None = None) -> list[RolloutJob]:
+    """The collection's jobs: rollout i's Q and command drawn from (collect.seed, i), and with
+    ``disturbances`` its disturbance too (quad.sim.disturbance_draw, from the same keys)."""
     c = params.collect
     jobs = []
     for rid in range(c.rollouts):
         q, (vx, vy) = draw_q_and_command(seed=c.seed, index=rid, q_range=c.q_range, vx_range=c.vx_range_mps,
                                          vy_range=c.vy_range_mps)
-        jobs.append(RolloutJob(rid, tuple(q.tolist()), vx, vy, sim_seed(c.seed, rid), c.duration_s))
+        draw = None if disturbances is None else draw_disturbance(disturbances, seed=c.seed, rollout_id=rid)
+        jobs.append(RolloutJob(rid, tuple(q.tolist()), vx, vy, sim_seed(c.seed, rid), c.duration_s, draw))
     return jobs
 
 
-def work_key(params: Params) -> str:
+def work_key(params: Params, disturbances: DisturbanceDistributionConfig | None = None) -> str:
     """Name of the collection's work folder: what its shards are, not how many there are."""
     c = params.collect
     parts = {"rollout": rollout_fingerprint(params), "sampling": source_digest(("sampling.py",)), "seed": c.seed,
              "q_range": c.q_range, "vx_range_mps": c.vx_range_mps, "vy_range_mps": c.vy_range_mps,
              "duration_s": c.duration_s, "shard_size": c.shard_size}
+    if disturbances is not None:             # a nominal collection's key stays what it was
+        parts["disturbances"] = dataclasses.asdict(disturbances)
     return hashlib.sha256(json.dumps(parts, sort_keys=True).encode()).hexdigest()[:16]
 
 
@@ -143,9 +152,10 @@ class CollectRun:
 
 
 def collect(params: Params, out_dir: str | Path, *, work_root: str | Path | None = None,
-            rollout_fn: Callable = rollout, log: Callable[[str], None] | None = None
-            ) -> tuple[CollectSummary, CollectRun]:
-    """Simulate the missing shards of ``params.collect`` and write out_dir (module docstring).
+            rollout_fn: Callable = rollout, log: Callable[[str], None] | None = None,
+            disturbances: DisturbanceDistributionConfig | None = None) -> tuple[CollectSummary, CollectRun]:
+    """Simulate the missing shards of ``params.collect`` and write out_dir (module docstring);
+    with ``disturbances``, every rollout under its own draw from them (stage robust_collect).
 
     Interrupting it (SIGINT, SIGTERM) keeps every finished shard; rerunning finishes the rest.
     """
@@ -154,11 +164,11 @@ def collect(params: Params, out_dir: str | Path, *, work_root: str | Path | None
     check_gait_command(params, [(vx, vy) for vx in c.vx_range_mps for vy in c.vy_range_mps],
                         "collect.vx_range_mps/vy_range_mps")
     out_dir = Path(out_dir)
-    work_dir = out_dir if work_root is None else Path(work_root) / work_key(params)
+    work_dir = out_dir if work_root is None else Path(work_root) / work_key(params, disturbances)
     spec = ExecutorSpec(kind=c.executor, workers=c.workers, ray_address=c.ray_address,
                         max_in_flight_per_worker=c.max_in_flight_per_worker, max_retries=c.max_retries)
     start = time.perf_counter()
-    jobs = collect_jobs(params)
+    jobs = collect_jobs(params, disturbances)
     if work_dir == out_dir:
         result = simulate_jobs(params, jobs, out_dir, spec=spec, shard_size=c.shard_size, rollout_fn=rollout_fn,
                                log=log)

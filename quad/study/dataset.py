@@ -15,6 +15,10 @@ targets: they stay in the index, not here.
 
 The split (train / val / test) is by rollout, from a permutation seeded by dataset.seed.
 
+A collection under disturbances (stage ``robust_collect``) adds each rollout's draw as the columns
+of quad.sim.disturbance_draw.DRAW_COLUMNS (``payload_kg``, its offset, ``friction_coefficient``,
+the push), after the norms; ``fell`` is the fall label. A nominal collection has none of them.
+
 The rollouts folder must prove itself before anything in it is used (:func:`build_dataset`): its
 index carries the current fingerprint; its manifest (``manifest.json``, written by collect,
 quad.study.collect) is present and well-formed, every file it lists is there with the size
@@ -40,6 +44,7 @@ from quad.config import Params
 from quad.metrics import composite_norm, held_norms
 from quad.parallel import ExecutorSpec, run_tasks
 from quad.recording.mcap_log import read_shard
+from quad.sim.disturbance_draw import DRAW_COLUMNS
 from quad.store.io import (
     DATA_MAX_BYTES,
     InputFileError,
@@ -148,10 +153,10 @@ def check_shard_metadata(path: Path, metas: dict[int, dict], rows: tuple[dict, .
             recorded = RolloutMeta.from_record(metas[rid]).index_row(path.name)
         except (KeyError, TypeError, ValueError) as exc:
             raise RolloutsFolderError(f"{path}: rollout {rid}: unreadable metadata ({exc})") from None
-        for column in INDEX_SCHEMA:
-            if not _same(row[column], recorded[column]):
-                raise RolloutsFolderError(f"{where}, column {column}: {row[column]!r}, but {path.name} records "
-                                          f"{recorded[column]!r}; {RERUN}")
+        for column in [*INDEX_SCHEMA, *(c for c in DRAW_COLUMNS if c in row or c in recorded)]:
+            if not _same(row.get(column), recorded.get(column)):
+                raise RolloutsFolderError(f"{where}, column {column}: {row.get(column)!r}, but {path.name} records "
+                                          f"{recorded.get(column)!r}; {RERUN}")
     unindexed = sorted(set(metas) - {row["rollout_id"] for row in rows})
     if unindexed:
         raise RolloutsFolderError(f"{path}: rollout {unindexed[0]} is recorded in the shard but in no row of "
@@ -213,6 +218,7 @@ def shard_rows(job: ShardJob) -> list[dict]:
                             strict=True)))
         row.update(dict(zip(NORM_COLUMNS[:12], norms.tolist(), strict=True)))
         row["e_composite"] = composite_norm(norms)
+        row.update({c: float(index_row[c]) for c in DRAW_COLUMNS if c in index_row})
         out.append(row)
     return out
 
@@ -272,5 +278,6 @@ def build_dataset(params: Params, rollouts_dir: str | Path, *, workers: int = 0)
         frame["rollout_id"].to_numpy(), seed=d.seed, val_fraction=d.val_fraction, test_fraction=d.test_fraction
     )
     frame = frame.with_columns(pl.Series("split", split, dtype=pl.String))
-    columns = ["rollout_id", "split", "status", "fell", "samples", *INPUT_COLUMNS, *NORM_COLUMNS]
+    drawn = [c for c in DRAW_COLUMNS if c in index.columns]       # a disturbed collection's draws
+    columns = ["rollout_id", "split", "status", "fell", "samples", *INPUT_COLUMNS, *NORM_COLUMNS, *drawn]
     return frame.select(columns)
