@@ -2,6 +2,10 @@ plots:
   - reports/train_loss.csv:
       x: epoch
       y: [train_loss, val_loss]
+  - reports/robust_train_loss.csv:
+      x: epoch
+      y: [train_loss, val_loss]
+      title: The robust surrogate's loss (walked norms' MSE + fall cross-entropy)
   - reports/baselines_curves.csv:
       x: rollouts
       y: best_so_far_mean
@@ -699,7 +703,6 @@ stages:
       - mpc.osqp
       - recording.collection_every_ticks
       - recording.foxglove_in_collections
-      - collect.duration_s
       - collect.q_range
       - collect.vx_range_mps
       - collect.vy_range_mps
@@ -749,3 +752,88 @@ stages:
       - robust.collect
     outs:
       - data/robust_dataset.parquet
+
+  robust_train:
+    cmd: python stages/robust_train.py params.yaml data/robust_dataset.parquet data/robust_model.npz
+      reports/robust_train.json reports/robust_train_loss.csv
+    deps:
+      - data/params_checked.txt
+      - stages/robust_train.py
+      - quad/config
+      - quad/__init__.py
+      - quad/columns.py
+      - quad/control/conditioning.py
+      - quad/control/srbd.py
+      - quad/float_paths.py
+      - quad/robot
+      - quad/sources.py
+      - quad/stage.py
+      - quad/store/io.py
+      - quad/study/robust_train.py
+      - quad/study/train.py
+      - quad/surrogate/ensemble.py
+      - quad/surrogate/model_file.py
+      - quad/surrogate/network.py
+      - quad/surrogate/robust_model.py
+      - data/robust_dataset.parquet
+    params:
+      - robot
+      - train.hidden_layers
+      - train.hidden_units
+      - train.learning_rate
+      - train.weight_decay
+      - train.batch_size
+      - train.max_epochs
+      - train.patience
+      - train.seed
+      - train.threads
+      - robust.train
+    outs:
+      - data/robust_model.npz
+    metrics:
+      - reports/robust_train.json:
+          cache: false
+    plots:
+      - reports/robust_train_loss.csv:
+          cache: false
+
+  robust_tune:
+    cmd: python stages/robust_tune.py params.yaml data/robust_model.npz data/robust_q.parquet
+      reports/robust_tune.json
+    deps:
+      - data/params_checked.txt
+      - stages/robust_tune.py
+      - quad/config
+      - quad/__init__.py
+      - quad/columns.py
+      - quad/control/conditioning.py
+      - quad/control/layout.py
+      - quad/control/srbd.py
+      - quad/float_paths.py
+      - quad/robot
+      - quad/sim/disturbance.py
+      - quad/sim/disturbance_draw.py
+      - quad/sources.py
+      - quad/stage.py
+      - quad/store/io.py
+      - quad/study/grid.py
+      - quad/study/optimise.py
+      - quad/study/robust_tune.py
+      - quad/surrogate/ensemble.py
+      - quad/surrogate/model_file.py
+      - quad/surrogate/network.py
+      - quad/surrogate/robust_model.py
+      - data/robust_model.npz
+    params:
+      - robot
+      - mpc.q_sets.manual
+      - grid
+      - optimise.q_range
+      - optimise.smoothness_weight
+      - robust.disturbances
+      - robust.tune
+    outs:
+      - data/robust_q.parquet
+    metrics:
+      - reports/robust_tune.json:
+          cache: false

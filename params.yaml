@@ -248,8 +248,23 @@ robust:                             # the robust study (docs/robust.md): rollout
     push:                           # a horizontal impulse on the trunk, direction ~ U[0, 360) deg
       probability: 0.5
       impulse_Ns: [0.0, 30.0]
-      time_s: [0.2, 1.5]            # start, from t = 0: within the 2.1 s rollout, time left to recover
+      time_s: [0.2, 1.5]            # start, from t = 0 (robust.collect.duration_s leaves time to recover)
       duration_s: 0.05
-  collect:                          # stage `robust_collect`: collect's ranges and shards, its own size and seed
-    rollouts: 15000
+  collect:                          # stage `robust_collect`: collect's ranges and shards, its own size, seed, duration
+    rollouts: 10000
     seed: 1
+    duration_s: 3.0                 # 13 x 0.234 s = 3.04 s: a push up to 1.5 s has 1.5 s to be recovered from
+  train:                            # stage `robust_train`: section train's network and schedule, one member
+    fall_weight: 1.0                # the fall head's cross-entropy beside the norms' MSE
+  tune:                             # stage `robust_tune`: Q per grid node under common disturbance draws
+    objective: chance               # chance | cvar (docs/robust.md: measured against each other)
+    samples: 64                     # draws per node, the same for every node and candidate
+    seed: 0
+    max_fall_probability: 0.02      # chance: mean predicted P(fall) over the draws at most this
+    cvar_tail: 0.2                  # cvar: mean of the worst 20 % of the draws
+    fall_cost: 5.0                  # cvar: a fall costs 5 x the manual Q's mean composite at the node
+    height_margin: 0.1              # guard: e_pz at most 10 % worse than the manual Q's
+    norm_margin: 0.5                # guard: every norm at most 50 % worse than the manual Q's
+    penalty_weight: 1000.0          # on the squared violations of the chance constraint and the guards
+    iterations: 300
+    learning_rate: 0.02

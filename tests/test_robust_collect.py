@@ -64,7 +64,7 @@ def test_kinds_off_and_on_by_probability():
         ("payload", {"mass_kg": [8.0, 2.0]}, "robust.disturbances.payload.mass_kg: [8.0, 2.0] is inverted"),
         ("payload", {"mass_kg": [-1.0, 5.0]}, "robust.disturbances.payload.mass_kg[0]: -1.0 is outside [0.0, 50.0] kg"),
         ("friction", {"coefficient": [0.0, 1.0]}, "robust.disturbances.friction.coefficient[0]: 0.0 is outside"),
-        ("push", {"time_s": [0.1, 5.0]}, "robust.disturbances.push.time_s: 5.0 s is not within a collected rollout"),
+        ("push", {"time_s": [0.1, 5.0]}, "push.time_s: 5.0 s is not within a collected rollout (robust.collect"),
         ("payload", {"offset_lo_B_m": [0.2, 0.0, 0.0]}, "offset_lo_B_m: 0.2 exceeds offset_hi_B_m = 0.1 on the x axis"),
         ("payload", {"probability": 1.5}, "robust.disturbances.payload.probability: 1.5 is outside [0.0, 1.0]"),
     ],

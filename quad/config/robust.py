@@ -11,6 +11,7 @@ to refine) never reads this section.
 from __future__ import annotations
 
 import dataclasses
+from typing import Literal
 
 from quad.config.fields import param
 
@@ -56,10 +57,39 @@ class DisturbanceDistributionConfig:
 @dataclasses.dataclass(frozen=True)
 class RobustCollectConfig:
     """Stage `robust_collect`: the collection's sampling (section collect: Q and command ranges,
-    duration, shards, executor) with its own size and seed, every rollout under its own draw."""
+    shards, executor) with its own size, seed and duration, every rollout under its own draw."""
 
     rollouts: int = param("rollouts", 1, 10_000_000, "how many rollouts")
     seed: int = param("-", 0, 2**31 - 1, "rollout i draws its Q, command and disturbance from (seed, i)")
+    duration_s: float = param("s", 0.1, 120.0, "rollout length, rounded to whole gait cycles (time to fall or "
+                              "recover after a push)")
+
+
+@dataclasses.dataclass(frozen=True)
+class RobustTrainConfig:
+    """Stage `robust_train`: the robust surrogate (quad.surrogate.robust_model), with the network,
+    optimiser and early stopping of section train (one network, seed train.seed)."""
+
+    fall_weight: float = param("-", 0.0, 1e3, "weight of the fall head's cross-entropy beside the norms' MSE")
+
+
+@dataclasses.dataclass(frozen=True)
+class RobustTuneConfig:
+    """Stage `robust_tune`: Q per grid node through the robust surrogate, under the same disturbance
+    samples for every node and candidate (common random numbers); quad.study.robust_tune."""
+
+    objective: Literal["chance", "cvar"] = param("-", doc="chance: mean composite, P(fall) <= max_fall_probability; "
+                                                  "cvar: CVaR of the composite, a fall at fall_cost")
+    samples: int = param("draws", 1, 100_000, "disturbance draws from robust.disturbances per node")
+    seed: int = param("-", 0, 2**31 - 1, "seed of the draws")
+    max_fall_probability: float = param("-", 0.0, 1.0, "chance: the bound on the mean predicted P(fall)")
+    cvar_tail: float = param("-", 0.001, 1.0, "cvar: the worst share of the draws averaged")
+    fall_cost: float = param("x manual", 0.0, 1e3, "cvar: a fall's cost, in units of the manual Q's mean composite")
+    height_margin: float = param("-", 0.0, 10.0, "guard: mean predicted e_pz at most (1 + margin) x the manual Q's")
+    norm_margin: float = param("-", 0.0, 100.0, "guard: each mean predicted norm at most (1 + margin) x the manual's")
+    penalty_weight: float = param("-", 0.0, 1e9, "weight of the squared violation of the constraint and the guards")
+    iterations: int = param("steps", 1, 100_000, "Adam steps on log Q (q_range and smoothness: section optimise)")
+    learning_rate: float = param("-", 1e-6, 10.0)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -68,6 +98,8 @@ class RobustConfig:
 
     disturbances: DisturbanceDistributionConfig
     collect: RobustCollectConfig
+    train: RobustTrainConfig
+    tune: RobustTuneConfig
 
 
 KIND_RANGES = {"payload": ("mass_kg",), "friction": ("coefficient",), "push": ("impulse_Ns", "time_s")}

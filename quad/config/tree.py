@@ -67,10 +67,11 @@ class Params:
         return dataclasses.replace(self, control=dataclasses.replace(self.control, stance=kind))
 
     def robust_collection(self) -> Params:
-        """The same params with the robust collection's collect section: collect's ranges, duration,
-        shards and executor, with robust.collect's size and seed (stages robust_collect, robust_dataset)."""
+        """The same params with the robust collection's collect section: collect's ranges, shards and
+        executor, with robust.collect's size, seed and duration (stages robust_collect, robust_dataset)."""
         r = self.robust.collect
-        return dataclasses.replace(self, collect=dataclasses.replace(self.collect, rollouts=r.rollouts, seed=r.seed))
+        return dataclasses.replace(self, collect=dataclasses.replace(self.collect, rollouts=r.rollouts, seed=r.seed,
+                                                                     duration_s=r.duration_s))
 
 
 
@@ -294,9 +295,9 @@ def check_robust(p: Params) -> None:
         if lo > hi:
             raise ConfigError(f"robust.disturbances.payload.offset_lo_B_m: {lo!r} exceeds offset_hi_B_m = {hi!r} "
                               f"on the {axis} axis")
-    if d.push.probability > 0 and d.push.time_s[1] >= p.collect.duration_s:
+    if d.push.probability > 0 and d.push.time_s[1] >= p.robust.collect.duration_s:
         raise ConfigError(f"robust.disturbances.push.time_s: {d.push.time_s[1]!r} s is not within a collected rollout "
-                          f"(collect.duration_s = {p.collect.duration_s!r} s)")
+                          f"(robust.collect.duration_s = {p.robust.collect.duration_s!r} s)")
 
 
 def check_refine(p: Params) -> None:

@@ -103,7 +103,11 @@ class NormalisedModel:
 
 
 class Surrogate(NormalisedModel):
-    """The trained network with its normalisation; predicts norms in their units."""
+    """The trained network with its normalisation; predicts norms in their units. INPUTS, OUTPUTS: the
+    columns of its file's header (a subclass with other columns: quad.surrogate.robust_model)."""
+
+    INPUTS: tuple[str, ...] = INPUT_COLUMNS
+    OUTPUTS: tuple[str, ...] = NORM_COLUMNS
 
     def __init__(self, network: nn.Sequential, norm: Normalisation, *, hidden_layers: int, hidden_units: int):
         super().__init__(norm)
@@ -116,7 +120,7 @@ class Surrogate(NormalisedModel):
         return self.network(self.normalised(log_q, desired))
 
     def save(self, path: str | Path) -> None:
-        header = {"format": FORMAT, "inputs": list(INPUT_COLUMNS), "outputs": list(NORM_COLUMNS),
+        header = {"format": FORMAT, "inputs": list(self.INPUTS), "outputs": list(self.OUTPUTS),
                   "hidden_layers": self.hidden_layers, "hidden_units": self.hidden_units}
         arrays = {f"param/{name}": t.detach().numpy() for name, t in self.network.state_dict().items()}
         arrays.update({f"norm/{f.name}": getattr(self.norm, f.name) for f in dataclasses.fields(Normalisation)})
@@ -124,20 +128,19 @@ class Surrogate(NormalisedModel):
         with atomic_path(path) as tmp, open(tmp, "wb") as f:
             np.savez(f, **arrays)
 
-    @staticmethod
-    def load(path: str | Path) -> Surrogate:
+    @classmethod
+    def load(cls, path: str | Path) -> Surrogate:
         """Read and check a model file; ModelFileError (a ValueError) names the file and the problem."""
-        return Surrogate.from_arrays(read_arrays(path), str(path))
+        return cls.from_arrays(read_arrays(path), str(path))
 
-    @staticmethod
-    def from_arrays(arrays: dict[str, np.ndarray], where: str, *, prefix: str = "") -> Surrogate:
+    @classmethod
+    def from_arrays(cls, arrays: dict[str, np.ndarray], where: str, *, prefix: str = "") -> Surrogate:
         """One network from checked arrays (keys under ``prefix``, for files holding several)."""
-        header = check_member(arrays, where, inputs=list(INPUT_COLUMNS), outputs=list(NORM_COLUMNS), prefix=prefix)
-        network = build_network(len(INPUT_COLUMNS), len(NORM_COLUMNS), header["hidden_layers"],
-                                header["hidden_units"])
+        header = check_member(arrays, where, inputs=list(cls.INPUTS), outputs=list(cls.OUTPUTS), prefix=prefix)
+        network = build_network(len(cls.INPUTS), len(cls.OUTPUTS), header["hidden_layers"], header["hidden_units"])
         head = f"{prefix}param/"
         network.load_state_dict({k[len(head):]: torch.as_tensor(v, dtype=torch.float32)
                                  for k, v in arrays.items() if k.startswith(head)})
         norm = Normalisation(**{f.name: arrays[f"{prefix}norm/{f.name}"].astype(float)
                                 for f in dataclasses.fields(Normalisation)})
-        return Surrogate(network, norm, hidden_layers=header["hidden_layers"], hidden_units=header["hidden_units"])
+        return cls(network, norm, hidden_layers=header["hidden_layers"], hidden_units=header["hidden_units"])

@@ -1,0 +1,66 @@
+"""The robust study's surrogate: (Q, command, disturbance) -> 13 error norms and the probability of a fall.
+
+Inputs (22, :data:`ROBUST_INPUTS`): the 12 Q weights (fed as log Q, like the nominal network), the
+commanded ``d_vx``, ``d_vy`` (the only desired-state elements that vary) and the disturbance as 8
+features (:func:`disturbance_features`): the payload's mass and offset, the friction the feet really
+have (the MJCF's when the draw leaves it alone, so that "off" is not a jump to 0), the push as a
+world-frame impulse (x, y) and its start time.
+
+Outputs (14, :data:`ROBUST_OUTPUTS`): the 12 norms and the composite of a rollout that walked,
+scaled to [0, 1] by the training split's walked rollouts, and ``p_fall``: the last unit of the same
+final layer (one linear head on the shared hidden layers) through the same sigmoid, trained on the
+fall label with a cross-entropy loss (quad.study.robust_train). The norms of a fallen rollout never
+enter the norm loss, so the norm outputs are "the errors if it walks", and ``p_fall`` says how
+likely it is not to. The file is the nominal network's format (quad.surrogate.network) with these
+columns in its header.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import polars as pl
+
+from quad.columns import NORM_COLUMNS, Q_COLUMNS
+from quad.config import Params
+from quad.robot.mjcf import load_robot
+from quad.surrogate.network import Surrogate
+
+COMMAND_COLUMNS = ("d_vx", "d_vy")
+DISTURBANCE_FEATURES = ("payload_kg", "payload_x_B_m", "payload_y_B_m", "payload_z_B_m", "friction_feet",
+                        "push_x_Ns", "push_y_Ns", "push_time_s")
+ROBUST_INPUTS = (*Q_COLUMNS, *COMMAND_COLUMNS, *DISTURBANCE_FEATURES)
+FALL_COLUMN = "p_fall"
+ROBUST_OUTPUTS = (*NORM_COLUMNS, FALL_COLUMN)
+
+
+def nominal_foot_friction(params: Params) -> float:
+    """The sliding friction of the robot's feet in its MJCF (what a draw that leaves friction alone has)."""
+    robot = load_robot(params.robot.model, params.robot.names)
+    return float(robot.model.geom_friction[robot.layout.foot_geom[0], 0])
+
+
+def disturbance_features(draws: pl.DataFrame, nominal_friction: float) -> np.ndarray:
+    """(N, 8) features of DISTURBANCE_FEATURES from a frame with the draw columns
+    (quad.sim.disturbance_draw.DRAW_COLUMNS); nominal_friction: the feet's MJCF friction."""
+    mu = draws["friction_coefficient"].to_numpy()
+    angle = np.radians(draws["push_direction_deg"].to_numpy())
+    impulse = draws["push_impulse_Ns"].to_numpy()
+    return np.column_stack([
+        draws["payload_kg"].to_numpy(), draws["payload_x_B_m"].to_numpy(), draws["payload_y_B_m"].to_numpy(),
+        draws["payload_z_B_m"].to_numpy(), np.where(mu > 0, mu, nominal_friction),
+        impulse * np.cos(angle), impulse * np.sin(angle), np.where(impulse > 0, draws["push_time_s"].to_numpy(), 0.0),
+    ]).astype(float)
+
+
+def robust_inputs(frame: pl.DataFrame, nominal_friction: float) -> np.ndarray:
+    """(N, 22) network inputs of a robust dataset frame (Q, command, draw columns)."""
+    return np.column_stack([frame.select(*Q_COLUMNS, *COMMAND_COLUMNS).to_numpy().astype(float),
+                            disturbance_features(frame, nominal_friction)])
+
+
+class RobustSurrogate(Surrogate):
+    """The nominal Surrogate's network and file, with the robust columns: predict(inputs (N, 22)) ->
+    (N, 14) = 13 norms in their units and p_fall in [0, 1]."""
+
+    INPUTS = ROBUST_INPUTS
+    OUTPUTS = ROBUST_OUTPUTS
