@@ -837,3 +837,58 @@ stages:
     metrics:
       - reports/robust_tune.json:
           cache: false
+
+  robust_validate:
+    cmd: >-
+      python stages/robust_validate.py params.yaml data/robust_q.parquet data/optimised_q.parquet
+      data/refined_q.parquet data/baselines/tuned_q.parquet data/robust_validate reports/robust_validate.md
+      reports/robust_validate.json
+    deps:
+      - data/params_checked.txt
+      - stages/robust_validate.py
+      - quad/config
+      - quad/control
+      - quad/robot
+      - quad/sim
+      - quad/__init__.py
+      - quad/columns.py
+      - quad/compare/paired_runs.py
+      - quad/compare/stats.py
+      - quad/float_paths.py
+      - quad/methods/robust_validate.py
+      - quad/methods/robustness.py
+      - quad/methods/schedules.py
+      - quad/metrics.py
+      - quad/parallel.py
+      - quad/sampling.py
+      - quad/sources.py
+      - quad/stage.py
+      - quad/store/io.py
+      - quad/store/lock.py
+      - quad/store/q_table.py
+      - data/robust_q.parquet
+      - data/optimised_q.parquet
+      - data/refined_q.parquet
+      - data/baselines/tuned_q.parquet
+    params:
+      - robot
+      - sim
+      - control
+      - gait
+      - swing
+      - stance
+      - mpc
+      - baselines.tuners
+      - baselines.nodes_vx_mps
+      - baselines.nodes_vy_mps
+      - baselines.bo_nodes
+      - robust.disturbances.payload
+      - robust.disturbances.push.duration_s
+      - robust.validate
+    outs:
+      - data/robust_validate
+      - reports/robust_validate.md:
+          cache: false
+    metrics:
+      - reports/robust_validate.json:
+          cache: false

@@ -268,3 +268,20 @@ robust:                             # the robust study (docs/robust.md): rollout
     penalty_weight: 1000.0          # on the squared violations of the chance constraint and the guards
     iterations: 300
     learning_rate: 0.02
+  validate:                         # stage `robust_validate`: every method under fixed conditions, paired seeds
+    schedules: [refined, cmaes]     # nominal schedules beside robust and optimised (as robustness.schedules)
+    baselines: [manual, reference]
+    commands_vx_mps: [0.7, 0.0]     # the paper's two nodes
+    commands_vy_mps: [0.0, 0.2]
+    payload_kg: [2.5, 5.0, 7.5, 10.0]   # each alone, at an offset drawn per seed in the payload box
+    friction_coefficient: [0.3, 0.45]
+    push_impulse_Ns: [10.0, 20.0, 30.0]
+    combined_payload_kg: 7.5        # payload + friction 0.3, and payload + a 20 N s push
+    combined_friction_coefficient: 0.3
+    combined_push_impulse_Ns: 20.0
+    push_time_s: 1.0
+    duration_s: 3.0
+    seeds: 48                       # Wilson upper bound 7.4 % at no fall in 48
+    seed: 0
+    initial_joint_noise_rad: 0.02
+    workers: 0

@@ -30,29 +30,43 @@ from pathlib import Path
 import yaml
 
 REPO = Path(__file__).resolve().parents[1]
-# stage -> (params section, key) of the count its work is proportional to (None: fixed size).
+# stage -> the dotted params key of the count its work is proportional to (absent: fixed size).
 SCALED = {
-    "controller_report": ("controller_report", "duration_s"),
-    "collect": ("collect", "rollouts"),
-    "dataset": ("collect", "rollouts"),
-    "train": ("collect", "rollouts"),
-    "baselines": ("baselines", "budget"),
-    "refine": ("refine", "per_node"),
-    "validate": ("validate", "seeds"),
-    "profiles": ("profiles", "seeds"),
-    "robustness": ("robustness", "seeds"),
+    "controller_report": "controller_report.duration_s",
+    "collect": "collect.rollouts",
+    "dataset": "collect.rollouts",
+    "train": "collect.rollouts",
+    "baselines": "baselines.budget",
+    "refine": "refine.per_node",
+    "validate": "validate.seeds",
+    "profiles": "profiles.seeds",
+    "robustness": "robustness.seeds",
+    "robust_collect": "robust.collect.rollouts",
+    "robust_dataset": "robust.collect.rollouts",
+    "robust_train": "robust.collect.rollouts",
+    "robust_validate": "robust.validate.seeds",
 }
 # The least each count is scaled to (budget: above BO's 20 startup trials).
 MINIMUM = {"duration_s": 1.0, "rollouts": 500, "budget": 24, "per_node": 2, "seeds": 2}
+LATER = "robust_"
+"""Stages of the later issues (the robust study): counted apart from the nominal study's."""
+
+
+def _get(raw: dict, key: str):
+    for part in key.split("."):
+        raw = raw[part]
+    return raw
 
 
 def scaled_params(raw: dict, fraction: float) -> dict:
     """params.yaml's mapping with every count of SCALED times ``fraction`` (rounded, at least MINIMUM)."""
     out = json.loads(json.dumps(raw))
-    for section, key in set(SCALED.values()):
-        value = out[section][key] * fraction
-        value = max(MINIMUM[key], round(value, 1) if isinstance(out[section][key], float) else round(value))
-        out[section][key] = min(value, out[section][key])
+    for key in set(SCALED.values()):
+        *parents, leaf = key.split(".")
+        section = _get(out, ".".join(parents))
+        value = section[leaf] * fraction
+        value = max(MINIMUM[leaf], round(value, 1) if isinstance(section[leaf], float) else round(value))
+        section[leaf] = min(value, section[leaf])
     return out
 
 
@@ -67,25 +81,31 @@ def read_times(path: Path) -> dict[str, float]:
 
 
 def table(times: dict[str, float], full: dict | None = None, reduced: dict | None = None) -> str:
-    """Markdown: stage, wall time, and (with both params mappings) the scaled count and the projection."""
+    """Markdown: stage, wall time, and (with both params mappings) the scaled count and the projection;
+    totals for the nominal study, the later stages (robust_*) and all."""
     rows = ["| stage | wall time | scaled count | paper scale (projected) |", "|---|---:|---|---:|"]
-    total = projected = 0.0
+    total = {"nominal": 0.0, "later": 0.0}
+    projected = {"nominal": 0.0, "later": 0.0}
     for stage, wall in times.items():
-        total += wall
+        part = "later" if stage.startswith(LATER) else "nominal"
+        total[part] += wall
         count, proj = "", ""
         if full is not None and reduced is not None:
             if stage in SCALED:
-                section, key = SCALED[stage]
-                ratio = reduced[section][key] / full[section][key]
-                count = f"{section}.{key} {reduced[section][key]:g} of {full[section][key]:g}"
-                projected += wall / ratio
+                key = SCALED[stage]
+                ratio = _get(reduced, key) / _get(full, key)
+                count = f"{key} {_get(reduced, key):g} of {_get(full, key):g}"
+                projected[part] += wall / ratio
                 proj = f"{wall / ratio / 60:.1f} min"
             else:
                 count, proj = "fixed", f"{wall / 60:.1f} min"
-                projected += wall
+                projected[part] += wall
         rows.append(f"| {stage} | {wall:.1f} s | {count} | {proj} |")
-    rows.append(f"| all | {total / 60:.1f} min | | {projected / 60:.1f} min |" if full is not None
-                else f"| all | {total / 60:.1f} min | | |")
+    for name, parts in (("nominal study", ("nominal",)), ("robust study (robust_*)", ("later",)),
+                        ("all", ("nominal", "later"))):
+        wall = sum(total[p] for p in parts) / 60
+        proj = f"{sum(projected[p] for p in parts) / 60:.1f} min" if full is not None else ""
+        rows.append(f"| {name} | {wall:.1f} min | | {proj} |")
     return "\n".join(rows)
 
 

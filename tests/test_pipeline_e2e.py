@@ -16,12 +16,14 @@ from tiny_config import copy_tiny_repo, run_dvc
 
 from quad.columns import INPUT_COLUMNS, NORM_COLUMNS
 from quad.config.tree import TUNERS
+from quad.sim.disturbance_draw import DRAW_COLUMNS
 from quad.store.rollout_jobs import INDEX_SCHEMA
 from quad.surrogate.ensemble import Ensemble
 from quad.surrogate.network import Surrogate
+from quad.surrogate.robust_model import RobustSurrogate
 
 STAGES = ["check_params", "controller_report", "collect", "dataset", "train", "grid", "optimise", "baselines", "refine",
-          "validate"]
+          "validate", "robust_collect", "robust_dataset", "robust_train", "robust_tune", "robust_validate"]
 
 
 _dvc = run_dvc
@@ -89,6 +91,17 @@ def test_dvc_repro_end_to_end(repo: Path):
     assert len(list((repo / "reports/figures/validation").glob("*.png"))) == 2 * 4 + 2 + 1
     assert len(list((repo / "data/validation").glob("*.rrd"))) == 2 * 4          # manual, reference, optimised, refined
     assert (repo / "reports/figures/fig1_best_composite.png").stat().st_size > 0
+    robust_index = pl.read_parquet(repo / "data/robust_rollouts/index.parquet")
+    assert set(DRAW_COLUMNS) <= set(robust_index.columns) and robust_index.height == 8
+    robust_data = pl.read_parquet(repo / "data/robust_dataset.parquet")
+    assert set(DRAW_COLUMNS) | {"fell", "e_composite"} <= set(robust_data.columns)
+    assert RobustSurrogate.load(repo / "data/robust_model.npz").hidden_units == 16
+    robust_q = pl.read_parquet(repo / "data/robust_q.parquet")
+    assert robust_q.height == 9 and {"pred_p_fall", "constraint_ok", "guards_ok"} <= set(robust_q.columns)
+    robust_runs = pl.read_parquet(repo / "data/robust_validate/runs.parquet")
+    assert {"robust", "optimised", "refined", "cmaes", "manual", "reference"} == set(robust_runs["method"])
+    assert robust_runs.height == 6 * 6 * 2          # 6 conditions (tiny), 6 methods, 2 seeds, 1 command
+    assert "## Falls" in (repo / "reports/robust_validate.md").read_text()
 
     second = _dvc(repo, "repro")
     assert _ran(second.stdout) == [], second.stdout
@@ -97,7 +110,8 @@ def test_dvc_repro_end_to_end(repo: Path):
     raw["train"]["learning_rate"] = 2e-3
     (repo / "params.yaml").write_text(yaml.safe_dump(raw, sort_keys=False))
     third = _dvc(repo, "repro")
-    assert _ran(third.stdout) == ["check_params", "train", "optimise", "refine", "validate"], third.stdout
+    assert _ran(third.stdout) == ["check_params", "train", "optimise", "refine", "validate", "robust_train",
+                                  "robust_tune", "robust_validate"], third.stdout
 
 
 BENCHES = {

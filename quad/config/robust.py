@@ -93,6 +93,30 @@ class RobustTuneConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class RobustValidateConfig:
+    """Stage `robust_validate`: every Q method under fixed disturbance conditions, paired seeds
+    (quad.methods.robust_validate); fall rates with Wilson intervals."""
+
+    schedules: tuple[str, ...] = param("-", doc="nominal schedules beside the robust and optimised ones: refined or "
+                                       "a tuner of baselines.tuners")
+    baselines: tuple[str, ...] = param("-", doc="constant Q sets of mpc.q_sets")
+    commands_vx_mps: tuple[float, ...] = param("m/s", -2.0, 2.0, "commanded vx, one per command")
+    commands_vy_mps: tuple[float, ...] = param("m/s", -2.0, 2.0, "commanded vy, in the order of commands_vx_mps")
+    payload_kg: tuple[float, ...] = param("kg", 0.0, 50.0, "payload levels, each alone")
+    friction_coefficient: tuple[float, ...] = param("-", 0.01, 3.0, "friction levels, each alone")
+    push_impulse_Ns: tuple[float, ...] = param("N s", 0.0, 500.0, "push levels, each alone (direction drawn per seed)")
+    combined_payload_kg: float = param("kg", 0.0, 50.0, "the payload of the two combined conditions")
+    combined_friction_coefficient: float = param("-", 0.01, 3.0, "payload + low friction: the friction")
+    combined_push_impulse_Ns: float = param("N s", 0.0, 500.0, "payload + push: the impulse")
+    push_time_s: float = param("s", 0.0, 120.0, "push start (over robust.disturbances.push.duration_s)")
+    duration_s: float = param("s", 0.5, 120.0, "rollout length")
+    seeds: int = param("seeds", 1, 100_000, "paired seeds per condition, command and method")
+    seed: int = param("-", 0, 2**31 - 1, "seeds the initial joint noise, payload offset and push direction")
+    initial_joint_noise_rad: float = param("rad", 0.0, 0.2, "what makes the paired seeds differ")
+    workers: int = param("processes", 0, 4096, "0: one per core")
+
+
+@dataclasses.dataclass(frozen=True)
 class RobustConfig:
     """The robust study: Q tuned under a distribution of disturbances (docs/robust.md)."""
 
@@ -100,6 +124,7 @@ class RobustConfig:
     collect: RobustCollectConfig
     train: RobustTrainConfig
     tune: RobustTuneConfig
+    validate: RobustValidateConfig
 
 
 KIND_RANGES = {"payload": ("mass_kg",), "friction": ("coefficient",), "push": ("impulse_Ns", "time_s")}

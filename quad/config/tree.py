@@ -295,6 +295,14 @@ def check_robust(p: Params) -> None:
         if lo > hi:
             raise ConfigError(f"robust.disturbances.payload.offset_lo_B_m: {lo!r} exceeds offset_hi_B_m = {hi!r} "
                               f"on the {axis} axis")
+    v = p.robust.validate
+    check_schedules(p, "robust.validate.schedules", v.schedules)
+    for name in v.baselines:
+        if name not in p.mpc.q_sets:
+            raise ConfigError(f"robust.validate.baselines: {short(name)} is not in mpc.q_sets")
+    if len(v.commands_vx_mps) != len(v.commands_vy_mps):
+        raise ConfigError(f"robust.validate.commands_vy_mps: {len(v.commands_vy_mps)} values for "
+                          f"{len(v.commands_vx_mps)} in robust.validate.commands_vx_mps")
     if d.push.probability > 0 and d.push.time_s[1] >= p.robust.collect.duration_s:
         raise ConfigError(f"robust.disturbances.push.time_s: {d.push.time_s[1]!r} s is not within a collected rollout "
                           f"(robust.collect.duration_s = {p.robust.collect.duration_s!r} s)")

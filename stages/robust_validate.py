@@ -1,0 +1,43 @@
+"""DVC stage `robust_validate`: every Q method under fixed disturbance conditions, paired seeds.
+
+    python stages/robust_validate.py PARAMS ROBUST_Q_PARQUET OPTIMISED_Q_PARQUET REFINED_Q_PARQUET
+        TUNED_Q_PARQUET OUT_DIR REPORT_MD METRICS_JSON
+
+quad.methods.robust_validate: the robust schedule (method ``robust``), the nominal study's optimised
+schedule and those of robust.validate.schedules (REFINED_Q_PARQUET: refined; TUNED_Q_PARQUET: the
+baselines' tuners; ``-``: none), and the constant baselines, under each condition.
+"""
+
+import json
+import sys
+from pathlib import Path
+
+from quad.stage import run_stage
+
+
+def main(params_path: str, robust_q: str, optimised_q: str, refined_q: str, tuned_q: str, out_dir: str,
+         report_md: str, metrics_json: str) -> None:
+    from quad.config import load_params
+    from quad.methods.robust_validate import ROBUST, comparison, report, run_robust_validate, summary
+    from quad.methods.schedules import load_schedules
+    from quad.store.io import write_parquet_atomic, write_text_atomic
+    from quad.store.lock import DirectoryLock
+    from quad.store.q_table import QSchedule
+
+    with DirectoryLock(out_dir, stage="robust_validate"):
+        params = load_params(params_path)
+        v = params.robust.validate
+        schedules = {ROBUST: QSchedule.load(robust_q)}
+        schedules.update(load_schedules(params, "robust.validate.schedules", v.schedules, optimised_q, refined_q,
+                                        tuned_q))
+        runs = run_robust_validate(params, schedules, log=lambda line: print(line, file=sys.stderr, flush=True))
+        out = Path(out_dir)
+        write_parquet_atomic(runs, out / "runs.parquet")
+        write_parquet_atomic(comparison(runs, list(schedules), list(v.baselines)), out / "comparison.parquet")
+        m = summary(params, runs, list(schedules))
+        write_text_atomic(report_md, report(params, m, list(schedules)) + "\n")
+        write_text_atomic(metrics_json, json.dumps(m, indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    sys.exit(run_stage("robust_validate", main, __doc__))
