@@ -838,26 +838,25 @@ stages:
       - reports/robust_tune.json:
           cache: false
 
-  robust_validate:
-    cmd: >-
-      python stages/robust_validate.py params.yaml data/robust_q.parquet data/optimised_q.parquet
-      data/refined_q.parquet data/baselines/tuned_q.parquet data/robust_validate reports/robust_validate.md
-      reports/robust_validate.json
+  robust_baselines:
+    cmd: python stages/robust_baselines.py params.yaml data/robust_q.parquet data/robust_baselines
     deps:
       - data/params_checked.txt
-      - stages/robust_validate.py
+      - stages/robust_baselines.py
       - quad/config
       - quad/control
       - quad/robot
       - quad/sim
+      - quad/recording/mcap_log.py
+      - quad/recording/schema.py
       - quad/__init__.py
       - quad/columns.py
       - quad/compare/paired_runs.py
       - quad/compare/stats.py
       - quad/float_paths.py
-      - quad/methods/robust_validate.py
-      - quad/methods/robustness.py
-      - quad/methods/schedules.py
+      - quad/methods/baselines.py
+      - quad/methods/robust_baselines.py
+      - quad/methods/tuners.py
       - quad/metrics.py
       - quad/parallel.py
       - quad/sampling.py
@@ -866,10 +865,71 @@ stages:
       - quad/store/io.py
       - quad/store/lock.py
       - quad/store/q_table.py
+      - quad/store/rollout_jobs.py
+      - quad/store/shards.py
+      - quad/study/dataset.py
+      - quad/study/validate.py
+      - data/robust_q.parquet
+    params:
+      - robot
+      - sim
+      - control
+      - gait
+      - swing
+      - stance
+      - mpc
+      - recording.collection_every_ticks
+      - baselines
+      - robust.disturbances
+      - robust.collect.duration_s
+      - robust.tune.fall_cost
+      - robust.baselines
+      - robust.validate.initial_joint_noise_rad
+    outs:
+      - data/robust_baselines
+
+  robust_validate:
+    cmd: >-
+      python stages/robust_validate.py params.yaml data/robust_q.parquet data/optimised_q.parquet
+      data/refined_q.parquet data/baselines/tuned_q.parquet data/robust_baselines/tuned_q.parquet
+      data/robust_validate reports/robust_validate.md reports/robust_validate.json
+    deps:
+      - data/params_checked.txt
+      - stages/robust_validate.py
+      - quad/config
+      - quad/control
+      - quad/robot
+      - quad/sim
+      - quad/recording/mcap_log.py
+      - quad/recording/schema.py
+      - quad/__init__.py
+      - quad/columns.py
+      - quad/compare/paired_runs.py
+      - quad/compare/stats.py
+      - quad/float_paths.py
+      - quad/methods/baselines.py
+      - quad/methods/robust_baselines.py
+      - quad/methods/tuners.py
+      - quad/metrics.py
+      - quad/parallel.py
+      - quad/sampling.py
+      - quad/sources.py
+      - quad/stage.py
+      - quad/store/io.py
+      - quad/store/lock.py
+      - quad/store/q_table.py
+      - quad/store/rollout_jobs.py
+      - quad/store/shards.py
+      - quad/study/dataset.py
+      - quad/study/validate.py
+      - quad/methods/robust_validate.py
+      - quad/methods/robustness.py
+      - quad/methods/schedules.py
       - data/robust_q.parquet
       - data/optimised_q.parquet
       - data/refined_q.parquet
       - data/baselines/tuned_q.parquet
+      - data/robust_baselines/tuned_q.parquet
     params:
       - robot
       - sim
@@ -882,8 +942,10 @@ stages:
       - baselines.nodes_vx_mps
       - baselines.nodes_vy_mps
       - baselines.bo_nodes
-      - robust.disturbances.payload
-      - robust.disturbances.push.duration_s
+      - recording.collection_every_ticks
+      - robust.disturbances
+      - robust.collect.duration_s
+      - robust.tune.fall_cost
       - robust.validate
     outs:
       - data/robust_validate

@@ -268,6 +268,10 @@ robust:                             # the robust study (docs/robust.md): rollout
     penalty_weight: 1000.0          # on the squared violations of the chance constraint and the guards
     iterations: 300
     learning_rate: 0.02
+  baselines:                        # stage `robust_baselines`: baselines' tuners on the robust objective
+    budget: 51                      # rollouts per node and tuner: 10,000 robust rollouts / 195 grid nodes
+    seed: 0
+    workers: 0
   validate:                         # stage `robust_validate`: every method under fixed conditions, paired seeds
     schedules: [refined, cmaes]     # nominal schedules beside robust and optimised (as robustness.schedules)
     baselines: [manual, reference]
@@ -284,4 +288,5 @@ robust:                             # the robust study (docs/robust.md): rollout
     seeds: 48                       # Wilson upper bound 7.4 % at no fall in 48
     seed: 0
     initial_joint_noise_rad: 0.02
+    node_seeds: 16                  # and at each of the 25 tuned nodes: 16 paired draws from the distribution
     workers: 0

@@ -93,6 +93,16 @@ class RobustTuneConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class RobustBaselinesConfig:
+    """Stage `robust_baselines`: the tuners of baselines.tuners (their settings, nodes and search range)
+    on the robust objective, each rollout under its own draw (quad.methods.robust_baselines)."""
+
+    budget: int = param("rollouts", 1, 100_000, "rollouts per node and tuner: the robust collection's per grid node")
+    seed: int = param("-", 0, 2**31 - 1, "seeds the draws of the tuners' rollouts")
+    workers: int = param("processes", 0, 4096, "0: one per core")
+
+
+@dataclasses.dataclass(frozen=True)
 class RobustValidateConfig:
     """Stage `robust_validate`: every Q method under fixed disturbance conditions, paired seeds
     (quad.methods.robust_validate); fall rates with Wilson intervals."""
@@ -113,6 +123,7 @@ class RobustValidateConfig:
     seeds: int = param("seeds", 1, 100_000, "paired seeds per condition, command and method")
     seed: int = param("-", 0, 2**31 - 1, "seeds the initial joint noise, payload offset and push direction")
     initial_joint_noise_rad: float = param("rad", 0.0, 0.2, "what makes the paired seeds differ")
+    node_seeds: int = param("seeds", 1, 100_000, "at each tuned node: paired draws from robust.disturbances")
     workers: int = param("processes", 0, 4096, "0: one per core")
 
 
@@ -124,6 +135,7 @@ class RobustConfig:
     collect: RobustCollectConfig
     train: RobustTrainConfig
     tune: RobustTuneConfig
+    baselines: RobustBaselinesConfig
     validate: RobustValidateConfig
 
 

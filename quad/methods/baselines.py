@@ -28,6 +28,7 @@ import dataclasses
 import hashlib
 import math
 import shutil
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -38,6 +39,7 @@ from quad.config import Params
 from quad.methods.tuners import Tuner, make_tuner
 from quad.parallel import ExecutorSpec, executor_spec, ray_session
 from quad.sampling import derive_seed
+from quad.sim.disturbance_draw import DisturbanceDraw
 from quad.store.io import read_stamp, write_text_atomic
 from quad.store.rollout_jobs import RolloutJob, code_fingerprint, rollout_fingerprint
 from quad.store.shards import simulate_jobs
@@ -69,19 +71,37 @@ class Evaluation:
     q: tuple[float, ...]
 
 
-def evaluation_seed(params: Params, node: int, tuner: str, evaluation: int) -> int:
-    return derive_seed(params.baselines.seed, node, TUNER_INDEX[tuner], evaluation, 0xBA5E)
+NOMINAL_TAG = 0xBA5E
+"""The last key of a nominal tuner rollout's seed (the robust study's tuners use their own)."""
 
 
-def _tuners_for(params: Params, n_nodes: int) -> dict[tuple[int, str], Tuner]:
+@dataclasses.dataclass(frozen=True)
+class TunerRollouts:
+    """How a tuner's evaluation is simulated: the params it runs under, its duration, the tag of its
+    seeds and, for the robust study, draw(node, evaluation) -> its disturbance (None: nominal)."""
+
+    params: Params
+    duration_s: float
+    seed_tag: int = NOMINAL_TAG
+    draw: Callable[[int, int], DisturbanceDraw] | None = None
+    stage: str = "baselines"
+
+
+def evaluation_seed(params: Params, node: int, tuner: str, evaluation: int, tag: int = NOMINAL_TAG) -> int:
+    return derive_seed(params.baselines.seed, node, TUNER_INDEX[tuner], evaluation, tag)
+
+
+def tuners_for(params: Params, n_nodes: int, budget: int | None = None) -> dict[tuple[int, str], Tuner]:
+    """Every (node, tuner) of baselines.tuners but dataset_best, with baselines.budget (or ``budget``) each."""
     b = params.baselines
+    budget = b.budget if budget is None else budget
     out = {}
     for node in range(n_nodes):
         for name in b.tuners:
             if name == "dataset_best" or (name == "bo" and b.bo_nodes and node >= b.bo_nodes):
                 continue
             seed = derive_seed(b.seed, node, TUNER_INDEX[name])
-            out[(node, name)] = make_tuner(name, budget=b.budget, q_range=b.q_range, seed=seed, batch=b.batch,
+            out[(node, name)] = make_tuner(name, budget=budget, q_range=b.q_range, seed=seed, batch=b.batch,
                                            population=b.cmaes_population, sigma=b.cmaes_sigma,
                                            startup=b.bo_startup_trials)
     return out
@@ -94,7 +114,7 @@ def fingerprint(params: Params) -> str:
     return hashlib.sha256(f"{p!r}|{code_fingerprint()}".encode()).hexdigest()
 
 
-def _prepare(folder: Path, params: Params) -> None:
+def prepare_folder(folder: Path, params: Params) -> None:
     """Keep the evaluations of an earlier run of the same params and code; remove any other."""
     stamp = folder / "fingerprint.txt"
     mine = fingerprint(params)
@@ -105,16 +125,18 @@ def _prepare(folder: Path, params: Params) -> None:
         write_text_atomic(stamp, mine + "\n")
 
 
-def _simulate_round(params: Params, jobs: list[Evaluation], folder: Path, spec: ExecutorSpec
-                    ) -> list[tuple[float, bool]]:
+def _simulate_round(params: Params, jobs: list[Evaluation], folder: Path, spec: ExecutorSpec,
+                    rollouts: TunerRollouts) -> list[tuple[float, bool]]:
     """(composite, fell) of each job, simulated into ``folder`` (MCAP shards + index) or kept from it."""
-    vp = validation_params(params)
+    vp = rollouts.params
     rjobs = [RolloutJob(rollout_id=i, q=j.q, vx=j.command[0], vy=j.command[1],
-                        sim_seed=evaluation_seed(params, j.node, j.tuner, j.evaluation),
-                        duration_s=params.validate.duration_s) for i, j in enumerate(jobs)]
+                        sim_seed=evaluation_seed(params, j.node, j.tuner, j.evaluation, rollouts.seed_tag),
+                        duration_s=rollouts.duration_s,
+                        disturbance=None if rollouts.draw is None else rollouts.draw(j.node, j.evaluation))
+             for i, j in enumerate(jobs)]
     shard_size = max(1, math.ceil(len(rjobs) / SHARDS_PER_ROUND))
     index = simulate_jobs(vp, rjobs, folder, spec=spec, shard_size=shard_size, log=lambda line: None,
-                          stage="baselines").index
+                          stage=rollouts.stage).index
     fp = rollout_fingerprint(vp)
     out: dict[int, tuple[float, bool]] = {}
     stepped = index.filter(pl.col("status") != "error")
@@ -129,16 +151,22 @@ def run_baselines(params: Params, grid: pl.DataFrame, out_dir: str | Path, *, lo
     """Tune every (node, tuner); (table: node_vx, node_vy, tuner, q_* (12), best_composite_seen,
     rollouts_used; curves: node_vx, node_vy, tuner, rollouts, best_so_far)."""
     folder = Path(out_dir) / "evaluations"
-    _prepare(folder, params)
+    prepare_folder(folder, params)
     nodes = nodes_for(params)
-    tuners = _tuners_for(params, len(nodes))
+    tuners = tuners_for(params, len(nodes))
     spec = executor_spec(params.collect, params.baselines.workers)
+    rollouts = TunerRollouts(validation_params(params), params.validate.duration_s)
     with ray_session(spec):                        # one Ray session for all rounds
-        return _tune(params, grid, nodes, tuners, folder, spec, log)
+        return tune_nodes(params, grid, nodes, tuners, folder, spec, log, rollouts, lambda composite, fell, node:
+                          composite)
 
 
-def _tune(params: Params, grid: pl.DataFrame, nodes: list[tuple[float, float]], tuners: dict[tuple[int, str], Tuner],
-          folder: Path, spec: ExecutorSpec, log) -> tuple[pl.DataFrame, pl.DataFrame]:
+def tune_nodes(params: Params, grid: pl.DataFrame | None, nodes: list[tuple[float, float]],
+               tuners: dict[tuple[int, str], Tuner], folder: Path, spec: ExecutorSpec, log, rollouts: TunerRollouts,
+               score: Callable[[float, bool, int], float]) -> tuple[pl.DataFrame, pl.DataFrame]:
+    """Advance every (node, tuner) in rounds until each has used its budget; each evaluation simulated
+    as ``rollouts`` says and told score(composite, fell, node). grid: the dataset_best rows' source
+    (None: no dataset_best). Returns (tuned table, best-so-far curves) as run_baselines."""
     b = params.baselines
     told = {key: 0 for key in tuners}
     curves: dict[tuple[int, str], list[float]] = {key: [] for key in tuners}
@@ -150,11 +178,11 @@ def _tune(params: Params, grid: pl.DataFrame, nodes: list[tuple[float, float]], 
             for j, x in enumerate(log_q):
                 q = tuple(np.clip(np.exp(x), b.q_range[0], b.q_range[1]).tolist())
                 jobs.append(Evaluation(params, node, name, told[(node, name)] + j, nodes[node], q))
-        results = _simulate_round(params, jobs, folder / f"round-{round_index:05d}", spec)
+        results = _simulate_round(params, jobs, folder / f"round-{round_index:05d}", spec, rollouts)
         values = dict(enumerate(results))
         k = 0
         for key, log_q in asks.items():
-            y = np.array([values[k + j][0] for j in range(len(log_q))])
+            y = np.array([score(*values[k + j], key[0]) for j in range(len(log_q))])
             k += len(log_q)
             tuners[key].tell(log_q, y)
             told[key] += len(log_q)
@@ -162,10 +190,10 @@ def _tune(params: Params, grid: pl.DataFrame, nodes: list[tuple[float, float]], 
                 curves[key].append(min(float(v), curves[key][-1]) if curves[key] else float(v))
         round_index += 1
         if round_index % 10 == 0:
-            log(f"baselines: round {round_index}, {sum(told.values())} rollouts")
+            log(f"{rollouts.stage}: round {round_index}, {sum(told.values())} rollouts")
     rows, curve_rows = [], []
     for node, command in enumerate(nodes):
-        if "dataset_best" in params.baselines.tuners:
+        if grid is not None and "dataset_best" in params.baselines.tuners:
             best = _dataset_best(grid, command)
             if best is None:
                 log(f"baselines: dataset_best has no standing rollout at node {command} (no row)")

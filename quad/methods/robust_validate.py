@@ -9,7 +9,10 @@ same draw for every method (paired), so differences are taken per seed.
 
 Methods: ``robust`` (the robust_tune stage's schedule), ``optimised`` and robust.validate.schedules
 (the nominal study's: refined, a tuner's), and the constant baselines (manual, reference), each at
-each command of robust.validate.commands_*. Reported per condition (over commands and seeds): the
+each command of robust.validate.commands_*. Then, at each of the baselines' tuned nodes, the
+robust schedule against the robust tuners (stage robust_baselines) and the manual Q on
+robust.validate.node_seeds paired draws from the distribution itself, on the tuners' robust loss
+(:func:`node_summary`). Reported per condition (over commands and seeds): the
 fall rate with its Wilson 95 % interval, and the composite reduction against each baseline with
 its two-stage bootstrap CI (quad.compare.stats.grid_ci); a fall's composite is its held norms (as
 everywhere in the study: a fall is as bad as its frozen error).
@@ -20,18 +23,28 @@ from __future__ import annotations
 import numpy as np
 import polars as pl
 
+from quad.columns import Q_COLUMNS
 from quad.compare import stats
 from quad.compare.paired_runs import Run, compare_all, run_all, seed_of, table, with_noise
 from quad.config import Params, q_from_set
+from quad.methods.baselines import nodes_for
+from quad.methods.robust_baselines import robust_loss, yardstick
 from quad.methods.robustness import wilson
 from quad.parallel import executor_spec
+from quad.sampling import derive_seed
 from quad.sim.disturbance import with_disturbance
+from quad.sim.disturbance_draw import draw_disturbance
 from quad.store.q_table import QSchedule
 
 ROBUST = "robust"
+MANUAL = "manual"
+NODES = "tuned nodes"
+"""The condition label of the runs at the tuned nodes, each under its own draw from the distribution."""
 GROUPS = ["condition", "vx", "vy"]
 OFFSET_STREAM = 13
 """SeedSequence stream of a validation seed's payload offset."""
+NODE_STREAM = 17
+"""Key of the tuned nodes' draws, after robust.validate.seed."""
 
 
 def conditions(params: Params) -> list[tuple[str, dict]]:
@@ -81,10 +94,70 @@ def runs_for(params: Params, schedules: dict[str, QSchedule]) -> list[Run]:
     return runs
 
 
-def run_robust_validate(params: Params, schedules: dict[str, QSchedule], *, log=print) -> pl.DataFrame:
-    """One row per rollout (condition, vx, vy, method, seed_index, fell, norms, composite)."""
+def node_runs(params: Params, robust: QSchedule, tuned: pl.DataFrame | None) -> list[Run]:
+    """At each of the baselines' nodes: the robust schedule's Q, each robust tuner's Q there (its
+    method ``robust_<tuner>``) and the manual Q, on robust.validate.node_seeds paired draws from
+    robust.disturbances (seed j's draw: (derive_seed(robust.validate.seed, NODE_STREAM), node, j))."""
+    v = params.robust.validate
+    base = with_noise(params, v.initial_joint_noise_rad)
+    runs = []
+    for n, (vx, vy) in enumerate(nodes_for(params)):
+        methods = [(ROBUST, tuple(robust(np.array([vx, vy])).tolist())), (MANUAL, tuple(q_from_set(params, MANUAL)))]
+        if tuned is not None:
+            at = tuned.filter(((pl.col("node_vx") - vx).abs() < 1e-6) & ((pl.col("node_vy") - vy).abs() < 1e-6))
+            methods += [(f"robust_{row['tuner']}", tuple(row[c] for c in Q_COLUMNS))
+                        for row in at.iter_rows(named=True)]
+        labels = (("condition", NODES), ("vx", vx), ("vy", vy))
+        for j in range(v.node_seeds):
+            draw = draw_disturbance(params.robust.disturbances, seed=derive_seed(v.seed, NODE_STREAM, n), rollout_id=j)
+            disturbed = draw.applied(base)
+            for method, q in methods:
+                runs.append(Run(params=disturbed, method=method, seed_index=j, seed=seed_of(v.seed, j),
+                                duration_s=params.robust.collect.duration_s, labels=labels, command=(vx, vy), q=q))
+    return runs
+
+
+def run_robust_validate(params: Params, schedules: dict[str, QSchedule], tuned: pl.DataFrame | None = None, *,
+                        log=print) -> pl.DataFrame:
+    """One row per rollout (condition, vx, vy, method, seed_index, fell, norms, composite): the fixed
+    conditions, then the tuned nodes (condition NODES)."""
     spec = executor_spec(params.collect, params.robust.validate.workers)
-    return table(run_all(runs_for(params, schedules), spec, log=log, name="robust_validate"))
+    runs = runs_for(params, schedules) + node_runs(params, schedules[ROBUST], tuned)
+    return table(run_all(runs, spec, log=log, name="robust_validate"))
+
+
+def node_summary(params: Params, runs: pl.DataFrame, robust_q: pl.DataFrame) -> dict:
+    """At the tuned nodes, on the robust loss of robust_baselines (a fall: fall_cost; else composite /
+    ē_n): each method's mean loss and falls per node, and per robust tuner the paired difference
+    (tuner - robust) per node with its CI; ``not_worse``: nodes whose CI is not wholly below 0."""
+    at = runs.filter(pl.col("condition") == NODES)
+    nodes = nodes_for(params)
+    ref = yardstick(robust_q, nodes)
+    cost = params.robust.tune.fall_cost
+    loss: dict[str, dict[int, np.ndarray]] = {}
+    for n, (vx, vy) in enumerate(nodes):
+        here = at.filter(((pl.col("vx") - vx).abs() < 1e-6) & ((pl.col("vy") - vy).abs() < 1e-6))
+        for (method,), part in here.group_by(["method"], maintain_order=True):
+            part = part.sort("seed_index")
+            loss.setdefault(method, {})[n] = np.array([robust_loss(c, f, ref[n], cost) for c, f in
+                                                       zip(part["e_composite"], part["fell"], strict=True)])
+    out: dict = {"methods": {}, "vs_tuners": {}}
+    for method, per_node in loss.items():
+        every = np.concatenate(list(per_node.values()))
+        falls = int(at.filter(pl.col("method") == method)["fell"].sum())
+        out["methods"][method] = {"nodes": len(per_node), "mean_loss": float(every.mean()), "falls": falls,
+                                  "rollouts": int(every.size)}
+    for method, per_node in loss.items():
+        if not method.startswith("robust_"):
+            continue
+        mine = sorted(per_node)
+        diff = np.stack([per_node[n] - loss[ROBUST][n] for n in mine])
+        ci = stats.node_ci(diff)
+        grid = stats.grid_ci(diff)
+        out["vs_tuners"][method] = {"nodes": len(mine), "not_worse": int(np.sum(ci.hi >= 0)),
+                                    "better": int(np.sum(ci.lo > 0)), "worse": int(np.sum(ci.hi < 0)),
+                                    "mean_diff": grid.mean, "mean_diff_lo": grid.lo, "mean_diff_hi": grid.hi}
+    return out
 
 
 def summary(params: Params, runs: pl.DataFrame, methods: list[str]) -> dict:
@@ -94,6 +167,8 @@ def summary(params: Params, runs: pl.DataFrame, methods: list[str]) -> dict:
     out: dict = {}
     for name, _ in conditions(params):
         at = runs.filter(pl.col("condition") == name)
+        if at.height == 0:
+            continue
         entry: dict = {"fall_rate": {}, "fall_rate_ci": {}, "falls": {}, "runs": {}, "reduction_pct": {},
                        "e_pz": {}}
         for m in (*methods, *v.baselines):
@@ -122,7 +197,28 @@ def _reductions(at: pl.DataFrame, method: str, baseline: str) -> np.ndarray:
 
 
 def comparison(runs: pl.DataFrame, methods: list[str], baselines: list[str]) -> pl.DataFrame:
-    return compare_all(runs, GROUPS, methods, baselines)
+    """Per fixed condition and command: every method against every baseline (paired_runs.compare_all)."""
+    return compare_all(runs.filter(pl.col("condition") != NODES), GROUPS, methods, baselines)
+
+
+def node_report(params: Params, nodes: dict) -> str:
+    """The tuned nodes' section: mean robust loss per method, and the robust schedule against each tuner."""
+    v = params.robust.validate
+    lines = ["## Against the robust tuners at the tuned nodes", "",
+             f"At each of the {len(nodes_for(params))} tuned nodes, {v.node_seeds} paired draws from the distribution "
+             f"({params.robust.collect.duration_s:g} s rollouts). Loss: a fall costs {params.robust.tune.fall_cost:g}, "
+             "a walk its composite over the manual Q's predicted one (the tuners' objective). Difference: tuner - "
+             "robust per seed (positive: the robust schedule better), per node with its 95 % CI; not worse: nodes "
+             "whose CI is not wholly below 0.", "",
+             "| method | nodes | mean loss | falls / rollouts |", "|---|---|---|---|"]
+    for method, e in nodes["methods"].items():
+        lines.append(f"| {method} | {e['nodes']} | {e['mean_loss']:.3f} | {e['falls']}/{e['rollouts']} |")
+    lines += ["", "| robust against | nodes | not worse | better / worse (CI) | mean difference [CI] |",
+              "|---|---|---|---|---|"]
+    for method, e in nodes["vs_tuners"].items():
+        lines.append(f"| {method} | {e['nodes']} | {e['not_worse']} of {e['nodes']} | {e['better']} / {e['worse']} | "
+                     f"{e['mean_diff']:+.3f} [{e['mean_diff_lo']:+.3f}, {e['mean_diff_hi']:+.3f}] |")
+    return "\n".join(lines)
 
 
 def report(params: Params, m: dict, methods: list[str]) -> str:
