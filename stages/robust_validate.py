@@ -28,6 +28,8 @@ def main(params_path: str, robust_q: str, optimised_q: str, refined_q: str, tune
         report,
         run_robust_validate,
         summary,
+        verdict,
+        verdict_table,
     )
     from quad.methods.schedules import load_schedules, read_tuned
     from quad.store.io import TABLE_MAX_BYTES, read_parquet_input, write_parquet_atomic, write_text_atomic
@@ -48,8 +50,11 @@ def main(params_path: str, robust_q: str, optimised_q: str, refined_q: str, tune
         write_parquet_atomic(comparison(runs, list(schedules), list(v.baselines)), out / "comparison.parquet")
         m = summary(params, runs, list(schedules))
         nodes = node_summary(params, runs, robust_table)
-        write_text_atomic(report_md, report(params, m, list(schedules)) + "\n\n" + node_report(params, nodes) + "\n")
-        write_text_atomic(metrics_json, json.dumps({"conditions": m, "tuned_nodes": nodes}, indent=2) + "\n")
+        overall = verdict(params, runs, list(schedules))
+        text = "\n\n".join([report(params, m, list(schedules)), verdict_table(overall), node_report(params, nodes)])
+        write_text_atomic(report_md, text + "\n")
+        write_text_atomic(metrics_json, json.dumps({"verdict": overall, "conditions": m, "tuned_nodes": nodes},
+                                                   indent=2) + "\n")
 
 
 if __name__ == "__main__":

@@ -186,6 +186,56 @@ def summary(params: Params, runs: pl.DataFrame, methods: list[str]) -> dict:
     return out
 
 
+def verdict(params: Params, runs: pl.DataFrame, methods: list[str]) -> dict:
+    """Per method: falls at nominal and over every disturbed condition (with the Wilson interval of the
+    rate), the composite reduction against the first baseline at nominal and over every disturbed
+    condition (two-stage CI over condition-commands and seeds), the worst disturbed condition's
+    reduction and the mean height error at nominal."""
+    v = params.robust.validate
+    base = v.baselines[0]
+    disturbed = [name for name, _ in conditions(params) if name != "nominal"]
+    fixed = runs.filter(pl.col("condition") != NODES)
+    out: dict = {"baseline": base, "methods": {}}
+    for m in (*methods, *v.baselines):
+        mine = fixed.filter(pl.col("method") == m)
+        entry: dict = {}
+        for key, names in (("nominal", ["nominal"]), ("disturbed", disturbed)):
+            fell = mine.filter(pl.col("condition").is_in(names))["fell"].to_numpy()
+            entry[f"falls_{key}"] = [int(fell.sum()), int(fell.size)]
+            entry[f"fall_rate_ci_{key}"] = list(wilson(int(fell.sum()), fell.size))
+            if m != base:
+                rows = np.concatenate([_reductions(fixed.filter(pl.col("condition") == c), m, base) for c in names])
+                ci = stats.grid_ci(rows)
+                entry[f"reduction_{key}"] = [float(ci.mean), float(ci.lo), float(ci.hi)]
+        if m != base:
+            worst = min(disturbed, key=lambda c: float(_reductions(fixed.filter(pl.col("condition") == c), m,
+                                                                    base).mean()))
+            entry["worst"] = [worst, float(_reductions(fixed.filter(pl.col("condition") == worst), m, base).mean())]
+        entry["e_pz_nominal"] = float(mine.filter(pl.col("condition") == "nominal")["e_pz"].mean())
+        out["methods"][m] = entry
+    return out
+
+
+def verdict_table(out: dict) -> str:
+    """The verdict as Markdown (heading ``## Verdict``: the README's table)."""
+    base = out["baseline"]
+    lines = ["## Verdict", "",
+             f"| method | falls nominal | falls disturbed [95 % CI of the rate] | vs {base} nominal % [CI] | "
+             f"vs {base} disturbed % [CI] | worst disturbed condition vs {base} % | height error e_pz nominal |",
+             "|---|---|---|---|---|---|---|"]
+    for m, e in out["methods"].items():
+        cells = [f"`{m}`", f"{e['falls_nominal'][0]}/{e['falls_nominal'][1]}",
+                 f"{e['falls_disturbed'][0]}/{e['falls_disturbed'][1]} [{100 * e['fall_rate_ci_disturbed'][0]:.1f}, "
+                 f"{100 * e['fall_rate_ci_disturbed'][1]:.1f}] %"]
+        for key in ("nominal", "disturbed"):
+            r = e.get(f"reduction_{key}")
+            cells.append("-" if r is None else f"{r[0]:+.1f} [{r[1]:+.1f}, {r[2]:+.1f}]")
+        cells.append("-" if "worst" not in e else f"{e['worst'][1]:+.1f} ({e['worst'][0]})")
+        cells.append(f"{e['e_pz_nominal']:.3f}")
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def _reductions(at: pl.DataFrame, method: str, baseline: str) -> np.ndarray:
     """Per-seed reductions (n_commands, n_seeds) of method against baseline."""
     rows = []
