@@ -838,6 +838,69 @@ stages:
       - reports/robust_tune.json:
           cache: false
 
+  robust_refine:
+    cmd: >-
+      python stages/robust_refine.py params.yaml data/robust_dataset.parquet data/robust_model.npz
+      data/robust_q.parquet data/robust_refined data/robust_refined_q.parquet data/robust_refined_model.npz
+      reports/robust_refine.json
+    deps:
+      - data/params_checked.txt
+      - stages/robust_refine.py
+      - quad/config
+      - quad/control
+      - quad/robot
+      - quad/sim
+      - quad/recording/mcap_log.py
+      - quad/recording/schema.py
+      - quad/__init__.py
+      - quad/columns.py
+      - quad/float_paths.py
+      - quad/methods/robust_refine.py
+      - quad/metrics.py
+      - quad/parallel.py
+      - quad/sampling.py
+      - quad/sources.py
+      - quad/stage.py
+      - quad/store/io.py
+      - quad/store/lock.py
+      - quad/store/rollout_jobs.py
+      - quad/store/shards.py
+      - quad/study/dataset.py
+      - quad/study/grid.py
+      - quad/study/optimise.py
+      - quad/study/robust_train.py
+      - quad/study/robust_tune.py
+      - quad/study/train.py
+      - quad/surrogate/ensemble.py
+      - quad/surrogate/model_file.py
+      - quad/surrogate/network.py
+      - quad/surrogate/robust_model.py
+      - data/robust_dataset.parquet
+      - data/robust_model.npz
+      - data/robust_q.parquet
+    params:
+      - robot
+      - sim
+      - control
+      - gait
+      - swing
+      - stance
+      - mpc
+      - recording.collection_every_ticks
+      - collect
+      - train
+      - grid
+      - optimise.q_range
+      - optimise.smoothness_weight
+      - robust
+    outs:
+      - data/robust_refined
+      - data/robust_refined_q.parquet
+      - data/robust_refined_model.npz
+    metrics:
+      - reports/robust_refine.json:
+          cache: false
+
   robust_baselines:
     cmd: python stages/robust_baselines.py params.yaml data/robust_q.parquet data/robust_baselines
     deps:
@@ -890,7 +953,8 @@ stages:
 
   robust_validate:
     cmd: >-
-      python stages/robust_validate.py params.yaml data/robust_q.parquet data/optimised_q.parquet
+      python stages/robust_validate.py params.yaml data/robust_q.parquet data/robust_refined_q.parquet
+      data/optimised_q.parquet
       data/refined_q.parquet data/baselines/tuned_q.parquet data/robust_baselines/tuned_q.parquet
       data/robust_validate reports/robust_validate.md reports/robust_validate.json
     deps:
@@ -926,6 +990,7 @@ stages:
       - quad/methods/robustness.py
       - quad/methods/schedules.py
       - data/robust_q.parquet
+      - data/robust_refined_q.parquet
       - data/optimised_q.parquet
       - data/refined_q.parquet
       - data/baselines/tuned_q.parquet

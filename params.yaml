@@ -268,8 +268,15 @@ robust:                             # the robust study (docs/robust.md): rollout
     penalty_weight: 1000.0          # on the squared violations of the chance constraint and the guards
     iterations: 300
     learning_rate: 0.02
+  refine:                           # stage `robust_refine`: simulate around the tuned Q, warm-start, re-tune
+    rounds: 2
+    per_node: 4                     # 195 nodes x 4 x 2 rounds = 1,560 rollouts, each under its own draw
+    spread: 0.3                     # ln Q std of the 3 proposals around the tuned Q
+    epochs: 10
+    seed: 0
+    workers: 0
   baselines:                        # stage `robust_baselines`: baselines' tuners on the robust objective
-    budget: 51                      # rollouts per node and tuner: 10,000 robust rollouts / 195 grid nodes
+    budget: 59                      # rollouts per node and tuner: (10,000 collected + 1,560 refined) / 195 nodes
     seed: 0
     workers: 0
   validate:                         # stage `robust_validate`: every method under fixed conditions, paired seeds

@@ -23,8 +23,8 @@ from quad.surrogate.network import Surrogate
 from quad.surrogate.robust_model import RobustSurrogate
 
 STAGES = ["check_params", "controller_report", "collect", "dataset", "train", "grid", "optimise", "baselines", "refine",
-          "validate", "robust_collect", "robust_dataset", "robust_train", "robust_tune", "robust_baselines",
-          "robust_validate"]
+          "validate", "robust_collect", "robust_dataset", "robust_train", "robust_tune", "robust_refine",
+          "robust_baselines", "robust_validate"]
 
 
 _dvc = run_dvc
@@ -103,10 +103,13 @@ def test_dvc_repro_end_to_end(repo: Path):
     robust_tuned = pl.read_parquet(repo / "data/robust_baselines/tuned_q.parquet")
     assert set(robust_tuned["tuner"]) == {"random", "cmaes", "bo"} and (robust_tuned["rollouts_used"] == 4).all()
     fixed = robust_runs.filter(pl.col("condition") != "tuned nodes")
-    assert {"robust", "optimised", "refined", "cmaes", "manual", "reference"} == set(fixed["method"])
-    assert fixed.height == 6 * 6 * 2                 # 6 conditions (tiny), 6 methods, 2 seeds, 1 command
+    assert {"robust", "robust_refined", "optimised", "refined", "cmaes", "manual", "reference"} == set(fixed["method"])
+    assert fixed.height == 6 * 7 * 2                 # 6 conditions (tiny), 7 methods, 2 seeds, 1 command
     at_nodes = robust_runs.filter(pl.col("condition") == "tuned nodes")
-    assert at_nodes.height == (2 * 2 + robust_tuned.height) * 2     # robust, manual + each tuner's Q; 2 seeds
+    assert at_nodes.height == (3 * 2 + robust_tuned.height) * 2     # robust, robust_refined, manual, tuners; 2 seeds
+    refined_robust = json.loads((repo / "reports/robust_refine.json").read_text())
+    assert refined_robust["rollouts_refinement"] == 9 * 2 and pl.read_parquet(repo / "data/robust_refined_q.parquet")\
+        .height == 9
     assert "## Falls" in (repo / "reports/robust_validate.md").read_text()
     assert "## Against the robust tuners" in (repo / "reports/robust_validate.md").read_text()
 
@@ -118,7 +121,7 @@ def test_dvc_repro_end_to_end(repo: Path):
     (repo / "params.yaml").write_text(yaml.safe_dump(raw, sort_keys=False))
     third = _dvc(repo, "repro")
     assert _ran(third.stdout) == ["check_params", "train", "optimise", "refine", "validate", "robust_train",
-                                  "robust_tune", "robust_baselines", "robust_validate"], third.stdout
+                                  "robust_tune", "robust_refine", "robust_baselines", "robust_validate"], third.stdout
 
 
 BENCHES = {

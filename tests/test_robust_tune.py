@@ -171,3 +171,30 @@ def test_auc_and_grid_nodes():
     assert auc(np.array([0.5]), np.array([True])) is None
     assert grid_nodes(_params()).height == 9
     assert build_network(22, 14, 1, 4)[-1].__class__.__name__ == "Sigmoid"
+
+
+def test_robust_refine_simulates_around_the_tuned_q_under_draws_and_a_rerun_keeps_its_rounds(tmp_path):
+    from quad.methods.robust_refine import proposals, round_jobs, run_robust_refine
+    from quad.recording.mcap_log import list_rollouts
+    from quad.store.rollout_jobs import RolloutMeta
+
+    params = params_from_dict(tiny_raw())
+    frame = _synthetic_frame(200)
+    model, _, _ = train_robust(frame, dataclasses.replace(_tiny_train(params), max_epochs=2), fall_weight=1.0,
+                               nominal_friction=MU, log=lambda line: None)
+    table, _ = robust_tune(params, model, MU, log=lambda line: None)
+    q = proposals(params, table.sort("ix", "iy"), 0)
+    assert q.shape == (9, 2, 12)
+    np.testing.assert_allclose(q[:, 0], table.sort("ix", "iy").select(Q_COLUMNS).to_numpy(), rtol=1e-12)
+    assert not np.allclose(q[:, 1], q[:, 0])
+    jobs = round_jobs(params, q, table.select("node_vx", "node_vy").to_numpy(), 0)
+    assert len({j.disturbance for j in jobs}) > len(jobs) // 2 and all(j.duration_s == 0.3 for j in jobs)
+    refined, _, metrics = run_robust_refine(params, frame, model, table, tmp_path, nominal_friction=MU,
+                                            fingerprint_of="a", log=lambda line: None)
+    assert metrics["rollouts_refinement"] == 18 and refined.height == 9
+    recorded = {RolloutMeta.from_record(m).disturbance for shard in (tmp_path / "round-000").glob("shard-*.mcap")
+                for m in list_rollouts(shard).values()}
+    assert recorded == {j.disturbance for j in jobs}
+    again, _, _ = run_robust_refine(params, frame, model, table, tmp_path, nominal_friction=MU, fingerprint_of="a",
+                                    log=lambda line: None)
+    assert again.equals(refined)

@@ -35,6 +35,7 @@ def tiny_raw(**collect) -> dict:
     raw["robust"]["collect"].update(rollouts=8, duration_s=0.3)
     raw["robust"]["disturbances"]["push"].update(time_s=[0.05, 0.2])        # within the 0.3 s rollouts
     raw["robust"]["tune"].update(samples=4, iterations=5)
+    raw["robust"]["refine"].update(rounds=1, per_node=2, epochs=1, workers=1)
     raw["robust"]["baselines"].update(budget=4, workers=1)
     raw["robust"]["validate"].update(commands_vx_mps=[0.6], commands_vy_mps=[0.0], payload_kg=[5.0],
                                      friction_coefficient=[0.45], push_impulse_Ns=[10.0], duration_s=1.2, seeds=2,

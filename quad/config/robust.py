@@ -93,11 +93,24 @@ class RobustTuneConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class RobustRefineConfig:
+    """Stage `robust_refine`: the robust surrogate as a model-based optimiser (quad.methods.robust_refine)."""
+
+    rounds: int = param("rounds", 0, 100, "simulate, warm-start the surrogate, re-tune (0: the tuned Q as is)")
+    per_node: int = param("rollouts", 1, 1000, "per grid node and round: the tuned Q and per_node - 1 around it")
+    spread: float = param("ln Q", 0.0, 5.0, "std of the proposals around the tuned Q, per element of ln Q")
+    epochs: int = param("epochs", 1, 10_000, "warm-start epochs per round (section train's batch and rate)")
+    seed: int = param("-", 0, 2**31 - 1, "seeds the proposals, their draws and their simulator seeds")
+    workers: int = param("processes", 0, 4096, "0: one per core")
+
+
+@dataclasses.dataclass(frozen=True)
 class RobustBaselinesConfig:
     """Stage `robust_baselines`: the tuners of baselines.tuners (their settings, nodes and search range)
     on the robust objective, each rollout under its own draw (quad.methods.robust_baselines)."""
 
-    budget: int = param("rollouts", 1, 100_000, "rollouts per node and tuner: the robust collection's per grid node")
+    budget: int = param("rollouts", 1, 100_000, "rollouts per node and tuner: the robust surrogate's per grid node "
+                        "(its collection and refinement)")
     seed: int = param("-", 0, 2**31 - 1, "seeds the draws of the tuners' rollouts")
     workers: int = param("processes", 0, 4096, "0: one per core")
 
@@ -135,6 +148,7 @@ class RobustConfig:
     collect: RobustCollectConfig
     train: RobustTrainConfig
     tune: RobustTuneConfig
+    refine: RobustRefineConfig
     baselines: RobustBaselinesConfig
     validate: RobustValidateConfig
 

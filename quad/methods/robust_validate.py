@@ -7,10 +7,11 @@ drawn per seed, uniformly in robust.disturbances.payload's box; a push starts at
 robust.disturbances.push.duration_s, its direction drawn per seed (U[0, 360) deg). Seed j is the
 same draw for every method (paired), so differences are taken per seed.
 
-Methods: ``robust`` (the robust_tune stage's schedule), ``optimised`` and robust.validate.schedules
+Methods: ``robust`` (the robust_tune stage's schedule), ``robust_refined`` (robust_refine's),
+``optimised`` and robust.validate.schedules
 (the nominal study's: refined, a tuner's), and the constant baselines (manual, reference), each at
 each command of robust.validate.commands_*. Then, at each of the baselines' tuned nodes, the
-robust schedule against the robust tuners (stage robust_baselines) and the manual Q on
+robust schedules against the robust tuners (stage robust_baselines) and the manual Q on
 robust.validate.node_seeds paired draws from the distribution itself, on the tuners' robust loss
 (:func:`node_summary`). Reported per condition (over commands and seeds): the
 fall rate with its Wilson 95 % interval, and the composite reduction against each baseline with
@@ -37,6 +38,9 @@ from quad.sim.disturbance_draw import draw_disturbance
 from quad.store.q_table import QSchedule
 
 ROBUST = "robust"
+ROBUST_REFINED = "robust_refined"
+ROBUST_SCHEDULES = (ROBUST, ROBUST_REFINED)
+"""The robust study's own schedules (robust_tune's, robust_refine's), compared with the robust tuners."""
 MANUAL = "manual"
 NODES = "tuned nodes"
 """The condition label of the runs at the tuned nodes, each under its own draw from the distribution."""
@@ -94,15 +98,17 @@ def runs_for(params: Params, schedules: dict[str, QSchedule]) -> list[Run]:
     return runs
 
 
-def node_runs(params: Params, robust: QSchedule, tuned: pl.DataFrame | None) -> list[Run]:
-    """At each of the baselines' nodes: the robust schedule's Q, each robust tuner's Q there (its
-    method ``robust_<tuner>``) and the manual Q, on robust.validate.node_seeds paired draws from
-    robust.disturbances (seed j's draw: (derive_seed(robust.validate.seed, NODE_STREAM), node, j))."""
+def node_runs(params: Params, robust: dict[str, QSchedule], tuned: pl.DataFrame | None) -> list[Run]:
+    """At each of the baselines' nodes: the Q of each robust schedule ({method: schedule}: robust,
+    robust_refined), each robust tuner's Q there (its method ``robust_<tuner>``) and the manual Q, on
+    robust.validate.node_seeds paired draws from robust.disturbances (seed j's draw:
+    (derive_seed(robust.validate.seed, NODE_STREAM, node), j))."""
     v = params.robust.validate
     base = with_noise(params, v.initial_joint_noise_rad)
     runs = []
     for n, (vx, vy) in enumerate(nodes_for(params)):
-        methods = [(ROBUST, tuple(robust(np.array([vx, vy])).tolist())), (MANUAL, tuple(q_from_set(params, MANUAL)))]
+        methods = [(m, tuple(s(np.array([vx, vy])).tolist())) for m, s in robust.items()]
+        methods.append((MANUAL, tuple(q_from_set(params, MANUAL))))
         if tuned is not None:
             at = tuned.filter(((pl.col("node_vx") - vx).abs() < 1e-6) & ((pl.col("node_vy") - vy).abs() < 1e-6))
             methods += [(f"robust_{row['tuner']}", tuple(row[c] for c in Q_COLUMNS))
@@ -122,7 +128,8 @@ def run_robust_validate(params: Params, schedules: dict[str, QSchedule], tuned: 
     """One row per rollout (condition, vx, vy, method, seed_index, fell, norms, composite): the fixed
     conditions, then the tuned nodes (condition NODES)."""
     spec = executor_spec(params.collect, params.robust.validate.workers)
-    runs = runs_for(params, schedules) + node_runs(params, schedules[ROBUST], tuned)
+    robust = {m: s for m, s in schedules.items() if m in ROBUST_SCHEDULES}
+    runs = runs_for(params, schedules) + node_runs(params, robust, tuned)
     return table(run_all(runs, spec, log=log, name="robust_validate"))
 
 
@@ -147,16 +154,18 @@ def node_summary(params: Params, runs: pl.DataFrame, robust_q: pl.DataFrame) -> 
         falls = int(at.filter(pl.col("method") == method)["fell"].sum())
         out["methods"][method] = {"nodes": len(per_node), "mean_loss": float(every.mean()), "falls": falls,
                                   "rollouts": int(every.size)}
-    for method, per_node in loss.items():
-        if not method.startswith("robust_"):
-            continue
-        mine = sorted(per_node)
-        diff = np.stack([per_node[n] - loss[ROBUST][n] for n in mine])
-        ci = stats.node_ci(diff)
-        grid = stats.grid_ci(diff)
-        out["vs_tuners"][method] = {"nodes": len(mine), "not_worse": int(np.sum(ci.hi >= 0)),
-                                    "better": int(np.sum(ci.lo > 0)), "worse": int(np.sum(ci.hi < 0)),
-                                    "mean_diff": grid.mean, "mean_diff_lo": grid.lo, "mean_diff_hi": grid.hi}
+    for mine_name in (m for m in ROBUST_SCHEDULES if m in loss):
+        for method, per_node in loss.items():
+            if method in ROBUST_SCHEDULES or not method.startswith("robust_"):
+                continue
+            mine = sorted(per_node)
+            diff = np.stack([per_node[n] - loss[mine_name][n] for n in mine])
+            ci = stats.node_ci(diff)
+            grid = stats.grid_ci(diff)
+            out["vs_tuners"].setdefault(mine_name, {})[method] = {
+                "nodes": len(mine), "not_worse": int(np.sum(ci.hi >= 0)), "better": int(np.sum(ci.lo > 0)),
+                "worse": int(np.sum(ci.hi < 0)), "mean_diff": grid.mean, "mean_diff_lo": grid.lo,
+                "mean_diff_hi": grid.hi}
     return out
 
 
@@ -263,11 +272,12 @@ def node_report(params: Params, nodes: dict) -> str:
              "| method | nodes | mean loss | falls / rollouts |", "|---|---|---|---|"]
     for method, e in nodes["methods"].items():
         lines.append(f"| {method} | {e['nodes']} | {e['mean_loss']:.3f} | {e['falls']}/{e['rollouts']} |")
-    lines += ["", "| robust against | nodes | not worse | better / worse (CI) | mean difference [CI] |",
-              "|---|---|---|---|---|"]
-    for method, e in nodes["vs_tuners"].items():
-        lines.append(f"| {method} | {e['nodes']} | {e['not_worse']} of {e['nodes']} | {e['better']} / {e['worse']} | "
-                     f"{e['mean_diff']:+.3f} [{e['mean_diff_lo']:+.3f}, {e['mean_diff_hi']:+.3f}] |")
+    lines += ["", "| schedule | against | nodes | not worse | better / worse (CI) | mean difference [CI] |",
+              "|---|---|---|---|---|---|"]
+    for mine, against in nodes["vs_tuners"].items():
+        for method, e in against.items():
+            lines.append(f"| {mine} | {method} | {e['nodes']} | {e['not_worse']} of {e['nodes']} | {e['better']} / "
+                         f"{e['worse']} | {e['mean_diff']:+.3f} [{e['mean_diff_lo']:+.3f}, {e['mean_diff_hi']:+.3f}] |")
     return "\n".join(lines)
 
 

@@ -61,8 +61,11 @@ def auc(score: np.ndarray, label: np.ndarray) -> float | None:
 
 
 def train_robust(frame: pl.DataFrame, cfg: TrainConfig, *, fall_weight: float, nominal_friction: float,
-                 log: Callable[[str], None] = print) -> tuple[RobustSurrogate, list[dict], dict]:
-    """Returns (model, history rows {epoch, train_loss, val_loss}, metrics); cfg: section train."""
+                 init: RobustSurrogate | None = None, log: Callable[[str], None] = print
+                 ) -> tuple[RobustSurrogate, list[dict], dict]:
+    """Returns (model, history rows {epoch, train_loss, val_loss}, metrics); cfg: section train. With
+    ``init``, training starts from a copy of its weights and keeps its normalisation (a warm start:
+    quad.methods.robust_refine), for cfg.max_epochs epochs."""
     x_train, y_train, f_train = split_arrays(frame, "train", nominal_friction)
     x_val, y_val, f_val = split_arrays(frame, "val", nominal_friction)
     x_test, y_test, f_test = split_arrays(frame, "test", nominal_friction)
@@ -72,9 +75,15 @@ def train_robust(frame: pl.DataFrame, cfg: TrainConfig, *, fall_weight: float, n
     torch.manual_seed(cfg.seed)
     torch.set_num_threads(cfg.threads)
     torch.use_deterministic_algorithms(True)
-    norm = fit_normalisation(x_train, y_train, f_train)
-    network = build_network(len(ROBUST_INPUTS), len(ROBUST_OUTPUTS), cfg.hidden_layers, cfg.hidden_units)
-    model = RobustSurrogate(network, norm, hidden_layers=cfg.hidden_layers, hidden_units=cfg.hidden_units)
+    if init is None:
+        norm = fit_normalisation(x_train, y_train, f_train)
+        network = build_network(len(ROBUST_INPUTS), len(ROBUST_OUTPUTS), cfg.hidden_layers, cfg.hidden_units)
+        model = RobustSurrogate(network, norm, hidden_layers=cfg.hidden_layers, hidden_units=cfg.hidden_units)
+    else:
+        norm, network = init.norm, copy.deepcopy(init.network)
+        model = RobustSurrogate(network, norm, hidden_layers=init.hidden_layers, hidden_units=init.hidden_units)
+        for p in network.parameters():
+            p.requires_grad_(True)
     mean, std = (torch.as_tensor(a, dtype=torch.float32) for a in (norm.input_mean, norm.input_std))
 
     def tensors(x, y, fell):
