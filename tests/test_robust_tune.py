@@ -198,3 +198,9 @@ def test_robust_refine_simulates_around_the_tuned_q_under_draws_and_a_rerun_keep
     again, _, _ = run_robust_refine(params, frame, model, table, tmp_path, nominal_friction=MU, fingerprint_of="a",
                                     log=lambda line: None)
     assert again.equals(refined)
+
+
+def test_a_nominal_dataset_is_refused_in_one_line():
+    with pytest.raises(ValueError, match=r"no column 'payload_kg' \(a nominal dataset"):
+        train_robust(_synthetic_frame(50).drop(*DRAW_COLUMNS), _tiny_train(_params()), fall_weight=1.0,
+                     nominal_friction=MU)

@@ -24,6 +24,7 @@ import torch
 
 from quad.columns import NORM_COLUMNS
 from quad.config import TrainConfig
+from quad.sim.disturbance_draw import DRAW_COLUMNS
 from quad.study.train import r2_scores
 from quad.surrogate.network import Normalisation, build_network, transform_inputs
 from quad.surrogate.robust_model import ROBUST_INPUTS, ROBUST_OUTPUTS, RobustSurrogate, robust_inputs
@@ -66,6 +67,10 @@ def train_robust(frame: pl.DataFrame, cfg: TrainConfig, *, fall_weight: float, n
     """Returns (model, history rows {epoch, train_loss, val_loss}, metrics); cfg: section train. With
     ``init``, training starts from a copy of its weights and keeps its normalisation (a warm start:
     quad.methods.robust_refine), for cfg.max_epochs epochs."""
+    missing = [c for c in (*DRAW_COLUMNS, "fell", "split") if c not in frame.columns]
+    if missing:
+        raise ValueError(f"robust_train: the dataset has no column {missing[0]!r} (a nominal dataset? the robust "
+                         "surrogate learns from robust_dataset's rows, which carry each rollout's draw)")
     x_train, y_train, f_train = split_arrays(frame, "train", nominal_friction)
     x_val, y_val, f_val = split_arrays(frame, "val", nominal_friction)
     x_test, y_test, f_test = split_arrays(frame, "test", nominal_friction)
