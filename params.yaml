@@ -255,7 +255,7 @@ robust:                             # the robust study (docs/robust.md): rollout
     seed: 1
     duration_s: 3.0                 # 13 x 0.234 s = 3.04 s: a push up to 1.5 s has 1.5 s to be recovered from
   train:                            # stage `robust_train`: section train's network and schedule, one member
-    fall_weight: 1.0                # the fall head's cross-entropy beside the norms' MSE
+    fall_weight: 0.03               # the fall head's cross-entropy beside the norms' MSE (docs/robust.md: measured)
   tune:                             # stage `robust_tune`: Q per grid node under common disturbance draws
     objective: chance               # chance | cvar (docs/robust.md: measured against each other)
     samples: 64                     # draws per node, the same for every node and candidate

@@ -27,7 +27,7 @@ from quad.config import TrainConfig
 from quad.sim.disturbance_draw import DRAW_COLUMNS
 from quad.study.train import r2_scores
 from quad.surrogate.network import Normalisation, build_network, transform_inputs
-from quad.surrogate.robust_model import ROBUST_INPUTS, ROBUST_OUTPUTS, RobustSurrogate, robust_inputs
+from quad.surrogate.robust_model import LOG_FLOOR, ROBUST_INPUTS, ROBUST_OUTPUTS, RobustSurrogate, robust_inputs
 
 N_NORMS = len(NORM_COLUMNS)
 
@@ -41,11 +41,11 @@ def split_arrays(frame: pl.DataFrame, split: str, nominal_friction: float) -> tu
 
 def fit_normalisation(x: np.ndarray, norms: np.ndarray, fell: np.ndarray) -> Normalisation:
     """Inputs (N, 22) standardised over every training rollout (as Normalisation.fit: log Q, a column
-    that does not vary gets std 1); the 13 norms scaled by the walked rollouts' min and max; p_fall
-    kept as it is (min 0, scale 1)."""
+    that does not vary gets std 1); the 13 norms' logs scaled by the walked rollouts' min and max;
+    p_fall kept as it is (min 0, scale 1)."""
     t = transform_inputs(x)
     std = t.std(axis=0)
-    walked = norms[~fell]
+    walked = np.log(np.maximum(norms[~fell], LOG_FLOOR))
     lo, hi = walked.min(axis=0), walked.max(axis=0)
     return Normalisation(input_mean=t.mean(axis=0), input_std=np.where(std > 1e-9, std, 1.0),
                          target_min=np.append(lo, 0.0),
@@ -94,7 +94,7 @@ def train_robust(frame: pl.DataFrame, cfg: TrainConfig, *, fall_weight: float, n
     def tensors(x, y, fell):
         empty = torch.zeros((0, len(ROBUST_INPUTS)))
         t = torch.as_tensor(transform_inputs(x), dtype=torch.float32) if len(x) else empty
-        scaled = (np.asarray(y) - norm.target_min[:N_NORMS]) / norm.target_scale[:N_NORMS]
+        scaled = model.scale(y) if len(y) else np.zeros((0, N_NORMS))
         return ((t - mean) / std, torch.as_tensor(scaled, dtype=torch.float32),
                 torch.as_tensor(fell, dtype=torch.float32))
 

@@ -6,8 +6,10 @@ features (:func:`disturbance_features`): the payload's mass and offset, the fric
 have (the MJCF's when the draw leaves it alone, so that "off" is not a jump to 0), the push as a
 world-frame impulse (x, y) and its start time.
 
-Outputs (14, :data:`ROBUST_OUTPUTS`): the 12 norms and the composite of a rollout that walked,
-scaled to [0, 1] by the training split's walked rollouts, and ``p_fall``: the last unit of the same
+Outputs (14, :data:`ROBUST_OUTPUTS`): the 12 norms and the composite of a rollout that walked, as
+their natural logs scaled to [0, 1] by the training split's walked rollouts (under disturbances the
+norms have heavy tails, a push or a payload multiplying an error several times, so a linear scaling
+would press most rollouts into a sliver of the sigmoid's range), and ``p_fall``: the last unit of the same
 final layer (one linear head on the shared hidden layers) through the same sigmoid, trained on the
 fall label with a cross-entropy loss (quad.study.robust_train). The norms of a fallen rollout never
 enter the norm loss, so the norm outputs are "the errors if it walks", and ``p_fall`` says how
@@ -19,6 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 import polars as pl
+import torch
 
 from quad.columns import NORM_COLUMNS, Q_COLUMNS
 from quad.config import Params
@@ -58,9 +61,24 @@ def robust_inputs(frame: pl.DataFrame, nominal_friction: float) -> np.ndarray:
                             disturbance_features(frame, nominal_friction)])
 
 
+LOG_FLOOR = 1e-6
+"""Norms are floored here before their log is taken (a norm of exactly 0 has no log)."""
+
+
 class RobustSurrogate(Surrogate):
     """The nominal Surrogate's network and file, with the robust columns: predict(inputs (N, 22)) ->
-    (N, 14) = 13 norms in their units and p_fall in [0, 1]."""
+    (N, 14) = 13 norms in their units and p_fall in [0, 1]. The normalisation's target_min and
+    target_scale are those of the log norms (and 0, 1 for p_fall)."""
 
     INPUTS = ROBUST_INPUTS
     OUTPUTS = ROBUST_OUTPUTS
+
+    def unscale(self, scaled: torch.Tensor) -> torch.Tensor:
+        """Scaled outputs (..., 14) -> norms in their units (exp of the unscaled logs) and p_fall."""
+        out = scaled * self._scale + self._min
+        return torch.cat([torch.exp(out[..., :-1]), out[..., -1:]], dim=-1)
+
+    def scale(self, norms: np.ndarray) -> np.ndarray:
+        """Norms (..., 13) in their units -> the scaled log norms the network is trained on."""
+        logs = np.log(np.maximum(np.asarray(norms, dtype=float), LOG_FLOOR))
+        return (logs - self.norm.target_min[:-1]) / self.norm.target_scale[:-1]
