@@ -763,9 +763,12 @@ stages:
       - quad/__init__.py
       - quad/columns.py
       - quad/control/conditioning.py
+      - quad/control/layout.py
       - quad/control/srbd.py
       - quad/float_paths.py
       - quad/robot
+      - quad/sim/disturbance.py
+      - quad/sim/disturbance_draw.py
       - quad/sources.py
       - quad/stage.py
       - quad/store/io.py
@@ -892,7 +895,12 @@ stages:
       - grid
       - optimise.q_range
       - optimise.smoothness_weight
-      - robust
+      - mpc.q_sets.manual
+      - robust.disturbances
+      - robust.collect
+      - robust.train
+      - robust.tune
+      - robust.refine
     outs:
       - data/robust_refined
       - data/robust_refined_q.parquet
@@ -955,7 +963,7 @@ stages:
     cmd: >-
       python stages/robust_validate.py params.yaml data/robust_q.parquet data/robust_refined_q.parquet
       data/optimised_q.parquet
-      data/refined_q.parquet data/baselines/tuned_q.parquet data/robust_baselines/tuned_q.parquet
+      data/refined_q.parquet - data/robust_baselines/tuned_q.parquet
       data/robust_validate reports/robust_validate.md reports/robust_validate.json
     deps:
       - data/params_checked.txt
@@ -993,7 +1001,6 @@ stages:
       - data/robust_refined_q.parquet
       - data/optimised_q.parquet
       - data/refined_q.parquet
-      - data/baselines/tuned_q.parquet
       - data/robust_baselines/tuned_q.parquet
     params:
       - robot

@@ -257,7 +257,7 @@ robust:                             # the robust study (docs/robust.md): rollout
   train:                            # stage `robust_train`: section train's network and schedule, one member
     fall_weight: 0.03               # the fall head's cross-entropy beside the norms' MSE (docs/robust.md: measured)
   tune:                             # stage `robust_tune`: Q per grid node under common disturbance draws
-    objective: chance               # chance | cvar (docs/robust.md: measured against each other)
+    objective: cvar                 # cvar | chance: measured against each other (docs/robust.md), cvar fell less
     samples: 64                     # draws per node, the same for every node and candidate
     seed: 0
     max_fall_probability: 0.02      # chance: mean predicted P(fall) over the draws at most this
@@ -280,7 +280,7 @@ robust:                             # the robust study (docs/robust.md): rollout
     seed: 0
     workers: 0
   validate:                         # stage `robust_validate`: every method under fixed conditions, paired seeds
-    schedules: [refined, cmaes]     # nominal schedules beside robust and optimised (as robustness.schedules)
+    schedules: [refined]            # the nominal study's schedules beside robust, robust_refined and optimised
     baselines: [manual, reference]
     commands_vx_mps: [0.7, 0.0]     # the paper's two nodes
     commands_vy_mps: [0.0, 0.2]

@@ -103,8 +103,8 @@ def test_dvc_repro_end_to_end(repo: Path):
     robust_tuned = pl.read_parquet(repo / "data/robust_baselines/tuned_q.parquet")
     assert set(robust_tuned["tuner"]) == {"random", "cmaes", "bo"} and (robust_tuned["rollouts_used"] == 4).all()
     fixed = robust_runs.filter(pl.col("condition") != "tuned nodes")
-    assert {"robust", "robust_refined", "optimised", "refined", "cmaes", "manual", "reference"} == set(fixed["method"])
-    assert fixed.height == 6 * 7 * 2                 # 6 conditions (tiny), 7 methods, 2 seeds, 1 command
+    assert {"robust", "robust_refined", "optimised", "refined", "manual", "reference"} == set(fixed["method"])
+    assert fixed.height == 6 * 6 * 2                 # 6 conditions (tiny), 6 methods, 2 seeds, 1 command
     at_nodes = robust_runs.filter(pl.col("condition") == "tuned nodes")
     assert at_nodes.height == (3 * 2 + robust_tuned.height) * 2     # robust, robust_refined, manual, tuners; 2 seeds
     refined_robust = json.loads((repo / "reports/robust_refine.json").read_text())

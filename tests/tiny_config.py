@@ -38,8 +38,8 @@ def tiny_raw(**collect) -> dict:
     raw["robust"]["refine"].update(rounds=1, per_node=2, epochs=1, workers=1)
     raw["robust"]["baselines"].update(budget=4, workers=1)
     raw["robust"]["validate"].update(commands_vx_mps=[0.6], commands_vy_mps=[0.0], payload_kg=[5.0],
-                                     friction_coefficient=[0.45], push_impulse_Ns=[10.0], duration_s=1.2, seeds=2,
-                                     node_seeds=2, workers=1)
+                                     friction_coefficient=[0.45], push_impulse_Ns=[10.0], push_time_s=0.1,
+                                     duration_s=0.5, seeds=2, node_seeds=2, workers=1)
     return raw
 
 
