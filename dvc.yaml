@@ -125,6 +125,7 @@ stages:
       - mpc.r_weight
       - mpc.position_error_clamp_m
       - mpc.qp_solver
+      - mpc.adapt_mass
       - mpc.daqp
       - mpc.osqp
       - recording.collection_every_ticks
@@ -314,6 +315,7 @@ stages:
       - quad/stage.py
       - quad/store/io.py
       - quad/store/lock.py
+      - quad/store/load_q_table.py
       - quad/store/q_table.py
       - quad/store/rollout_jobs.py
       - quad/store/shards.py
@@ -388,6 +390,7 @@ stages:
       - quad/stage.py
       - quad/store/io.py
       - quad/store/lock.py
+      - quad/store/load_q_table.py
       - quad/store/q_table.py
       - quad/store/rollout_jobs.py
       - quad/store/shards.py
@@ -483,6 +486,7 @@ stages:
       - quad/stage.py
       - quad/store/io.py
       - quad/store/lock.py
+      - quad/store/load_q_table.py
       - quad/store/q_table.py
       - quad/store/rollout_jobs.py
       - quad/store/shards.py
@@ -556,6 +560,7 @@ stages:
       - quad/stage.py
       - quad/store/io.py
       - quad/store/lock.py
+      - quad/store/load_q_table.py
       - quad/store/q_table.py
       - data/optimised_q.parquet
       - data/refined_q.parquet
@@ -615,6 +620,7 @@ stages:
       - quad/stage.py
       - quad/store/io.py
       - quad/store/lock.py
+      - quad/store/load_q_table.py
       - quad/store/q_table.py
       - data/optimised_q.parquet
       - data/refined_q.parquet
@@ -699,6 +705,7 @@ stages:
       - mpc.r_weight
       - mpc.position_error_clamp_m
       - mpc.qp_solver
+      - mpc.adapt_mass
       - mpc.daqp
       - mpc.osqp
       - recording.collection_every_ticks
@@ -935,6 +942,7 @@ stages:
       - quad/stage.py
       - quad/store/io.py
       - quad/store/lock.py
+      - quad/store/load_q_table.py
       - quad/store/q_table.py
       - quad/store/rollout_jobs.py
       - quad/store/shards.py
@@ -989,6 +997,7 @@ stages:
       - quad/stage.py
       - quad/store/io.py
       - quad/store/lock.py
+      - quad/store/load_q_table.py
       - quad/store/q_table.py
       - quad/store/rollout_jobs.py
       - quad/store/shards.py
@@ -1025,4 +1034,99 @@ stages:
           cache: false
     metrics:
       - reports/robust_validate.json:
+          cache: false
+
+  adaptive_tune:
+    cmd: python stages/adaptive_tune.py params.yaml data/robust_refined_model.npz data/adaptive_q.parquet
+      reports/adaptive_tune.json
+    deps:
+      - data/params_checked.txt
+      - stages/adaptive_tune.py
+      - quad/config
+      - quad/__init__.py
+      - quad/columns.py
+      - quad/control/conditioning.py
+      - quad/control/layout.py
+      - quad/control/srbd.py
+      - quad/float_paths.py
+      - quad/robot
+      - quad/sim/disturbance.py
+      - quad/sim/disturbance_draw.py
+      - quad/sources.py
+      - quad/stage.py
+      - quad/store/io.py
+      - quad/store/load_q_table.py
+      - quad/store/q_table.py
+      - quad/study/adaptive_tune.py
+      - quad/study/grid.py
+      - quad/study/optimise.py
+      - quad/study/robust_tune.py
+      - quad/surrogate/ensemble.py
+      - quad/surrogate/model_file.py
+      - quad/surrogate/network.py
+      - quad/surrogate/robust_model.py
+      - data/robust_refined_model.npz
+    params:
+      - robot
+      - mpc.q_sets.manual
+      - grid
+      - optimise.q_range
+      - optimise.smoothness_weight
+      - robust.disturbances
+      - robust.tune
+      - adaptive.tune
+    outs:
+      - data/adaptive_q.parquet
+    metrics:
+      - reports/adaptive_tune.json:
+          cache: false
+
+  adaptive_validate:
+    cmd: >-
+      python stages/adaptive_validate.py params.yaml data/robust_q.parquet data/robust_refined_q.parquet
+      data/adaptive_q.parquet data/adaptive_validate reports/adaptive_validate.md reports/adaptive_validate.json
+    deps:
+      - data/params_checked.txt
+      - stages/adaptive_validate.py
+      - quad/config
+      - quad/control
+      - quad/robot
+      - quad/sim
+      - quad/recording/mcap_log.py
+      - quad/recording/schema.py
+      - quad/__init__.py
+      - quad/columns.py
+      - quad/compare/paired_runs.py
+      - quad/compare/stats.py
+      - quad/float_paths.py
+      - quad/methods/adaptive_validate.py
+      - quad/methods/robustness.py
+      - quad/metrics.py
+      - quad/parallel.py
+      - quad/sampling.py
+      - quad/sources.py
+      - quad/stage.py
+      - quad/store/io.py
+      - quad/store/load_q_table.py
+      - quad/store/lock.py
+      - quad/store/q_table.py
+      - data/robust_q.parquet
+      - data/robust_refined_q.parquet
+      - data/adaptive_q.parquet
+    params:
+      - robot
+      - sim
+      - control
+      - gait
+      - swing
+      - stance
+      - mpc
+      - robust.disturbances.payload
+      - adaptive.validate
+    outs:
+      - data/adaptive_validate
+      - reports/adaptive_validate.md:
+          cache: false
+    metrics:
+      - reports/adaptive_validate.json:
           cache: false

@@ -30,9 +30,14 @@ sim:
     push_duration_s: 0.05           # window; force = impulse / window
     push_direction_deg: 90.0        # world xy, from +x toward +y
     push_random_direction: false    # true: direction ~ U[0, 360) deg from the rollout's seed
+    payload_at_s: 0.0               # payload put on at this time (0: from the start)
+    payload_off_s: 0.0              # and taken off at this time (0: never)
 
 control:
   stance: wbic                      # wbic: whole-body impulse control (default, README) | jtf: tau = J^T R^T f (eq. 14)
+  load_estimator:                   # online payload estimate (docs/adaptive.md)
+    window_cycles: 1                # mean over the last gait cycle: the gait's ripple cancels
+    tau_s: 0.1                      # then a first-order low-pass
 
 gait:
   kind: trot                        # trot | pace | bound | stand
@@ -72,6 +77,7 @@ mpc:
   r_weight: 1.0e-5
   position_error_clamp_m: 0.1
   qp_solver: daqp                   # daqp (dense dual active set, exact) | osqp (ADMM, the earlier solver)
+  adapt_mass: false                 # true: the SRBD mass follows the online payload estimate
   daqp:                             # bench/bench_qp.py: the choice and its accuracy (README)
     primal_tol: 1.0e-6
     dual_tol: 1.0e-12
@@ -296,4 +302,26 @@ robust:                             # the robust study (docs/robust.md): rollout
     seed: 0
     initial_joint_noise_rad: 0.02
     node_seeds: 16                  # and at each of the 25 tuned nodes: 16 paired draws from the distribution
+    workers: 0
+
+adaptive:                           # the load-adaptation study (docs/adaptive.md)
+  tune:                             # stage `adaptive_tune`: robust.tune at each load level, through the robust surrogate
+    loads_kg: [0.0, 2.5, 5.0, 7.5, 10.0]
+  validate:                         # stage `adaptive_validate`: the estimate, and Q / model / both / neither
+    commands_vx_mps: [0.7, 0.0]     # the paper's two nodes
+    commands_vy_mps: [0.0, 0.2]
+    payload_kg: [0.0, 2.5, 5.0, 7.5, 10.0]   # on from the start, at an offset drawn per seed in the payload box
+    duration_s: 3.0
+    seeds: 48                       # paired across cases; Wilson upper bound 7.4 % at no fall in 48
+    step_at_s: 2.0                  # the estimator's step test: payload put on at 2 s while walking
+    step_duration_s: 5.0
+    step_seeds: 16
+    settle_tolerance_kg: 0.5
+    profile: ramp                   # payload step (0 -> 7.5 kg at 5 s) and removal (7.5 kg -> 0) while walking it
+    profile_payload_kg: 7.5
+    profile_at_s: 5.0
+    profile_duration_s: 10.0
+    profile_seeds: 48
+    seed: 0
+    initial_joint_noise_rad: 0.02
     workers: 0

@@ -2,8 +2,8 @@
 
     quad sim (--vx VX --vy VY | --profile ramp|steps|figure8|FILE) [--duration S]
              [--q manual|reference|Q1,...,Q12 | --q-schedule FILE] [--params FILE] [--seed N] [--json]
-             [--payload KG] [--friction MU] [--push NS] [--robot NAME|PATH] [--mcap OUT.mcap] [--rrd OUT.rrd]
-             [--force]
+             [--payload KG [--payload-at S] [--payload-off S]] [--friction MU] [--push NS] [--adapt-mass]
+             [--robot NAME|PATH] [--mcap OUT.mcap] [--rrd OUT.rrd] [--force]
     quad view LOG.mcap [--rollout ID] [--rrd OUT.rrd] [--force] [--bind ADDR] [--port PORT]
 
 Bad input (a params file that does not validate, a malformed --q, a command or duration out of
@@ -40,11 +40,14 @@ def _sim(args: argparse.Namespace) -> int:
         print(f"robot: {params.robot.model}: {note}", file=sys.stderr)
     from quad.sim.rollout import rollout
     from quad.sim.summary import summarize
+    from quad.store.load_q_table import LoadQSchedule
 
-    if schedule is not None:
-        q = schedule(np.array(command))  # settling Q; the schedule then sets Q at every MPC step
-    result = rollout(params=params, q_diag=q, command_xy=command, duration_s=args.duration,
-                     seed=args.seed, q_schedule=schedule, profile=profile)
+    by_load = isinstance(schedule, LoadQSchedule)
+    if schedule is not None:     # settling Q; the schedule then sets Q at every MPC step
+        q = schedule(np.array(command), 0.0) if by_load else schedule(np.array(command))
+    result = rollout(params=params, q_diag=q, command_xy=command, duration_s=args.duration, seed=args.seed,
+                     q_schedule=None if by_load else schedule, load_schedule=schedule if by_load else None,
+                     profile=profile, estimate_load=True)
     summary = summarize(result, params)
     if profile is not None:
         summary["profile"] = profile.name
@@ -63,7 +66,8 @@ def _write_logs(args: argparse.Namespace, params: Params, result, q: np.ndarray,
     meta = {"q": [float(v) for v in q], "command": list(command), "seed": args.seed,
             "status": "fell" if result.fell else "ok", "fell": bool(result.fell),
             "params_hash": params_hash(args.params), "q_schedule": args.q_schedule, "profile": args.profile,
-            "robot": params.robot.model, "robot_names": dataclasses.asdict(params.robot.names)}
+            "robot": params.robot.model, "robot_names": dataclasses.asdict(params.robot.names),
+            "adapt_mass": params.mpc.adapt_mass}
     log = from_result(result, every_ticks=params.recording.single_run_every_ticks, meta=meta)
     if args.mcap:
         with atomic_path(args.mcap, overwrite=args.force) as tmp, ShardWriter(tmp) as writer:
@@ -165,6 +169,9 @@ def _print_human(s: dict, command: tuple[float, float] | None) -> None:
     print(f"  composite error norm      {s['composite']:.3f}")
     print("  error norms               " + ", ".join(f"{k} {v:.3f}" for k, v in s["error_norms"].items()))
     print(f"  MPC build+solve median    {s['mpc_solve_ms_median']:.3f} ms, failures {s['mpc_failures']}")
+    if s["load_estimate_kg"] is not None:
+        print(f"  payload (end of run)      {s['payload_kg']:.2f} kg, estimated {s['load_estimate_kg']:.2f} kg"
+              + (" (the MPC's mass follows it)" if s["adapt_mass"] else ""))
     print(f"  wall time                 {s['wall_s']:.2f} s")
 
 
@@ -185,6 +192,13 @@ def _add_adaptation_options(sim: argparse.ArgumentParser) -> None:
                      help="sim.disturbance.friction_coefficient: feet and floor sliding friction")
     sim.add_argument("--push", type=float, default=None, metavar="NS",
                      help="sim.disturbance.push_impulse_Ns: a push on the trunk (time, direction from params)")
+    sim.add_argument("--payload-at", type=float, default=None, metavar="S",
+                     help="sim.disturbance.payload_at_s: put the payload on S seconds into the run (default: from "
+                          "the start)")
+    sim.add_argument("--payload-off", type=float, default=None, metavar="S",
+                     help="sim.disturbance.payload_off_s: take it off again S seconds into the run")
+    sim.add_argument("--adapt-mass", action="store_true",
+                     help="mpc.adapt_mass: the MPC's SRBD mass follows the online payload estimate")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -202,7 +216,8 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--q", default=None, help="Q set name, or 12 weights in eq. 6 order (default: the robot's and "
                      "gait's reference Q set: reference, reference_a1, reference_pace, reference_bound)")
     sim.add_argument("--q-schedule", default=None, metavar="FILE",
-                     help="Q from the optimise stage's table (data/optimised_q.parquet), interpolated at the command")
+                     help="Q from a stage's table, interpolated at the command (data/optimised_q.parquet) or at the "
+                          "command and the online load estimate (data/adaptive_q.parquet)")
     sim.add_argument("--params", default="params.yaml", help="params file (default ./params.yaml)")
     sim.add_argument("--seed", type=int, default=0)
     sim.add_argument("--json", action="store_true", help="print exactly one JSON object")

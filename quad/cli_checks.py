@@ -82,15 +82,10 @@ def check_sim_args(args: argparse.Namespace, params: Params):
     check_outputs({"--mcap": args.mcap, "--rrd": args.rrd}, inputs=(args.params, args.q_schedule), force=args.force)
     if args.q is not None and args.q_schedule is not None:
         raise ConfigError("--q and --q-schedule: give one of them, not both")
+    check_payload_timing(params, args.duration)
     schedule = None
     if args.q_schedule is not None:
-        from quad.store.q_table import QSchedule, read_q_table
-
-        try:
-            table = read_q_table(args.q_schedule)
-        except ValueError as exc:
-            raise ConfigError(f"--q-schedule: {exc}") from None
-        schedule = QSchedule(table, args.q_schedule)
+        schedule = _q_schedule(args.q_schedule)
     q = parse_q(reference_q_set(params) if args.q is None else args.q, params) if schedule is None else None
     problem = qp_problem(params, schedule.q_max() if schedule is not None else q,
                          "--q-schedule" if schedule is not None else "--q")
@@ -103,6 +98,23 @@ def check_sim_args(args: argparse.Namespace, params: Params):
                   f"collect.{name}_range_mps [{a:g}, {b:g}] m/s (the tuned Q and the network saw no such command)",
                   file=sys.stderr)
     return q, schedule, profile, commands[0] if profile is None else tuple(profile(0.0).tolist())
+
+
+def _q_schedule(path: str):
+    """The --q-schedule: a QSchedule over the command, or a LoadQSchedule over (command, load) when the
+    table has a load_kg column (quad.store.load_q_table); ConfigError names the file and the problem."""
+    from quad.store.load_q_table import LoadQSchedule, check_load_q_table, is_load_table
+    from quad.store.q_table import QSchedule, check_q_table, read_table
+
+    try:
+        table = read_table(path, "Q schedule")
+        if is_load_table(table):
+            check_load_q_table(table, path)
+            return LoadQSchedule(table, path)
+        check_q_table(table, path)
+    except ValueError as exc:
+        raise ConfigError(f"--q-schedule: {exc}") from None
+    return QSchedule(table, path)
 
 
 def _profile_commands(profile) -> list[tuple[float, float]]:
@@ -171,13 +183,15 @@ def with_robot_option(params: Params, args: argparse.Namespace) -> Params:
         raise ConfigError(f"--robot: {exc}") from None
 
 
-DISTURBANCE_OPTIONS = {"payload": "payload_kg", "friction": "friction_coefficient", "push": "push_impulse_Ns"}
+DISTURBANCE_OPTIONS = {"payload": "payload_kg", "friction": "friction_coefficient", "push": "push_impulse_Ns",
+                       "payload_at": "payload_at_s", "payload_off": "payload_off_s"}
 """quad sim's disturbance options and the sim.disturbance fields they set."""
 
 
 def with_disturbance_options(params: Params, args: argparse.Namespace) -> Params:
-    """params with sim.disturbance fields overridden by --payload, --friction, --push (checked
-    against the fields' bounds, one line naming the option)."""
+    """params with sim.disturbance fields overridden by --payload, --friction, --push, --payload-at,
+    --payload-off (checked against the fields' bounds, one line naming the option), and mpc.adapt_mass
+    set by --adapt-mass."""
     from quad.config.controller import DisturbanceConfig
     from quad.sim.disturbance import with_disturbance
 
@@ -188,9 +202,29 @@ def with_disturbance_options(params: Params, args: argparse.Namespace) -> Params
             continue
         meta = DisturbanceConfig.__dataclass_fields__[name].metadata
         if not (math.isfinite(value) and meta["lo"] <= value <= meta["hi"]):
-            raise ConfigError(f"--{option}: {value!r} is outside [{meta['lo']}, {meta['hi']}] {meta['unit']}")
+            flag = option.replace("_", "-")
+            raise ConfigError(f"--{flag}: {value!r} is outside [{meta['lo']}, {meta['hi']}] {meta['unit']}")
         changes[name] = value
+    if getattr(args, "adapt_mass", False):
+        params = dataclasses.replace(params, mpc=dataclasses.replace(params.mpc, adapt_mass=True))
     return with_disturbance(params, **changes) if changes else params
+
+
+def check_payload_timing(params: Params, duration_s: float) -> None:
+    """--payload-at / --payload-off (sim.disturbance.payload_at_s, payload_off_s) within the run, after
+    each other, and only with a payload. Raises ConfigError (one line)."""
+    from quad.sim.rollout import rollout_ticks
+
+    d = params.sim.disturbance
+    run_s = rollout_ticks(params, duration_s) * params.sim.control_tick_s
+    for flag, value in (("--payload-at", d.payload_at_s), ("--payload-off", d.payload_off_s)):
+        if value > 0 and d.payload_kg == 0:
+            raise ConfigError(f"{flag}: {value:g} s, but there is no payload (give --payload KG)")
+        if value >= run_s:
+            raise ConfigError(f"{flag}: {value:g} s is not within the run ({run_s:g} s: --duration {duration_s:g} "
+                              "rounded to whole gait cycles)")
+    if 0 < d.payload_off_s <= d.payload_at_s:
+        raise ConfigError(f"--payload-off: {d.payload_off_s:g} s is not after --payload-at {d.payload_at_s:g} s")
 
 
 def _profile(args: argparse.Namespace):

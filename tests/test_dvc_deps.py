@@ -3,7 +3,7 @@ simulates, on every param that changes a rollout.
 
 A stage's code is the closure of the ``quad`` modules its script imports, found statically (every
 ``import`` in a module, those inside functions included, so lazy imports count), less the
-validation code of the config tree (quad/config/__init__.py, study.py, tree.py, robust.py): the values it
+validation code of the config tree (quad/config/__init__.py, study.py, tree.py, robust.py, adaptive.py): the values it
 checks are tracked as params, and the check_params stage, which every stage waits for, depends on
 it. The params that change a rollout are every leaf of the sections that
 quad.store.rollout_jobs.rollout_fingerprint hashes: robot, sim, control, gait, swing, stance and
@@ -29,9 +29,10 @@ ROLLOUT_SECTIONS = ("robot", "sim", "control", "gait", "swing", "stance", "mpc")
 NOT_ROLLOUT = {"mpc.q_sets"}
 COLLECTION_LOG_PARAMS = {"recording.collection_every_ticks", "recording.foxglove_in_collections"}
 SIMULATING = ("controller_report", "collect", "baselines", "refine", "validate", "profiles", "robustness",
-              "robust_collect", "robust_refine", "robust_baselines", "robust_validate")
+              "robust_collect", "robust_refine", "robust_baselines", "robust_validate", "adaptive_validate")
 """The stages that run closed-loop rollouts (quad.sim.rollout)."""
-CONFIG_VALIDATION = {REPO / "quad" / "config" / name for name in ("__init__.py", "study.py", "tree.py", "robust.py")}
+CONFIG_VALIDATION = {REPO / "quad" / "config" / name
+                     for name in ("__init__.py", "study.py", "tree.py", "robust.py", "adaptive.py")}
 STAMP = PARAMS_STAMP
 
 

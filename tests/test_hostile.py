@@ -210,7 +210,8 @@ def _write_log(path: Path) -> None:
     shapes = {"time_s": (k,), "state": (k, 12), "reference": (k, 12), "forces_W": (k, 4, 3),
               "forces_mpc_W": (k, 4, 3), "contact": (k, 4), "q": (k, 12), "qd": (k, 12), "tau_Nm": (k, 12),
               "p_foot_W": (k, 4, 3), "foothold_W": (k, 4, 3), "command": (k, 2), "mpc_solve_s": (k,),
-              "mpc_status": (k,), "base_pos_W": (k, 3), "base_quat_WB": (k, 4)}
+              "mpc_status": (k,), "base_pos_W": (k, 3), "base_quat_WB": (k, 4), "payload_kg": (k,),
+              "load_estimate_kg": (k,)}
     arrays = {f.name: np.zeros(shapes[f.name]) for f in dataclasses.fields(LoggedRollout) if f.name != "meta"}
     arrays["time_s"] = np.arange(k) * 0.01
     arrays["contact"] = np.ones((k, 4), bool)

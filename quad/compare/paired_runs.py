@@ -27,6 +27,7 @@ from quad.parallel import ExecutorSpec, ray_session, run_tasks
 from quad.sampling import derive_seed
 from quad.sim.profile import resolve
 from quad.sim.rollout import RolloutResult, rollout
+from quad.store.load_q_table import LoadQSchedule
 from quad.store.q_table import QSchedule
 
 OPTIMISED = "optimised"
@@ -45,8 +46,11 @@ def with_noise(params: Params, noise_rad: float) -> Params:
 
 @dataclasses.dataclass(frozen=True)
 class Run:
-    """One rollout. schedule (a schedule method) or q (a constant Q (12,)); command (vx, vy) or
-    profile (a built-in name or file); labels: the columns that identify its comparison group."""
+    """One rollout. schedule (a schedule method), load_schedule (a schedule over (command, load),
+    quad.store.load_q_table) or q (a constant Q (12,)); command (vx, vy) or profile (a built-in name
+    or file); labels: the columns that identify its comparison group. oracle_load: the load schedule
+    and mpc.adapt_mass follow the true payload instead of the online estimate. keep_load: the trace
+    holds the payload and its estimate at every tick (time_s, payload_kg, load_estimate_kg)."""
 
     params: Params
     method: str
@@ -60,6 +64,9 @@ class Run:
     profile: str | None = None
     keep_trace: bool = False
     keep_result: bool = False
+    load_schedule: LoadQSchedule | None = None
+    oracle_load: bool = False
+    keep_load: bool = False
 
     def label(self, name: str):
         """The value of one of the run's labels (KeyError if it has none of that name)."""
@@ -85,15 +92,22 @@ def simulate(run: Run) -> RunOutcome:
     """One paired run and its norms (worker function)."""
     profile = resolve(run.profile, run.duration_s) if run.profile is not None else None
     command = run.command if profile is None else tuple(profile(0.0).tolist())
-    q = np.array(run.q) if run.schedule is None else run.schedule(np.array(command))
+    if run.load_schedule is not None:
+        q = run.load_schedule(np.array(command), 0.0)
+    else:
+        q = np.array(run.q) if run.schedule is None else run.schedule(np.array(command))
     result = rollout(params=run.params, q_diag=q, command_xy=command, duration_s=run.duration_s, seed=run.seed,
-                     q_schedule=run.schedule, profile=profile)
+                     q_schedule=run.schedule, profile=profile, load_schedule=run.load_schedule,
+                     oracle_load=run.oracle_load, estimate_load=True if run.keep_load else None)
     planned = round(result.planned_duration_s / run.params.mpc.step_s)
     norms = held_norms(result.mpc_state, result.mpc_reference, planned)
     trace = None
     if run.keep_trace:
         trace = {"time_s": result.mpc_time_s.copy(), "v_cmd": result.mpc_reference[:, 9:11].copy(),
                  "v": result.mpc_state[:, 9:11].copy()}
+    if run.keep_load:
+        trace = {**(trace or {}), "tick_time_s": result.time_s.copy(), "payload_kg": result.payload_kg.copy(),
+                 "load_estimate_kg": result.load_estimate_kg.copy()}
     return RunOutcome(run, bool(result.fell), result.fall_time_s, norms, composite_norm(norms), result.wall_s, trace,
                       result if run.keep_result else None)
 

@@ -57,6 +57,9 @@ class DisturbanceConfig:
     push_direction_deg: float = param("deg", -360.0, 360.0, "push direction in the world xy plane, from +x "
                                       "toward +y (when push_random_direction is false)")
     push_random_direction: bool = param("-", doc="draw the direction ~ U[0, 360) deg from the rollout's seed")
+    payload_at_s: float = param("s", 0.0, 120.0, "when the payload is put on, from t = 0 (0: from the start; "
+                                "rounded to a control tick)")
+    payload_off_s: float = param("s", 0.0, 120.0, "when it is taken off again (0: never; after payload_at_s)")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -107,9 +110,19 @@ class WbicConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class LoadEstimatorConfig:
+    """The online payload estimate (quad.sim.load_estimate): the vertical force balance of the feet's
+    contact forces against the trunk's vertical acceleration, averaged over whole gait cycles, low-passed."""
+
+    window_cycles: int = param("cycles", 1, 20, "moving-average window, in gait cycles (rejects the gait's ripple)")
+    tau_s: float = param("s", 0.0, 10.0, "first-order low-pass after the window (0: none)")
+
+
+@dataclasses.dataclass(frozen=True)
 class ControlConfig:
     stance: Literal["jtf", "wbic"] = param(
         "-", doc="ground-force controller: jtf = tau = J^T R^T f (eq. 14), wbic = whole-body impulse control")
+    load_estimator: LoadEstimatorConfig
 
 
 @dataclasses.dataclass(frozen=True)
@@ -151,6 +164,8 @@ class MpcConfig:
     r_weight: float = param("1/N^2", 0.0, 1.0, "R = r_weight * I on the forces")
     position_error_clamp_m: float = param("m", 0.0, 10.0, "reference xy kept within this of the actual xy")
     qp_solver: Literal["daqp", "osqp"] = param("-", doc="QP solver of the MPC (quad/control/qp.py)")
+    adapt_mass: bool = param("-", doc="the SRBD mass follows the online payload estimate (robot.mass_kg + "
+                             "estimate, control.load_estimator) at every solve; false: robot.mass_kg")
     daqp: DaqpConfig
     osqp: OsqpConfig
     q_sets: dict[str, dict[str, float]] = param("-", 0.0, Q_MAX, "named Q diagonals keyed by state element")

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import typing
 
 import numpy as np
 
+from quad.config.adaptive import AdaptiveConfig
 from quad.config.controller import (
     ControlConfig,
     GaitConfig,
@@ -57,6 +59,7 @@ class Params:
     robustness: RobustnessConfig
     refine: RefineConfig
     robust: RobustConfig
+    adaptive: AdaptiveConfig
 
     @property
     def ticks_per_mpc(self) -> int:
@@ -119,6 +122,7 @@ def check_cross_fields(p: Params) -> None:
     check_adaptation(p)
     check_refine(p)
     check_robust(p)
+    check_adaptive(p)
     check_qp_conditioning(p)
     if p.mpc.force_z_min_N >= p.mpc.force_z_max_N:
         raise ConfigError(
@@ -279,6 +283,31 @@ def check_report_gaits(p: Params) -> None:
     missing = [q for q in r.gait_q_sets if q not in p.mpc.q_sets]
     if missing:
         raise ConfigError(f"controller_report.gait_q_sets: no Q set named {missing[0]!r} in mpc.q_sets")
+
+
+def check_adaptive(p: Params) -> None:
+    """adaptive: load levels increasing, within the robust collection's payload range; commands paired;
+    the step and the profile's payload event within their runs; sim.disturbance's payload times in order."""
+    loads = p.adaptive.tune.loads_kg
+    lo, hi = p.robust.disturbances.payload.mass_kg
+    if not loads or any(b <= a for a, b in itertools.pairwise(loads)):
+        raise ConfigError(f"adaptive.tune.loads_kg: {short(list(loads))} must be at least one level, increasing")
+    if loads[0] < lo or loads[-1] > hi:
+        raise ConfigError(f"adaptive.tune.loads_kg: {short(list(loads))} reaches outside "
+                          f"robust.disturbances.payload.mass_kg [{lo:g}, {hi:g}] (the surrogate saw no such load)")
+    v = p.adaptive.validate
+    if len(v.commands_vx_mps) != len(v.commands_vy_mps) or not v.commands_vx_mps:
+        raise ConfigError(f"adaptive.validate.commands_vy_mps: {len(v.commands_vy_mps)} values for "
+                          f"{len(v.commands_vx_mps)} in adaptive.validate.commands_vx_mps (need the same, at least "
+                          "one)")
+    for key, at, length in (("step_at_s", v.step_at_s, v.step_duration_s),
+                            ("profile_at_s", v.profile_at_s, v.profile_duration_s)):
+        if at >= length:
+            raise ConfigError(f"adaptive.validate.{key}: {at!r} s is not within its run ({length!r} s)")
+    d = p.sim.disturbance
+    if 0 < d.payload_off_s <= d.payload_at_s:
+        raise ConfigError(f"sim.disturbance.payload_off_s: {d.payload_off_s!r} s is not after payload_at_s = "
+                          f"{d.payload_at_s!r} s")
 
 
 def check_robust(p: Params) -> None:

@@ -35,7 +35,14 @@ from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 
 from quad.config import LEG_NAMES
-from quad.recording.schema import FIELD_DTYPES, FIELD_NAMES, STEP_SHAPES, VECTOR_FIELDS, rollout_step_class
+from quad.recording.schema import (
+    FIELD_DTYPES,
+    FIELD_NAMES,
+    SCALAR_FIELDS,
+    STEP_SHAPES,
+    VECTOR_FIELDS,
+    rollout_step_class,
+)
 from quad.recording.schema import file_descriptor_set as _fds
 from quad.store.io import InputFileError, check_replaceable, open_input_file
 
@@ -69,7 +76,7 @@ def from_result(result, *, every_ticks: int, meta: dict, timings: bool = True) -
     The metadata always records the ground-force controller and the logging rate. timings=False
     writes 0 for the measured MPC solve times (collections: the same rollout gives the same bytes).
     """
-    meta = {"stance": result.stance, "every_ticks": every_ticks, **meta}
+    meta = {"stance": result.stance, "every_ticks": every_ticks, "load_estimated": bool(result.load_estimated), **meta}
     idx = np.arange(0, len(result.time_s), every_ticks)
     arrays = {name: getattr(result, _RESULT_NAMES.get(name, name))[idx] for name in FIELD_NAMES if name != "command"}
     arrays["command"] = np.tile(result.command, (idx.size, 1))
@@ -119,11 +126,12 @@ class ShardWriter:
         frame = f"r{rollout_id}"
         k_steps = log.time_s.size
         vectors = {name: getattr(log, name).reshape(k_steps, -1).tolist() for name in VECTOR_FIELDS}
+        scalars = {name: getattr(log, name).tolist() for name in SCALAR_FIELDS}   # Python floats and strings
         times_ns = np.round(log.time_s * 1e9).astype(np.int64).tolist()
         for k in range(k_steps):
             t_ns = times_ns[k]
-            step = step_cls(time_s=float(log.time_s[k]), mpc_solve_s=float(log.mpc_solve_s[k]),
-                            mpc_status=str(log.mpc_status[k]), **{name: vectors[name][k] for name in VECTOR_FIELDS})
+            step = step_cls(**{name: scalars[name][k] for name in SCALAR_FIELDS},
+                            **{name: vectors[name][k] for name in VECTOR_FIELDS})
             self._writer.add_message(channels["step"], log_time=t_ns, publish_time=t_ns,
                                      data=step.SerializeToString())
             if not self.foxglove:

@@ -4,7 +4,8 @@
 transform (from the logged base pose and joint angles through MuJoCo's kinematics); feet
 coloured by planned contact; ground-reaction arrows; planned footholds; the desired and
 actual COM paths. Time series (entity ``plots``): each state element actual vs desired and
-its error, the ground forces, the joint torques, the MPC solve time. A default blueprint
+its error, the ground forces, the joint torques, the MPC solve time, the payload carried and its
+online estimate (``plots/load``, kg; the estimate only where it ran). A default blueprint
 lays the 3D view beside the plots. Timeline ``sim_time`` (seconds since the rollout start).
 """
 
@@ -79,7 +80,8 @@ def blueprint() -> rrb.Blueprint:
                 rrb.TimeSeriesView(name="state error", origin="plots/error"),
                 rrb.Tabs(rrb.TimeSeriesView(name="ground forces (N)", origin="plots/forces"),
                          rrb.TimeSeriesView(name="joint torques (N m)", origin="plots/torque"),
-                         rrb.TimeSeriesView(name="MPC solve (ms)", origin="plots/mpc")),
+                         rrb.TimeSeriesView(name="MPC solve (ms)", origin="plots/mpc"),
+                         rrb.TimeSeriesView(name="payload: true and estimated (kg)", origin="plots/load")),
             ),
             column_shares=[3, 2],
         ),
@@ -165,3 +167,7 @@ def log_to(rec: rr.RecordingStream, log: LoggedRollout, *, tick_s: float = 0.001
                              columns=rr.Scalars.columns(scalars=log.tau_Nm[:, 3 * leg + j]))
     rec.send_columns("plots/mpc/solve_ms", indexes=[times], columns=rr.Scalars.columns(
         scalars=log.mpc_solve_s * 1e3))
+    rec.send_columns("plots/load/payload_kg", indexes=[times], columns=rr.Scalars.columns(scalars=log.payload_kg))
+    if log.meta.get("load_estimated", False):
+        rec.send_columns("plots/load/estimate_kg", indexes=[times],
+                         columns=rr.Scalars.columns(scalars=log.load_estimate_kg))

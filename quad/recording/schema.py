@@ -23,6 +23,11 @@ which halves a 45,000-rollout collection:
     string mpc_status = 14;            OSQP status of the latest solve
     repeated float base_pos_W = 15;    (3,) trunk origin
     repeated float base_quat_WB = 16;  (4,) trunk orientation (w, x, y, z)
+    float payload_kg = 17;             the payload the trunk carries (sim.disturbance), kg
+    float load_estimate_kg = 18;       the online estimate of it (quad.sim.load_estimate); 0 where the
+                                       estimate did not run (metadata ``load_estimated``)
+
+A log written before fields 17 and 18 existed reads them as 0 (protobuf's default).
 """
 
 from __future__ import annotations
@@ -52,10 +57,13 @@ FIELDS: tuple[tuple[str, int, tuple[int, ...]], ...] = (
     ("mpc_status", _S, ()),
     ("base_pos_W", _F, (3,)),
     ("base_quat_WB", _F, (4,)),
+    ("payload_kg", _F, ()),
+    ("load_estimate_kg", _F, ()),
 )
 FIELD_NAMES = tuple(name for name, _, _ in FIELDS)
 STEP_SHAPES = {name: shape for name, _, shape in FIELDS}
 VECTOR_FIELDS = tuple(name for name, _, shape in FIELDS if shape)
+SCALAR_FIELDS = tuple(name for name, _, shape in FIELDS if not shape)
 FIELD_DTYPES = {name: (bool if kind == _B else str if kind == _S else float) for name, kind, _ in FIELDS}
 SINGLE_PRECISION = tuple(name for name, kind, _ in FIELDS if kind == _F)
 MESSAGE_NAME = "quad.RolloutStep"

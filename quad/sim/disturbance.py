@@ -2,6 +2,8 @@
 
 - payload: a point mass ``payload_kg`` at ``payload_offset_B_m`` (trunk frame) added to the trunk
   body of the MuJoCo model: its mass, COM and inertia (the parallel-axis sum, re-diagonalised);
+  from the start, or put on at ``payload_at_s`` and taken off at ``payload_off_s`` while walking
+  (:class:`PayloadSwitch`, driven by the rollout loop at those ticks);
 - friction: the sliding friction of the foot geoms and the floor set to ``friction_coefficient``
   (the feet have contact priority, so theirs is the one MuJoCo uses);
 - push: a horizontal force on the trunk body (``xfrc_applied``, at its COM) over a window of
@@ -51,9 +53,10 @@ def is_off(cfg: DisturbanceConfig) -> bool:
 
 
 def edit_model(robot: Robot, cfg: DisturbanceConfig) -> None:
-    """Apply the payload and friction of ``cfg`` to ``robot.model`` in place (a no-op when off)."""
+    """Apply the payload (when it is on from the start) and friction of ``cfg`` to ``robot.model`` in
+    place (a no-op when off)."""
     model = robot.model
-    if cfg.payload_kg > 0:
+    if cfg.payload_kg > 0 and cfg.payload_at_s == 0:
         add_point_mass(model, robot.base_body, cfg.payload_kg, np.asarray(cfg.payload_offset_B_m, dtype=float))
     if cfg.friction_coefficient > 0:
         for geom in (*robot.foot_geom.tolist(), robot.floor_geom):
@@ -81,6 +84,49 @@ def add_point_mass(model: mujoco.MjModel, body: int, mass_kg: float, p_B_m: np.n
     model.body_inertia[body] = eigval
     model.body_iquat[body] = quat
     mujoco.mj_setConst(model, mujoco.MjData(model))
+
+
+@dataclasses.dataclass(frozen=True)
+class PayloadSwitch:
+    """Puts the payload of sim.disturbance on and takes it off at whole control ticks of a rollout.
+
+    on_tick: the tick it is put on (0: it is on from the start, edit_model's); off_tick: the tick it is
+    taken off, or None. The trunk's own inertial figures (body_mass, body_ipos, body_inertia,
+    body_iquat before any payload) are kept, so that taking it off restores them exactly."""
+
+    body: int
+    payload_kg: float
+    offset_B_m: np.ndarray
+    on_tick: int
+    off_tick: int | None
+    own_inertial: tuple[float, np.ndarray, np.ndarray, np.ndarray]
+
+    @classmethod
+    def plan(cls, robot: Robot, cfg: DisturbanceConfig, *, tick_s: float) -> PayloadSwitch | None:
+        """The switch of a rollout of ``robot`` (its model not yet edited), or None (no payload)."""
+        if cfg.payload_kg == 0:
+            return None
+        m, b = robot.model, robot.base_body
+        own = (float(m.body_mass[b]), m.body_ipos[b].copy(), m.body_inertia[b].copy(), m.body_iquat[b].copy())
+        off = round(cfg.payload_off_s / tick_s) if cfg.payload_off_s > 0 else None
+        return cls(b, float(cfg.payload_kg), np.asarray(cfg.payload_offset_B_m, dtype=float),
+                   round(cfg.payload_at_s / tick_s), off, own)
+
+    def payload_at(self, n_ticks: int) -> np.ndarray:
+        """(n_ticks,) the payload carried at each tick, kg."""
+        carried = np.zeros(n_ticks)
+        carried[self.on_tick:self.off_tick] = self.payload_kg
+        return carried
+
+    def switch(self, model: mujoco.MjModel, tick: int) -> None:
+        """At on_tick (when it is not 0) put the payload on; at off_tick take it off; else nothing."""
+        if tick == self.on_tick and tick > 0:
+            add_point_mass(model, self.body, self.payload_kg, self.offset_B_m)
+        elif tick == self.off_tick:
+            mass, ipos, inertia, iquat = self.own_inertial
+            model.body_mass[self.body], model.body_ipos[self.body] = mass, ipos
+            model.body_inertia[self.body], model.body_iquat[self.body] = inertia, iquat
+            mujoco.mj_setConst(model, mujoco.MjData(model))
 
 
 def _parallel_axis(mass_kg: float, d_m: np.ndarray) -> np.ndarray:

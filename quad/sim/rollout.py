@@ -26,6 +26,7 @@ from quad.control.locomotion import BoundTick, LocomotionController, TickBuffers
 from quad.control.types import Observation
 from quad.robot.model import Robot, robot_of
 from quad.sim import disturbance, loop_kernels, observe_kernel
+from quad.sim.load_tracking import VZ, LoadTracking
 from quad.sim.profile import CommandProfile
 
 
@@ -40,6 +41,9 @@ class RolloutResult:
     mpc_time_s (M,); mpc_state, mpc_reference (M, 12); mpc_solve_s (M,) build + solve wall time;
     mpc_ok (M,) bool; mpc_q (M, 12) the Q of each solve. fell: the rollout ended early on a fall
     at ``fall_time_s``. stance: the ground-force controller that ran (control.stance).
+    payload_kg (T,) the payload carried at each tick (sim.disturbance); load_estimate_kg (T,) the
+    online estimate of it (quad.sim.load_estimate), 0 where load_estimated is False; mpc_mass_kg (M,)
+    the SRBD mass of each solve (robot.mass_kg unless mpc.adapt_mass).
     """
 
     time_s: np.ndarray
@@ -70,6 +74,10 @@ class RolloutResult:
     planned_duration_s: float
     wall_s: float
     stance: str
+    payload_kg: np.ndarray
+    load_estimate_kg: np.ndarray
+    load_estimated: bool
+    mpc_mass_kg: np.ndarray
 
 
 def rollout_ticks(params: Params, duration_s: float) -> int:
@@ -190,12 +198,20 @@ def standing_robot(params: Params, *, own_model: bool = True) -> tuple[Robot, mu
 def simulated_robot(params: Params) -> tuple[Robot, mujoco.MjData]:
     """:func:`standing_robot` with sim.disturbance's payload and friction applied to its own copy
     of the model; with them off, the shared model (read-only by contract: nothing here edits it)."""
-    if disturbance.is_off(params.sim.disturbance):
-        return standing_robot(params, own_model=False)
+    return _simulated_robot(params)[:2]
+
+
+def _simulated_robot(params: Params) -> tuple[Robot, mujoco.MjData, disturbance.PayloadSwitch | None]:
+    """:func:`simulated_robot` and the payload's switch (None without a payload), planned before the
+    model is edited (it keeps the trunk's own inertial figures)."""
+    cfg = params.sim.disturbance
+    if disturbance.is_off(cfg):
+        return (*standing_robot(params, own_model=False), None)
     robot, data = standing_robot(params)
-    disturbance.edit_model(robot, params.sim.disturbance)
+    switch = disturbance.PayloadSwitch.plan(robot, cfg, tick_s=params.sim.control_tick_s)
+    disturbance.edit_model(robot, cfg)
     mujoco.mj_forward(robot.model, data)
-    return robot, data
+    return robot, data, switch
 
 
 @functools.lru_cache(maxsize=4)
@@ -211,7 +227,9 @@ def _standing_pose(model: str, names, stand_joint_rad: tuple[float, ...], timest
 
 def rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[float, float], duration_s: float,
             seed: int = 0, q_schedule: Callable[[np.ndarray], np.ndarray] | None = None,
-            profile: CommandProfile | None = None, fused: bool = True) -> RolloutResult:
+            profile: CommandProfile | None = None, fused: bool = True,
+            load_schedule: Callable[[np.ndarray, float], np.ndarray] | None = None,
+            estimate_load: bool | None = None, oracle_load: bool = False) -> RolloutResult:
     """Simulate one closed-loop rollout. See :class:`RolloutResult` for the arrays returned.
 
     q_diag (12,) MPC state weights (eq. 6 order); command_xy (vx, vy) world-frame COM velocity,
@@ -222,10 +240,16 @@ def rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[float, floa
     ``command``). sim.disturbance (quad.sim.disturbance) edits the model and pushes the trunk.
     fused: a tick's work outside MuJoCo in two compiled calls (quad.sim.loop_kernels); False: the
     kernels they join, one call each (the same bytes: tests/test_rollout.py).
+
+    Load adaptation (quad.sim.load_tracking): estimate_load runs the online payload estimate every
+    tick (None: when something adapts to it: a load_schedule, or mpc.adapt_mass); load_schedule, if
+    given, maps (command (2,), payload estimate kg) to Q before every MPC solve (instead of
+    q_schedule); mpc.adapt_mass gives the MPC's SRBD the estimated mass. oracle_load: both follow
+    the true payload instead of the estimate (what a perfect estimator would give).
     """
     start = time.perf_counter()
     sim = params.sim
-    robot, data = simulated_robot(params)
+    robot, data, payload = _simulated_robot(params)
     model = robot.model
     if sim.initial_joint_noise_rad > 0:
         rng = np.random.default_rng(seed)
@@ -259,6 +283,10 @@ def rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[float, floa
     # The profile's command at every tick, as Python floats (two scalar stores a tick).
     commands = None if profile is None else profile.sample(np.arange(n_ticks) * sim.control_tick_s).tolist()
     push = disturbance.plan_push(sim.disturbance, seed=seed, tick_s=sim.control_tick_s, n_ticks=n_ticks)
+    if estimate_load is None:
+        estimate_load = load_schedule is not None or params.mpc.adapt_mass
+    load = LoadTracking(params, robot, data, controller, payload, n_ticks, estimate=estimate_load,
+                        schedule=load_schedule, oracle=oracle_load)
     ticks_run = n_ticks
     for tick in range(n_ticks):
         if commands is not None:
@@ -267,21 +295,27 @@ def rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[float, floa
         if tick % ticks_per_mpc == 0:
             if q_schedule is not None:
                 controller.set_q(q_schedule(v_cmd_W[:2]))
+            if load.adapts:
+                load.adapt(tick, v_cmd_W[:2])
             bound.solve_mpc(tick)
             log.solved(tick, controller)
         outcome = after(tick, *after_args)     # second half-tick, torques into ctrl, log row, fall check
         if outcome & loop_kernels.WBIC_FAILED:
             controller.wbic_failures += 1
+        if load.estimates:
+            load.measure(tick, log.state[tick, VZ])
         if outcome & loop_kernels.FELL:
             ticks_run = tick + 1
             fell_at = tick * sim.control_tick_s
             break
         if push is not None:
             disturbance.apply_push(push, data, robot.base_body, tick)
+        if load.switches:
+            payload.switch(model, tick)
         for _ in range(sim.physics_steps_per_tick):
             mujoco.mj_step(model, data)
     return log.result(params, controller, ticks_run, fell_at, n_ticks * sim.control_tick_s,
-                      time.perf_counter() - start, command)
+                      time.perf_counter() - start, command, load)
 
 
 def _tick_calls(bound: BoundTick, obs_args: tuple, log_columns: tuple, ctrl: np.ndarray, actuators: np.ndarray, *,
@@ -354,6 +388,7 @@ class _Log:
         self.mpc_status: list[str] = []
         self.mpc_ok: list[bool] = []
         self.mpc_q: list[np.ndarray] = []
+        self.mpc_mass: list[float] = []
 
     def columns(self, obs: Observation, buf: TickBuffers, base_quat_WB: np.ndarray) -> tuple:
         """The arguments after ``i`` of quad.sim.loop_kernels.record_row, which copies this tick's
@@ -370,9 +405,10 @@ class _Log:
         self.mpc_status.append(st.last_status)
         self.mpc_ok.append(st.last_ok)
         self.mpc_q.append(controller.q_diag)
+        self.mpc_mass.append(controller.mpc.mass_kg)
 
     def result(self, params: Params, controller: LocomotionController, n: int, fell_at: float | None,
-               planned_s: float, wall_s: float, command: np.ndarray) -> RolloutResult:
+               planned_s: float, wall_s: float, command: np.ndarray, load: LoadTracking) -> RolloutResult:
         """The rollout's result from the first ``n`` rows (the ticks run)."""
         idx = np.array(self.mpc_tick, dtype=int)
         latest = np.searchsorted(idx, np.arange(n), side="right") - 1   # the last solve at or before each tick
@@ -388,4 +424,5 @@ class _Log:
             mpc_ok=np.array(self.mpc_ok, dtype=bool), mpc_q=np.array(self.mpc_q).reshape(-1, 12),
             mpc_failures=controller.state.mpc_failures,
             fell=fell_at is not None, fall_time_s=fell_at, planned_duration_s=planned_s, wall_s=wall_s,
-            stance=params.control.stance)
+            stance=params.control.stance, payload_kg=load.payload_kg[:n], load_estimate_kg=load.estimate_kg[:n],
+            load_estimated=load.estimates, mpc_mass_kg=np.array(self.mpc_mass, dtype=float))

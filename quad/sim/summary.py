@@ -40,6 +40,10 @@ def summarize(result: RolloutResult, params: Params) -> dict:
         "mpc_solve_ms_median": float(np.median(result.mpc_solve_s) * 1e3) if result.mpc_solve_s.size else None,
         "mpc_failures": int(result.mpc_failures),
         "wall_s": float(result.wall_s),
+        "payload_kg": float(result.payload_kg[-1]) if result.payload_kg.size else 0.0,
+        "load_estimate_kg": float(result.load_estimate_kg[-1]) if result.load_estimated and result.time_s.size
+        else None,
+        "adapt_mass": bool(params.mpc.adapt_mass),
     }
 
 

@@ -103,14 +103,19 @@ class RobustObjective:
 
 
 def robust_tune(params: Params, model: RobustSurrogate, nominal_friction: float, *, objective: str | None = None,
-                log: Callable[[str], None] = print) -> tuple[pl.DataFrame, dict]:
-    """(a Q table: node_vx, node_vy, ix, iy, q_* (12), predictions and checks per node; metrics)."""
+                draws: pl.DataFrame | None = None, log: Callable[[str], None] = print,
+                tag: str = "robust_tune") -> tuple[pl.DataFrame, dict]:
+    """(a Q table: node_vx, node_vy, ix, iy, q_* (12), predictions and checks per node; metrics).
+
+    draws (DRAW_COLUMNS): what every node and candidate is judged on (default :func:`tune_draws`);
+    tag: the progress lines' prefix."""
     t, o = params.robust.tune, params.optimise
     torch.manual_seed(t.seed)
     torch.use_deterministic_algorithms(True)
     nodes = grid_nodes(params)
     commands = nodes.select("node_vx", "node_vy").to_numpy().astype(float)
-    goal = RobustObjective(params, model, commands, tune_draws(params), nominal_friction, objective)
+    goal = RobustObjective(params, model, commands, tune_draws(params) if draws is None else draws, nominal_friction,
+                           objective)
     for p in model.network.parameters():             # the surrogate is frozen: only log Q moves
         p.requires_grad_(False)
     lo, hi = math.log(o.q_range[0]), math.log(o.q_range[1])
@@ -132,7 +137,7 @@ def robust_tune(params: Params, model: RobustSurrogate, nominal_friction: float,
         with torch.no_grad():
             log_q.clamp_(lo, hi)
         if step % max(1, t.iterations // 5) == 0 or step == 1:
-            log(f"robust_tune: step {step}: objective {float(terms[0].detach().mean()):.4f}, fall constraint "
+            log(f"{tag}: step {step}: objective {float(terms[0].detach().mean()):.4f}, fall constraint "
                 f"violated at {int((terms[1] > 0).sum())} of {goal.n} nodes, guards at {int((terms[2] > 0).sum())}")
     q = np.clip(np.exp(log_q.detach().numpy().astype(float)), o.q_range[0], o.q_range[1])
     with torch.no_grad():

@@ -1,0 +1,53 @@
+"""The params section of the load-adaptation study (``adaptive``): Q over (command, load), and its validation.
+
+The online payload estimate itself is the controller's (control.load_estimator), and the MPC's model
+follows it with mpc.adapt_mass; this section is the study built on them (docs/adaptive.md): the
+adaptive_tune stage tunes a Q schedule at each load level through the robust surrogate, and
+adaptive_validate measures the estimate and the four ways of adapting (Q, model, both, neither).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+from quad.config.fields import param
+
+
+@dataclasses.dataclass(frozen=True)
+class AdaptiveTuneConfig:
+    """Stage `adaptive_tune`: robust.tune's objective and draws at each load level, the payload of every
+    draw set to the level (its offset drawn from robust.disturbances.payload's box)."""
+
+    loads_kg: tuple[float, ...] = param("kg", 0.0, 50.0, "load levels, increasing, within "
+                                        "robust.disturbances.payload.mass_kg (what the surrogate saw)")
+
+
+@dataclasses.dataclass(frozen=True)
+class AdaptiveValidateConfig:
+    """Stage `adaptive_validate` (quad.methods.adaptive_validate): paired seeds throughout."""
+
+    commands_vx_mps: tuple[float, ...] = param("m/s", -2.0, 2.0, "commanded vx, one per command")
+    commands_vy_mps: tuple[float, ...] = param("m/s", -2.0, 2.0, "commanded vy, in the order of commands_vx_mps")
+    payload_kg: tuple[float, ...] = param("kg", 0.0, 50.0, "payload levels of the four-way comparison")
+    duration_s: float = param("s", 0.5, 120.0, "rollout length of the four-way comparison")
+    seeds: int = param("seeds", 1, 100_000, "paired seeds per (payload, command, case)")
+    step_at_s: float = param("s", 0.1, 120.0, "the estimator's step test: the payload put on at this time")
+    step_duration_s: float = param("s", 0.5, 120.0, "the step test's rollout length")
+    step_seeds: int = param("seeds", 1, 100_000, "seeds per payload level of the step test")
+    settle_tolerance_kg: float = param("kg", 0.0, 10.0, "settled: the estimate stays within this of the payload")
+    profile: str = param("-", doc="the command profile of the payload step and removal (quad.sim.profile)")
+    profile_payload_kg: float = param("kg", 0.0, 50.0, "the payload put on (step) or taken off (removal)")
+    profile_at_s: float = param("s", 0.1, 120.0, "when")
+    profile_duration_s: float = param("s", 0.5, 120.0, "the profile runs' length")
+    profile_seeds: int = param("seeds", 1, 100_000, "paired seeds per (profile run, method)")
+    seed: int = param("-", 0, 2**31 - 1, "seeds the initial joint noise, payload offset and push direction")
+    initial_joint_noise_rad: float = param("rad", 0.0, 0.2, "what makes the paired seeds differ")
+    workers: int = param("processes", 0, 4096, "0: one per core")
+
+
+@dataclasses.dataclass(frozen=True)
+class AdaptiveConfig:
+    """The load-adaptation study (docs/adaptive.md)."""
+
+    tune: AdaptiveTuneConfig
+    validate: AdaptiveValidateConfig
