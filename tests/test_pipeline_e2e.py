@@ -24,7 +24,7 @@ from quad.surrogate.robust_model import RobustSurrogate
 
 STAGES = ["check_params", "controller_report", "collect", "dataset", "train", "grid", "optimise", "baselines", "refine",
           "validate", "robust_collect", "robust_dataset", "robust_train", "robust_tune", "robust_refine",
-          "robust_baselines", "robust_validate"]
+          "robust_baselines", "robust_validate", "adaptive_tune", "adaptive_validate"]
 
 
 _dvc = run_dvc
@@ -112,6 +112,13 @@ def test_dvc_repro_end_to_end(repo: Path):
         .height == 9
     assert "## Falls" in (repo / "reports/robust_validate.md").read_text()
     assert "## Against the robust tuners" in (repo / "reports/robust_validate.md").read_text()
+    adaptive_q = pl.read_parquet(repo / "data/adaptive_q.parquet")
+    assert adaptive_q.height == 9 * 2 and sorted(adaptive_q["load_kg"].unique().to_list()) == [0.0, 5.0]
+    assert pl.read_parquet(repo / "data/adaptive_validate/step.parquet").height == 2      # 2 levels x 1 seed
+    adaptive_runs = pl.read_parquet(repo / "data/adaptive_validate/runs.parquet")
+    assert adaptive_runs.filter(pl.col("part") == "load").height == 2 * 2 * 10           # levels, seeds, methods
+    assert adaptive_runs.filter(pl.col("part") != "load").height == 2 * 5                # step and removal, 5 methods
+    assert "## Four ways" in (repo / "reports/adaptive_validate.md").read_text()
 
     second = _dvc(repo, "repro")
     assert _ran(second.stdout) == [], second.stdout
@@ -121,7 +128,8 @@ def test_dvc_repro_end_to_end(repo: Path):
     (repo / "params.yaml").write_text(yaml.safe_dump(raw, sort_keys=False))
     third = _dvc(repo, "repro")
     assert _ran(third.stdout) == ["check_params", "train", "optimise", "refine", "validate", "robust_train",
-                                  "robust_tune", "robust_refine", "robust_baselines", "robust_validate"], third.stdout
+                                  "robust_tune", "robust_refine", "robust_baselines", "robust_validate",
+                                  "adaptive_tune", "adaptive_validate"], third.stdout
 
 
 BENCHES = {
