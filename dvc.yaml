@@ -126,6 +126,7 @@ stages:
       - mpc.position_error_clamp_m
       - mpc.qp_solver
       - mpc.adapt_mass
+      - mpc.adapt_inertia
       - mpc.daqp
       - mpc.osqp
       - recording.collection_every_ticks
@@ -706,6 +707,7 @@ stages:
       - mpc.position_error_clamp_m
       - mpc.qp_solver
       - mpc.adapt_mass
+      - mpc.adapt_inertia
       - mpc.daqp
       - mpc.osqp
       - recording.collection_every_ticks

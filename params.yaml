@@ -78,6 +78,7 @@ mpc:
   position_error_clamp_m: 0.1
   qp_solver: daqp                   # daqp (dense dual active set, exact) | osqp (ADMM, the earlier solver)
   adapt_mass: false                 # true: the SRBD mass follows the online payload estimate
+  adapt_inertia: true               # and with it the inertia, by the same ratio (docs/adaptive.md)
   daqp:                             # bench/bench_qp.py: the choice and its accuracy (README)
     primal_tol: 1.0e-6
     dual_tol: 1.0e-12
@@ -272,8 +273,9 @@ robust:                             # the robust study (docs/robust.md): rollout
     height_margin: 0.1              # guard: e_pz at most 10 % worse than the manual Q's
     norm_margin: 0.5                # guard: every norm at most 50 % worse than the manual Q's
     penalty_weight: 1000.0          # on the squared violations of the chance constraint and the guards
-    iterations: 300
+    iterations: 100                 # from reference: 100 steps kept it closer to what walks (docs/robust.md)
     learning_rate: 0.02
+    initial_q_set: reference        # every node starts here (guards and yardstick: manual's); studies/robust_start.py
   refine:                           # stage `robust_refine`: simulate around the tuned Q, warm-start, re-tune
     rounds: 2
     per_node: 4                     # 195 nodes x 4 x 2 rounds = 1,560 rollouts, each under its own draw

@@ -6,7 +6,8 @@ Simulates, with params.yaml (and each case's change): the first --rollouts jobs 
 (quad.study.collect.collect_jobs: random Q and commands, WBIC) written to one MCAP shard as collect
 writes them (fingerprint field fixed, so the code's own hash does not enter), and, as arrays,
 J^T f rollouts, a 5 kg payload, a 30 N s push, low friction, the OSQP solver and a ramp profile.
-It prints one sha256 per case (of every array of the RolloutResult but the wall times) and, with
+It prints one sha256 per case (of every array of the RolloutResult but the wall times and the load
+fields; of the shard's metadata and messages) and, with
 --against, whether each equals the one in that file (exit 1 if any differs). Run it before a change
 with --out, after it with --against.
 """
@@ -16,11 +17,13 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import hashlib
+import io
 import json
 import sys
 from pathlib import Path
 
 import numpy as np
+from mcap.reader import make_reader
 
 from quad.config import load_params, q_from_set
 from quad.sim.disturbance import with_disturbance
@@ -30,6 +33,9 @@ from quad.store.rollout_jobs import ShardTask, simulate_shard
 from quad.study.collect import collect_jobs
 
 TIMING_FIELDS = ("wall_s", "mpc_solve_s", "mpc_solve_s_tick")
+LOAD_FIELDS = ("payload_kg", "load_estimate_kg", "load_estimated", "mpc_mass_kg")
+"""Fields the load adaptation added (6e61c17): left out, so that a digest compares with the references made
+before them (they are a record of the rollout, not a change of it: the payload was already applied)."""
 COMMANDS = ((0.5, 0.3), (0.7, 0.0), (0.0, -0.6), (-0.35, 0.3), (0.0, 0.0))
 
 
@@ -38,11 +44,26 @@ def result_digest(results) -> str:
     h = hashlib.sha256()
     for r in results:
         for f in dataclasses.fields(r):
-            if f.name in TIMING_FIELDS:
+            if f.name in TIMING_FIELDS or f.name in LOAD_FIELDS:
                 continue
             value = getattr(r, f.name)
             h.update(f.name.encode())
             h.update(np.ascontiguousarray(value).tobytes() if isinstance(value, np.ndarray) else repr(value).encode())
+    return h.hexdigest()
+
+
+def shard_digest(mcap: bytes) -> str:
+    """sha256 of a shard's metadata records and messages, in file order: what a rollout wrote. The
+    schema records are left out (the schema gains fields, 17 and 18 in 6e61c17, that a collection
+    leaves at protobuf's default and so never writes)."""
+    h = hashlib.sha256()
+    reader = make_reader(io.BytesIO(mcap))
+    for record in reader.iter_metadata():
+        h.update(record.name.encode())
+        h.update(repr(sorted(record.metadata.items())).encode())
+    for _schema, channel, message in reader.iter_messages(log_time_order=False):
+        h.update(channel.topic.encode())
+        h.update(message.data)
     return h.hexdigest()
 
 
@@ -58,7 +79,7 @@ def cases(params, n_collect: int) -> dict[str, object]:
         jobs = tuple(collect_jobs(dataclasses.replace(params, collect=dataclasses.replace(
             params.collect, rollouts=n_collect))))
         out = simulate_shard(ShardTask("shard-00000.mcap", jobs, params, fingerprint="fixed"))
-        return hashlib.sha256(out.mcap).hexdigest()
+        return shard_digest(out.mcap)
 
     jtf = dataclasses.replace(params, control=dataclasses.replace(params.control, stance="jtf"))
     osqp = dataclasses.replace(params, mpc=dataclasses.replace(params.mpc, qp_solver="osqp"))

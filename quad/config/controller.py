@@ -166,6 +166,7 @@ class MpcConfig:
     qp_solver: Literal["daqp", "osqp"] = param("-", doc="QP solver of the MPC (quad/control/qp.py)")
     adapt_mass: bool = param("-", doc="the SRBD mass follows the online payload estimate (robot.mass_kg + "
                              "estimate, control.load_estimator) at every solve; false: robot.mass_kg")
+    adapt_inertia: bool = param("-", doc="with adapt_mass: the SRBD inertia scaled by the same mass ratio")
     daqp: DaqpConfig
     osqp: OsqpConfig
     q_sets: dict[str, dict[str, float]] = param("-", 0.0, Q_MAX, "named Q diagonals keyed by state element")

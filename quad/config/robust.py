@@ -90,6 +90,8 @@ class RobustTuneConfig:
     penalty_weight: float = param("-", 0.0, 1e9, "weight of the squared violation of the constraint and the guards")
     iterations: int = param("steps", 1, 100_000, "Adam steps on log Q (q_range and smoothness: section optimise)")
     learning_rate: float = param("-", 1e-6, 10.0)
+    initial_q_set: str = param("-", doc="name in mpc.q_sets: the constant Q every node starts from (the guards and "
+                               "the yardstick stay the manual Q's)")
 
 
 @dataclasses.dataclass(frozen=True)

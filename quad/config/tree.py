@@ -324,6 +324,9 @@ def check_robust(p: Params) -> None:
         if lo > hi:
             raise ConfigError(f"robust.disturbances.payload.offset_lo_B_m: {lo!r} exceeds offset_hi_B_m = {hi!r} "
                               f"on the {axis} axis")
+    if p.robust.tune.initial_q_set not in p.mpc.q_sets:
+        raise ConfigError(f"robust.tune.initial_q_set: {short(p.robust.tune.initial_q_set)} is not in mpc.q_sets "
+                          f"({short(sorted(p.mpc.q_sets), 120)})")
     v = p.robust.validate
     check_schedules(p, "robust.validate.schedules", v.schedules)
     for name in v.baselines:

@@ -115,6 +115,8 @@ class ConvexMpc:
         one call each (the reference the tests hold it to, bit for bit)."""
         self.cfg = cfg
         self.mass_kg = robot.mass_kg
+        self.r_weight = cfg.r_weight
+        self._model_mass_kg = robot.mass_kg
         self.inertia_B = np.diag(robot.inertia_B_kgm2)
         self._inv_inertia_B = inverse_inertia(self.inertia_B)
         self.qp: QpSolver = make_solver(cfg, self._rows, direct=direct)
@@ -123,6 +125,16 @@ class ConvexMpc:
         self.last_forces_W = np.zeros((cfg.horizon_steps, 4, 3))
         self.last_duals = np.zeros((cfg.horizon_steps, 4, 5))  # per force row, unscaled (force units)
         self.failures = 0
+
+    def set_mass(self, mass_kg: float, *, scale_inertia: bool) -> None:
+        """Use an SRBD mass other than the model's from the next solve (mpc.adapt_mass), with R scaled by
+        (model mass / mass)^2: the same force-per-acceleration trade-off (the cost's R f^2 with f = m a
+        is R m^2 a^2). scale_inertia (mpc.adapt_inertia): the inertia scaled by mass / model mass too,
+        as if the load were spread like the robot's own mass (its true shape is not estimated)."""
+        self.mass_kg = float(mass_kg)
+        ratio = self._model_mass_kg / self.mass_kg
+        self.r_weight = self.cfg.r_weight * ratio ** 2
+        self._inv_inertia_B = inverse_inertia(self.inertia_B) * (ratio if scale_inertia else 1.0)
 
     def _workspace(self, n_steps: int) -> tuple[np.ndarray, ...]:
         """The fused plan's output arrays for a horizon of n_steps (made once per horizon): P (n, n),
@@ -158,7 +170,7 @@ class ConvexMpc:
             plan, n, n_z = unconstrained_plan(
                 np.ascontiguousarray(x0, dtype=float), np.ascontiguousarray(x_ref, dtype=float),
                 np.ascontiguousarray(r_W, dtype=float), contacts, float(yaw), np.ascontiguousarray(q_diag, dtype=float),
-                float(cfg.r_weight), float(self.mass_kg), self._inv_inertia_B, float(cfg.step_s),
+                float(self.r_weight), float(self.mass_kg), self._inv_inertia_B, float(cfg.step_s),
                 float(cfg.force_z_min_N), float(cfg.force_z_max_N), float(cfg.friction_coefficient),
                 float(cfg.daqp.primal_tol), forces, *ws)
             if plan in (PLAN_SOLVE, PLAN_NOT_DEFINITE):   # the QP for the solver, from the workspace
@@ -168,7 +180,7 @@ class ConvexMpc:
                 step = None if plan == PLAN_NOT_DEFINITE else ws[6][:n_z]
         else:
             qp = condense(x0=x0, x_ref=x_ref, r_W=r_W, contacts=contacts, yaw=yaw, q_diag=q_diag,
-                          r_weight=cfg.r_weight, mass_kg=self.mass_kg, inv_inertia_B=self._inv_inertia_B,
+                          r_weight=self.r_weight, mass_kg=self.mass_kg, inv_inertia_B=self._inv_inertia_B,
                           dt=cfg.step_s)
             columns = qp.columns
             plan = PLAN_NO_STANCE if qp.q.size == 0 else PLAN_SOLVE

@@ -73,10 +73,13 @@ def partial_name(path: Path) -> Path:
 def from_result(result, *, every_ticks: int, meta: dict, timings: bool = True) -> LoggedRollout:
     """Subsample a RolloutResult at every ``every_ticks``-th tick (from tick 0).
 
-    The metadata always records the ground-force controller and the logging rate. timings=False
+    The metadata always records the ground-force controller and the logging rate, and
+    ``load_estimated: true`` when the online load estimate ran. timings=False
     writes 0 for the measured MPC solve times (collections: the same rollout gives the same bytes).
     """
-    meta = {"stance": result.stance, "every_ticks": every_ticks, "load_estimated": bool(result.load_estimated), **meta}
+    meta = {"stance": result.stance, "every_ticks": every_ticks, **meta}
+    if result.load_estimated:      # absent otherwise: a collection's metadata stays what it was
+        meta["load_estimated"] = True
     idx = np.arange(0, len(result.time_s), every_ticks)
     arrays = {name: getattr(result, _RESULT_NAMES.get(name, name))[idx] for name in FIELD_NAMES if name != "command"}
     arrays["command"] = np.tile(result.command, (idx.size, 1))

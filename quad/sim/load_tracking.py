@@ -9,7 +9,9 @@
   (quad.sim.foot_force) and the trunk COM's vertical acceleration (the finite difference of the
   observed v_z between ticks);
 - at every MPC solve (:meth:`adapt`), the Q of a load schedule at (command, estimate) and, with
-  mpc.adapt_mass, the SRBD mass robot.mass_kg + estimate (the COM shift is not estimated: the front
+  mpc.adapt_mass, the SRBD mass robot.mass_kg + estimate, R scaled to match and, with
+  mpc.adapt_inertia, the inertia by the same ratio (quad.control.mpc.ConvexMpc.set_mass; the COM
+  shift is not estimated: the front
   and rear forces' split that would give it is what the pitch feedback moves all the time). The
   estimate is clamped at 0 (a robot that weighs less than its model is read as the model).
   ``oracle``: both follow the true payload instead (the perfect estimator, for comparison).
@@ -54,7 +56,7 @@ class LoadTracking:
         self.model, self.data, self.controller, self.schedule = robot.model, data, controller, schedule
         self.payload_kg = np.zeros(n_ticks) if payload is None else payload.payload_at(n_ticks)
         self.switches = payload is not None and (payload.on_tick > 0 or payload.off_tick is not None)
-        self.adapt_mass = params.mpc.adapt_mass
+        self.adapt_mass, self.adapt_inertia = params.mpc.adapt_mass, params.mpc.adapt_inertia
         self.adapts = schedule is not None or self.adapt_mass
         self.oracle = oracle
         self.estimates = estimate or (self.adapts and not oracle)
@@ -68,9 +70,12 @@ class LoadTracking:
             self.vz_last: float | None = None
 
     def measure(self, tick: int, vz_mps: float) -> None:
-        """Update the estimate with this tick's measurement (after the controller's tick, before the step)."""
+        """Update the estimate with this tick's measurement (after the controller's tick, before the step).
+        Tick 0 has no measurement (no physics step has solved the contacts yet): the estimate stays 0."""
         accel = 0.0 if self.vz_last is None else (vz_mps - self.vz_last) / self.tick_s
         self.vz_last = vz_mps
+        if tick == 0:
+            return
         force = vertical_foot_force_N(self.model, self.data, self.is_foot)
         self.estimate_kg[tick] = self.estimator.update(force, accel)
 
@@ -87,4 +92,4 @@ class LoadTracking:
         if self.schedule is not None:
             self.controller.set_q(self.schedule(command_xy, load_kg))
         if self.adapt_mass:
-            self.controller.mpc.mass_kg = self.model_mass_kg + load_kg
+            self.controller.mpc.set_mass(self.model_mass_kg + load_kg, scale_inertia=self.adapt_inertia)

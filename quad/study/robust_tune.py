@@ -18,7 +18,8 @@ under guards on single norms: mean_m e_m,k <= (1 + norm_margin) ē_k for every e
 height_margin) for the height (pz), so that no error a user minds is traded away for the composite.
 The constraint and the guards enter as penalty_weight times their squared violations; the table
 says, per node, whether each holds at the end. Adam on log Q from the manual Q, projected onto
-optimise.q_range after each step, with optimise.smoothness_weight on neighbouring nodes' log Q
+optimise.q_range after each step (from robust.tune.initial_q_set at every node), with
+optimise.smoothness_weight on neighbouring nodes' log Q
 (as stage optimise), all nodes together.
 """
 
@@ -119,7 +120,7 @@ def robust_tune(params: Params, model: RobustSurrogate, nominal_friction: float,
     for p in model.network.parameters():             # the surrogate is frozen: only log Q moves
         p.requires_grad_(False)
     lo, hi = math.log(o.q_range[0]), math.log(o.q_range[1])
-    start = np.clip(np.log(q_from_set(params, MANUAL)), lo, hi)
+    start = np.clip(np.log(q_from_set(params, t.initial_q_set)), lo, hi)
     log_q = torch.tensor(np.tile(start, (goal.n, 1)), dtype=torch.float32, requires_grad=True)
     pairs = torch.as_tensor(neighbour_pairs(nodes["ix"].to_numpy(), nodes["iy"].to_numpy()))
     optimiser = torch.optim.Adam([log_q], lr=t.learning_rate)
