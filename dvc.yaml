@@ -1039,7 +1039,7 @@ stages:
           cache: false
 
   adaptive_tune:
-    cmd: python stages/adaptive_tune.py params.yaml data/robust_refined_model.npz data/adaptive_q.parquet
+    cmd: python stages/adaptive_tune.py params.yaml data/robust_model.npz data/adaptive_q.parquet
       reports/adaptive_tune.json
     deps:
       - data/params_checked.txt
@@ -1067,7 +1067,7 @@ stages:
       - quad/surrogate/model_file.py
       - quad/surrogate/network.py
       - quad/surrogate/robust_model.py
-      - data/robust_refined_model.npz
+      - data/robust_model.npz
     params:
       - robot
       - mpc.q_sets.manual

@@ -124,12 +124,11 @@ def test_dvc_repro_end_to_end(repo: Path):
     assert _ran(second.stdout) == [], second.stdout
 
     raw = yaml.safe_load((repo / "params.yaml").read_text())
-    raw["train"]["learning_rate"] = 2e-3
+    raw["robust"]["train"]["fall_weight"] = 0.05       # the robust surrogate only: what reads it reruns, no more
     (repo / "params.yaml").write_text(yaml.safe_dump(raw, sort_keys=False))
     third = _dvc(repo, "repro")
-    assert _ran(third.stdout) == ["check_params", "train", "optimise", "refine", "validate", "robust_train",
-                                  "robust_tune", "robust_refine", "robust_baselines", "robust_validate",
-                                  "adaptive_tune", "adaptive_validate"], third.stdout
+    assert _ran(third.stdout) == ["check_params", "robust_train", "robust_tune", "robust_refine", "robust_baselines",
+                                  "robust_validate", "adaptive_tune", "adaptive_validate"], third.stdout
 
 
 BENCHES = {

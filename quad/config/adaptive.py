@@ -18,7 +18,7 @@ class AdaptiveTuneConfig:
     """Stage `adaptive_tune`: robust.tune's objective and draws at each load level, the payload of every
     draw set to the level (its offset drawn from robust.disturbances.payload's box)."""
 
-    loads_kg: tuple[float, ...] = param("kg", 0.0, 50.0, "load levels, increasing, within "
+    loads_kg: tuple[float, ...] = param("kg", 0.0, 50.0, "load levels, increasing: 0 (no payload) or within "
                                         "robust.disturbances.payload.mass_kg (what the surrogate saw)")
 
 

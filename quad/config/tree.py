@@ -292,8 +292,8 @@ def check_adaptive(p: Params) -> None:
     lo, hi = p.robust.disturbances.payload.mass_kg
     if not loads or any(b <= a for a, b in itertools.pairwise(loads)):
         raise ConfigError(f"adaptive.tune.loads_kg: {short(list(loads))} must be at least one level, increasing")
-    if loads[0] < lo or loads[-1] > hi:
-        raise ConfigError(f"adaptive.tune.loads_kg: {short(list(loads))} reaches outside "
+    if loads[-1] > hi or any(0 < load < lo for load in loads):
+        raise ConfigError(f"adaptive.tune.loads_kg: {short(list(loads))} reaches outside 0 and "
                           f"robust.disturbances.payload.mass_kg [{lo:g}, {hi:g}] (the surrogate saw no such load)")
     v = p.adaptive.validate
     if len(v.commands_vx_mps) != len(v.commands_vy_mps) or not v.commands_vx_mps:

@@ -5,9 +5,11 @@ robust.tune's objective, guards against the manual Q, smoothness over the grid) 
 the payload L: robust.tune's draws (:func:`quad.study.robust_tune.tune_draws`, common random numbers:
 the same friction and pushes at every level) with the payload of each draw set to L at an offset
 drawn from robust.disturbances.payload's box (:func:`load_draws`; at L = 0 no payload and no offset).
-The surrogate's payload input is the true payload of the rollouts it was trained on; at run time the
-schedule reads the online estimate (quad.sim.load_tracking), and adaptive_validate measures the two
-against each other (the ``oracle`` case: the schedule at the true payload).
+The surrogate is robust_tune's (data/robust_model.npz), so that the fixed robust schedule and this
+one differ only in what the draws carry. Its payload input is the true payload of the rollouts it
+learnt from; at run time the schedule reads the online estimate (quad.sim.load_tracking), and
+adaptive_validate measures the two against each other (``adaptive_oracle``: the schedule at the
+true payload).
 
 The table (data/adaptive_q.parquet) is the robust_tune table of every level with a ``load_kg`` column:
 quad.store.load_q_table.LoadQSchedule interpolates it (``quad sim --q-schedule``).
