@@ -202,3 +202,14 @@ def markdown(cmp: pl.DataFrame, groups: list[str]) -> str:
 
 def _cell(value) -> str:
     return f"{value:g}" if isinstance(value, float) else str(value)
+
+
+def reductions_by_command(at: pl.DataFrame, method: str, baseline: str) -> np.ndarray:
+    """Per-seed composite reductions (n_commands, n_seeds) of method against baseline, one row per (vx, vy)
+    (stats.reduction_pct; the input of stats.grid_ci)."""
+    rows = []
+    for _, cmd in at.group_by(["vx", "vy"], maintain_order=True):
+        m = cmd.filter(pl.col("method") == method).sort("seed_index")["e_composite"].to_numpy()
+        b = cmd.filter(pl.col("method") == baseline).sort("seed_index")["e_composite"].to_numpy()
+        rows.append(stats.reduction_pct(b, m))
+    return np.array(rows)

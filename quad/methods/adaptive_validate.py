@@ -33,7 +33,7 @@ import numpy as np
 import polars as pl
 
 from quad.compare import stats
-from quad.compare.paired_runs import Run, RunOutcome, run_all, seed_of, table, with_noise
+from quad.compare.paired_runs import Run, RunOutcome, reductions_by_command, run_all, seed_of, table, with_noise
 from quad.config import Params, q_from_set
 from quad.methods.robustness import wilson
 from quad.parallel import executor_spec
@@ -178,18 +178,8 @@ def run_adaptive_validate(params: Params, fixed: dict[str, QSchedule], adaptive:
     return step, pl.concat([load, profiles], how="diagonal_relaxed"), cases
 
 
-def _reductions(at: pl.DataFrame, method: str, baseline: str) -> np.ndarray:
-    """Per-seed reductions (n_commands, n_seeds) of method against baseline."""
-    rows = []
-    for _, cmd in at.group_by(["vx", "vy"], maintain_order=True):
-        m = cmd.filter(pl.col("method") == method).sort("seed_index")["e_composite"].to_numpy()
-        b = cmd.filter(pl.col("method") == baseline).sort("seed_index")["e_composite"].to_numpy()
-        rows.append(stats.reduction_pct(b, m))
-    return np.array(rows)
-
-
 def _versus(at: pl.DataFrame, method: str, baseline: str) -> list[float]:
-    ci = stats.grid_ci(_reductions(at, method, baseline))
+    ci = stats.grid_ci(reductions_by_command(at, method, baseline))
     return [float(ci.mean), float(ci.lo), float(ci.hi)]
 
 

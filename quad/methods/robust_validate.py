@@ -26,7 +26,7 @@ import polars as pl
 
 from quad.columns import Q_COLUMNS
 from quad.compare import stats
-from quad.compare.paired_runs import Run, compare_all, run_all, seed_of, table, with_noise
+from quad.compare.paired_runs import Run, compare_all, reductions_by_command, run_all, seed_of, table, with_noise
 from quad.config import Params, q_from_set
 from quad.methods.baselines import nodes_for
 from quad.methods.robust_baselines import robust_loss, yardstick
@@ -188,7 +188,7 @@ def summary(params: Params, runs: pl.DataFrame, methods: list[str]) -> dict:
             entry["e_pz"][m] = float(at.filter(pl.col("method") == m)["e_pz"].mean())
             for b in v.baselines:
                 if m != b:
-                    ci = stats.grid_ci(_reductions(at, m, b))
+                    ci = stats.grid_ci(reductions_by_command(at, m, b))
                     entry["reduction_pct"].setdefault(m, {})[f"vs_{b}"] = {"mean": float(ci.mean), "lo": float(ci.lo),
                                                                          "hi": float(ci.hi)}
         out[name] = entry
@@ -208,18 +208,20 @@ def verdict(params: Params, runs: pl.DataFrame, methods: list[str]) -> dict:
     for m in (*methods, *v.baselines):
         mine = fixed.filter(pl.col("method") == m)
         entry: dict = {}
+
+        def at(condition: str, method: str = m) -> np.ndarray:
+            return reductions_by_command(fixed.filter(pl.col("condition") == condition), method, base)
+
         for key, names in (("nominal", ["nominal"]), ("disturbed", disturbed)):
             fell = mine.filter(pl.col("condition").is_in(names))["fell"].to_numpy()
             entry[f"falls_{key}"] = [int(fell.sum()), int(fell.size)]
             entry[f"fall_rate_ci_{key}"] = list(wilson(int(fell.sum()), fell.size))
             if m != base:
-                rows = np.concatenate([_reductions(fixed.filter(pl.col("condition") == c), m, base) for c in names])
-                ci = stats.grid_ci(rows)
+                ci = stats.grid_ci(np.concatenate([at(c) for c in names]))
                 entry[f"reduction_{key}"] = [float(ci.mean), float(ci.lo), float(ci.hi)]
         if m != base:
-            worst = min(disturbed, key=lambda c: float(_reductions(fixed.filter(pl.col("condition") == c), m,
-                                                                    base).mean()))
-            entry["worst"] = [worst, float(_reductions(fixed.filter(pl.col("condition") == worst), m, base).mean())]
+            worst = min(disturbed, key=lambda c: float(at(c).mean()))
+            entry["worst"] = [worst, float(at(worst).mean())]
         entry["e_pz_nominal"] = float(mine.filter(pl.col("condition") == "nominal")["e_pz"].mean())
         out["methods"][m] = entry
     return out
@@ -243,16 +245,6 @@ def verdict_table(out: dict) -> str:
         cells.append(f"{e['e_pz_nominal']:.3f}")
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
-
-
-def _reductions(at: pl.DataFrame, method: str, baseline: str) -> np.ndarray:
-    """Per-seed reductions (n_commands, n_seeds) of method against baseline."""
-    rows = []
-    for _, cmd in at.group_by(["vx", "vy"], maintain_order=True):
-        m = cmd.filter(pl.col("method") == method).sort("seed_index")["e_composite"].to_numpy()
-        b = cmd.filter(pl.col("method") == baseline).sort("seed_index")["e_composite"].to_numpy()
-        rows.append(stats.reduction_pct(b, m))
-    return np.array(rows)
 
 
 def comparison(runs: pl.DataFrame, methods: list[str], baselines: list[str]) -> pl.DataFrame:
