@@ -15,7 +15,6 @@ check of `quad sim` is in quad.cli_checks.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import hashlib
 import json
 import signal
@@ -62,12 +61,12 @@ def _sim(args: argparse.Namespace) -> int:
 
 def _write_logs(args: argparse.Namespace, params: Params, result, q: np.ndarray, command, profile) -> None:
     from quad.recording.mcap_log import ShardWriter, from_result
+    from quad.recording.robot_meta import robot_record
 
     meta = {"q": [float(v) for v in q], "command": list(command), "seed": args.seed,
             "status": "fell" if result.fell else "ok", "fell": bool(result.fell),
             "params_hash": params_hash(args.params), "q_schedule": args.q_schedule, "profile": args.profile,
-            "robot": params.robot.model, "robot_names": dataclasses.asdict(params.robot.names),
-            "adapt_mass": params.mpc.adapt_mass}
+            **robot_record(params.robot), "adapt_mass": params.mpc.adapt_mass}
     log = from_result(result, every_ticks=params.recording.single_run_every_ticks, meta=meta)
     if args.mcap:
         with atomic_path(args.mcap, overwrite=args.force) as tmp, ShardWriter(tmp) as writer:
@@ -92,24 +91,6 @@ def params_hash(path: str) -> str:
         raise ConfigError(str(exc)) from None
 
 
-def _logged_robot(meta: dict):
-    """(robot.model, robot.names) of a logged rollout: quad sim records them; a collection's shards are
-    of the study's robot (params.yaml's: pass that file's model if it is not the Go2)."""
-    from quad.config.controller import RobotNamesConfig
-    from quad.robot.mjcf import MENAGERIE_NAMES, load_robot
-
-    model = meta.get("robot", "go2")
-    names = meta.get("robot_names")
-    try:
-        names = MENAGERIE_NAMES if names is None else RobotNamesConfig(
-            legs=tuple(names["legs"]), parts=tuple(names["parts"]), joint=str(names["joint"]),
-            foot_site=str(names["foot_site"]))
-        load_robot(str(model), names)
-    except (KeyError, TypeError) as exc:
-        raise ConfigError(f"the log's robot_names: {short(names)} ({exc})") from None
-    return str(model), names
-
-
 def _view(args: argparse.Namespace) -> int:
     log_path = Path(args.log)
     if log_path.is_dir():
@@ -123,6 +104,7 @@ def _view(args: argparse.Namespace) -> int:
         check_outputs({"--rrd": args.rrd}, inputs=(args.log,), force=args.force)
     from quad.recording.mcap_log import RecordingError, list_rollouts, read_rollout
     from quad.recording.rerun_log import write_rrd
+    from quad.recording.robot_meta import logged_robot
 
     try:
         metas = list_rollouts(args.log)
@@ -133,7 +115,7 @@ def _view(args: argparse.Namespace) -> int:
     except RecordingError as exc:
         raise ConfigError(str(exc)) from None
     recording_id = f"quad-{log_path.stem}-rollout-{rollout_id}"
-    robot = _logged_robot(metas[rollout_id])
+    robot = logged_robot(metas[rollout_id])
     if args.rrd:
         with atomic_path(args.rrd, overwrite=args.force) as tmp:
             write_rrd(log, tmp, recording_id=recording_id, robot_model=robot[0], names=robot[1])

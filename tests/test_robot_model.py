@@ -286,12 +286,32 @@ def test_a_quad_sim_log_records_its_robot_and_quad_view_draws_it(tmp_path):
     assert done.returncode == 0, done.stderr
     meta = list_rollouts(tmp_path / "a1.mcap")[0]
     assert meta["robot"] == "a1" and meta["robot_names"]["legs"] == ["FL", "FR", "RL", "RR"]
-    from quad.cli import _logged_robot
+    from quad.recording.robot_meta import logged_robot
 
-    assert _logged_robot(meta) == ("a1", MENAGERIE_NAMES)                  # what quad view draws
+    assert logged_robot(meta) == ("a1", MENAGERIE_NAMES)                  # what quad view draws
     with pytest.raises(ConfigError, match=r"robot\.model: 'gone\.xml' is neither"):
-        _logged_robot({**meta, "robot": "gone.xml"})
+        logged_robot({**meta, "robot": "gone.xml"})
     shown = subprocess.run([*run, "view", str(tmp_path / "a1.mcap"), "--rrd", str(tmp_path / "a1.rrd")],
                            capture_output=True, text=True, timeout=300, cwd=tmp_path)
     assert shown.returncode == 0, shown.stderr
     assert (tmp_path / "a1.rrd").stat().st_size > 0
+
+
+def test_a_collection_shard_records_a_robot_other_than_the_go2_and_quad_view_draws_it(params, tmp_path):
+    """simulate_shard (every collection's worker): an A1 shard names its robot, so `quad view` draws the
+    A1; a Go2 shard under the default names records no robot key (its bytes are those of before)."""
+    from quad.recording.mcap_log import list_rollouts
+    from quad.recording.robot_meta import logged_robot
+    from quad.store.rollout_jobs import RolloutJob, ShardTask, simulate_shard
+
+    job = RolloutJob(0, (30.0,) * 12, 0.3, 0.0, 5, 0.1)
+    metas = {}
+    for name, run_params in (("go2", params), ("a1", _with_robot(params, "a1"))):
+        (tmp_path / f"{name}.mcap").write_bytes(simulate_shard(ShardTask("s.mcap", (job,), run_params, "fp")).mcap)
+        metas[name] = list_rollouts(tmp_path / f"{name}.mcap")[0]
+    assert "robot" not in metas["go2"] and "robot_names" not in metas["go2"]
+    assert logged_robot(metas["go2"]) == ("go2", MENAGERIE_NAMES)
+    assert metas["a1"]["robot"] == "a1" and logged_robot(metas["a1"]) == ("a1", MENAGERIE_NAMES)
+    shown = subprocess.run([sys.executable, "-m", "quad.cli_entry", "view", str(tmp_path / "a1.mcap"), "--rrd",
+                            str(tmp_path / "a1.rrd")], capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert shown.returncode == 0 and "(rollout 0 of" in shown.stdout, shown.stderr

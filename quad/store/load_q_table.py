@@ -16,7 +16,7 @@ import polars as pl
 
 from quad.columns import Q_COLUMNS
 from quad.config.fields import STATE_NAMES
-from quad.store.q_table import NODE_COLUMNS, QSchedule, _bracket, check_q_table, read_table
+from quad.store.q_table import NODE_COLUMNS, QSchedule, bracket, check_q_table, read_table
 
 LOAD_COLUMN = "load_kg"
 
@@ -71,11 +71,11 @@ class LoadQSchedule:
         return LoadQSchedule(read_load_q_table(path), str(path))
 
     def __call__(self, command: np.ndarray, load_kg: float) -> np.ndarray:
-        f, i0, i1 = _bracket(self.loads, float(load_kg))
-        low = np.log(self.levels[i0](command))
+        f, i0, i1 = bracket(self.loads, float(load_kg))
+        low = self.levels[i0].log_q_at(command)
         if f == 0.0:
             return np.exp(low)
-        return np.exp((1.0 - f) * low + f * np.log(self.levels[i1](command)))
+        return np.exp((1.0 - f) * low + f * self.levels[i1].log_q_at(command))
 
     def as_dict(self, command: np.ndarray, load_kg: float) -> dict[str, float]:
         return dict(zip(STATE_NAMES, self(command, load_kg).tolist(), strict=True))

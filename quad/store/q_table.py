@@ -97,13 +97,16 @@ class QSchedule:
         return QSchedule(read_q_table(path), str(path))
 
     def __call__(self, command: np.ndarray) -> np.ndarray:
+        return np.exp(self.log_q_at(command))
+
+    def log_q_at(self, command: np.ndarray) -> np.ndarray:
+        """(12,) log Q at the command (vx, vy): bilinear between the four nodes around it."""
         vx, vy = (float(v) for v in command)
-        fx, i0, i1 = _bracket(self.vx, vx)
-        fy, j0, j1 = _bracket(self.vy, vy)
+        fx, i0, i1 = bracket(self.vx, vx)
+        fy, j0, j1 = bracket(self.vy, vy)
         g = self.log_q
-        log_q = ((1 - fx) * (1 - fy) * g[i0, j0] + fx * (1 - fy) * g[i1, j0] + (1 - fx) * fy * g[i0, j1]
-                 + fx * fy * g[i1, j1])
-        return np.exp(log_q)
+        return ((1 - fx) * (1 - fy) * g[i0, j0] + fx * (1 - fy) * g[i1, j0] + (1 - fx) * fy * g[i0, j1]
+                + fx * fy * g[i1, j1])
 
     def as_dict(self, command: np.ndarray) -> dict[str, float]:
         return dict(zip(STATE_NAMES, self(command).tolist(), strict=True))
@@ -114,7 +117,7 @@ class QSchedule:
         return np.exp(self.log_q.max(axis=(0, 1)))
 
 
-def _bracket(axis: np.ndarray, value: float) -> tuple[float, int, int]:
+def bracket(axis: np.ndarray, value: float) -> tuple[float, int, int]:
     """(fraction, lower index, upper index) of value on a sorted axis, clamped to its ends."""
     if axis.size == 1 or value <= axis[0]:
         return 0.0, 0, 0

@@ -38,6 +38,7 @@ import polars as pl
 from quad.columns import Q_COLUMNS
 from quad.config import Params
 from quad.recording.mcap_log import ShardWriter, from_result
+from quad.recording.robot_meta import robot_record
 from quad.robot.mjcf import PACKAGED, load_robot
 from quad.sim.disturbance_draw import DRAW_COLUMNS, DisturbanceDraw
 from quad.sim.rollout import rollout
@@ -200,13 +201,13 @@ def simulate_shard(task: ShardTask) -> ShardOutput:
                     result, problem = None, f"{type(exc).__name__}: {exc}"
                 if problem is not None:
                     meta = RolloutMeta(**base, status="error", error=problem)
-                    writer.add_failed(job.rollout_id, meta.to_record())
+                    writer.add_failed(job.rollout_id, {**meta.to_record(), **robot_record(params.robot, always=False)})
                 else:
                     meta = RolloutMeta(**base, status="fell" if result.fell else "ok", fell=bool(result.fell),
                                        fall_time_s=result.fall_time_s, mpc_failures=int(result.mpc_failures),
                                        planned_duration_s=result.planned_duration_s)
-                    writer.add(job.rollout_id, from_result(result, every_ticks=every, meta=meta.to_record(),
-                                                            timings=False))
+                    record = {**meta.to_record(), **robot_record(params.robot, always=False)}
+                    writer.add(job.rollout_id, from_result(result, every_ticks=every, meta=record, timings=False))
                 statuses.append(meta.status)
         return ShardOutput(task.name, path.read_bytes(), tuple(statuses), time.perf_counter() - start, _where())
 
