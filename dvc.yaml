@@ -95,6 +95,7 @@ stages:
       - quad/control
       - quad/sim
       - quad/recording/mcap_log.py
+      - quad/recording/robot_meta.py
       - quad/recording/schema.py
       - quad/store/rollout_jobs.py
       - quad/columns.py
@@ -161,6 +162,7 @@ stages:
       - quad/metrics.py
       - quad/parallel.py
       - quad/recording/mcap_log.py
+      - quad/recording/robot_meta.py
       - quad/recording/schema.py
       - quad/sources.py
       - quad/stage.py
@@ -310,6 +312,7 @@ stages:
       - quad/metrics.py
       - quad/parallel.py
       - quad/recording/mcap_log.py
+      - quad/recording/robot_meta.py
       - quad/recording/schema.py
       - quad/sampling.py
       - quad/sources.py
@@ -385,6 +388,7 @@ stages:
       - quad/metrics.py
       - quad/parallel.py
       - quad/recording/mcap_log.py
+      - quad/recording/robot_meta.py
       - quad/recording/schema.py
       - quad/sampling.py
       - quad/sources.py
@@ -676,6 +680,7 @@ stages:
       - quad/control
       - quad/sim
       - quad/recording/mcap_log.py
+      - quad/recording/robot_meta.py
       - quad/recording/schema.py
       - quad/store/rollout_jobs.py
       - quad/columns.py
@@ -741,6 +746,7 @@ stages:
       - quad/metrics.py
       - quad/parallel.py
       - quad/recording/mcap_log.py
+      - quad/recording/robot_meta.py
       - quad/recording/schema.py
       - quad/sources.py
       - quad/stage.py
@@ -863,6 +869,7 @@ stages:
       - quad/robot
       - quad/sim
       - quad/recording/mcap_log.py
+      - quad/recording/robot_meta.py
       - quad/recording/schema.py
       - quad/__init__.py
       - quad/columns.py
@@ -928,6 +935,7 @@ stages:
       - quad/robot
       - quad/sim
       - quad/recording/mcap_log.py
+      - quad/recording/robot_meta.py
       - quad/recording/schema.py
       - quad/__init__.py
       - quad/columns.py
@@ -983,6 +991,7 @@ stages:
       - quad/robot
       - quad/sim
       - quad/recording/mcap_log.py
+      - quad/recording/robot_meta.py
       - quad/recording/schema.py
       - quad/__init__.py
       - quad/columns.py

@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 import yaml
 from test_pipeline_e2e import _ran
-from tiny_config import copy_tiny_repo, run_dvc
+from tiny_config import REPO, copy_tiny_repo, run_dvc
 
 
 @pytest.fixture()
@@ -94,7 +94,7 @@ def test_a_bad_exp_run_value_stops_before_any_output_is_removed(tmp_path):
     _dvc(repo, "repro")
     before = _all_outputs(repo)
     assert {"data/rollouts/index.parquet", "data/dataset.parquet", "reports/controller.md"} <= set(before)
-    env = {**os.environ, "DVC_NO_ANALYTICS": "1", "PYTHONPATH": str(repo),
+    env = {**os.environ, "DVC_NO_ANALYTICS": "1", "PYTHONPATH": str(REPO),
            "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}"}
     for bad, field in (("collect.rollouts=-5", "collect.rollouts"), ("mpc.horizon_steps=abc", "mpc.horizon_steps"),
                        ("mpc.r_weight=0", "mpc.r_weight")):

@@ -12,7 +12,7 @@ from pathlib import Path
 import polars as pl
 import pytest
 import yaml
-from tiny_config import copy_tiny_repo, run_dvc
+from tiny_config import REPO, copy_tiny_repo, run_dvc
 
 from quad.columns import INPUT_COLUMNS, NORM_COLUMNS
 from quad.config.tree import TUNERS
@@ -23,8 +23,8 @@ from quad.surrogate.network import Surrogate
 from quad.surrogate.robust_model import RobustSurrogate
 
 STAGES = ["check_params", "controller_report", "collect", "dataset", "train", "grid", "optimise", "baselines", "refine",
-          "validate", "robust_collect", "robust_dataset", "robust_train", "robust_tune", "robust_refine",
-          "robust_baselines", "robust_validate", "adaptive_tune", "adaptive_validate"]
+          "validate", "profiles", "robustness", "robust_collect", "robust_dataset", "robust_train", "robust_tune",
+          "robust_refine", "robust_baselines", "robust_validate", "adaptive_tune", "adaptive_validate"]
 
 
 _dvc = run_dvc
@@ -158,7 +158,7 @@ def test_every_benchmark_runs_at_a_tiny_size(repo: Path):
     (some number), without a traceback; two at a time (the machine's cores), every failure reported."""
     if not (repo / "data" / "optimised_q.parquet").exists():
         _dvc(repo, "repro")
-    env = {**os.environ, "DVC_NO_ANALYTICS": "1", "RAY_USAGE_STATS_ENABLED": "0", "PYTHONPATH": str(repo)}
+    env = {**os.environ, "DVC_NO_ANALYTICS": "1", "RAY_USAGE_STATS_ENABLED": "0", "PYTHONPATH": str(REPO)}
 
     def run(name: str) -> str | None:
         done = subprocess.run([sys.executable, f"bench/{name}", *BENCHES[name]], cwd=repo, env=env,

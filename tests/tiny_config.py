@@ -75,8 +75,9 @@ def copy_tiny_repo(dst: Path, *, stages: tuple[str, ...] | None = None) -> Path:
 
 
 def run_dvc(repo: Path, *args: str) -> subprocess.CompletedProcess:
-    """dvc in a copy made by copy_tiny_repo, its stages importing the copy's quad (not an installed one)."""
-    env = {**os.environ, "DVC_NO_ANALYTICS": "1", "RAY_USAGE_STATS_ENABLED": "0", "PYTHONPATH": str(repo),
+    """dvc in a copy made by copy_tiny_repo, its stages importing this checkout's quad (the same code as the
+    copy's: sharing the checkout's compiled-kernel cache spares each copy the kernels' compile, about a minute)."""
+    env = {**os.environ, "DVC_NO_ANALYTICS": "1", "RAY_USAGE_STATS_ENABLED": "0", "PYTHONPATH": str(REPO),
            "QUAD_STAGE_TIMES": str(repo / "data" / ".stage-times.jsonl"),
            "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}"}
     done = subprocess.run([sys.executable, "-m", "dvc", *args], cwd=repo, env=env, capture_output=True, text=True,
