@@ -589,6 +589,9 @@ stages:
       - profiles.seeds
       - profiles.seed
       - profiles.initial_joint_noise_rad
+      - profiles.payload_kg
+      - profiles.payload_at_s
+      - profiles.payload_profile
     outs:
       - data/profiles
       - reports/profiles.md:

@@ -208,6 +208,9 @@ profiles:                           # stage `profiles`: the Q schedule under com
   seed: 0
   initial_joint_noise_rad: 0.02     # what makes seeds differ
   workers: 0
+  payload_kg: 7.5                   # the load changes: put on at payload_at_s, or carried and taken off then (0: off)
+  payload_at_s: 5.0                 # at sim.disturbance.payload_offset_B_m
+  payload_profile: ramp             # the command profile walked meanwhile
 
 robustness:                         # stage `robustness`: tuned Q vs baselines under sim.disturbance, one kind at a time
   baselines: [manual, reference]

@@ -13,7 +13,7 @@ import sys
 from pathlib import Path
 
 from quad.config import load_params
-from quad.methods.profiles import comparison, metrics, plot_velocity, report, run_profiles
+from quad.methods.profiles import comparison, metrics, plot_velocity, profile_cases, report, run_profiles
 from quad.methods.schedules import load_schedules
 from quad.stage import run_stage
 from quad.store.io import write_parquet_atomic, write_text_atomic
@@ -35,10 +35,9 @@ def main(params_path: str, optimised_parquet: str, out_dir: str, report_md: str,
         write_parquet_atomic(cmp, out / "comparison.parquet")
         rel = Path(os.path.relpath(figs, Path(report_md).parent))
         figures = {}
-        for name in params.profiles.names:
-            png = f"{Path(name).stem}_velocity.png"
-            plot_velocity(traced, name, figs / png)
-            figures[name] = str(rel / png)
+        for case in profile_cases(params):
+            plot_velocity(traced, case.label, figs / case.figure)
+            figures[case.label] = str(rel / case.figure)
         write_text_atomic(report_md, report(params, cmp, figures) + "\n")
         write_text_atomic(metrics_json, json.dumps(metrics(cmp), indent=2) + "\n")
 

@@ -29,7 +29,8 @@ def _raw(tmp_path):
     raw["sim"]["disturbance"].update(push_time_s=0.2)
     profile = tmp_path / "short.csv"
     profile.write_text("t_s,vx_mps,vy_mps\n0,0,0\n0.2,0.7,0\n0.5,0,0.2\n")
-    raw["profiles"].update(names=[str(profile)], baselines=["manual"], duration_s=0.7, seeds=2, workers=1)
+    raw["profiles"].update(names=[str(profile)], baselines=["manual"], duration_s=0.7, seeds=2, workers=1,
+                           payload_kg=0.0, payload_profile=str(profile), payload_at_s=0.3)
     return raw
 
 
@@ -253,6 +254,40 @@ def test_profiles_stage_with_no_refined_or_tuned_table_runs_as_before(tiny):
     done = _stage("profiles", tmp, "p2", "p2.md", "p2.json", "f2", params="bad.yaml", inputs=("-", "-"))
     assert done.returncode == 2 and done.stderr.count("\n") == 1 and "profiles.names" in done.stderr
     assert not (tmp / "p2.md").exists()
+
+
+def test_profiles_stage_puts_a_payload_on_and_takes_it_off_while_walking(tiny):
+    """profiles.payload_kg > 0: the payload profile twice more, the payload put on at payload_at_s and taken
+    off then, every method on the same seeds; the profiles without a payload are the rows of before."""
+    tmp, _ = tiny
+    raw = _raw(tmp)
+    raw["profiles"]["payload_kg"] = 7.5
+    (tmp / "load.yaml").write_text(yaml.safe_dump(raw, sort_keys=False))
+    done = _stage("profiles", tmp, "pl", "pl.md", "pl.json", "plfigs", params="load.yaml", inputs=("-", "-"))
+    assert done.returncode == 0, done.stderr
+    runs = pl.read_parquet(tmp / "pl" / "runs.parquet").sort("profile", "method", "seed_index")
+    name = raw["profiles"]["names"][0]
+    step, removed = f"{name}, payload step", f"{name}, payload removed"
+    assert set(runs["profile"]) == {name, step, removed} and runs.height == 3 * 2 * 2
+    for _, at in runs.group_by("profile"):
+        assert sorted(zip(at["method"], at["seed_index"], strict=True)) == sorted(
+            (m, j) for m in ("manual", OPTIMISED) for j in range(2))
+    composite = {label: runs.filter(pl.col("profile") == label)["e_composite"].to_numpy()
+                 for label in (name, step, removed)}
+    assert np.all(composite[step] != composite[name]) and np.all(composite[removed] != composite[step])
+    same = _stage("profiles", tmp, "pl0", "pl0.md", "pl0.json", "pl0figs", inputs=("-", "-"))     # payload_kg 0
+    assert same.returncode == 0, same.stderr
+    unloaded = pl.read_parquet(tmp / "pl0" / "runs.parquet").sort("profile", "method", "seed_index")
+    assert unloaded.equals(runs.filter(pl.col("profile") == name))
+    report = (tmp / "pl.md").read_text()
+    assert f"| {step} | {OPTIMISED} | manual |" in report and "7.5 kg payload put on at 0.3 s" in report
+    assert {p.name for p in (tmp / "plfigs").iterdir()} == {"short_velocity.png", "short_payload_step_velocity.png",
+                                                           "short_payload_removed_velocity.png"}
+    raw["profiles"]["payload_at_s"] = 0.7                # not within the 0.7 s runs
+    (tmp / "late.yaml").write_text(yaml.safe_dump(raw, sort_keys=False))
+    late = _stage("profiles", tmp, "pl2", "pl2.md", "pl2.json", "pl2figs", params="late.yaml", inputs=("-", "-"))
+    assert late.returncode == 2 and late.stderr.count("\n") == 1 and "profiles.payload_at_s: 0.7 s" in late.stderr
+    assert not (tmp / "pl2.md").exists()
 
 
 def test_a_stage_refuses_a_tuner_schedule_with_a_hole_in_one_line(tiny):

@@ -29,7 +29,8 @@ def tiny_raw(**collect) -> dict:
                             batch=2, cmaes_population=4, workers=1)
     raw["refine"].update(rounds=2, per_node=2, random_starts=1, iterations=5, epochs=1, ensemble=2, workers=1,
                          shard_size=8, replay_rows=0)
-    raw["profiles"].update(names=["ramp"], seeds=2, workers=1)          # the built-ins span 10 s
+    raw["profiles"].update(names=["ramp"], seeds=2, workers=1,          # the built-ins span 10 s
+                           payload_kg=0.0)      # the load changes: tests/test_robustness.py
     raw["robustness"].update(commands_vx_mps=[0.6], commands_vy_mps=[0.0], payload_kg=[2.5],
                              friction_coefficient=[0.45], push_impulse_Ns=[10.0], duration_s=1.2, seeds=2, workers=1)
     raw["robust"]["collect"].update(rollouts=8, duration_s=0.3)

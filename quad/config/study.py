@@ -144,6 +144,11 @@ class ProfilesConfig:
     initial_joint_noise_rad: float = param("rad", 0.0, 0.2, "std of the seeded initial joint noise that makes "
                                            "seeds differ (replaces sim.initial_joint_noise_rad here)")
     workers: int = param("processes", 0, 4096, "0: one per core")
+    payload_kg: float = param("kg", 0.0, 50.0, "the load-change profiles' payload: put on at payload_at_s (payload "
+                                                "step) or carried from the start and taken off then (payload "
+                                                "removed); 0: neither is run")
+    payload_at_s: float = param("s", 0.1, 120.0, "when the payload goes on or comes off (within duration_s)")
+    payload_profile: str = param("-", doc="the command profile walked while the load changes (quad.sim.profile)")
 
 
 @dataclasses.dataclass(frozen=True)

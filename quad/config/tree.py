@@ -183,6 +183,10 @@ def check_adaptation(p: Params) -> None:
         same = [n for n in names if n in constant]
         if same:
             raise ConfigError(f"{key}: {short(same[0])} is also a baseline Q set of the section (a method name twice)")
+    f = p.profiles
+    if f.payload_kg > 0 and f.payload_at_s >= f.duration_s:
+        raise ConfigError(f"profiles.payload_at_s: {f.payload_at_s!r} s is not within the profiles' runs "
+                          f"(profiles.duration_s = {f.duration_s!r} s)")
     r = p.robustness
     if len(r.commands_vx_mps) != len(r.commands_vy_mps) or not r.commands_vx_mps:
         raise ConfigError(f"robustness.commands_vy_mps: {len(r.commands_vy_mps)} values for "

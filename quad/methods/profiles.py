@@ -9,10 +9,18 @@ noise of profiles.initial_joint_noise_rad). The composite is the paper's, over t
 against the time-varying reference. Outputs: a row per rollout, a comparison per (profile,
 schedule method, baseline) with bootstrap CIs over seeds, the report, DVC metrics and, per profile,
 a figure of commanded against actual velocity over time, one line per method (seed 0).
+
+Load that changes while walking (profiles.payload_kg > 0): two more profiles, each the command
+profile profiles.payload_profile, walked by every method on the same seeds: ``<profile>, payload
+step`` (the payload put on at profiles.payload_at_s) and ``<profile>, payload removed`` (carried
+from the start, taken off then), at sim.disturbance.payload_offset_B_m. The Q schedules read the
+command only: these rows show what a fixed schedule does when the load changes under it (the
+load-aware schedule is the adaptive_validate stage's).
 """
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import polars as pl
@@ -20,25 +28,60 @@ import polars as pl
 from quad.compare.paired_runs import Run, RunOutcome, compare_all, markdown, run_all, seed_of, table, with_noise
 from quad.config import ConfigError, Params, q_from_set
 from quad.parallel import executor_spec
+from quad.sim.disturbance import with_disturbance
 from quad.sim.profile import ProfileError, resolve
 from quad.store.q_table import QSchedule
+
+STEP, REMOVED = "payload step", "payload removed"
+
+
+@dataclasses.dataclass(frozen=True)
+class ProfileCase:
+    """One profile the stage walks: its label (the comparison's ``profile``), the command profile (a
+    built-in or a file), the payload event ("", STEP or REMOVED) and the params it runs under."""
+
+    label: str
+    profile: str
+    event: str
+    params: Params
+
+    @property
+    def figure(self) -> str:
+        """The file name of its velocity figure."""
+        return Path(self.profile).stem + (f"_{self.event.replace(' ', '_')}" if self.event else "") + "_velocity.png"
+
+
+def profile_cases(params: Params) -> list[ProfileCase]:
+    """Every profile the stage walks: profiles.names as they are, then, with profiles.payload_kg > 0,
+    profiles.payload_profile under the payload step and the payload removal (sim.disturbance's payload
+    fields set; the initial joint noise not yet applied)."""
+    cfg = params.profiles
+    for key, names in (("profiles.names", cfg.names), ("profiles.payload_profile", (cfg.payload_profile,))):
+        for name in names:
+            try:
+                resolve(name, cfg.duration_s)
+            except ProfileError as exc:
+                raise ConfigError(f"{key}: {exc}") from None
+    cases = [ProfileCase(name, name, "", params) for name in cfg.names]
+    if cfg.payload_kg > 0:
+        load = dict(payload_kg=cfg.payload_kg, payload_offset_B_m=params.sim.disturbance.payload_offset_B_m)
+        for event, timing in ((STEP, dict(payload_at_s=cfg.payload_at_s, payload_off_s=0.0)),
+                              (REMOVED, dict(payload_at_s=0.0, payload_off_s=cfg.payload_at_s))):
+            cases.append(ProfileCase(f"{cfg.payload_profile}, {event}", cfg.payload_profile, event,
+                                     with_disturbance(params, **load, **timing)))
+    return cases
 
 
 def runs_for(params: Params, schedules: dict[str, QSchedule]) -> list[Run]:
     """Every (profile, method, seed) run (schedules: {method: schedule}, then the baselines), every
     method on the same seeds; seed 0's keep their velocity trace (the figure)."""
     cfg = params.profiles
-    base = with_noise(params, cfg.initial_joint_noise_rad)
-    for name in cfg.names:
-        try:
-            resolve(name, cfg.duration_s)
-        except ProfileError as exc:
-            raise ConfigError(f"profiles.names: {exc}") from None
     runs = []
-    for name in cfg.names:
+    for case in profile_cases(params):
+        base = with_noise(case.params, cfg.initial_joint_noise_rad)
         for j in range(cfg.seeds):
             common = dict(params=base, seed_index=j, seed=seed_of(cfg.seed, j), duration_s=cfg.duration_s,
-                          labels=(("profile", name),), profile=name, keep_trace=j == 0)
+                          labels=(("profile", case.label),), profile=case.profile, keep_trace=j == 0)
             runs.extend(Run(method=m, schedule=s, **common) for m, s in schedules.items())
             runs.extend(Run(method=b, q=tuple(q_from_set(params, b)), **common) for b in cfg.baselines)
     return runs
@@ -79,15 +122,21 @@ def report(params: Params, cmp: pl.DataFrame, figures: dict[str, str]) -> str:
              f"{cfg.initial_joint_noise_rad:g} rad). Composite: the paper's norm over the whole profile against "
              f"the time-varying reference (it grows with the run's length: compare within a row). Reduction: "
              f"per-seed (baseline - method) / baseline, mean and 95 % paired bootstrap CI over seeds "
-             f"(quad.compare.stats).", "", markdown(cmp, ["profile"]), ""]
+             f"(quad.compare.stats).", ""]
+    if cfg.payload_kg > 0:
+        lines += [f"Load that changes while walking: the {cfg.payload_profile} profile with a {cfg.payload_kg:g} kg "
+                  f"payload put on at {cfg.payload_at_s:g} s (`{STEP}`) or carried from the start and taken off "
+                  f"then (`{REMOVED}`), at sim.disturbance.payload_offset_B_m. The schedules read the command "
+                  "only (Q that follows the load: reports/adaptive_validate.md).", ""]
+    lines += [markdown(cmp, ["profile"]), ""]
     for name, path in figures.items():
         lines += [f"![{name}: commanded vs actual velocity]({path})", ""]
     return "\n".join(lines)
 
 
 def plot_velocity(outcomes: list[RunOutcome], profile: str, path: str | Path) -> None:
-    """Commanded and actual COM velocity (x and y) over time, one line per method (seed 0): solid
-    for the schedules, dashed for the constant Q sets."""
+    """Commanded and actual COM velocity (x and y) over time, one line per method (seed 0) of the profile
+    labelled ``profile``: solid for the schedules, dashed for the constant Q sets."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -96,7 +145,7 @@ def plot_velocity(outcomes: list[RunOutcome], profile: str, path: str | Path) ->
     fig, axes = plt.subplots(2, 1, figsize=(7.0, 4.8), dpi=110, sharex=True)
     drawn_cmd = False
     for o in outcomes:
-        if o.run.profile != profile:
+        if o.run.label("profile") != profile:
             continue
         t, tr = o.trace["time_s"], o.trace
         for k, ax in enumerate(axes):
