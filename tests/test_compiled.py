@@ -1,3 +1,5 @@
+import ctypes
+
 import numba
 import numpy as np
 from numba import njit
@@ -11,7 +13,16 @@ def _arguments():
     block = np.zeros((4, 6))
     return [np.zeros(3), block, block.T, block[:, 1], block[::2], block[:, :3], np.zeros(1), np.zeros((1, 1)),
             np.zeros((0, 3)), np.zeros(3, dtype=bool), np.zeros(3, dtype=np.int64), np.zeros(3, dtype=np.float32),
-            read_only, 1, -7, 2 ** 63, 2.0, True, np.float64(1.0), np.int64(1), np.bool_(True)]
+            read_only, 1, -7, 2 ** 63, 2.0, True, np.float64(1.0), np.int64(1), np.bool_(True),
+            (1, 2), (1, 2.0), (2 ** 63, 1), (np.zeros(3), block.T, (True, np.zeros(2))), (), _step_c(),
+            _step_c(ctypes.c_int)]
+
+
+def _step_c(arg=ctypes.c_void_p):
+    """A ctypes function of the C library (what quad.sim.native_step hands to compiled code): abs."""
+    f = ctypes.CDLL(None).abs
+    f.argtypes, f.restype = (arg,), ctypes.c_int
+    return f
 
 
 def test_equal_signature_keys_mean_equal_numba_types():
@@ -29,7 +40,8 @@ def test_equal_signature_keys_mean_equal_numba_types():
 
 
 def test_unknown_argument_types_have_no_key():
-    assert signature_key((1, 2)) is None
+    assert signature_key((1, np.matrix(np.zeros((2, 2))))) is None
+    assert signature_key(object()) is None
     assert signature_key(np.matrix(np.zeros((2, 2)))) is None   # an ndarray subclass
 
 

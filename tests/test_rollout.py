@@ -54,6 +54,38 @@ def test_fused_tick_calls_give_the_same_bytes(params, walk):
     assert falls[0].state.tobytes() == falls[1].state.tobytes()
 
 
+def test_ticks_between_mpc_solves_in_one_call_give_the_same_bytes(params, walk, monkeypatch):
+    """The ticks between two MPC solves in one compiled call that steps MuJoCo through its C function
+    (loop_kernels.run_ticks, quad.sim.native_step) against one tick a time stepped from Python
+    (interval=False): the same bytes, walking, under a command profile with a Q schedule, and on a fall."""
+    import quad.sim.rollout as rollout_module
+    from quad.sim import native_step
+    from quad.sim.profile import ramp
+
+    assert native_step.MJ_STEP is not None                      # the mujoco wheel ships libmujoco.so
+    used = []
+    by_interval = rollout_module._run_by_interval
+    monkeypatch.setattr(rollout_module, "_run_by_interval", lambda *a: used.append(1) or by_interval(*a))
+    q = np.array(q_from_set(params, "reference"))
+
+    def pair(duration_s=1.0, **kw):
+        return [rollout(params=params, duration_s=duration_s, interval=i, **kw) for i in (True, False)]
+
+    runs = {"walk": pair(q_diag=q, command_xy=(0.5, -0.3)),
+            "profile": pair(q_diag=q, command_xy=(0.0, 0.0), duration_s=2.0, profile=ramp(),
+                            q_schedule=lambda v: q * (1.0 + 0.2 * abs(float(v[0])))),
+            "fall": pair(q_diag=np.full(12, 1e-3), command_xy=(0.7, 0.6), duration_s=2.0)}
+    assert len(used) == 3
+    assert runs["fall"][0].fell and not runs["walk"][0].fell and not runs["profile"][0].fell
+    for name, (a, b) in runs.items():
+        for field in dataclasses.fields(a):
+            x, y = getattr(a, field.name), getattr(b, field.name)
+            if field.name in ("wall_s", "mpc_solve_s", "mpc_solve_s_tick"):
+                continue
+            assert (x.tobytes() == y.tobytes()) if isinstance(x, np.ndarray) else (x == y), (name, field.name)
+    assert runs["walk"][0].state.tobytes() == walk.state.tobytes()
+
+
 def test_bound_tick_reads_the_command_in_place_and_refuses_a_reset(params):
     """A bound tick reads the command array's contents at every call (a command written into it
     takes effect at the next tick) and refuses to run after the controller was reset."""

@@ -16,11 +16,13 @@ The lookup (numba.typeof of every argument, then the dispatcher's overload table
 25 us an argument; entry points are therefore kept per dispatcher (the object, not its id) and
 per *signature key*: for an ndarray its dtype, ndim, contiguity, writeability and alignment
 (what numba's array type is made of), for a Python or numpy scalar its type (and, for an int,
-whether it fits int64). Any other argument is typed by numba at every bind.
+whether it fits int64), for a tuple its elements' keys, for a ctypes function its argument and
+result types. Any other argument is typed by numba at every bind.
 """
 
 from __future__ import annotations
 
+import ctypes
 import os
 from collections.abc import Callable, Hashable, Sequence
 
@@ -49,6 +51,11 @@ def signature_key(arg) -> Hashable | None:
         return (t, _INT64_MIN <= arg <= _INT64_MAX)
     if t in _SCALAR_TYPES:
         return t
+    if t is tuple:
+        keys = tuple(signature_key(a) for a in arg)
+        return None if None in keys else (t, keys)
+    if isinstance(arg, ctypes._CFuncPtr):
+        return (t, tuple(arg.argtypes or ()), arg.restype)
     return None
 
 

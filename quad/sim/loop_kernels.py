@@ -6,6 +6,7 @@ second half (tick_kernel.end_tick), the torques written into MjData's ctrl, and 
 rollout's log with the fall check (:func:`record_row`). Each is exactly the calls it joins, in the
 same order, so a rollout is the same bit for bit whichever way it is run
 (quad.sim.rollout.rollout(fused=False) runs them one by one, the way the tests compare).
+:func:`run_ticks` runs them, and the physics, for every tick between two MPC solves.
 """
 
 from __future__ import annotations
@@ -40,6 +41,36 @@ def end_record(i, use_wbic, obs, buf, mem, lg, wg, v_cmd_W, ctrl, actuators, sta
     fell = record_row(i, state, reference, forces, contact, tau, forces_mpc, foothold, base_pos, base_quat, q, qd,
                       p_foot, obs, buf, quat, fall_height_m, fall_tilt_rad)
     return (0 if ok else WBIC_FAILED) | (FELL if fell else 0)
+
+
+@njit(cache=True)
+def run_ticks(tick, n_ticks, ticks_per_mpc, physics_steps, mj_step, model_address, data_address, commands, v_cmd_W,
+              before_args, after_args):
+    """The ticks from ``tick`` to the next MPC solve, in one call (quad.sim.rollout: nothing else
+    happens between them). ``tick`` has been observed and begun (observe_begin) and its MPC solved
+    if due. Each tick: end_record(tick, *after_args); stop on a fall; ``physics_steps`` calls of
+    ``mj_step(model_address, data_address)`` (quad.sim.native_step); the next tick's command from
+    ``commands`` (n_ticks, 2) (none: zero rows) into v_cmd_W[:2]; observe_begin(next, *before_args);
+    stop at the end of the run or at a tick whose MPC is due (tick % ticks_per_mpc == 0).
+    Returns (tick, WBIC failures, fell): the tick that fell, or the next one to run."""
+    failures = 0
+    while True:
+        outcome = end_record(tick, *after_args)
+        if outcome & WBIC_FAILED:
+            failures += 1
+        if outcome & FELL:
+            return tick, failures, True
+        for _ in range(physics_steps):
+            mj_step(model_address, data_address)
+        tick += 1
+        if tick == n_ticks:
+            return tick, failures, False
+        if commands.shape[0] > 0:
+            v_cmd_W[0] = commands[tick, 0]
+            v_cmd_W[1] = commands[tick, 1]
+        observe_begin(tick, *before_args)
+        if tick % ticks_per_mpc == 0:
+            return tick, failures, False
 
 
 @njit(cache=True)

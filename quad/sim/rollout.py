@@ -25,7 +25,7 @@ from quad.control.compiled import bind_kernel
 from quad.control.locomotion import BoundTick, LocomotionController, TickBuffers
 from quad.control.types import Observation
 from quad.robot.model import Robot, robot_of
-from quad.sim import disturbance, loop_kernels, observe_kernel
+from quad.sim import disturbance, loop_kernels, native_step, observe_kernel
 from quad.sim.load_tracking import VZ, LoadTracking
 from quad.sim.profile import CommandProfile
 from quad.sim.rollout_log import RolloutLog, RolloutResult
@@ -178,7 +178,7 @@ def _standing_pose(model: str, names, stand_joint_rad: tuple[float, ...], timest
 
 def rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[float, float], duration_s: float,
             seed: int = 0, q_schedule: Callable[[np.ndarray], np.ndarray] | None = None,
-            profile: CommandProfile | None = None, fused: bool = True,
+            profile: CommandProfile | None = None, fused: bool = True, interval: bool = True,
             load_schedule: Callable[[np.ndarray, float], np.ndarray] | None = None,
             estimate_load: bool | None = None, oracle_load: bool = False) -> RolloutResult:
     """Simulate one closed-loop rollout. See :class:`RolloutResult` for the arrays returned.
@@ -190,7 +190,10 @@ def rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[float, floa
     sets the command at every tick (quad.sim.profile; command_xy is then only the result's
     ``command``). sim.disturbance (quad.sim.disturbance) edits the model and pushes the trunk.
     fused: a tick's work outside MuJoCo in two compiled calls (quad.sim.loop_kernels); False: the
-    kernels they join, one call each (the same bytes: tests/test_rollout.py).
+    kernels they join, one call each (the same bytes: tests/test_rollout.py). interval (with fused):
+    the ticks between two MPC solves in one compiled call that steps the physics itself
+    (loop_kernels.run_ticks, quad.sim.native_step), when nothing runs in Python between ticks (no
+    push, no payload put on or taken off, no load estimate); else one tick at a time (the same bytes).
 
     Load adaptation (quad.sim.load_tracking): estimate_load runs the online payload estimate every
     tick (None: when something adapts to it: a load_schedule, or mpc.adapt_mass); load_schedule, if
@@ -238,6 +241,12 @@ def rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[float, floa
         estimate_load = load_schedule is not None or params.mpc.adapt_mass
     load = LoadTracking(params, robot, data, controller, payload, n_ticks, estimate=estimate_load,
                         schedule=load_schedule, oracle=oracle_load)
+    if (fused and interval and native_step.MJ_STEP is not None and push is None and not load.estimates
+            and not load.switches):
+        ticks_run, fell_at = _run_by_interval(params, controller, bound, log, model, data, v_cmd_W, commands,
+                                              before_args, after_args, n_ticks, q_schedule, load)
+        return log.result(params, controller, ticks_run, fell_at, n_ticks * sim.control_tick_s,
+                          time.perf_counter() - start, command, load)
     ticks_run = n_ticks
     for tick in range(n_ticks):
         if commands is not None:
@@ -267,6 +276,38 @@ def rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[float, floa
             mujoco.mj_step(model, data)
     return log.result(params, controller, ticks_run, fell_at, n_ticks * sim.control_tick_s,
                       time.perf_counter() - start, command, load)
+
+
+def _run_by_interval(params: Params, controller: LocomotionController, bound: BoundTick, log: RolloutLog,
+                     model: mujoco.MjModel, data: mujoco.MjData, v_cmd_W: np.ndarray, commands: list | None,
+                     before_args: tuple, after_args: tuple, n_ticks: int, q_schedule, load: LoadTracking
+                     ) -> tuple[int, float | None]:
+    """The tick loop of :func:`rollout` with the ticks between two MPC solves in one compiled call
+    (loop_kernels.run_ticks): the same calls in the same order. Returns (ticks run, fall time or None)."""
+    sim = params.sim
+    profile_commands = np.zeros((0, 2)) if commands is None else np.array(commands, dtype=float).reshape(-1, 2)
+    run_ticks = bind_kernel(loop_kernels.run_ticks, (0, n_ticks, params.ticks_per_mpc, sim.physics_steps_per_tick,
+                                                     native_step.MJ_STEP, model._address, data._address,
+                                                     profile_commands, v_cmd_W, before_args, after_args))
+    tick = 0
+    if commands is not None:
+        v_cmd_W[0], v_cmd_W[1] = commands[0]
+    loop_kernels.observe_begin(0, *before_args)
+    while True:                                # at a tick whose MPC is due, observed and begun
+        if q_schedule is not None:
+            controller.set_q(q_schedule(v_cmd_W[:2]))
+        if load.adapts:
+            load.adapt(tick, v_cmd_W[:2])
+        bound.solve_mpc(tick)
+        log.solved(tick, controller)
+        tick, failures, fell = run_ticks(tick, n_ticks, params.ticks_per_mpc, sim.physics_steps_per_tick,
+                                         native_step.MJ_STEP, model._address, data._address, profile_commands,
+                                         v_cmd_W, before_args, after_args)
+        controller.wbic_failures += failures
+        if fell:
+            return tick + 1, tick * sim.control_tick_s
+        if tick == n_ticks:
+            return n_ticks, None
 
 
 def _tick_calls(bound: BoundTick, obs_args: tuple, log_columns: tuple, ctrl: np.ndarray, actuators: np.ndarray, *,
