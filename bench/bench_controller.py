@@ -9,10 +9,11 @@ For control.stance = jtf and wbic it prints, from the same process and the same 
     and the controller's first half-tick; its second half, the torques into ctrl, the log row), and
     of the MPC amortised over its ticks, from a second pass over the same rollouts with those
     calls timed (the first pass, untimed, gives the rollout figures);
-  * wall time of a 2 s closed-loop rollout (median over repeats);
+  * wall time of a 2 s closed-loop rollout (median over repeats), and of the same rollout run one
+    tick a call, stepped from Python (rollout(interval=False): the loop before run_ticks);
   * wall time of replaying that rollout's recorded joint torques open loop through
     MuJoCo for the same number of steps (mujoco.rollout: the cost of the physics alone);
-  * their ratio (target <= 1.6).
+  * their ratios (target <= 1.6).
 """
 
 from __future__ import annotations
@@ -87,17 +88,19 @@ def main() -> None:
     for kind in ("jtf", "wbic"):
         params = base.with_stance(kind)
         rollout(params=params, q_diag=q, command_xy=(0.5, 0.3), duration_s=0.5)  # compile and warm caches
-        walls, raws, solves = [], [], []
+        walls, walls_by_tick, raws, solves = [], [], [], []
         for i in range(args.repeats):
             result = rollout(params=params, q_diag=q, command_xy=COMMANDS[i % len(COMMANDS)], duration_s=2.0)
             walls.append(result.wall_s)
+            walls_by_tick.append(rollout(params=params, q_diag=q, command_xy=COMMANDS[i % len(COMMANDS)],
+                                         duration_s=2.0, interval=False).wall_s)
             raws.append(replay(params, result.tau_Nm)[0])
             solves.append(result.mpc_solve_s)
         ticks = len(result.time_s)
-        wall, raw = float(np.median(walls)), float(np.median(raws))
+        wall, wall_by_tick, raw = (float(np.median(w)) for w in (walls, walls_by_tick, raws))
         costs = timed_tick_halves()            # then the same rollouts once more, their two per-tick calls timed
         for i in range(args.repeats):
-            rollout(params=params, q_diag=q, command_xy=COMMANDS[i % len(COMMANDS)], duration_s=2.0)
+            rollout(params=params, q_diag=q, command_xy=COMMANDS[i % len(COMMANDS)], duration_s=2.0, interval=False)
         rollout_module._tick_calls = TICK_CALLS
         mpc_ms = np.median(np.concatenate(solves)) * 1e3
         mean_mpc_us = np.mean(np.concatenate(solves)) * 1e6 / params.ticks_per_mpc
@@ -108,8 +111,11 @@ def main() -> None:
         print(f"  per tick, mean: observation + first half-tick {before_us:.1f} us, second half + ctrl + log row "
               f"{after_us:.1f} us, MPC amortised {mean_mpc_us:.1f} us")
         print(f"  closed-loop 2 s rollout     {wall * 1e3:8.1f} ms   ({wall / ticks * 1e6:.0f} us per tick)")
+        print(f"  the same, one tick a call   {wall_by_tick * 1e3:8.1f} ms   "
+              f"({wall_by_tick / ticks * 1e6:.0f} us per tick)")
         print(f"  open-loop physics replay    {raw * 1e3:8.1f} ms   ({raw / ticks * 1e6:.0f} us per tick)")
-        print(f"  rollout / physics ratio     {wall / raw:8.2f}      (target <= 1.6)")
+        print(f"  rollout / physics ratio     {wall / raw:8.2f}      (target <= 1.6); one tick a call "
+              f"{wall_by_tick / raw:.2f}")
 
 if __name__ == "__main__":
     main()
