@@ -253,12 +253,7 @@ def rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[float, floa
             v_cmd_W[0], v_cmd_W[1] = commands[tick]
         before(tick, *before_args)             # observation, then the controller's first half-tick
         if tick % ticks_per_mpc == 0:
-            if q_schedule is not None:
-                controller.set_q(q_schedule(v_cmd_W[:2]))
-            if load.adapts:
-                load.adapt(tick, v_cmd_W[:2])
-            bound.solve_mpc(tick)
-            log.solved(tick, controller)
+            _solve_mpc(tick, v_cmd_W, controller, bound, log, q_schedule, load)
         outcome = after(tick, *after_args)     # second half-tick, torques into ctrl, log row, fall check
         if outcome & loop_kernels.WBIC_FAILED:
             controller.wbic_failures += 1
@@ -278,6 +273,18 @@ def rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[float, floa
                       time.perf_counter() - start, command, load)
 
 
+def _solve_mpc(tick: int, v_cmd_W: np.ndarray, controller: LocomotionController, bound: BoundTick, log: RolloutLog,
+               q_schedule, load: LoadTracking) -> None:
+    """A tick whose MPC is due (observed and begun): Q from the schedule at the command, the load
+    adaptation, the solve, and its log entry (both tick loops of :func:`rollout`)."""
+    if q_schedule is not None:
+        controller.set_q(q_schedule(v_cmd_W[:2]))
+    if load.adapts:
+        load.adapt(tick, v_cmd_W[:2])
+    bound.solve_mpc(tick)
+    log.solved(tick, controller)
+
+
 def _run_by_interval(params: Params, controller: LocomotionController, bound: BoundTick, log: RolloutLog,
                      model: mujoco.MjModel, data: mujoco.MjData, v_cmd_W: np.ndarray, commands: list | None,
                      before_args: tuple, after_args: tuple, n_ticks: int, q_schedule, load: LoadTracking
@@ -286,23 +293,16 @@ def _run_by_interval(params: Params, controller: LocomotionController, bound: Bo
     (loop_kernels.run_ticks): the same calls in the same order. Returns (ticks run, fall time or None)."""
     sim = params.sim
     profile_commands = np.zeros((0, 2)) if commands is None else np.array(commands, dtype=float).reshape(-1, 2)
-    run_ticks = bind_kernel(loop_kernels.run_ticks, (0, n_ticks, params.ticks_per_mpc, sim.physics_steps_per_tick,
-                                                     native_step.MJ_STEP, model._address, data._address,
-                                                     profile_commands, v_cmd_W, before_args, after_args))
+    run_args = (n_ticks, params.ticks_per_mpc, sim.physics_steps_per_tick, native_step.MJ_STEP, model._address,
+                data._address, profile_commands, v_cmd_W, before_args, after_args)
+    run_ticks = bind_kernel(loop_kernels.run_ticks, (0, *run_args))
     tick = 0
     if commands is not None:
         v_cmd_W[0], v_cmd_W[1] = commands[0]
     loop_kernels.observe_begin(0, *before_args)
     while True:                                # at a tick whose MPC is due, observed and begun
-        if q_schedule is not None:
-            controller.set_q(q_schedule(v_cmd_W[:2]))
-        if load.adapts:
-            load.adapt(tick, v_cmd_W[:2])
-        bound.solve_mpc(tick)
-        log.solved(tick, controller)
-        tick, failures, fell = run_ticks(tick, n_ticks, params.ticks_per_mpc, sim.physics_steps_per_tick,
-                                         native_step.MJ_STEP, model._address, data._address, profile_commands,
-                                         v_cmd_W, before_args, after_args)
+        _solve_mpc(tick, v_cmd_W, controller, bound, log, q_schedule, load)
+        tick, failures, fell = run_ticks(tick, *run_args)
         controller.wbic_failures += failures
         if fell:
             return tick + 1, tick * sim.control_tick_s
