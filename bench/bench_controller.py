@@ -13,7 +13,9 @@ For control.stance = jtf and wbic it prints, from the same process and the same 
     tick a call, stepped from Python (rollout(interval=False): the loop before run_ticks);
   * wall time of replaying that rollout's recorded joint torques open loop through
     MuJoCo for the same number of steps (mujoco.rollout: the cost of the physics alone);
-  * their ratios (target <= 1.6).
+  * their ratios (target <= 1.6);
+  * the same two loops for a rollout pushed 30 N s at 1 s (sim.disturbance, as the robust study's
+    rollouts are): run_ticks returns to Python at the push's first and last tick only.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from mujoco import rollout as mj_rollout
 
 from quad.config import load_params, q_from_set
 from quad.sim import rollout as rollout_module
+from quad.sim.disturbance import with_disturbance
 from quad.sim.rollout import rollout, standing_robot
 
 TICK_CALLS = rollout_module._tick_calls
@@ -89,7 +92,14 @@ def main() -> None:
         params = base.with_stance(kind)
         rollout(params=params, q_diag=q, command_xy=(0.5, 0.3), duration_s=0.5)  # compile and warm caches
         walls, walls_by_tick, raws, solves = [], [], [], []
+        pushed = with_disturbance(params, push_impulse_Ns=30.0, push_time_s=1.0, push_duration_s=0.1,
+                                  push_random_direction=True)
+        walls_pushed = {True: [], False: []}
         for i in range(args.repeats):
+            for by_interval in (True, False):
+                run = rollout(params=pushed, q_diag=q, command_xy=COMMANDS[i % len(COMMANDS)], duration_s=2.0,
+                              seed=i, interval=by_interval)
+                walls_pushed[by_interval].append(run.wall_s)
             result = rollout(params=params, q_diag=q, command_xy=COMMANDS[i % len(COMMANDS)], duration_s=2.0)
             walls.append(result.wall_s)
             walls_by_tick.append(rollout(params=params, q_diag=q, command_xy=COMMANDS[i % len(COMMANDS)],
@@ -116,6 +126,9 @@ def main() -> None:
         print(f"  open-loop physics replay    {raw * 1e3:8.1f} ms   ({raw / ticks * 1e6:.0f} us per tick)")
         print(f"  rollout / physics ratio     {wall / raw:8.2f}      (target <= 1.6); one tick a call "
               f"{wall_by_tick / raw:.2f}")
+        pushed_wall, pushed_by_tick = (float(np.median(walls_pushed[k])) for k in (True, False))
+        print(f"  pushed 30 N s at 1 s        {pushed_wall * 1e3:8.1f} ms   one tick a call "
+              f"{pushed_by_tick * 1e3:.1f} ms (ratio {pushed_wall / pushed_by_tick:.2f})")
 
 if __name__ == "__main__":
     main()

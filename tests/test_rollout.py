@@ -6,6 +6,7 @@ import pytest
 
 from quad.config import q_from_set
 from quad.control.locomotion import LocomotionController
+from quad.sim.disturbance import with_disturbance
 from quad.sim.rollout import observe, rollout, rollout_ticks, standing_robot
 
 
@@ -74,9 +75,17 @@ def test_ticks_between_mpc_solves_in_one_call_give_the_same_bytes(params, walk, 
     runs = {"walk": pair(q_diag=q, command_xy=(0.5, -0.3)),
             "profile": pair(q_diag=q, command_xy=(0.0, 0.0), duration_s=2.0, profile=ramp(),
                             q_schedule=lambda v: q * (1.0 + 0.2 * abs(float(v[0])))),
-            "fall": pair(q_diag=np.full(12, 1e-3), command_xy=(0.7, 0.6), duration_s=2.0)}
-    assert len(used) == 3
-    assert runs["fall"][0].fell and not runs["walk"][0].fell and not runs["profile"][0].fell
+            "fall": pair(q_diag=np.full(12, 1e-3), command_xy=(0.7, 0.6), duration_s=2.0),
+            # a push (returns to Python at its first and last tick) and a payload put on and taken off
+            "push": [rollout(params=with_disturbance(params, push_impulse_Ns=25.0, push_time_s=0.41,
+                                                     push_duration_s=0.1, push_random_direction=True),
+                             q_diag=q, command_xy=(0.3, 0.0), duration_s=1.5, seed=7, interval=i)
+                     for i in (True, False)],
+            "payload": [rollout(params=with_disturbance(params, payload_kg=6.0, payload_at_s=0.3, payload_off_s=1.1),
+                                q_diag=q, command_xy=(0.0, 0.2), duration_s=1.5, interval=i) for i in (True, False)]}
+    assert len(used) == 5
+    assert runs["fall"][0].fell and not any(runs[k][0].fell for k in ("walk", "profile", "push", "payload"))
+    assert list(runs["payload"][0].payload_kg[[0, 300, 700]]) == [0.0, 6.0, 0.0]
     for name, (a, b) in runs.items():
         for field in dataclasses.fields(a):
             x, y = getattr(a, field.name), getattr(b, field.name)

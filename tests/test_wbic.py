@@ -173,3 +173,92 @@ def test_square_stack_equals_the_prioritised_stack_and_hands_over_near_a_singula
     *_, regular = ws.square_stack(J, calls[0]["R_WB"], calls[0]["com_W"], xdd, err, xd, robot.free_dof, leg_dof,
                                   ws.MIN_LEG_CONDITIONING)
     assert not regular
+
+
+def test_lu_factor_then_apply_replays_lu_solve_bit_for_bit():
+    """lu_factor + lu_apply give lu_solve's bytes on every right-hand side (pivoting matrices
+    included), and fail where it fails."""
+    from quad.control.small_linalg import lu_apply, lu_factor, lu_solve
+
+    rng = np.random.default_rng(3)
+    for n in (1, 3, 12, 17):
+        a = rng.normal(size=(n, n))
+        a[0] *= 1e-3                                   # the first pivot is swapped away
+        U, piv, F, ok = lu_factor(a)
+        assert ok and (n == 1 or np.any(piv != np.arange(n)))
+        for _ in range(3):
+            b = rng.normal(size=n)
+            x, ok_ref = lu_solve(a, b)
+            assert ok_ref and lu_apply(U, piv, F, b).tobytes() == x.tobytes()
+    singular = np.ones((4, 4))
+    assert not lu_factor(singular)[3] and not lu_solve(singular, np.ones(4))[1]
+
+
+def _active_set_reference(H, g, C, b, max_iter):
+    """The primal active-set method of quad.control.wbic.qp written plainly: the KKT system built
+    and solved afresh (lu_solve, least squares if it fails) at every iteration."""
+    from quad.control.small_linalg import lu_solve
+
+    n, m = g.size, b.size
+    d, active = np.zeros(n), np.zeros(m, dtype=bool)
+    for it in range(max_iter):
+        idx = np.flatnonzero(active)
+        k = idx.size
+        kkt = np.zeros((n + k, n + k))
+        kkt[:n, :n] = H
+        kkt[:n, n:] = C[idx].T
+        kkt[n:, :n] = C[idx]
+        rhs = np.concatenate([-(_mv(H, d) + g), np.zeros(k)])
+        sol, ok = lu_solve(kkt, rhs)
+        if not ok:
+            sol = np.linalg.lstsq(kkt, rhs, rcond=None)[0]
+        step = sol[:n]
+        if np.max(np.abs(step)) < 1e-10:
+            if k == 0 or np.min(sol[n:]) >= -1e-10:
+                return d, it, True
+            active[idx[np.argmin(sol[n:])]] = False
+            continue
+        alpha, blocking = 1.0, -1
+        cs, slack = _mv(C, step), b - _mv(C, d)
+        for i in range(m):
+            if not active[i] and cs[i] > 1e-12:
+                t = max(slack[i], 0.0) / cs[i]
+                if t < alpha:
+                    alpha, blocking = t, i
+        d = d + alpha * step
+        if blocking >= 0:
+            active[blocking] = True
+    return d, max_iter, False
+
+
+def _mv(a, x):
+    """a @ x summed left to right, as small_linalg.mv does (numpy's dot may sum in another order)."""
+    out = np.zeros(a.shape[0])
+    for i in range(a.shape[0]):
+        acc = 0.0
+        for p in range(a.shape[1]):
+            acc += a[i, p] * x[p]
+        out[i] = acc
+    return out
+
+
+def test_active_set_qp_reusing_its_factorisation_equals_the_plain_method():
+    """The WBIC's relaxation QP (one factorisation per active set) against the method refactoring
+    at every iteration: the same d, iterations and flag bit for bit, on friction-pyramid problems
+    whose optimum has constraints active (several iterations, drops included) and on free ones."""
+    from quad.control.wbic.qp import active_set_qp, friction_rows
+
+    rng = np.random.default_rng(11)
+    iterations = []
+    for trial in range(60):
+        n_c = int(rng.integers(1, 5))
+        f_ref = np.tile([0.0, 0.0, 40.0], n_c) + rng.normal(0.0, 5.0, 3 * n_c)
+        C, rhs = friction_rows(n_c, 0.6, f_ref, 5.0, 150.0)
+        A = rng.normal(size=(3 * n_c, 3 * n_c))
+        H = A @ A.T + 0.1 * np.eye(3 * n_c)
+        g = rng.normal(0.0, 10.0 ** rng.uniform(-1, 3), 3 * n_c)
+        d, it, ok = active_set_qp(H, g, C, np.maximum(rhs, 0.0), 30)
+        d_ref, it_ref, ok_ref = _active_set_reference(H, g, C, np.maximum(rhs, 0.0), 30)
+        assert (d.tobytes(), it, ok) == (d_ref.tobytes(), it_ref, ok_ref), trial
+        iterations.append(it)
+    assert min(iterations) == 1 and max(iterations) >= 4           # free optima and active sets both seen

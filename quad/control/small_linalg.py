@@ -163,12 +163,56 @@ def lu_solve(a, b):
 
 
 @njit(cache=True)
-def solve_kkt(kkt, rhs):
-    """Solve the KKT system; least squares if the active rows are dependent (degenerate corner)."""
-    x, ok = lu_solve(kkt, rhs)
-    if ok:
-        return x
-    return np.linalg.lstsq(kkt, rhs)[0]
+def lu_factor(a):
+    """The elimination of :func:`lu_solve` on a (n, n) alone, recorded so that :func:`lu_apply`
+    replays on any right-hand side exactly the operations lu_solve applies to its b (the same
+    bytes; a matrix factored once serves several right-hand sides). Returns (U (n, n): its upper
+    triangle, piv (n,): the row swapped with row k at step k, F (n, n): F[k, i] the multiplier of
+    row i at step k, ok: False where lu_solve fails)."""
+    n = a.shape[0]
+    A = a.copy()
+    piv = np.arange(n)
+    F = np.zeros((n, n))
+    tol = 1e-12 * max(np.max(np.abs(A)), 1e-300)
+    for k in range(n):
+        p = k
+        for i in range(k + 1, n):
+            if abs(A[i, k]) > abs(A[p, k]):
+                p = i
+        if abs(A[p, k]) <= tol:
+            return A, piv, F, False
+        piv[k] = p
+        if p != k:
+            for j in range(n):
+                A[k, j], A[p, j] = A[p, j], A[k, j]
+        for i in range(k + 1, n):
+            f = A[i, k] / A[k, k]
+            F[k, i] = f
+            if f != 0.0:
+                for j in range(k + 1, n):
+                    A[i, j] -= f * A[k, j]
+    return A, piv, F, True
+
+
+@njit(cache=True)
+def lu_apply(U, piv, F, b):
+    """x with a x = b from a's :func:`lu_factor` (ok): lu_solve's operations on b, in its order."""
+    n = b.size
+    x = b.copy()
+    for k in range(n):
+        p = piv[k]
+        if p != k:
+            x[k], x[p] = x[p], x[k]
+        for i in range(k + 1, n):
+            f = F[k, i]
+            if f != 0.0:
+                x[i] -= f * x[k]
+    for i in range(n - 1, -1, -1):
+        s = x[i]
+        for j in range(i + 1, n):
+            s -= U[i, j] * x[j]
+        x[i] = s / U[i, i]
+    return x
 
 
 @njit(cache=True)

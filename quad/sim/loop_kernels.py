@@ -6,7 +6,8 @@ second half (tick_kernel.end_tick), the torques written into MjData's ctrl, and 
 rollout's log with the fall check (:func:`record_row`). Each is exactly the calls it joins, in the
 same order, so a rollout is the same bit for bit whichever way it is run
 (quad.sim.rollout.rollout(fused=False) runs them one by one, the way the tests compare).
-:func:`run_ticks` runs them, and the physics, for every tick between two MPC solves.
+:func:`run_ticks` runs them, and the physics, for every tick between two MPC solves, pausing
+before the physics of a tick where Python has work (a push, a payload put on or taken off).
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from quad.control.tick_kernel import begin_tick, end_tick
 from quad.sim.observe_kernel import observe_into
 
 WBIC_FAILED, FELL = 1, 2     # bits of end_record's result
+PAUSED = 4                   # run_ticks stopped at its pause tick, before the physics
 
 
 @njit(cache=True)
@@ -44,33 +46,41 @@ def end_record(i, use_wbic, obs, buf, mem, lg, wg, v_cmd_W, ctrl, actuators, sta
 
 
 @njit(cache=True)
-def run_ticks(tick, n_ticks, ticks_per_mpc, physics_steps, mj_step, model_address, data_address, commands, v_cmd_W,
-              before_args, after_args):
-    """The ticks from ``tick`` to the next MPC solve, in one call (quad.sim.rollout: nothing else
-    happens between them). ``tick`` has been observed and begun (observe_begin) and its MPC solved
-    if due. Each tick: end_record(tick, *after_args); stop on a fall; ``physics_steps`` calls of
-    ``mj_step(model_address, data_address)`` (quad.sim.native_step); the next tick's command from
-    ``commands`` (n_ticks, 2) (none: zero rows) into v_cmd_W[:2]; observe_begin(next, *before_args);
-    stop at the end of the run or at a tick whose MPC is due (tick % ticks_per_mpc == 0).
-    Returns (tick, WBIC failures, fell): the tick that fell, or the next one to run."""
+def run_ticks(tick, recorded, pause_at, n_ticks, ticks_per_mpc, physics_steps, mj_step, model_address, data_address,
+              commands, v_cmd_W, before_args, after_args):
+    """The ticks from ``tick`` to the next MPC solve, in one call (quad.sim.rollout). ``tick`` has
+    been observed and begun (observe_begin) and its MPC solved if due; ``recorded``: its
+    end_record has run too (the call resumes after a pause). Each tick: end_record(tick,
+    *after_args); stop on a fall; at ``pause_at`` (a tick, or -1: none) return before the physics,
+    so that the caller can push the trunk or edit the model there, as the tick-by-tick loop does;
+    ``physics_steps`` calls of ``mj_step(model_address, data_address)`` (quad.sim.native_step); the
+    next tick's command from ``commands`` (n_ticks, 2) (none: zero rows) into v_cmd_W[:2];
+    observe_begin(next, *before_args); stop at the end of the run or at a tick whose MPC is due
+    (tick % ticks_per_mpc == 0).
+    Returns (tick, WBIC failures, stop): stop is FELL (the tick that fell), PAUSED (the tick
+    recorded, its physics not yet run) or 0 (the next tick to run, or n_ticks)."""
     failures = 0
     while True:
-        outcome = end_record(tick, *after_args)
-        if outcome & WBIC_FAILED:
-            failures += 1
-        if outcome & FELL:
-            return tick, failures, True
+        if not recorded:
+            outcome = end_record(tick, *after_args)
+            if outcome & WBIC_FAILED:
+                failures += 1
+            if outcome & FELL:
+                return tick, failures, FELL
+            if tick == pause_at:
+                return tick, failures, PAUSED
+        recorded = False
         for _ in range(physics_steps):
             mj_step(model_address, data_address)
         tick += 1
         if tick == n_ticks:
-            return tick, failures, False
+            return tick, failures, 0
         if commands.shape[0] > 0:
             v_cmd_W[0] = commands[tick, 0]
             v_cmd_W[1] = commands[tick, 1]
         observe_begin(tick, *before_args)
         if tick % ticks_per_mpc == 0:
-            return tick, failures, False
+            return tick, failures, 0
 
 
 @njit(cache=True)

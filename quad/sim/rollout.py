@@ -192,8 +192,9 @@ def rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[float, floa
     fused: a tick's work outside MuJoCo in two compiled calls (quad.sim.loop_kernels); False: the
     kernels they join, one call each (the same bytes: tests/test_rollout.py). interval (with fused):
     the ticks between two MPC solves in one compiled call that steps the physics itself
-    (loop_kernels.run_ticks, quad.sim.native_step), when nothing runs in Python between ticks (no
-    push, no payload put on or taken off, no load estimate); else one tick at a time (the same bytes).
+    (loop_kernels.run_ticks, quad.sim.native_step), returning to Python only at the ticks of a push
+    or of a payload put on or taken off; without a native mj_step, with the load estimate (which
+    runs in Python every tick) or with interval=False: one tick at a time (the same bytes).
 
     Load adaptation (quad.sim.load_tracking): estimate_load runs the online payload estimate every
     tick (None: when something adapts to it: a load_schedule, or mpc.adapt_mass); load_schedule, if
@@ -241,10 +242,18 @@ def rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[float, floa
         estimate_load = load_schedule is not None or params.mpc.adapt_mass
     load = LoadTracking(params, robot, data, controller, payload, n_ticks, estimate=estimate_load,
                         schedule=load_schedule, oracle=oracle_load)
-    if (fused and interval and native_step.MJ_STEP is not None and push is None and not load.estimates
-            and not load.switches):
+
+    def between_ticks(tick: int) -> None:      # after a tick's controller and log, before its physics
+        if push is not None:
+            disturbance.apply_push(push, data, robot.base_body, tick)
+        if load.switches:
+            payload.switch(model, tick)
+
+    if fused and interval and native_step.MJ_STEP is not None and not load.estimates:
         ticks_run, fell_at = _run_by_interval(params, controller, bound, log, model, data, v_cmd_W, commands,
-                                              before_args, after_args, n_ticks, q_schedule, load)
+                                              before_args, after_args, n_ticks, q_schedule, load,
+                                              _pause_ticks(push, payload if load.switches else None, n_ticks),
+                                              between_ticks)
         return log.result(params, controller, ticks_run, fell_at, n_ticks * sim.control_tick_s,
                           time.perf_counter() - start, command, load)
     ticks_run = n_ticks
@@ -263,10 +272,7 @@ def rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[float, floa
             ticks_run = tick + 1
             fell_at = tick * sim.control_tick_s
             break
-        if push is not None:
-            disturbance.apply_push(push, data, robot.base_body, tick)
-        if load.switches:
-            payload.switch(model, tick)
+        between_ticks(tick)
         for _ in range(sim.physics_steps_per_tick):
             mujoco.mj_step(model, data)
     return log.result(params, controller, ticks_run, fell_at, n_ticks * sim.control_tick_s,
@@ -285,26 +291,46 @@ def _solve_mpc(tick: int, v_cmd_W: np.ndarray, controller: LocomotionController,
     log.solved(tick, controller)
 
 
+def _pause_ticks(push: disturbance.Push | None, payload: disturbance.PayloadSwitch | None, n_ticks: int) -> list[int]:
+    """The ticks, ascending, at which the rollout has work in Python between the controller and the
+    physics: a push's start and end, a payload put on (after tick 0) or taken off."""
+    ticks = set()
+    if push is not None:
+        ticks |= {push.start_tick, push.end_tick}
+    if payload is not None:
+        ticks |= {t for t in (payload.on_tick, payload.off_tick) if t}
+    return sorted(t for t in ticks if 0 <= t < n_ticks)
+
+
 def _run_by_interval(params: Params, controller: LocomotionController, bound: BoundTick, log: RolloutLog,
                      model: mujoco.MjModel, data: mujoco.MjData, v_cmd_W: np.ndarray, commands: list | None,
-                     before_args: tuple, after_args: tuple, n_ticks: int, q_schedule, load: LoadTracking
-                     ) -> tuple[int, float | None]:
+                     before_args: tuple, after_args: tuple, n_ticks: int, q_schedule, load: LoadTracking,
+                     pause_ticks: list[int], between_ticks: Callable[[int], None]) -> tuple[int, float | None]:
     """The tick loop of :func:`rollout` with the ticks between two MPC solves in one compiled call
-    (loop_kernels.run_ticks): the same calls in the same order. Returns (ticks run, fall time or None)."""
+    (loop_kernels.run_ticks): the same calls in the same order. The call returns at each of
+    ``pause_ticks`` before the physics, runs ``between_ticks(tick)`` and goes on. Returns (ticks
+    run, fall time or None)."""
     sim = params.sim
     profile_commands = np.zeros((0, 2)) if commands is None else np.array(commands, dtype=float).reshape(-1, 2)
     run_args = (n_ticks, params.ticks_per_mpc, sim.physics_steps_per_tick, native_step.MJ_STEP, model._address,
                 data._address, profile_commands, v_cmd_W, before_args, after_args)
-    run_ticks = bind_kernel(loop_kernels.run_ticks, (0, *run_args))
+    run_ticks = bind_kernel(loop_kernels.run_ticks, (0, False, -1, *run_args))
+    pauses = list(reversed(pause_ticks))       # the next one last
     tick = 0
     if commands is not None:
         v_cmd_W[0], v_cmd_W[1] = commands[0]
     loop_kernels.observe_begin(0, *before_args)
     while True:                                # at a tick whose MPC is due, observed and begun
         _solve_mpc(tick, v_cmd_W, controller, bound, log, q_schedule, load)
-        tick, failures, fell = run_ticks(tick, *run_args)
-        controller.wbic_failures += failures
-        if fell:
+        recorded = False
+        while True:
+            tick, failures, stop = run_ticks(tick, recorded, pauses[-1] if pauses else -1, *run_args)
+            controller.wbic_failures += failures
+            if stop != loop_kernels.PAUSED:
+                break
+            between_ticks(pauses.pop())
+            recorded = True
+        if stop == loop_kernels.FELL:
             return tick + 1, tick * sim.control_tick_s
         if tick == n_ticks:
             return n_ticks, None

@@ -6,35 +6,45 @@ import numpy as np
 from numba import njit
 
 from quad.control.pyramid import pyramid_rows
-from quad.control.small_linalg import mv, solve_kkt
+from quad.control.small_linalg import lu_apply, lu_factor, mv
 
 
 @njit(cache=True)
 def active_set_qp(H, g, C, b, max_iter):
     """min 1/2 d' H d + g' d  s.t.  C d <= b, from the feasible start d = 0 (needs b >= 0).
 
-    Primal active-set (Nocedal & Wright, Alg. 16.3). Returns (d, iterations, ok).
+    Primal active-set (Nocedal & Wright, Alg. 16.3). Returns (d, iterations, ok). The KKT matrix
+    of an active set is factored once (small_linalg.lu_factor) and serves every iteration until the
+    set changes: after a full step the next iteration, which finds the step zero, only substitutes.
+    A KKT matrix that elimination cannot factor (dependent active rows) is solved by least squares.
     """
     n, m = g.size, b.size
     d = np.zeros(n)
     active = np.zeros(m, dtype=np.bool_)
+    kkt = np.zeros((n, n))
+    U, piv, F, factored = kkt, np.arange(n), kkt, False
+    changed = True
     for it in range(max_iter):
         idx = np.flatnonzero(active)
         k = idx.size
-        kkt = np.zeros((n + k, n + k))
-        kkt[:n, :n] = H
+        if changed:
+            kkt = np.zeros((n + k, n + k))
+            kkt[:n, :n] = H
+            for a in range(k):
+                kkt[:n, n + a] = C[idx[a]]
+                kkt[n + a, :n] = C[idx[a]]
+            U, piv, F, factored = lu_factor(kkt)
+            changed = False
         rhs = np.zeros(n + k)
         rhs[:n] = -(mv(H, d) + g)
-        for a in range(k):
-            kkt[:n, n + a] = C[idx[a]]
-            kkt[n + a, :n] = C[idx[a]]
-        sol = solve_kkt(kkt, rhs)
+        sol = lu_apply(U, piv, F, rhs) if factored else np.linalg.lstsq(kkt, rhs)[0]
         step = sol[:n]
         if np.max(np.abs(step)) < 1e-10:
             lam = sol[n:]
             if k == 0 or np.min(lam) >= -1e-10:
                 return d, it, True
             active[idx[np.argmin(lam)]] = False
+            changed = True
             continue
         alpha, blocking = 1.0, -1
         cs = mv(C, step)
@@ -47,6 +57,7 @@ def active_set_qp(H, g, C, b, max_iter):
         d = d + alpha * step
         if blocking >= 0:
             active[blocking] = True
+            changed = True
     return d, max_iter, False
 
 
