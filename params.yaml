@@ -106,6 +106,9 @@ mpc:
     reference_a1_bound:             # the A1 bounding, |vy| <= 0.3 m/s: 15/15 (docs/robots.md)
       {roll: 50, pitch: 8.335, yaw: 3.333, px: 15, py: 10, pz: 100, wx: 2.25, wy: 0.375, wz: 0.5625, vx: 0.4168,
        vy: 0.625, vz: 20}
+    reference_a1_pace:              # the A1 pacing, |vy| <= 0.3 m/s: 15/15 (docs/robots.md)
+      {roll: 100, pitch: 2.777, yaw: 89.99, px: 33.33, py: 15, pz: 10, wx: 0.25, wy: 18, wz: 100, vx: 3.334,
+       vy: 10, vz: 1}
     reference_pace:                 # gait.kind pace: the same search, the height weighted (docs/controller.md, "Gaits")
       {roll: 12.5, pitch: 16.67, yaw: 0.2083, px: 30, py: 2.5, pz: 100, wx: 2.25, wy: 0.75, wz: 2.25, vx: 1.667,
        vy: 1.25, vz: 5}

@@ -177,8 +177,9 @@ def test_a_run_takes_its_robots_and_gaits_reference_q_set(params):
     assert reference_q_set(params) == "reference"
     assert reference_q_set(on(model="a1")) == "reference_a1"
     assert reference_q_set(on(gait="bound")) == "reference_bound"
-    assert reference_q_set(on(model="a1", gait="pace")) == "reference_a1"            # the robot's set first
+    assert reference_q_set(on(model="a1", gait="stand")) == "reference_a1"           # the robot's set first
     assert reference_q_set(on(model="a1", gait="bound")) == "reference_a1_bound"     # its gait's, if there is one
+    assert reference_q_set(on(model="a1", gait="pace")) == "reference_a1_pace"
     assert reference_q_set(on(model="my_robot.xml", gait="pace")) == "reference_pace"
     without = {k: v for k, v in params.mpc.q_sets.items() if k != "reference_bound"}
     assert reference_q_set(on(gait="bound", q_sets=without)) == "reference"
@@ -196,6 +197,27 @@ def test_bound_refuses_a_lateral_command_beyond_its_range(params):
     with pytest.raises(ConfigError, match=r"^collect.vy_range_mps: gait.kind is bound, which follows \|vy\| up to "
                                           r"0.3 m/s, not the command \(0, -0.6\) m/s"):
         check_gait_command(bound, [(0.0, 0.0), (0.0, -0.6)], "collect.vy_range_mps")
+
+
+def test_a_robots_own_gait_range_refuses_for_that_robot_only(params):
+    """The A1 pacing follows |vy| up to 0.3 m/s (ROBOT_GAIT_MAX_VY_MPS); the Go2 pacing any."""
+    import dataclasses
+
+    from quad.config.tree import ROBOT_GAIT_MAX_VY_MPS, check_gait_command, gait_max_vy_mps
+
+    def on(robot, kind):
+        return dataclasses.replace(params, gait=dataclasses.replace(params.gait, kind=kind),
+                                   robot=dataclasses.replace(params.robot, model=robot))
+
+    assert gait_max_vy_mps("pace", "a1") == ROBOT_GAIT_MAX_VY_MPS[("a1", "pace")] == 0.3
+    assert gait_max_vy_mps("pace", "go2") is None and gait_max_vy_mps("bound", "a1") == 0.3
+    check_gait_command(on("go2", "pace"), [(0.0, 0.6)], "--vx/--vy")
+    check_gait_command(on("a1", "pace"), [(0.7, 0.3), (-0.7, -0.3)], "--vx/--vy")
+    check_gait_command(on("a1", "trot"), [(0.0, 0.6)], "--vx/--vy")
+    with pytest.raises(ConfigError, match=r"^--vx/--vy: gait.kind is pace on robot.model a1, which follows \|vy\| up "
+                                          r"to 0.3 m/s, not the command \(0, 0.6\) m/s: keep \|vy\| <= 0.3 or "
+                                          r"choose trot$"):
+        check_gait_command(on("a1", "pace"), [(0.0, 0.6)], "--vx/--vy")
 
 
 def test_stand_refuses_a_moving_command(params):

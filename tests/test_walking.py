@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from quad.cli_checks import on_robot
 from quad.config import load_params, q_from_set
 from quad.sampling import draw_q_and_command
 from quad.sim.rollout import rollout
@@ -24,10 +25,12 @@ GRID = [(vx, vy) for vx in (-0.7, -0.35, 0.0, 0.35, 0.7) for vy in (-0.6, -0.3, 
 
 
 def _walk(job):
-    q_name, command, duration, *gait = job
+    q_name, command, duration, *gait_robot = job
     params = load_params(PARAMS)
-    if gait:
-        params = with_gait(params, gait[0])
+    if len(gait_robot) > 1:
+        params = on_robot(params, gait_robot[1])
+    if gait_robot:
+        params = with_gait(params, gait_robot[0])
     s = summarize(rollout(params=params, q_diag=np.array(q_from_set(params, q_name)), command_xy=command,
                           duration_s=duration), params)
     return command, s, walks(s, command)
@@ -82,4 +85,14 @@ def test_random_q_rollouts_never_raise_or_nan(pool):
 def test_pace_and_bound_walk_with_their_q_sets(pool, gait, commands):
     """No fall (the bound at (0, 0) fell under the trot's Q), height within 0.03 m, the commands tracked."""
     failures = [(c, p) for c, _, p in pool.map(_walk, [(f"reference_{gait}", c, 10.0, gait) for c in commands]) if p]
+    assert not failures, failures
+
+
+@pytest.mark.parametrize("gait", ["pace", "bound"])
+def test_the_a1_paces_and_bounds_its_range_with_its_q_sets(pool, gait):
+    """The packaged A1 (figures from its MJCF) under reference_a1_<gait>, at the corners of its
+    range |vy| <= 0.3 and at rest: no fall, height within 0.03 m, tilt within 0.15 rad, tracked."""
+    commands = [(0.0, 0.0), (0.7, 0.3), (-0.7, -0.3), (0.7, -0.3)]
+    jobs = [(f"reference_a1_{gait}", c, 10.0, gait, "a1") for c in commands]
+    failures = [(c, p) for c, _, p in pool.map(_walk, jobs) if p]
     assert not failures, failures

@@ -217,22 +217,35 @@ GAIT_KINDS: tuple[str, ...] = typing.get_args(typing.get_type_hints(GaitConfig)[
 # measured with the gait's reference Q (docs/controller.md, "Gaits"): the bound, a sagittal gait with
 # the two feet of a pair side by side, falls at (0.7, -0.6) m/s and sinks to 0.17 m at (0.7, 0.6).
 GAIT_MAX_VY_MPS: dict[str, float] = {"bound": 0.3}
+# The same per packaged robot, where it follows less than GAIT_MAX_VY_MPS (docs/robots.md, "Its
+# gaits"): the A1 pacing, whose two feet of a side swing together, rolls past 0.15 rad at |vy| = 0.6
+# under every Q searched (and falls at (0, 0.6) under reference_a1), and walks |vy| <= 0.3 under
+# reference_a1_pace.
+ROBOT_GAIT_MAX_VY_MPS: dict[tuple[str, str], float] = {("a1", "pace"): 0.3}
 
 
-def gait_refusal(kind: str, command: tuple[float, float]) -> str | None:
-    """Why gait ``kind`` cannot follow ``command`` (vx, vy) m/s, or None if it can.
+def gait_max_vy_mps(kind: str, robot: str = "go2") -> float | None:
+    """The largest |vy| (m/s) that gait ``kind`` follows on ``robot`` (robot.model), or None: any."""
+    return ROBOT_GAIT_MAX_VY_MPS.get((robot, kind), GAIT_MAX_VY_MPS.get(kind))
+
+
+def gait_refusal(kind: str, command: tuple[float, float], robot: str = "go2") -> str | None:
+    """Why gait ``kind`` cannot follow ``command`` (vx, vy) m/s on ``robot`` (robot.model), or None if it can.
 
     gait.kind stand keeps every foot on the ground: it cannot follow a non-zero velocity command
-    (measured: the robot slides and falls). A gait in GAIT_MAX_VY_MPS cannot follow a larger |vy|.
+    (measured: the robot slides and falls). A gait with a lateral limit (:func:`gait_max_vy_mps`:
+    GAIT_MAX_VY_MPS, or ROBOT_GAIT_MAX_VY_MPS for the robot) cannot follow a larger |vy|.
     """
     vx, vy = command
     if kind == "stand" and (vx != 0.0 or vy != 0.0):
         return (f"gait.kind is stand (every foot always on the ground), which cannot follow the non-zero command "
                 f"({vx:g}, {vy:g}) m/s: command (0, 0) or choose a walking gait")
-    limit = GAIT_MAX_VY_MPS.get(kind)
+    limit = gait_max_vy_mps(kind, robot)
     if limit is not None and abs(vy) > limit:
-        return (f"gait.kind is {kind}, which follows |vy| up to {limit:g} m/s, not the command ({vx:g}, {vy:g}) m/s: "
-                f"keep |vy| <= {limit:g} or choose trot or pace")
+        on = f" on robot.model {robot}" if (robot, kind) in ROBOT_GAIT_MAX_VY_MPS else ""
+        others = [g for g in ("trot", "pace") if g != kind and gait_max_vy_mps(g, robot) is None]
+        return (f"gait.kind is {kind}{on}, which follows |vy| up to {limit:g} m/s, not the command ({vx:g}, {vy:g}) "
+                f"m/s: keep |vy| <= {limit:g}" + (f" or choose {' or '.join(others)}" if others else ""))
     return None
 
 
@@ -256,7 +269,7 @@ def check_gait_command(p: Params, commands: list[tuple[float, float]], where: st
     ranges of collect and grid) refuses the combination with this one line.
     """
     for command in commands:
-        reason = gait_refusal(p.gait.kind, command)
+        reason = gait_refusal(p.gait.kind, command, p.robot.model)
         if reason is not None:
             raise ConfigError(f"{where}: {reason}")
 

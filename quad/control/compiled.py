@@ -33,6 +33,9 @@ from numba.core.dispatcher import Dispatcher
 PLAIN_DISPATCH_ENV = "QUAD_PLAIN_DISPATCH"
 _INT64_MIN, _INT64_MAX = -(2 ** 63), 2 ** 63 - 1
 _SCALAR_TYPES = (float, bool, np.float64, np.int64, np.bool_)
+# The base class of every ctypes foreign function (a CDLL's, a CFUNCTYPE's), reached through the
+# public CFUNCTYPE rather than by its private name.
+_CTYPES_FUNCTION = ctypes.CFUNCTYPE(None).__mro__[1]
 _entry_points: dict[tuple, Callable] = {}
 
 
@@ -54,7 +57,7 @@ def signature_key(arg) -> Hashable | None:
     if t is tuple:
         keys = tuple(signature_key(a) for a in arg)
         return None if None in keys else (t, keys)
-    if isinstance(arg, ctypes._CFuncPtr):
+    if isinstance(arg, _CTYPES_FUNCTION):
         return (t, tuple(arg.argtypes or ()), arg.restype)
     return None
 

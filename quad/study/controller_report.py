@@ -15,7 +15,7 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 
 from quad.config import Params, load_params, q_from_set
-from quad.config.tree import GAIT_MAX_VY_MPS, check_gait_command, gait_refusal
+from quad.config.tree import check_gait_command, gait_max_vy_mps, gait_refusal
 from quad.sim.rollout import rollout
 from quad.sim.summary import summarize, walks
 
@@ -77,7 +77,8 @@ def report(params_path: str) -> tuple[str, dict]:
     commands = [(vx, vy) for vx in cfg.vx_mps for vy in cfg.vy_mps]
     check_gait_command(params, commands, "controller_report.vx_mps/vy_mps")
     jobs = [(q, s, c, None) for q in cfg.q_sets for s in cfg.stance_kinds for c in commands]
-    jobs += [(q, "wbic", c, g) for g, q in zip(cfg.gaits, cfg.gait_q_sets, strict=True) for c in _followed(g, commands)]
+    jobs += [(q, "wbic", c, g) for g, q in zip(cfg.gaits, cfg.gait_q_sets, strict=True)
+             for c in _followed(g, commands, params.robot.model)]
     rows = walk_grid(params_path, jobs, cfg.duration_s, cfg.workers)
     blocks: dict[tuple[str, str], list[WalkRow]] = {}
     gait_blocks: dict[tuple[str, str], list[WalkRow]] = {}
@@ -103,15 +104,16 @@ def report(params_path: str) -> tuple[str, dict]:
     for (gait, q_set), block in gait_blocks.items():
         metrics[f"gait {gait}/{q_set}/wbic"] = _block_metrics(block)
         refused = len(commands) - len(block)
-        note = f" ({refused} commands refused: |vy| above {GAIT_MAX_VY_MPS[gait]:g} m/s)" if refused else ""
+        limit = gait_max_vy_mps(gait, params.robot.model)
+        note = f" ({refused} commands refused: |vy| above {limit:g} m/s)" if refused else ""
         md.append(f"## gait = {gait}, Q = {q_set}, stance = wbic: {_walk_count(block)} walk{note}\n\n"
                   f"{grid_table(block)}\n")
     return "\n".join(md), metrics
 
 
-def _followed(gait: str, commands: list[tuple[float, float]]) -> list[tuple[float, float]]:
-    """The commands of the grid that ``gait`` follows (quad.config.tree.gait_refusal)."""
-    return [c for c in commands if gait_refusal(gait, c) is None]
+def _followed(gait: str, commands: list[tuple[float, float]], robot: str) -> list[tuple[float, float]]:
+    """The commands of the grid that ``gait`` follows on ``robot`` (quad.config.tree.gait_refusal)."""
+    return [c for c in commands if gait_refusal(gait, c, robot) is None]
 
 
 def _walk_count(block: list[WalkRow]) -> str:

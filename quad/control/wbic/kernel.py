@@ -18,7 +18,7 @@ import numpy as np
 from numba import njit
 
 from quad.control.pyramid import project_force
-from quad.control.small_linalg import mm_nt, mv, spd_solve
+from quad.control.small_linalg import mtm, mtv, mv, spd_solve
 from quad.control.wbic.qp import active_set_qp, friction_rows
 from quad.control.wbic.stack import MIN_LEG_CONDITIONING, general_stack, square_stack, task_targets
 
@@ -72,11 +72,10 @@ def wbic(o, b, p_com_des_W, wg):
         WA = A.copy()
         for i in range(6):
             WA[i] *= wg.weight_floating_base[i]
-        A_T = np.ascontiguousarray(A.T)
-        H = mm_nt(A_T, np.ascontiguousarray(WA.T))
+        H = mtm(A, WA)                            # A^T W A
         for i in range(3 * n_c):
             H[i, i] += wg.weight_reaction_force
-        g = mv(np.ascontiguousarray(WA.T), bias)
+        g = mtv(WA, bias)                         # (W A)^T bias
         C, rhs = friction_rows(n_c, mu, f_mpc, fz_min, fz_max)
         d_r, iters, ok = active_set_qp(H, g, C, np.maximum(rhs, 0.0), wg.max_qp_iterations)
         if not ok:
@@ -88,7 +87,7 @@ def wbic(o, b, p_com_des_W, wg):
         d_f = mv(A, f_r) - b_ff
     qdd_final = qdd.copy()
     qdd_final[base:base + 6] += d_f
-    tau_full = mv(M, qdd_final) + h - mv(np.ascontiguousarray(J_c.T), f_r)
+    tau_full = mv(M, qdd_final) + h - mtv(J_c, f_r)
     damping, torque_limit = wg.joint_damping_Nms_per_rad, wg.torque_limit_Nm
     for j in range(12):
         kp, kd, dof = wg.kp_joint_Nm_per_rad[j % 3], wg.kd_joint_Nms_per_rad[j % 3], leg_dof[j]

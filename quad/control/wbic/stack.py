@@ -197,6 +197,7 @@ def square_stack(J_foot, R_WB, com_W, xdd, err, xd, free_dof, leg_dof, min_leg_c
         b[free_dof + 1] = t[1, 1] + (c[2] * o[0] - c[0] * o[2])
         b[free_dof + 2] = t[1, 2] + (c[0] * o[1] - c[1] * o[0])
     J_leg = np.empty((3, 3))
+    rhs = np.empty(3)
     for leg in range(4):
         for i in range(3):
             for j in range(3):
@@ -213,7 +214,6 @@ def square_stack(J_foot, R_WB, com_W, xdd, err, xd, free_dof, leg_dof, min_leg_c
         inv = inv3(J_leg)
         for lvl in range(3):
             b = out[lvl]
-            rhs = np.empty(3)
             for a in range(3):
                 acc = targets[lvl][2 + leg, a]
                 for j in range(free_dof, free_dof + 6):
