@@ -143,6 +143,7 @@ BENCHES = {
     "bench_stages.py": ["--times", "data/.stage-times.jsonl"],   # the tiny repro's own record (tiny_config.run_dvc)
     "bench_study.py": ["--rollouts", "1", "--bo-trials", "4"],
     "bench_train.py": ["--max-epochs", "1"],
+    "bench_wbic.py": ["--repeats", "1"],
 }
 """Every maintained benchmark of bench/ at a tiny size (the tiny pipeline's params and outputs)."""
 
