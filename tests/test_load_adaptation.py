@@ -108,6 +108,29 @@ def test_the_compiled_foot_force_is_the_decoded_one_and_pyramids_are_decoded(par
     assert vertical_foot_force_N(robot.model, data, is_foot) == _decoded_force_z(robot.model, data, is_foot)
 
 
+def test_the_lower_legs_collision_geoms_count_as_feet_and_the_a1_estimate_is_right(params):
+    """foot_mask: the foot geoms and every collision geom of the bodies that carry them, nothing
+    else. On the packaged A1 a calf capsule reaches the floor beside the foot sphere and carries most
+    of the stance force: counted, the estimate reads the payload (counting the spheres alone, it read
+    -11 kg at 0 kg)."""
+    from quad.cli_checks import on_robot
+
+    robot, _ = standing_robot(params)
+    m = robot.model
+    mask = foot_mask(robot)
+    foot_bodies = set(m.geom_bodyid[robot.foot_geom])
+    collides = (m.geom_contype != 0) | (m.geom_conaffinity != 0)
+    assert mask[robot.foot_geom].all()
+    assert all(mask[g] == (m.geom_bodyid[g] in foot_bodies and bool(collides[g])) or g in robot.foot_geom
+               for g in range(m.ngeom))
+    a1 = on_robot(params, "a1")
+    q = np.array(q_from_set(a1, "reference_a1"))
+    for payload_kg in (0.0, 5.0):
+        run = rollout(params=with_disturbance(a1, payload_kg=payload_kg) if payload_kg else a1, q_diag=q,
+                      command_xy=(0.3, 0.0), duration_s=3.0, estimate_load=True)
+        assert not run.fell and abs(run.load_estimate_kg[-1] - payload_kg) < 0.1, (payload_kg, run.load_estimate_kg[-1])
+
+
 def test_a_payload_switched_on_and_off_restores_the_trunk_exactly(params):
     robot, _ = standing_robot(params)
     model, b = robot.model, robot.base_body

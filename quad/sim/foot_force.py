@@ -1,7 +1,8 @@
 """The vertical ground force on the feet, as foot force sensors would measure it (the load estimate's input).
 
 MuJoCo's contact forces of the constraint solve that ended the latest step: for every contact of a
-foot geom with anything, the force on the foot, its world z component, summed. With elliptic
+foot geom (any collision geom of a body that carries a foot: :func:`foot_mask`) with anything, the
+force on it, its world z component, summed. With elliptic
 friction cones (the packaged robots') the contact's force is read straight from ``efc_force``
 (normal then tangential rows, in the contact frame) by a compiled sum; with pyramidal ones through
 ``mj_contactForce``, which decodes the pyramid (slower, the same figure).
@@ -17,8 +18,12 @@ from quad.robot.model import Robot
 
 
 def foot_mask(robot: Robot) -> np.ndarray:
-    """(ngeom,) bool: True at the robot's foot geoms."""
-    mask = np.zeros(robot.model.ngeom, dtype=np.bool_)
+    """(ngeom,) bool: True at every geom that can collide on the bodies that carry the feet (the
+    foot geoms and, say, a calf's collision capsules, which on the packaged A1 reach the floor beside
+    the foot sphere and carry most of the stance force): the ground force on the lower legs."""
+    m = robot.model
+    foot_bodies = np.unique(m.geom_bodyid[robot.foot_geom])
+    mask = np.isin(m.geom_bodyid, foot_bodies) & ((m.geom_contype != 0) | (m.geom_conaffinity != 0))
     mask[robot.foot_geom] = True
     return mask
 
