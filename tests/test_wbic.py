@@ -175,10 +175,43 @@ def test_square_stack_equals_the_prioritised_stack_and_hands_over_near_a_singula
     assert not regular
 
 
+def _lu_solve(a, b):
+    """x with a x = b by Gaussian elimination with partial pivoting of [a | b], written plainly (the
+    reference of small_linalg.lu_factor + lu_apply); (x, ok), ok False if a pivot is below 1e-12 of
+    the largest entry (then the caller falls back to least squares)."""
+    n = b.size
+    A = a.copy()
+    x = b.copy()
+    tol = 1e-12 * max(np.max(np.abs(A)), 1e-300)
+    for k in range(n):
+        piv = k
+        for i in range(k + 1, n):
+            if abs(A[i, k]) > abs(A[piv, k]):
+                piv = i
+        if abs(A[piv, k]) <= tol:
+            return x, False
+        if piv != k:
+            for j in range(n):
+                A[k, j], A[piv, j] = A[piv, j], A[k, j]
+            x[k], x[piv] = x[piv], x[k]
+        for i in range(k + 1, n):
+            f = A[i, k] / A[k, k]
+            if f != 0.0:
+                for j in range(k + 1, n):
+                    A[i, j] -= f * A[k, j]
+                x[i] -= f * x[k]
+    for i in range(n - 1, -1, -1):
+        s = x[i]
+        for j in range(i + 1, n):
+            s -= A[i, j] * x[j]
+        x[i] = s / A[i, i]
+    return x, True
+
+
 def test_lu_factor_then_apply_replays_lu_solve_bit_for_bit():
     """lu_factor + lu_apply give lu_solve's bytes on every right-hand side (pivoting matrices
     included), and fail where it fails."""
-    from quad.control.small_linalg import lu_apply, lu_factor, lu_solve
+    from quad.control.small_linalg import lu_apply, lu_factor
 
     rng = np.random.default_rng(3)
     for n in (1, 3, 12, 17):
@@ -188,16 +221,16 @@ def test_lu_factor_then_apply_replays_lu_solve_bit_for_bit():
         assert ok and (n == 1 or np.any(piv != np.arange(n)))
         for _ in range(3):
             b = rng.normal(size=n)
-            x, ok_ref = lu_solve(a, b)
+            x, ok_ref = _lu_solve(a, b)
             assert ok_ref and lu_apply(U, piv, F, b).tobytes() == x.tobytes()
     singular = np.ones((4, 4))
-    assert not lu_factor(singular)[3] and not lu_solve(singular, np.ones(4))[1]
+    assert not lu_factor(singular)[3] and not _lu_solve(singular, np.ones(4))[1]
 
 
 def _active_set_reference(H, g, C, b, max_iter):
     """The primal active-set method of quad.control.wbic.qp written plainly: the KKT system built
-    and solved afresh (lu_solve, least squares if it fails) at every iteration."""
-    from quad.control.small_linalg import lu_solve
+    and solved afresh (_lu_solve, least squares if it fails) at every iteration."""
+    from quad.control.small_linalg import mv
 
     n, m = g.size, b.size
     d, active = np.zeros(n), np.zeros(m, dtype=bool)
@@ -208,8 +241,8 @@ def _active_set_reference(H, g, C, b, max_iter):
         kkt[:n, :n] = H
         kkt[:n, n:] = C[idx].T
         kkt[n:, :n] = C[idx]
-        rhs = np.concatenate([-(_mv(H, d) + g), np.zeros(k)])
-        sol, ok = lu_solve(kkt, rhs)
+        rhs = np.concatenate([-(mv(H, d) + g), np.zeros(k)])
+        sol, ok = _lu_solve(kkt, rhs)
         if not ok:
             sol = np.linalg.lstsq(kkt, rhs, rcond=None)[0]
         step = sol[:n]
@@ -219,7 +252,7 @@ def _active_set_reference(H, g, C, b, max_iter):
             active[idx[np.argmin(sol[n:])]] = False
             continue
         alpha, blocking = 1.0, -1
-        cs, slack = _mv(C, step), b - _mv(C, d)
+        cs, slack = mv(C, step), b - mv(C, d)
         for i in range(m):
             if not active[i] and cs[i] > 1e-12:
                 t = max(slack[i], 0.0) / cs[i]
@@ -229,17 +262,6 @@ def _active_set_reference(H, g, C, b, max_iter):
         if blocking >= 0:
             active[blocking] = True
     return d, max_iter, False
-
-
-def _mv(a, x):
-    """a @ x summed left to right, as small_linalg.mv does (numpy's dot may sum in another order)."""
-    out = np.zeros(a.shape[0])
-    for i in range(a.shape[0]):
-        acc = 0.0
-        for p in range(a.shape[1]):
-            acc += a[i, p] * x[p]
-        out[i] = acc
-    return out
 
 
 def test_active_set_qp_reusing_its_factorisation_equals_the_plain_method():

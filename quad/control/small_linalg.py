@@ -159,45 +159,13 @@ def solve_rows(L, L_T, B):
 
 
 @njit(cache=True)
-def lu_solve(a, b):
-    """x with a x = b by Gaussian elimination with partial pivoting; (x, ok), ok False if a pivot is
-    below 1e-12 of the largest entry (then the caller falls back to least squares)."""
-    n = b.size
-    A = a.copy()
-    x = b.copy()
-    tol = 1e-12 * max(np.max(np.abs(A)), 1e-300)
-    for k in range(n):
-        piv = k
-        for i in range(k + 1, n):
-            if abs(A[i, k]) > abs(A[piv, k]):
-                piv = i
-        if abs(A[piv, k]) <= tol:
-            return x, False
-        if piv != k:
-            for j in range(n):
-                A[k, j], A[piv, j] = A[piv, j], A[k, j]
-            x[k], x[piv] = x[piv], x[k]
-        for i in range(k + 1, n):
-            f = A[i, k] / A[k, k]
-            if f != 0.0:
-                for j in range(k + 1, n):
-                    A[i, j] -= f * A[k, j]
-                x[i] -= f * x[k]
-    for i in range(n - 1, -1, -1):
-        s = x[i]
-        for j in range(i + 1, n):
-            s -= A[i, j] * x[j]
-        x[i] = s / A[i, i]
-    return x, True
-
-
-@njit(cache=True)
 def lu_factor(a):
-    """The elimination of :func:`lu_solve` on a (n, n) alone, recorded so that :func:`lu_apply`
-    replays on any right-hand side exactly the operations lu_solve applies to its b (the same
-    bytes; a matrix factored once serves several right-hand sides). Returns (U (n, n): its upper
-    triangle, piv (n,): the row swapped with row k at step k, F (n, n): F[k, i] the multiplier of
-    row i at step k, ok: False where lu_solve fails)."""
+    """Gaussian elimination with partial pivoting of a (n, n), recorded so that :func:`lu_apply`
+    replays on any right-hand side the operations that eliminating [a | b] applies to b, in the same
+    order (so the same bytes as solving each b afresh; a matrix factored once serves several
+    right-hand sides). Returns (U (n, n): its upper triangle, piv (n,): the row swapped with row k
+    at step k, F (n, n): F[k, i] the multiplier of row i at step k, ok: False if a pivot is at most
+    1e-12 of the largest entry, where the caller falls back to least squares)."""
     n = a.shape[0]
     A = a.copy()
     piv = np.arange(n)
@@ -225,7 +193,8 @@ def lu_factor(a):
 
 @njit(cache=True)
 def lu_apply(U, piv, F, b):
-    """x with a x = b from a's :func:`lu_factor` (ok): lu_solve's operations on b, in its order."""
+    """x with a x = b from a's :func:`lu_factor` (ok): the elimination's operations on b, then back
+    substitution."""
     n = b.size
     x = b.copy()
     for k in range(n):

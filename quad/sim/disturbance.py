@@ -46,6 +46,11 @@ class Push:
     def end_tick(self) -> int:
         return self.start_tick + self.n_ticks
 
+    @property
+    def event_ticks(self) -> tuple[int, int]:
+        """The ticks at which :func:`apply_push` sets and clears the force."""
+        return self.start_tick, self.end_tick
+
 
 def is_off(cfg: DisturbanceConfig) -> bool:
     """True when no disturbance is on (the model and the loop are left alone)."""
@@ -117,6 +122,11 @@ class PayloadSwitch:
         carried = np.zeros(n_ticks)
         carried[self.on_tick:self.off_tick] = self.payload_kg
         return carried
+
+    @property
+    def event_ticks(self) -> tuple[int, ...]:
+        """The ticks at which :meth:`switch` edits the model (none: the payload is on throughout)."""
+        return tuple(t for t in (self.on_tick if self.on_tick > 0 else None, self.off_tick) if t is not None)
 
     def switch(self, model: mujoco.MjModel, tick: int) -> None:
         """At on_tick (when it is not 0) put the payload on; at off_tick take it off; else nothing."""

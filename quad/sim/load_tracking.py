@@ -55,7 +55,7 @@ class LoadTracking:
                  schedule: Callable[[np.ndarray, float], np.ndarray] | None, oracle: bool):
         self.model, self.data, self.controller, self.schedule = robot.model, data, controller, schedule
         self.payload_kg = np.zeros(n_ticks) if payload is None else payload.payload_at(n_ticks)
-        self.switches = payload is not None and (payload.on_tick > 0 or payload.off_tick is not None)
+        self.switches = payload is not None and bool(payload.event_ticks)
         self.adapt_mass, self.adapt_inertia = params.mpc.adapt_mass, params.mpc.adapt_inertia
         self.adapts = schedule is not None or self.adapt_mass
         self.oracle = oracle

@@ -252,8 +252,7 @@ def rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[float, floa
     if fused and interval and native_step.MJ_STEP is not None and not load.estimates:
         ticks_run, fell_at = _run_by_interval(params, controller, bound, log, model, data, v_cmd_W, commands,
                                               before_args, after_args, n_ticks, q_schedule, load,
-                                              _pause_ticks(push, payload if load.switches else None, n_ticks),
-                                              between_ticks)
+                                              _pause_ticks(push, payload, n_ticks), between_ticks)
         return log.result(params, controller, ticks_run, fell_at, n_ticks * sim.control_tick_s,
                           time.perf_counter() - start, command, load)
     ticks_run = n_ticks
@@ -292,14 +291,10 @@ def _solve_mpc(tick: int, v_cmd_W: np.ndarray, controller: LocomotionController,
 
 
 def _pause_ticks(push: disturbance.Push | None, payload: disturbance.PayloadSwitch | None, n_ticks: int) -> list[int]:
-    """The ticks, ascending, at which the rollout has work in Python between the controller and the
-    physics: a push's start and end, a payload put on (after tick 0) or taken off."""
-    ticks = set()
-    if push is not None:
-        ticks |= {push.start_tick, push.end_tick}
-    if payload is not None:
-        ticks |= {t for t in (payload.on_tick, payload.off_tick) if t}
-    return sorted(t for t in ticks if 0 <= t < n_ticks)
+    """The ticks of the run, ascending, at which the rollout has work in Python between the
+    controller and the physics: the push's and the payload switch's event ticks."""
+    ticks = set(() if push is None else push.event_ticks) | set(() if payload is None else payload.event_ticks)
+    return sorted(t for t in ticks if t < n_ticks)
 
 
 def _run_by_interval(params: Params, controller: LocomotionController, bound: BoundTick, log: RolloutLog,
@@ -322,18 +317,26 @@ def _run_by_interval(params: Params, controller: LocomotionController, bound: Bo
     loop_kernels.observe_begin(0, *before_args)
     while True:                                # at a tick whose MPC is due, observed and begun
         _solve_mpc(tick, v_cmd_W, controller, bound, log, q_schedule, load)
-        recorded = False
-        while True:
-            tick, failures, stop = run_ticks(tick, recorded, pauses[-1] if pauses else -1, *run_args)
-            controller.wbic_failures += failures
-            if stop != loop_kernels.PAUSED:
-                break
-            between_ticks(pauses.pop())
-            recorded = True
+        tick, stop = _run_to_next_solve(run_ticks, run_args, tick, pauses, between_ticks, controller)
         if stop == loop_kernels.FELL:
             return tick + 1, tick * sim.control_tick_s
         if tick == n_ticks:
             return n_ticks, None
+
+
+def _run_to_next_solve(run_ticks: Callable, run_args: tuple, tick: int, pauses: list[int],
+                       between_ticks: Callable[[int], None], controller: LocomotionController) -> tuple[int, int]:
+    """run_ticks from ``tick`` to the next MPC solve, the end or a fall, resuming after each pause
+    tick it reaches (``pauses``: descending, popped as reached) once ``between_ticks`` has run there.
+    Returns run_ticks' (tick, stop) of the call that did not pause."""
+    recorded = False
+    while True:
+        tick, failures, stop = run_ticks(tick, recorded, pauses[-1] if pauses else -1, *run_args)
+        controller.wbic_failures += failures
+        if stop != loop_kernels.PAUSED:
+            return tick, stop
+        between_ticks(pauses.pop())
+        recorded = True
 
 
 def _tick_calls(bound: BoundTick, obs_args: tuple, log_columns: tuple, ctrl: np.ndarray, actuators: np.ndarray, *,
