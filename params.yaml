@@ -276,6 +276,7 @@ robust:                             # the robust study (docs/robust.md): rollout
     max_fall_probability: 0.02      # chance: mean predicted P(fall) over the draws at most this
     cvar_tail: 0.2                  # cvar: mean of the worst 20 % of the draws
     fall_cost: 5.0                  # cvar: a fall costs 5 x the manual Q's mean composite at the node
+    yardstick: mean                 # a draw's composite / the manual Q's mean (mean) or / its own at the draw (draw)
     height_margin: 0.1              # guard: e_pz at most 10 % worse than the manual Q's
     norm_margin: 0.5                # guard: every norm at most 50 % worse than the manual Q's
     penalty_weight: 1000.0          # on the squared violations of the chance constraint and the guards

@@ -41,7 +41,7 @@ def parse(spec: str) -> tuple[str, dict]:
     out = {}
     for item in fields.split(","):
         key, _, value = item.partition(":")
-        out[key] = value if key == "objective" else float(value)
+        out[key] = value if key in ("objective", "yardstick") else float(value)
     return name, out
 
 

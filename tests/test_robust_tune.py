@@ -101,6 +101,31 @@ def test_the_guard_holds_the_height_error_to_the_manual_qs():
             assert (height > 2.0 * manual_height).all()
 
 
+class LoadTrade(RiskyRegion):
+    """The composite 1 + m + d (0.5 - 0.1 m) over payload m in [0, 10] kg, d = ln Q_pz - ln 50 (the
+    manual Q's): a larger pz weight helps above 5 kg and costs below. Every other norm is 1, no fall."""
+
+    def scaled_from_log_q(self, log_q, rest):
+        d, payload = log_q[:, PZ] - np.log(50.0), rest[:, 2]
+        out = torch.ones((len(d), len(NORM_COLUMNS) + 1))
+        out[:, -2] = 1.0 + payload + d * (0.5 - 0.1 * payload)
+        out[:, -1] = 0.0
+        return out
+
+
+def test_a_per_draw_yardstick_puts_the_cvar_tail_where_q_loses_to_manual():
+    model = LoadTrade()
+    d = {}
+    for yardstick in ("mean", "draw"):
+        params = _params(objective="cvar", cvar_tail=0.2, yardstick=yardstick)
+        table, _ = robust_tune(params, model, MU, log=lambda line: None)
+        d[yardstick] = np.log(table["q_pz"].to_numpy()) - np.log(50.0)
+    # divided by the manual Q's mean, the tail is the heaviest payloads: Q_pz runs to its bound,
+    # 35 % worse than manual without a payload; divided at each draw, no draw may lose: manual's Q_pz
+    assert (d["mean"] > 0.6).all()
+    np.testing.assert_allclose(d["draw"], 0.0, atol=0.05)
+
+
 def _synthetic_frame(n: int = 600, seed: int = 0) -> pl.DataFrame:
     """Rollouts of a made-up law: norms smooth in (ln Q, command, payload); a fall when the payload
     exceeds 5 kg and Q_pz is below 30."""

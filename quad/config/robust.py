@@ -84,7 +84,11 @@ class RobustTuneConfig:
     seed: int = param("-", 0, 2**31 - 1, "seed of the draws")
     max_fall_probability: float = param("-", 0.0, 1.0, "chance: the bound on the mean predicted P(fall)")
     cvar_tail: float = param("-", 0.001, 1.0, "cvar: the worst share of the draws averaged")
-    fall_cost: float = param("x manual", 0.0, 1e3, "cvar: a fall's cost, in units of the manual Q's mean composite")
+    fall_cost: float = param("x manual", 0.0, 1e3, "cvar: a fall's cost, in units of the manual Q's composite "
+                             "(the yardstick's)")
+    yardstick: Literal["mean", "draw"] = param("-", doc="what a draw's composite is divided by: the manual Q's mean "
+                                              "predicted composite over the draws (mean), or its prediction at the "
+                                              "same draw (draw: the tail is where Q loses most against manual)")
     height_margin: float = param("-", 0.0, 10.0, "guard: mean predicted e_pz at most (1 + margin) x the manual Q's")
     norm_margin: float = param("-", 0.0, 100.0, "guard: each mean predicted norm at most (1 + margin) x the manual's")
     penalty_weight: float = param("-", 0.0, 1e9, "weight of the squared violation of the constraint and the guards")

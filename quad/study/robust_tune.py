@@ -5,14 +5,15 @@ Every node and every candidate Q is judged on the same ``robust.tune.samples`` d
 (:func:`tune_draws`: robust.disturbances under robust.tune.seed; common random numbers, so that two
 Q are compared on the same payloads, floors and pushes). At a node with command c, for draw m the
 surrogate predicts the norms e_m (13) of a rollout that walks and its fall probability p_m. With
-the manual Q's predictions at the same draws as the yardstick (ē: their mean over the draws):
+the manual Q's predictions at the same draws as the yardstick (ē: their mean over the draws; y_m,
+robust.tune.yardstick: ē_composite (``mean``) or the manual Q's composite at draw m (``draw``)):
 
-- ``chance`` (default): minimise mean_m e_m,composite / ē_composite subject to mean_m p_m <=
-  max_fall_probability: a chance constraint on the fall, stated as a probability over the
-  distribution;
-- ``cvar``: minimise the CVaR at robust.tune.cvar_tail of L_m = (1 - p_m) e_m,composite / ē_composite
+- ``chance``: minimise mean_m e_m,composite / y_m subject to mean_m p_m <= max_fall_probability: a
+  chance constraint on the fall, stated as a probability over the distribution;
+- ``cvar``: minimise the CVaR at robust.tune.cvar_tail of L_m = (1 - p_m) e_m,composite / y_m
   + p_m fall_cost (the mean of the worst cvar_tail share of the draws; a fall costs fall_cost times
-  the manual Q's composite);
+  the yardstick). With ``mean`` the tail holds the draws of the largest composites (the heaviest
+  payloads), with ``draw`` those where Q does worst against the manual Q on the same disturbance;
 
 under guards on single norms: mean_m e_m,k <= (1 + norm_margin) ē_k for every element k, and (1 +
 height_margin) for the height (pz), so that no error a user minds is traded away for the composite.
@@ -76,6 +77,7 @@ class RobustObjective:
         with torch.no_grad():
             norms, p = self.predict(manual)
         self.ref = norms.mean(dim=1)                                                   # (N, 13)
+        self.yardstick = norms[..., -1] if t.yardstick == "draw" else self.ref[:, None, -1]   # (N, M) or (N, 1)
         self.ref_p_fall = p.mean(dim=1)
         limit = torch.full((N_NORMS - 1,), 1.0 + t.norm_margin)
         limit[PZ] = 1.0 + t.height_margin
@@ -89,7 +91,7 @@ class RobustObjective:
 
     def terms(self, log_q: torch.Tensor):
         norms, p = self.predict(log_q)
-        rel = norms[..., -1] / self.ref[:, None, -1]
+        rel = norms[..., -1] / self.yardstick
         if self.objective == "chance":
             objective = rel.mean(dim=1)
             violation = torch.relu(p.mean(dim=1) - self.cfg.max_fall_probability)
