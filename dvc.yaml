@@ -1051,21 +1051,28 @@ stages:
           cache: false
 
   adaptive_tune:
-    cmd: python stages/adaptive_tune.py params.yaml data/robust_model.npz data/adaptive_q.parquet
-      reports/adaptive_tune.json
+    cmd: python stages/adaptive_tune.py params.yaml data/robust_q.parquet data/robust_model.npz
+      data/adaptive_q.parquet reports/adaptive_tune.json
     deps:
       - data/params_checked.txt
       - stages/adaptive_tune.py
       - quad/config
+      - quad/control
+      - quad/robot
+      - quad/sim
+      - quad/recording/mcap_log.py
+      - quad/recording/robot_meta.py
+      - quad/recording/schema.py
       - quad/__init__.py
       - quad/columns.py
-      - quad/control/conditioning.py
-      - quad/control/layout.py
-      - quad/control/srbd.py
+      - quad/compare/paired_runs.py
+      - quad/compare/stats.py
+      - quad/metrics.py
+      - quad/parallel.py
+      - quad/sampling.py
+      - quad/store/rollout_jobs.py
+      - quad/study/adaptive_offsets.py
       - quad/float_paths.py
-      - quad/robot
-      - quad/sim/disturbance.py
-      - quad/sim/disturbance_draw.py
       - quad/sources.py
       - quad/stage.py
       - quad/store/io.py
@@ -1080,15 +1087,23 @@ stages:
       - quad/surrogate/network.py
       - quad/surrogate/robust_model.py
       - data/robust_model.npz
+      - data/robust_q.parquet
     params:
       - robot
-      - mpc.q_sets.manual
+      - sim
+      - control
+      - gait
+      - swing
+      - stance
+      - mpc
       - grid
       - optimise.q_range
       - optimise.smoothness_weight
       - robust.disturbances
       - robust.tune
       - adaptive.tune
+      - adaptive.validate.duration_s
+      - adaptive.validate.initial_joint_noise_rad
     outs:
       - data/adaptive_q.parquet
     metrics:

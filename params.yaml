@@ -314,8 +314,17 @@ robust:                             # the robust study (docs/robust.md): rollout
     workers: 0
 
 adaptive:                           # the load-adaptation study (docs/adaptive.md)
-  tune:                             # stage `adaptive_tune`: robust.tune at each load level, through the robust surrogate
+  tune:                             # stage `adaptive_tune`: Q at each load level (docs/adaptive.md)
     loads_kg: [0.0, 2.5, 5.0, 7.5, 10.0]
+    method: simulation              # robust schedule x exp(offset per level), CMA-ES in simulation; or surrogate
+    commands_vx_mps: [0.4, -0.4, 0.0, 0.55]    # simulation: tuned here, away from adaptive.validate's commands
+    commands_vy_mps: [0.0, 0.1, -0.3, -0.15]
+    generations: 25
+    population: 10
+    sigma: 0.3
+    seeds: 3                        # 4 levels x 25 x 10 x 4 commands x 3 = 12,000 rollouts of adaptive.validate.duration_s
+    seed: 0
+    workers: 0
   validate:                         # stage `adaptive_validate`: the estimate, and Q / model / both / neither
     commands_vx_mps: [0.7, 0.0]     # the paper's two nodes
     commands_vy_mps: [0.0, 0.2]

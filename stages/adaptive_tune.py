@@ -1,30 +1,60 @@
-"""DVC stage `adaptive_tune`: a Q schedule over (command, load) through the robust surrogate.
+"""DVC stage `adaptive_tune`: a Q schedule over (command, load).
 
-    python stages/adaptive_tune.py PARAMS MODEL_NPZ ADAPTIVE_Q_PARQUET METRICS_JSON
+    python stages/adaptive_tune.py PARAMS ROBUST_Q_PARQUET MODEL_NPZ ADAPTIVE_Q_PARQUET METRICS_JSON
 
-quad.study.adaptive_tune: robust_tune's problem at each level of adaptive.tune.loads_kg.
-ADAPTIVE_Q_PARQUET (node_vx, node_vy, load_kg, q_*) is a Q schedule over (command, load):
-``quad sim --q-schedule`` interpolates it at the command and the online load estimate.
+adaptive.tune.method ``simulation`` (quad.study.adaptive_offsets): the fixed robust schedule
+(ROBUST_Q_PARQUET) times one log-Q offset per level of adaptive.tune.loads_kg, tuned by CMA-ES in
+simulation; its journal (data/.adaptive_tune-work/, one file per fingerprint of the params, the code
+and the robust schedule) lets an interrupted run resume, and is removed when the stage ends.
+``surrogate`` (quad.study.adaptive_tune): robust_tune's problem at each level through the robust
+surrogate (MODEL_NPZ). ADAPTIVE_Q_PARQUET (node_vx, node_vy, load_kg, q_*) is a Q schedule over
+(command, load): ``quad sim --q-schedule`` interpolates it at the command and the online load estimate.
 """
 
 import sys
 
 from quad.stage import run_stage
 
+WORK_DIR = "data/.adaptive_tune-work"
 
-def main(params_path: str, model_npz: str, adaptive_q: str, metrics_json: str) -> None:
+
+def main(params_path: str, robust_q: str, model_npz: str, adaptive_q: str, metrics_json: str) -> None:
     import json
+    import shutil
+    from pathlib import Path
 
     from quad.config import load_params
     from quad.store.io import write_parquet_atomic, write_text_atomic
-    from quad.study.adaptive_tune import adaptive_tune
-    from quad.surrogate.robust_model import RobustSurrogate, nominal_foot_friction
 
     params = load_params(params_path)
-    table, metrics = adaptive_tune(params, RobustSurrogate.load(model_npz), nominal_foot_friction(params),
-                                   log=lambda line: print(line, file=sys.stderr, flush=True))
+    log = lambda line: print(line, file=sys.stderr, flush=True)  # noqa: E731
+    if params.adaptive.tune.method == "simulation":
+        import polars as pl
+
+        from quad.store.q_table import QSchedule
+        from quad.study.adaptive_offsets import fingerprint, offset_table, tune_offsets
+
+        work = Path(WORK_DIR)
+        journal = work / f"journal-{fingerprint(params, robust_q)[:16]}.jsonl"
+        work.mkdir(parents=True, exist_ok=True)
+        for stale in work.glob("journal-*.jsonl"):
+            if stale != journal:
+                stale.unlink()
+        if journal.exists():
+            log(f"adaptive_tune: resuming from {journal}")
+        deltas, metrics = tune_offsets(params, QSchedule.load(robust_q), journal=journal, log=log)
+        table = offset_table(pl.read_parquet(robust_q), deltas)
+        metrics = {"method": "simulation", "levels": metrics}
+    else:
+        from quad.study.adaptive_tune import adaptive_tune
+        from quad.surrogate.robust_model import RobustSurrogate, nominal_foot_friction
+
+        table, metrics = adaptive_tune(params, RobustSurrogate.load(model_npz), nominal_foot_friction(params), log=log)
+        work = None
     write_parquet_atomic(table, adaptive_q)
     write_text_atomic(metrics_json, json.dumps(metrics, indent=2) + "\n")
+    if work is not None:
+        shutil.rmtree(work, ignore_errors=True)
 
 
 if __name__ == "__main__":

@@ -9,17 +9,32 @@ adaptive_validate measures the estimate and the four ways of adapting (Q, model,
 from __future__ import annotations
 
 import dataclasses
+from typing import Literal
 
 from quad.config.fields import param
 
 
 @dataclasses.dataclass(frozen=True)
 class AdaptiveTuneConfig:
-    """Stage `adaptive_tune`: robust.tune's objective and draws at each load level, the payload of every
-    draw set to the level (its offset drawn from robust.disturbances.payload's box)."""
+    """Stage `adaptive_tune`: Q at each load level. ``simulation``: the fixed robust schedule times one
+    log-Q offset per level, tuned by CMA-ES in simulation at ``commands_*`` (quad.study.adaptive_offsets);
+    ``surrogate``: robust.tune's objective and draws at each level through the robust surrogate, the
+    payload of every draw set to the level (quad.study.adaptive_tune)."""
 
     loads_kg: tuple[float, ...] = param("kg", 0.0, 50.0, "load levels, increasing: 0 (no payload) or within "
                                         "robust.disturbances.payload.mass_kg (what the surrogate saw)")
+    method: Literal["simulation", "surrogate"] = param("-", doc="simulation: an offset per level tuned in simulation;"
+                                                       " surrogate: robust_tune at each level (docs/adaptive.md)")
+    commands_vx_mps: tuple[float, ...] = param("m/s", -2.0, 2.0, "simulation: the commands tuned at (vx), away "
+                                               "from adaptive.validate's")
+    commands_vy_mps: tuple[float, ...] = param("m/s", -2.0, 2.0, "simulation: vy, in the order of commands_vx_mps")
+    generations: int = param("generations", 1, 10_000, "simulation: CMA-ES generations per level")
+    population: int = param("candidates", 4, 1000, "simulation: CMA-ES candidates per generation (from 4: fewer "
+                            "leave CMA-ES no rank-mu update)")
+    sigma: float = param("ln Q", 1e-3, 5.0, "simulation: CMA-ES's initial step on the offset")
+    seeds: int = param("seeds", 1, 1000, "simulation: rollouts per command and candidate (common to all candidates)")
+    seed: int = param("-", 0, 2**31 - 1, "simulation: seeds CMA-ES, the rollouts and their payload offsets")
+    workers: int = param("processes", 0, 4096, "0: one per core")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -303,7 +303,8 @@ def check_report_gaits(p: Params) -> None:
 
 
 def check_adaptive(p: Params) -> None:
-    """adaptive: load levels increasing, within the robust collection's payload range; commands paired;
+    """adaptive: load levels increasing, within the robust collection's payload range; commands paired
+    (tune's and validate's);
     the step and the profile's payload event within their runs; sim.disturbance's payload times in order."""
     loads = p.adaptive.tune.loads_kg
     lo, hi = p.robust.disturbances.payload.mass_kg
@@ -312,6 +313,10 @@ def check_adaptive(p: Params) -> None:
     if loads[-1] > hi or any(0 < load < lo for load in loads):
         raise ConfigError(f"adaptive.tune.loads_kg: {short(list(loads))} reaches outside 0 and "
                           f"robust.disturbances.payload.mass_kg [{lo:g}, {hi:g}] (the surrogate saw no such load)")
+    t = p.adaptive.tune
+    if len(t.commands_vx_mps) != len(t.commands_vy_mps) or not t.commands_vx_mps:
+        raise ConfigError(f"adaptive.tune.commands_vy_mps: {len(t.commands_vy_mps)} values for "
+                          f"{len(t.commands_vx_mps)} in adaptive.tune.commands_vx_mps (need the same, at least one)")
     v = p.adaptive.validate
     if len(v.commands_vx_mps) != len(v.commands_vy_mps) or not v.commands_vx_mps:
         raise ConfigError(f"adaptive.validate.commands_vy_mps: {len(v.commands_vy_mps)} values for "
