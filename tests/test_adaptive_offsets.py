@@ -82,7 +82,12 @@ def test_tuning_resumes_from_its_journal_without_simulating_again(tmp_path, monk
     baselines = tuning_runs(params, 5.0, lambda c: {"robust": np.ones(12), "manual": np.ones(12)})
     assert simulated == [len(baselines)]                      # the baselines only: every generation replayed
     np.testing.assert_array_equal(again[5.0], first[5.0])
-    journal.write_text(journal.read_text() + "{not json\n")
+    whole = journal.read_text()
+    journal.write_text(whole + '{"load_kg": 5.0, "gener')               # an interrupt mid-line
+    again, _ = tune_offsets(params, robust, journal=journal, log=lambda line: None)
+    assert journal.read_text() == whole
+    np.testing.assert_array_equal(again[5.0], first[5.0])
+    journal.write_text(whole + "{not json\n")
     with pytest.raises(ValueError, match=f"{journal}: line 3"):
         tune_offsets(params, robust, journal=journal, log=lambda line: None)
 

@@ -105,10 +105,16 @@ def fingerprint(params: Params, robust_q: str | Path) -> str:
 
 
 def _read_journal(path: Path | None) -> dict[tuple[float, int], list[float]]:
+    """{(load_kg, generation): values} of a journal; a last line cut off by an interrupt (no newline)
+    is dropped from the file, so that the rerun appends after whole lines only."""
     if path is None or not path.exists():
         return {}
+    text = path.read_text()
+    if text and not text.endswith("\n"):
+        text = text[:text.rfind("\n") + 1]
+        path.write_text(text)
     out = {}
-    for n, line in enumerate(path.read_text().splitlines(), 1):
+    for n, line in enumerate(text.splitlines(), 1):
         try:
             row = json.loads(line)
             out[(float(row["load_kg"]), int(row["generation"]))] = [float(v) for v in row["values"]]
