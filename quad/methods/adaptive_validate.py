@@ -38,6 +38,7 @@ from quad.config import Params, q_from_set
 from quad.methods.robustness import wilson
 from quad.parallel import executor_spec
 from quad.sim.disturbance import with_disturbance
+from quad.sim.disturbance_draw import payload_offset_in_box_B_m
 from quad.store.load_q_table import LoadQSchedule
 from quad.store.q_table import QSchedule
 
@@ -85,9 +86,8 @@ def methods(params: Params, fixed: dict[str, QSchedule], adaptive: LoadQSchedule
 
 def payload_offset_B_m(params: Params, seed_index: int) -> tuple[float, float, float]:
     """Seed j's payload offset (trunk frame), uniform in robust.disturbances.payload's box."""
-    box = params.robust.disturbances.payload
-    rng = np.random.default_rng(np.random.SeedSequence([params.adaptive.validate.seed, seed_index, OFFSET_STREAM]))
-    return tuple(rng.uniform(box.offset_lo_B_m, box.offset_hi_B_m).tolist())
+    key = [params.adaptive.validate.seed, seed_index, OFFSET_STREAM]
+    return payload_offset_in_box_B_m(params.robust.disturbances.payload, key)
 
 
 def commands(params: Params) -> list[tuple[float, float]]:

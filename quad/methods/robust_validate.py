@@ -34,7 +34,7 @@ from quad.methods.robustness import wilson
 from quad.parallel import executor_spec
 from quad.sampling import derive_seed
 from quad.sim.disturbance import with_disturbance
-from quad.sim.disturbance_draw import draw_disturbance
+from quad.sim.disturbance_draw import draw_disturbance, payload_offset_in_box_B_m
 from quad.store.q_table import QSchedule
 
 ROBUST = "robust"
@@ -69,9 +69,8 @@ def conditions(params: Params) -> list[tuple[str, dict]]:
 
 def payload_offset_B_m(params: Params, seed_index: int) -> tuple[float, float, float]:
     """Seed j's payload offset (trunk frame), uniform in robust.disturbances.payload's box."""
-    box = params.robust.disturbances.payload
-    rng = np.random.default_rng(np.random.SeedSequence([params.robust.validate.seed, seed_index, OFFSET_STREAM]))
-    return tuple(rng.uniform(box.offset_lo_B_m, box.offset_hi_B_m).tolist())
+    key = [params.robust.validate.seed, seed_index, OFFSET_STREAM]
+    return payload_offset_in_box_B_m(params.robust.disturbances.payload, key)
 
 
 def commands(params: Params) -> list[tuple[float, float]]:

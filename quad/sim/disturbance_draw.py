@@ -22,7 +22,7 @@ from quad.sim.disturbance import with_disturbance
 
 if TYPE_CHECKING:
     from quad.config import Params
-    from quad.config.robust import DisturbanceDistributionConfig
+    from quad.config.robust import DisturbanceDistributionConfig, PayloadDrawConfig
 
 DRAW_STREAM = 11
 """SeedSequence stream of the disturbance draw, after (seed, rollout id)."""
@@ -99,3 +99,10 @@ def draw_disturbance(dist: DisturbanceDistributionConfig, *, seed: int, rollout_
         fields.update(push_impulse_Ns=float(impulse), push_time_s=float(start), push_duration_s=u.duration_s,
                       push_direction_deg=float(angle))
     return DisturbanceDraw(**fields)
+
+
+def payload_offset_in_box_B_m(box: PayloadDrawConfig, key: list[int]) -> tuple[float, float, float]:
+    """A payload offset (trunk frame, m) uniform in ``box`` (offset_lo_B_m .. offset_hi_B_m), drawn from
+    SeedSequence(key): the per-seed offsets of the validations and of adaptive_tune."""
+    rng = np.random.default_rng(np.random.SeedSequence(key))
+    return tuple(rng.uniform(box.offset_lo_B_m, box.offset_hi_B_m).tolist())

@@ -44,6 +44,7 @@ from quad.config import Params, q_from_set
 from quad.parallel import executor_spec, ray_session
 from quad.sampling import derive_seed
 from quad.sim.disturbance import with_disturbance
+from quad.sim.disturbance_draw import payload_offset_in_box_B_m
 from quad.store.io import DATA_MAX_BYTES, input_sha256
 from quad.store.load_q_table import LOAD_COLUMN
 from quad.store.q_table import QSchedule
@@ -63,9 +64,7 @@ def tuning_commands(params: Params) -> list[tuple[float, float]]:
 
 def payload_offset_B_m(params: Params, j: int) -> tuple[float, float, float]:
     """Tuning seed j's payload offset (trunk frame, m), uniform in robust.disturbances.payload's box."""
-    box = params.robust.disturbances.payload
-    rng = np.random.default_rng(np.random.SeedSequence([params.adaptive.tune.seed, j, OFFSET_STREAM]))
-    return tuple(rng.uniform(box.offset_lo_B_m, box.offset_hi_B_m).tolist())
+    return payload_offset_in_box_B_m(params.robust.disturbances.payload, [params.adaptive.tune.seed, j, OFFSET_STREAM])
 
 
 def tuning_runs(params: Params, load_kg: float, qs: Callable[[tuple[float, float]], dict[str, np.ndarray]]
