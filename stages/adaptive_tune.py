@@ -29,9 +29,7 @@ def main(params_path: str, robust_q: str, model_npz: str, adaptive_q: str, metri
     params = load_params(params_path)
     log = lambda line: print(line, file=sys.stderr, flush=True)  # noqa: E731
     if params.adaptive.tune.method == "simulation":
-        import polars as pl
-
-        from quad.store.q_table import QSchedule
+        from quad.store.q_table import read_q_table
         from quad.study.adaptive_offsets import fingerprint, offset_table, tune_offsets
 
         work = Path(WORK_DIR)
@@ -42,8 +40,9 @@ def main(params_path: str, robust_q: str, model_npz: str, adaptive_q: str, metri
                 stale.unlink()
         if journal.exists():
             log(f"adaptive_tune: resuming from {journal}")
-        deltas, metrics = tune_offsets(params, QSchedule.load(robust_q), journal=journal, log=log)
-        table = offset_table(pl.read_parquet(robust_q), deltas)
+        robust_table = read_q_table(robust_q)
+        deltas, metrics = tune_offsets(params, robust_table, journal=journal, log=log)
+        table = offset_table(robust_table, deltas)
         metrics = {"method": "simulation", "levels": metrics}
     else:
         from quad.study.adaptive_tune import adaptive_tune

@@ -15,7 +15,7 @@ from quad.config import ConfigError, params_from_dict
 from quad.store.load_q_table import LoadQSchedule
 from quad.store.q_table import QSchedule
 from quad.study import adaptive_offsets
-from quad.study.adaptive_offsets import offset_table, offset_value, tune_offsets, tuning_runs
+from quad.study.adaptive_offsets import offset_table, offset_value, tune_offsets, tuning_commands, tuning_runs
 
 
 def _robust_table(rng) -> pl.DataFrame:
@@ -69,7 +69,7 @@ def test_the_tuning_rollouts_carry_the_load_and_are_paired_across_candidates():
 
 def test_tuning_resumes_from_its_journal_without_simulating_again(tmp_path, monkeypatch):
     params = params_from_dict(tiny_raw())
-    robust = QSchedule(_robust_table(np.random.default_rng(1)))
+    robust = _robust_table(np.random.default_rng(1))
     journal = tmp_path / "journal.jsonl"
     first, _ = tune_offsets(params, robust, journal=journal, log=lambda line: None)
     assert len(journal.read_text().splitlines()) == params.adaptive.tune.generations
@@ -101,12 +101,39 @@ def test_unpaired_tuning_commands_are_refused_naming_the_field():
 
 def test_the_journal_lines_name_level_and_generation(tmp_path):
     params = params_from_dict(tiny_raw())
-    robust = QSchedule(_robust_table(np.random.default_rng(2)))
+    robust = _robust_table(np.random.default_rng(2))
     journal = tmp_path / "j.jsonl"
     tune_offsets(params, robust, journal=journal, log=lambda line: None)
     rows = [json.loads(line) for line in journal.read_text().splitlines()]
     assert [(r["load_kg"], r["generation"]) for r in rows] == [(5.0, 0), (5.0, 1)]
     assert all(len(r["values"]) == params.adaptive.tune.population for r in rows)
+
+
+def test_tuned_on_the_estimate_each_level_runs_the_schedule_with_the_levels_tuned_below_it(monkeypatch):
+    raw = tiny_raw()
+    raw["adaptive"]["tune"].update(loads_kg=[0.0, 2.5, 5.0], load_input="estimate")
+    params = params_from_dict(raw)
+    robust_table = _robust_table(np.random.default_rng(3))
+    robust = QSchedule(robust_table)
+    seen = []
+    real = adaptive_offsets.run_all
+    monkeypatch.setattr(adaptive_offsets, "run_all", lambda runs, *a, **k: seen.append(runs) or real(runs, *a, **k))
+    deltas, _ = tune_offsets(params, robust_table, log=lambda line: None)
+    baselines, *generations = seen
+    assert all(r.q is not None and r.load_schedule is None for r in baselines)       # robust and manual: constant
+    n = params.adaptive.tune.generations
+    assert [{r.label("load_kg") for r in runs} for runs in generations] == [{2.5}] * n + [{5.0}] * n  # in turn
+    command = np.array(tuning_commands(params)[0])
+    for runs in generations:
+        for r in runs:
+            assert r.q is None and not r.oracle_load and r.params.sim.disturbance.payload_kg == r.label("load_kg")
+            s = r.load_schedule
+            np.testing.assert_allclose(s(command, 0.0), robust(command), rtol=1e-12)   # unloaded: the robust Q
+            if r.label("load_kg") == 5.0:                # the tuned 2.5 kg offset below, the candidate's at 5 kg
+                np.testing.assert_allclose(s(command, 2.5), robust(command) * np.exp(deltas[2.5]), rtol=1e-12)
+            np.testing.assert_allclose(s(command, 50.0), s(command, r.label("load_kg")), rtol=1e-12)  # clamped
+    tried = [r.load_schedule(command, 5.0) for runs in generations[n:] for r in runs]   # the answer: one of them
+    assert any(np.allclose(q, robust(command) * np.exp(deltas[5.0]), rtol=1e-12) for q in tried)
 
 
 class _FlatSurrogate:

@@ -25,6 +25,9 @@ class AdaptiveTuneConfig:
                                         "robust.disturbances.payload.mass_kg (what the surrogate saw)")
     method: Literal["simulation", "surrogate"] = param("-", doc="simulation: an offset per level tuned in simulation;"
                                                        " surrogate: robust_tune at each level (docs/adaptive.md)")
+    load_input: Literal["known", "estimate"] = param("-", doc="simulation: the load each candidate's Q follows while "
+                                                     "tuned: known (the true load from the first tick) or estimate "
+                                                     "(the online estimate, as deployed)")
     commands_vx_mps: tuple[float, ...] = param("m/s", -2.0, 2.0, "simulation: the commands tuned at (vx), away "
                                                "from adaptive.validate's")
     commands_vy_mps: tuple[float, ...] = param("m/s", -2.0, 2.0, "simulation: vy, in the order of commands_vx_mps")

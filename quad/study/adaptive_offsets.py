@@ -46,7 +46,7 @@ from quad.sampling import derive_seed
 from quad.sim.disturbance import with_disturbance
 from quad.sim.disturbance_draw import payload_offset_in_box_B_m
 from quad.store.io import DATA_MAX_BYTES, input_sha256
-from quad.store.load_q_table import LOAD_COLUMN
+from quad.store.load_q_table import LOAD_COLUMN, LoadQSchedule
 from quad.store.q_table import QSchedule
 from quad.store.rollout_jobs import rollout_fingerprint
 
@@ -67,9 +67,10 @@ def payload_offset_B_m(params: Params, j: int) -> tuple[float, float, float]:
     return payload_offset_in_box_B_m(params.robust.disturbances.payload, [params.adaptive.tune.seed, j, OFFSET_STREAM])
 
 
-def tuning_runs(params: Params, load_kg: float, qs: Callable[[tuple[float, float]], dict[str, np.ndarray]]
-                ) -> list[Run]:
-    """Every (command, seed, candidate) rollout at one load; qs(command) -> {name: Q (12,)}."""
+def tuning_runs(params: Params, load_kg: float,
+                qs: Callable[[tuple[float, float]], dict[str, np.ndarray | LoadQSchedule]]) -> list[Run]:
+    """Every (command, seed, candidate) rollout at one load; qs(command) -> {name: Q (12,), constant over
+    the rollout, or a schedule over (command, load), which the rollout follows at the online estimate}."""
     t, v = params.adaptive.tune, params.adaptive.validate
     base = with_noise(params, v.initial_joint_noise_rad)
     runs = []
@@ -77,9 +78,10 @@ def tuning_runs(params: Params, load_kg: float, qs: Callable[[tuple[float, float
         for j in range(t.seeds):
             loaded = with_disturbance(base, payload_kg=load_kg, payload_offset_B_m=payload_offset_B_m(params, j))
             labels = (("load_kg", load_kg), ("vx", command[0]), ("vy", command[1]))
-            runs += [Run(params=loaded, method=name, seed_index=j, seed=derive_seed(t.seed, j, SEED_TAG),
-                         duration_s=v.duration_s, labels=labels, command=command, q=tuple(float(x) for x in q))
-                     for name, q in qs(command).items()]
+            for name, q in qs(command).items():
+                how = {"load_schedule": q} if isinstance(q, LoadQSchedule) else {"q": tuple(float(x) for x in q)}
+                runs.append(Run(params=loaded, method=name, seed_index=j, seed=derive_seed(t.seed, j, SEED_TAG),
+                                duration_s=v.duration_s, labels=labels, command=command, **how))
     return runs
 
 
@@ -122,32 +124,42 @@ def _read_journal(path: Path | None) -> dict[tuple[float, int], list[float]]:
     return out
 
 
-def tune_offsets(params: Params, robust: QSchedule, *, journal: Path | None = None,
+def tune_offsets(params: Params, robust_table: pl.DataFrame, *, journal: Path | None = None,
                  log: Callable[[str], None] = print) -> tuple[dict[float, np.ndarray], dict]:
-    """({load_kg: delta (12,)} for every level, 0 included; metrics per level)."""
+    """({load_kg: delta (12,)} for every level, 0 included; metrics per level). robust_table: the fixed
+    robust schedule's Q table (node_vx, node_vy, ix, iy, q_*).
+
+    adaptive.tune.load_input ``known``: every candidate's rollouts run Q_robust(c) exp(delta_L) from the
+    first tick, as if the load were known; all levels are tuned side by side. ``estimate``: they run
+    the schedule over (command, load) that the stage writes, at the online estimate, as adaptive_validate
+    and ``quad sim --q-schedule`` do; the levels are tuned one after the other, increasing, each
+    candidate's schedule holding the offsets already tuned below it (while the estimate rises to L it
+    passes through them) and clamped at L above."""
     import cmaes
 
     t = params.adaptive.tune
+    robust = QSchedule(robust_table)
     levels = [float(load) for load in t.loads_kg if load > 0]
     manual_q = q_from_set(params, MANUAL)
     spec = executor_spec(params.collect, t.workers)
     done = _read_journal(journal)
     quiet = lambda line: None  # noqa: E731
-    with ray_session(spec):
-        baseline_runs = [r for load in levels for r in tuning_runs(
-            params, load, lambda c: {ROBUST: robust(np.array(c)), MANUAL: manual_q})]
-        base = table(run_all(baseline_runs, spec, log=quiet))
-        cma = {load: cmaes.CMA(mean=np.zeros(len(Q_COLUMNS)), sigma=t.sigma, seed=derive_seed(t.seed, i),
-                               population_size=t.population) for i, load in enumerate(levels)}
-        best = {load: (math.inf, np.zeros(len(Q_COLUMNS))) for load in levels}
+    best: dict[float, tuple[float, np.ndarray]] = {}
+
+    def tune(batch: list[float], candidate: Callable[[float, np.ndarray], Callable]) -> None:
+        """CMA-ES over the levels of batch, side by side; candidate(load, delta) -> qs of tuning_runs."""
+        cma = {load: cmaes.CMA(mean=np.zeros(len(Q_COLUMNS)), sigma=t.sigma,
+                               seed=derive_seed(t.seed, levels.index(load)), population_size=t.population)
+               for load in batch}
+        best.update({load: (math.inf, np.zeros(len(Q_COLUMNS))) for load in batch})
         for g in range(t.generations):
             asked = {load: [opt.ask() for _ in range(opt.population_size)] for load, opt in cma.items()}
-            todo = [load for load in levels if (load, g) not in done]
+            todo = [load for load in batch if (load, g) not in done]
             runs = [r for load in todo for r in tuning_runs(
-                params, load, lambda c, xs=asked[load]: {str(i): robust(np.array(c)) * np.exp(x)
-                                                         for i, x in enumerate(xs)})]
+                params, load, lambda c, load=load, xs=asked[load]: {str(i): candidate(load, x)(c)
+                                                                    for i, x in enumerate(xs)})]
             frame = table(run_all(runs, spec, log=quiet)) if runs else None
-            for load in levels:
+            for load in batch:
                 if (load, g) in done:
                     values = done[(load, g)]
                 else:
@@ -164,11 +176,28 @@ def tune_offsets(params: Params, robust: QSchedule, *, journal: Path | None = No
                 if values[i] < best[load][0]:
                     best[load] = (values[i], asked[load][i].copy())
             log(f"adaptive_tune: generation {g + 1}/{t.generations}: best objective "
-                + ", ".join(f"{load:g} kg {best[load][0]:.4f}" for load in levels))
+                + ", ".join(f"{load:g} kg {best[load][0]:.4f}" for load in batch))
+
+    with ray_session(spec):
+        baseline_runs = [r for load in levels for r in tuning_runs(
+            params, load, lambda c: {ROBUST: robust(np.array(c)), MANUAL: manual_q})]
+        base = table(run_all(baseline_runs, spec, log=quiet))
+        if t.load_input == "known":
+            tune(levels, lambda load, x: lambda c: robust(np.array(c)) * np.exp(x))
+        else:
+            for load in levels:
+                below = {0.0: np.zeros(len(Q_COLUMNS)), **{low: best[low][1] for low in levels if low < load}}
+                tune([load], lambda load, x, below=below: _constant(
+                    LoadQSchedule(offset_table(robust_table, {**below, load: x}), "candidate schedule")))
     deltas = {0.0: np.zeros(len(Q_COLUMNS)), **{load: best[load][1] for load in levels}}
     metrics = {f"{load:g} kg": {"objective": best[load][0], "q_factor": np.exp(best[load][1]).tolist()}
                for load in levels}
     return deltas, metrics
+
+
+def _constant(schedule: LoadQSchedule) -> Callable[[tuple[float, float]], LoadQSchedule]:
+    """The same schedule at every command (it reads the command itself)."""
+    return lambda c: schedule
 
 
 def offset_table(robust_table: pl.DataFrame, deltas: dict[float, np.ndarray]) -> pl.DataFrame:
