@@ -317,7 +317,7 @@ adaptive:                           # the load-adaptation study (docs/adaptive.m
   tune:                             # stage `adaptive_tune`: Q at each load level (docs/adaptive.md)
     loads_kg: [0.0, 2.5, 5.0, 7.5, 10.0]
     method: simulation              # robust schedule x exp(offset per level), CMA-ES in simulation; or surrogate
-    load_input: known               # simulation: candidates run at the true load; or estimate (the online one)
+    load_input: estimate            # simulation: candidates follow the online estimate (as deployed); or known
     commands_vx_mps: [0.4, -0.4, 0.0, 0.55]    # simulation: tuned here, away from adaptive.validate's commands
     commands_vy_mps: [0.0, 0.1, -0.3, -0.15]
     generations: 25

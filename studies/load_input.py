@@ -54,7 +54,7 @@ def main() -> None:
     print("| condition | known vs robust | estimate vs robust | estimate vs known | falls robust/known/estimate |")
     print("|---|---|---|---|---|")
     conditions = [(f"{kg:g} kg", (pl.col("part") == "load") & (pl.col("payload_kg") == kg)) for kg in v.payload_kg]
-    conditions += [(f"payload {name}", pl.col("part") == name) for name in (STEP, REMOVED)]
+    conditions += [(name, pl.col("part") == name) for name in (STEP, REMOVED)]
     for name, where in conditions:
         at = frame.filter(where)
         falls = "/".join(str(int(at.filter(pl.col("method") == m)["fell"].sum())) for m in (ROBUST, KNOWN, ESTIMATE))

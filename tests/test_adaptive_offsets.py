@@ -67,8 +67,11 @@ def test_the_tuning_rollouts_carry_the_load_and_are_paired_across_candidates():
         assert a.params.sim.disturbance.payload_kg == 5.0
 
 
-def test_tuning_resumes_from_its_journal_without_simulating_again(tmp_path, monkeypatch):
-    params = params_from_dict(tiny_raw())
+@pytest.mark.parametrize("load_input", ["known", "estimate"])
+def test_tuning_resumes_from_its_journal_without_simulating_again(tmp_path, monkeypatch, load_input):
+    raw = tiny_raw()
+    raw["adaptive"]["tune"]["load_input"] = load_input
+    params = params_from_dict(raw)
     robust = _robust_table(np.random.default_rng(1))
     journal = tmp_path / "journal.jsonl"
     first, _ = tune_offsets(params, robust, journal=journal, log=lambda line: None)
