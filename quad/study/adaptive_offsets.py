@@ -17,9 +17,12 @@ generations, seeded by adaptive.tune.seed) minimises over delta_L
 over adaptive.tune.seeds rollouts at each command c of adaptive.tune.commands_* (kept away from the
 validated commands), every rollout carrying L at the offset of its seed j (uniform in
 robust.disturbances.payload's box), of adaptive.validate.duration_s with its initial joint noise; the
-same seeds for every candidate and for the robust and manual baselines (common random numbers). C is
-the study's composite (held error after a fall); the height guard is robust_tune's, against the
-manual Q's height error at the same load. The answer per level is the best candidate told.
+same seeds for every candidate and for the robust and manual baselines (common random numbers). With
+adaptive.tune.load_input ``estimate`` (the default) each candidate's rollouts follow the schedule over
+(command, load) at the online estimate, as deployed, the levels tuned in turn (tune_offsets);
+``known``: Q_robust(c) exp(delta_L) from the first tick. C is the study's composite (held error after a
+fall); the height guard is robust_tune's, against the manual Q's height error at the same load. The
+answer per level is the best candidate told.
 
 Every generation's values are appended to a journal (one JSON line per level and generation); a rerun
 replays the journal (CMA-ES asks the same candidates given its seed and the values told) and simulates
@@ -155,9 +158,9 @@ def tune_offsets(params: Params, robust_table: pl.DataFrame, *, journal: Path | 
         for g in range(t.generations):
             asked = {load: [opt.ask() for _ in range(opt.population_size)] for load, opt in cma.items()}
             todo = [load for load in batch if (load, g) not in done]
+            made = {load: [candidate(load, x) for x in asked[load]] for load in todo}   # once per candidate
             runs = [r for load in todo for r in tuning_runs(
-                params, load, lambda c, load=load, xs=asked[load]: {str(i): candidate(load, x)(c)
-                                                                    for i, x in enumerate(xs)})]
+                params, load, lambda c, fs=made[load]: {str(i): f(c) for i, f in enumerate(fs)})]
             frame = table(run_all(runs, spec, log=quiet)) if runs else None
             for load in batch:
                 if (load, g) in done:
