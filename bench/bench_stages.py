@@ -48,8 +48,9 @@ SCALED = {
 }
 # The least each count is scaled to (budget: above BO's 20 startup trials).
 MINIMUM = {"duration_s": 1.0, "rollouts": 500, "budget": 24, "per_node": 2, "seeds": 2}
-LATER = "robust_"
-"""Stages of the later issues (the robust study): counted apart from the nominal study's."""
+LATER = ("robust_", "adaptive_")
+"""Stages of the later issues (the robust study and the load adaptation): counted apart from the
+nominal study's."""
 
 
 def _get(raw: dict, key: str):
@@ -82,7 +83,7 @@ def read_times(path: Path) -> dict[str, float]:
 
 def table(times: dict[str, float], full: dict | None = None, reduced: dict | None = None) -> str:
     """Markdown: stage, wall time, and (with both params mappings) the scaled count and the projection;
-    totals for the nominal study, the later stages (robust_*) and all."""
+    totals for the nominal study, the later stages (robust_*, adaptive_*) and all."""
     rows = ["| stage | wall time | scaled count | paper scale (projected) |", "|---|---:|---|---:|"]
     total = {"nominal": 0.0, "later": 0.0}
     projected = {"nominal": 0.0, "later": 0.0}
@@ -101,7 +102,7 @@ def table(times: dict[str, float], full: dict | None = None, reduced: dict | Non
                 count, proj = "fixed", f"{wall / 60:.1f} min"
                 projected[part] += wall
         rows.append(f"| {stage} | {wall:.1f} s | {count} | {proj} |")
-    for name, parts in (("nominal study", ("nominal",)), ("robust study (robust_*)", ("later",)),
+    for name, parts in (("nominal study", ("nominal",)), ("robust and adaptive (robust_*, adaptive_*)", ("later",)),
                         ("all", ("nominal", "later"))):
         wall = sum(total[p] for p in parts) / 60
         proj = f"{sum(projected[p] for p in parts) / 60:.1f} min" if full is not None else ""
