@@ -173,6 +173,11 @@ def executor_spec(collect, workers: int) -> ExecutorSpec:
                         ray_connect_timeout_s=collect.ray_connect_timeout_s)
 
 
+_OWN_RAY_SESSION = [False]
+"""True while a :func:`ray_session` of this process holds a local Ray it started (Ray's own state is
+per process too): its ray.shutdown stops every task, so an interrupted run cancels none."""
+
+
 @contextlib.contextmanager
 def ray_session(spec: ExecutorSpec) -> Iterator[None]:
     """Hold one Ray session for the block: nothing for ``local``; for ``ray``, start Ray unless it is
@@ -188,10 +193,12 @@ def ray_session(spec: ExecutorSpec) -> Iterator[None]:
     started_here = not ray.is_initialized()
     if started_here:
         _ray_init(spec)
+        _OWN_RAY_SESSION[0] = not spec.ray_address
     try:
         yield
     finally:
         if started_here:
+            _OWN_RAY_SESSION[0] = False
             ray.shutdown()
 
 
@@ -352,10 +359,11 @@ def _submit_ray(fn, tasks, spec: ExecutorSpec, on_done) -> RunStats:
                 stats.done += 1
         return stats
     except BaseException:
-        # force=False (a KeyboardInterrupt in the task's worker): a forced cancel kills the worker while
-        # its reply may be on its way, and Ray 2.60's driver then aborts on "Tried to complete task that
-        # was not pending" (task_manager.cc; seen once in CI, a SIGTERM mid-collection).
-        # A local Ray started for this run is stopped by ray.shutdown (ray_session) right after anyway.
-        for ref in list(in_flight):
-            ray.cancel(ref, force=False)
+        # A Ray this run started is stopped by ray.shutdown (ray_session) right after: no cancel, which
+        # raced a task's reply on its way (Ray 2.60's driver aborted on "Tried to complete task that was
+        # not pending", task_manager.cc, in about one interrupt in three). On a cluster this run joined,
+        # the tasks are cancelled without force (a KeyboardInterrupt in the task's worker).
+        if not _OWN_RAY_SESSION[0]:
+            for ref in list(in_flight):
+                ray.cancel(ref, force=False)
         raise

@@ -195,8 +195,17 @@ def lu_factor(a):
 def lu_apply(U, piv, F, b):
     """x with a x = b from a's :func:`lu_factor` (ok): the elimination's operations on b, then back
     substitution."""
+    x = np.empty(b.size)
+    lu_apply_into(U, piv, F, b, x)
+    return x
+
+
+@njit(cache=True)
+def lu_apply_into(U, piv, F, b, x):
+    """:func:`lu_apply` written into x (n,) (b is left as it is)."""
     n = b.size
-    x = b.copy()
+    for i in range(n):
+        x[i] = b[i]
     for k in range(n):
         p = piv[k]
         if p != k:
@@ -210,7 +219,6 @@ def lu_apply(U, piv, F, b):
         for j in range(i + 1, n):
             s -= U[i, j] * x[j]
         x[i] = s / U[i, i]
-    return x
 
 
 @njit(cache=True)

@@ -6,7 +6,7 @@ import numpy as np
 from numba import njit
 
 from quad.control.pyramid import pyramid_rows
-from quad.control.small_linalg import lu_apply, lu_factor, mv
+from quad.control.small_linalg import lu_apply_into, lu_factor
 
 
 @njit(cache=True)
@@ -17,17 +17,27 @@ def active_set_qp(H, g, C, b, max_iter):
     of an active set is factored once (small_linalg.lu_factor) and serves every iteration until the
     set changes: after a full step the next iteration, which finds the step zero, only substitutes.
     A KKT matrix that elimination cannot factor (dependent active rows) is solved by least squares.
+    The right-hand side, the solution and the products with C are written into arrays made once per
+    call (each element summed in the order of small_linalg.mv, so the bytes of the plain version).
     """
     n, m = g.size, b.size
     d = np.zeros(n)
     active = np.zeros(m, dtype=np.bool_)
+    idx = np.empty(m, dtype=np.int64)
+    rhs_all = np.zeros(n + m)
+    sol_all = np.empty(n + m)
+    cs = np.empty(m)
     kkt = np.zeros((n, n))
     U, piv, F, factored = kkt, np.arange(n), kkt, False
     changed = True
+    k = 0
     for it in range(max_iter):
-        idx = np.flatnonzero(active)
-        k = idx.size
         if changed:
+            k = 0
+            for i in range(m):
+                if active[i]:
+                    idx[k] = i
+                    k += 1
             kkt = np.zeros((n + k, n + k))
             kkt[:n, :n] = H
             for a in range(k):
@@ -35,26 +45,53 @@ def active_set_qp(H, g, C, b, max_iter):
                 kkt[n + a, :n] = C[idx[a]]
             U, piv, F, factored = lu_factor(kkt)
             changed = False
-        rhs = np.zeros(n + k)
-        rhs[:n] = -(mv(H, d) + g)
-        sol = lu_apply(U, piv, F, rhs) if factored else np.linalg.lstsq(kkt, rhs)[0]
-        step = sol[:n]
-        if np.max(np.abs(step)) < 1e-10:
-            lam = sol[n:]
-            if k == 0 or np.min(lam) >= -1e-10:
+        rhs, sol = rhs_all[:n + k], sol_all[:n + k]
+        for i in range(n):                   # -(H d + g)
+            acc = 0.0
+            for p in range(n):
+                acc += H[i, p] * d[p]
+            rhs[i] = -(acc + g[i])
+        for i in range(n, n + k):
+            rhs[i] = 0.0
+        if factored:
+            lu_apply_into(U, piv, F, rhs, sol)
+        else:
+            sol[:] = np.linalg.lstsq(kkt, rhs)[0]
+        largest = 0.0                        # np.max(np.abs(step)), a NaN included
+        for i in range(n):
+            v = abs(sol[i])
+            if v != v:
+                largest = v
+                break
+            largest = max(largest, v)
+        if largest < 1e-10:
+            if k == 0:
                 return d, it, True
-            active[idx[np.argmin(lam)]] = False
+            j = 0
+            for a in range(1, k):
+                if sol[n + a] < sol[n + j]:
+                    j = a
+            if sol[n + j] >= -1e-10:
+                return d, it, True
+            active[idx[j]] = False
             changed = True
             continue
         alpha, blocking = 1.0, -1
-        cs = mv(C, step)
-        slack = b - mv(C, d)
+        for i in range(m):
+            acc = 0.0
+            for p in range(n):
+                acc += C[i, p] * sol[p]
+            cs[i] = acc
         for i in range(m):
             if not active[i] and cs[i] > 1e-12:
-                t = max(slack[i], 0.0) / cs[i]
+                acc = 0.0
+                for p in range(n):
+                    acc += C[i, p] * d[p]
+                t = max(b[i] - acc, 0.0) / cs[i]
                 if t < alpha:
                     alpha, blocking = t, i
-        d = d + alpha * step
+        for i in range(n):
+            d[i] = d[i] + alpha * sol[i]
         if blocking >= 0:
             active[blocking] = True
             changed = True
