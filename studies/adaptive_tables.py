@@ -19,20 +19,14 @@ import dataclasses
 
 import polars as pl
 
-from quad.compare import stats
-from quad.compare.paired_runs import reductions_by_command, run_all, table
+from quad.compare.paired_runs import run_all, table
 from quad.config import load_params
-from quad.methods.adaptive_validate import MASS, REMOVED, STEP, Method, load_runs, profile_runs
+from quad.methods.adaptive_validate import MASS, REMOVED, STEP, Method, ci_text, load_runs, profile_runs, versus
 from quad.parallel import executor_spec
 from quad.store.load_q_table import LoadQSchedule
 from quad.store.q_table import QSchedule
 
 ROBUST = "robust"
-
-
-def _ci(at: pl.DataFrame, method: str, baseline: str) -> str:
-    ci = stats.grid_ci(reductions_by_command(at, method, baseline))
-    return f"{float(ci.mean):+.1f} [{float(ci.lo):+.1f}, {float(ci.hi):+.1f}]"
 
 
 def _method(arg: str) -> Method:
@@ -72,7 +66,8 @@ def main() -> None:
     conditions += [(name, pl.col("part") == name) for name in (STEP, REMOVED)]
     for name, where in conditions:
         at = frame.filter(where)
-        cells = [_ci(at, m, ROBUST) for m in others] + [_ci(at, m.name, first) for m in schedules[1:]]
+        cells = [ci_text(versus(at, m, ROBUST)) for m in others] + [ci_text(versus(at, m.name, first))
+                                                                  for m in schedules[1:]]
         falls = "/".join(str(int(at.filter(pl.col("method") == m.name)["fell"].sum())) for m in every)
         print(f"| {name} | " + " | ".join(cells) + f" | {falls} of {at.filter(pl.col('method') == ROBUST).height} |")
 

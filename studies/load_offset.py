@@ -41,23 +41,34 @@ def payload(kg: float) -> list[tuple[str, dict]]:
     return [(f"payload {kg:g} kg", {"payload_kg": kg})]
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--loads", default="5,10")
-    ap.add_argument("--commands", default="0.4:0,-0.4:0.1,0:-0.3,0.55:-0.15")
-    ap.add_argument("--generations", type=int, default=15)
+def add_offset_tuning_args(ap: argparse.ArgumentParser, *, generations: int) -> None:
+    """The arguments of a CMA-ES offset over the robust schedule tuned in simulation (this study's and
+    robust_offset.py's): training commands, CMA-ES's size and step, seeds, height margin."""
+    ap.add_argument("--commands", default="0.4:0,-0.4:0.1,0:-0.3,0.55:-0.15", help="vx:vy,... tuned at")
+    ap.add_argument("--generations", type=int, default=generations)
     ap.add_argument("--population", type=int, default=10)
     ap.add_argument("--sigma", type=float, default=0.3)
     ap.add_argument("--train-seeds", type=int, default=2)
     ap.add_argument("--margin", type=float, default=0.1)
     ap.add_argument("--seeds", type=int, default=16)
+
+
+def training_commands(text: str) -> list[tuple[float, ...]]:
+    """--commands "vx:vy,vx:vy" as [(vx, vy), ...]."""
+    return [tuple(float(v) for v in c.split(":")) for c in text.split(",")]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--loads", default="5,10")
+    add_offset_tuning_args(ap, generations=15)
     args = ap.parse_args()
     params = load_params("params.yaml")
     spec = executor_spec(params.collect, 0)
     quiet = lambda line: None  # noqa: E731
     robust = QSchedule.load(ROBUST)
     loads = [float(x) for x in args.loads.split(",")]
-    train_cmds = [tuple(float(v) for v in c.split(":")) for c in args.commands.split(",")]
+    train_cmds = training_commands(args.commands)
     manual_q = q_from_set(params, "manual")
 
     def runs_at(load, qs_of_command, seeds, cmds, seed_base, index_base):
@@ -87,7 +98,7 @@ def main() -> None:
                 mine = at.filter(pl.col("method") == f"{i}")
                 # the ratio to the robust schedule, the height against manual's: value() pairs rows by
                 # (condition, seed), so the commands go into the key through the condition label
-                ratio = value(_by_command(mine), _by_command(b.filter(pl.col("method") == "robust")), math.inf)
+                ratio = value(by_command(mine), by_command(b.filter(pl.col("method") == "robust")), math.inf)
                 height = mine["e_pz"].mean() / b.filter(pl.col("method") == "manual")["e_pz"].mean()
                 values.append(ratio + 1000.0 * max(0.0, height - 1.0 - args.margin) ** 2)
             cma[load].tell(list(zip(xs, values, strict=True)))
@@ -99,7 +110,7 @@ def main() -> None:
     validate(params, spec, args, robust, loads, best, quiet)
 
 
-def _by_command(frame: pl.DataFrame) -> pl.DataFrame:
+def by_command(frame: pl.DataFrame) -> pl.DataFrame:
     """The rows with the command folded into the condition label (value() pairs by condition and seed)."""
     return frame.with_columns((pl.col("condition") + pl.col("vx").cast(str) + "," + pl.col("vy").cast(str))
                               .alias("condition"))

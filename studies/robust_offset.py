@@ -28,7 +28,7 @@ import cmaes
 import numpy as np
 import polars as pl
 from height_front import TRAIN_SEED, condition_runs, value
-from load_offset import _by_command
+from load_offset import add_offset_tuning_args, by_command, training_commands
 
 from quad.compare import stats
 from quad.compare.paired_runs import run_all, table
@@ -42,33 +42,27 @@ ROBUST = "data/robust_q.parquet"
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--commands", default="0.4:0,-0.4:0.1,0:-0.3,0.55:-0.15")
     ap.add_argument("--objective", choices=("worst", "mean"), default="worst")
-    ap.add_argument("--generations", type=int, default=20)
-    ap.add_argument("--population", type=int, default=10)
-    ap.add_argument("--sigma", type=float, default=0.3)
-    ap.add_argument("--train-seeds", type=int, default=2)
-    ap.add_argument("--margin", type=float, default=0.1)
-    ap.add_argument("--seeds", type=int, default=16)
+    add_offset_tuning_args(ap, generations=20)
     args = ap.parse_args()
     params = load_params("params.yaml")
     spec = executor_spec(params.collect, 0)
     quiet = lambda line: None  # noqa: E731
     robust = QSchedule.load(ROBUST)
     manual_q = q_from_set(params, "manual")
-    train_cmds = [tuple(float(v) for v in c.split(":")) for c in args.commands.split(",")]
+    train_cmds = training_commands(args.commands)
     every = conditions(params)
 
     def train(qs_of_command):
         return [r for c in train_cmds
                 for r in condition_runs(params, c, qs_of_command(c), args.train_seeds, every, TRAIN_SEED, TRAIN_SEED)]
 
-    manual = _by_command(table(run_all(train(lambda c: {"manual": manual_q}), spec, log=quiet)))
+    manual = by_command(table(run_all(train(lambda c: {"manual": manual_q}), spec, log=quiet)))
     opt = cmaes.CMA(mean=np.zeros(12), sigma=args.sigma, seed=0, population_size=args.population)
     best = (math.inf, np.zeros(12))
     for g in range(args.generations):
         xs = [opt.ask() for _ in range(opt.population_size)]
-        frame = _by_command(table(run_all(train(
+        frame = by_command(table(run_all(train(
             lambda c, xs=xs: {str(i): robust(np.array(c)) * np.exp(x) for i, x in enumerate(xs)}), spec, log=quiet)))
         values = [value(frame.filter(pl.col("method") == str(i)), manual, args.margin, args.objective == "worst")
                   for i in range(len(xs))]

@@ -178,7 +178,8 @@ def run_adaptive_validate(params: Params, fixed: dict[str, QSchedule], adaptive:
     return step, pl.concat([load, profiles], how="diagonal_relaxed"), cases
 
 
-def _versus(at: pl.DataFrame, method: str, baseline: str) -> list[float]:
+def versus(at: pl.DataFrame, method: str, baseline: str) -> list[float]:
+    """[mean, lo, hi] of method's composite reduction % against baseline over the commands and seeds of at."""
     ci = stats.grid_ci(reductions_by_command(at, method, baseline))
     return [float(ci.mean), float(ci.lo), float(ci.hi)]
 
@@ -211,12 +212,13 @@ def summary(params: Params, step: pl.DataFrame, runs: pl.DataFrame, cases: dict)
                                                                                                 fell.size))}
             for name, against in (("vs_neither", cases["neither"]), ("vs_manual", MANUAL)):
                 if m != against:
-                    entry[m][name] = _versus(at, m, against)
+                    entry[m][name] = versus(at, m, against)
         out[part][key] = entry
     return out
 
 
-def _ci(c: list[float]) -> str:
+def ci_text(c: list[float]) -> str:
+    """[mean, lo, hi] as '+m [+lo, +hi]'."""
     return f"{c[0]:+.1f} [{c[1]:+.1f}, {c[2]:+.1f}]"
 
 
@@ -232,7 +234,7 @@ def four_way_table(m: dict) -> str:
              " |", "|" + "---|" * (len(CASES) + 1)]
     for level in levels:
         e = m["load"][level]
-        cells = [_ci(e[cases[c]]["vs_neither"]) for c in CASES[1:]]
+        cells = [ci_text(e[cases[c]]["vs_neither"]) for c in CASES[1:]]
         falls = "/".join(str(e[cases[c]]["falls"][0]) for c in CASES)
         lines.append(f"| {level} | " + " | ".join(cells) + f" | {falls} of {e[cases['neither']]['falls'][1]} |")
     return "\n".join(lines)
@@ -267,7 +269,7 @@ def report(params: Params, m: dict) -> str:
                   "|---|---|---|---|---|---|---|"]
         for key, entry in m[part].items():
             for method, e in entry.items():
-                vs = [_ci(e[k]) if k in e else "-" for k in ("vs_neither", "vs_manual")]
+                vs = [ci_text(e[k]) if k in e else "-" for k in ("vs_neither", "vs_manual")]
                 lo, hi = e["fall_rate_ci"]
                 lines.append(f"| {key} | {method} | {e['composite']:.3f} | {vs[0]} | {vs[1]} | "
                              f"{e['falls'][0]}/{e['falls'][1]} [{100 * lo:.1f}, {100 * hi:.1f}] % | {e['e_pz']:.3f} |")

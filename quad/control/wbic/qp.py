@@ -24,7 +24,7 @@ def active_set_qp(H, g, C, b, max_iter):
     d = np.zeros(n)
     active = np.zeros(m, dtype=np.bool_)
     idx = np.empty(m, dtype=np.int64)
-    rhs_all = np.zeros(n + m)
+    rhs_all = np.zeros(n + m)                # its rows past n (the active rows' zeros) are never written
     sol_all = np.empty(n + m)
     cs = np.empty(m)
     kkt = np.zeros((n, n))
@@ -51,8 +51,6 @@ def active_set_qp(H, g, C, b, max_iter):
             for p in range(n):
                 acc += H[i, p] * d[p]
             rhs[i] = -(acc + g[i])
-        for i in range(n, n + k):
-            rhs[i] = 0.0
         if factored:
             lu_apply_into(U, piv, F, rhs, sol)
         else:
