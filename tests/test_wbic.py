@@ -1,4 +1,5 @@
 import dataclasses
+import types
 
 import numpy as np
 import pytest
@@ -138,6 +139,88 @@ def test_compiled_wbic_matches_reference_on_closed_loop_inputs(params):
         np.testing.assert_allclose(fast.forces_W, ref.forces_W, atol=2e-3 * params.mpc.force_z_max_N)
         np.testing.assert_allclose(fast.tau_Nm, ref.tau_Nm, atol=0.05)
         np.testing.assert_allclose(fast.qdd[:6], ref.qdd[:6], atol=0.05)
+
+
+def _wbic_after_stack_plain(x, g, qdd, dq, qd_cmd, n_forces):
+    """The WBIC after its task stack, written with small_linalg's matrix products and numpy (the
+    kernel's form before its loops were fused): (tau_Nm (12,), forces_W (4, 3), qdd (nv,))."""
+    from quad.control.pyramid import project_force
+    from quad.control.small_linalg import mtm, mtv, mv, spd_solve
+    from quad.control.wbic.qp import active_set_qp, friction_rows
+
+    base, nv = int(g.free_dof), x.M.shape[0]
+    stance = np.flatnonzero(x.contact)
+    J_c = x.J_foot[stance].reshape(-1, nv)
+    f_mpc = x.forces_W[stance].ravel()
+    residual = mv(x.M, qdd) + x.h
+    f_r, d_f = f_mpc.copy(), np.zeros(6)
+    if stance.size:
+        rhs_ff = np.hstack([J_c[:, base:base + 6].T, residual[base:base + 6, None]])
+        sol_ff = spd_solve(np.ascontiguousarray(x.M[base:base + 6, base:base + 6]), rhs_ff)
+        A, b_ff = np.ascontiguousarray(sol_ff[:, :n_forces]), sol_ff[:, n_forces].copy()
+        WA = A * g.weight_floating_base[:, None]
+        H = mtm(A, WA) + float(g.weight_reaction_force) * np.eye(n_forces)
+        C, rhs = friction_rows(stance.size, float(g.friction_coefficient), f_mpc, float(g.force_z_min_N),
+                               float(g.force_z_max_N))
+        d_r, _, ok = active_set_qp(H, mtv(WA, mv(A, f_mpc) - b_ff), C, np.maximum(rhs, 0.0),
+                                   int(g.max_qp_iterations))
+        f_r = f_mpc + (d_r if ok else np.zeros(n_forces))
+        for f in range(stance.size):
+            project_force(f_r, 3 * f, True, float(g.friction_coefficient), float(g.force_z_min_N),
+                          float(g.force_z_max_N))
+        d_f = mv(A, f_r) - b_ff
+    qdd_final = qdd.copy()
+    qdd_final[base:base + 6] += d_f
+    tau_full = mv(x.M, qdd_final) + x.h - mtv(J_c, f_r)
+    dof = g.leg_dof
+    joint = np.arange(12) % 3
+    tau = (tau_full[dof] + g.joint_damping_Nms_per_rad * x.qd_plan + g.kp_joint_Nm_per_rad[joint] * dq[dof]
+           + g.kd_joint_Nms_per_rad[joint] * (qd_cmd[dof] - x.qd[dof]))
+    forces = np.zeros((4, 3))
+    forces[stance] = f_r.reshape(-1, 3)
+    return np.minimum(np.maximum(tau, -g.torque_limit_Nm), g.torque_limit_Nm), forces, qdd_final
+
+
+def test_compiled_wbic_gives_the_bytes_of_its_plain_matrix_form(params):
+    """On the inputs of a closed-loop trot, and on the same with all four feet down and forces outside
+    the friction cone (the relaxation QP's rows binding), the kernel's fused loops after the task
+    stack give the torques, forces and accelerations of the same steps written with matrix
+    products, bit for bit."""
+    from tick_capture import capture_end_tick, clamped_com_target
+
+    from quad.config import q_from_set
+    from quad.control.wbic import stack as ws
+
+    wbic_params = params.with_stance("wbic")
+    _, calls = capture_end_tick(wbic_params, q_diag=np.array(q_from_set(params, "reference")),
+                                   command_xy=(0.5, 0.3), duration_s=0.8, every=5)
+    wbic = _wbic(wbic_params, standing_robot(wbic_params)[0])
+    record = wbic.gains[0]
+    g = types.SimpleNamespace(**{name: record[name] for name in record.dtype.names})
+    stances, active = set(), 0
+    four = [dict(c, contact=np.ones(4, dtype=bool), out_forces_mpc_W=c["out_forces_mpc_W"] + [[0.8 * 40.0, 0.0, 40.0]])
+            for c in calls[::4]]                       # all feet down, forces outside the cone: the QP's rows bind
+    for c in calls + four:
+        p_com_des = clamped_com_target(c, params.mpc.position_error_clamp_m)
+        x = WbicInput(M=c["M"], h=c["h"], J_foot=c["J_foot_W"], qd=c["qvel"], R_WB=c["R_WB"], p_com_W=c["x"][3:6],
+                      v_com_W=c["x"][9:12], com_W=c["com_W"], w_W=c["w_W"], contact=c["contact"],
+                      forces_W=c["out_forces_mpc_W"], rpy_des=c["ref"][0:3], p_com_des_W=p_com_des,
+                      v_com_des_W=c["ref"][9:12], p_foot_W=c["p_foot_W"], v_foot_W=c["v_foot_W"],
+                      p_foot_des_W=c["out_p_des_W"], v_foot_des_W=c["out_v_des_W"], q_leg=c["q"],
+                      qd_plan=c["out_qd_plan"])
+        xdd, err, xd = ws.task_targets(x.R_WB, x.p_com_W, x.v_com_W, x.w_W, x.contact, x.rpy_des, p_com_des,
+                                       x.v_com_des_W, x.p_foot_W, x.v_foot_W, x.p_foot_des_W, x.v_foot_des_W, record)
+        *stack, regular = ws.square_stack(x.J_foot, x.R_WB, x.com_W, xdd, err, xd, g.free_dof, g.leg_dof,
+                                          ws.MIN_LEG_CONDITIONING)
+        assert regular
+        fast = wbic.solve(x)
+        active += not np.allclose(fast.forces_W, x.forces_W)
+        tau, forces, qdd = _wbic_after_stack_plain(x, g, *stack, 3 * int(np.sum(x.contact)))
+        assert fast.tau_Nm.tobytes() == tau.tobytes()
+        assert fast.forces_W.tobytes() == forces.tobytes()
+        assert fast.qdd.tobytes() == qdd.tobytes()
+        stances.add(int(np.sum(x.contact)))
+    assert {2, 4} <= stances and active >= len(four)
 
 
 def test_square_stack_equals_the_prioritised_stack_and_hands_over_near_a_singular_leg(params):

@@ -104,8 +104,15 @@ def cholesky(a):
 @njit(cache=True)
 def cholesky_solve(L, B):
     """X with L L' X = B for B (n, m)."""
-    n, m = B.shape
     X = B.copy()
+    cholesky_solve_into(L, X)
+    return X
+
+
+@njit(cache=True)
+def cholesky_solve_into(L, X):
+    """:func:`cholesky_solve` in place: X (n, m) holds B on entry and the solution on return."""
+    n, m = X.shape
     for c in range(m):
         for i in range(n):                  # forward: L y = b
             s = X[i, c]
@@ -117,7 +124,6 @@ def cholesky_solve(L, B):
             for p in range(i + 1, n):
                 s -= L[p, i] * X[p, c]
             X[i, c] = s / L[i, i]
-    return X
 
 
 @njit(cache=True)

@@ -18,7 +18,7 @@ import numpy as np
 from numba import njit
 
 from quad.control.pyramid import project_force
-from quad.control.small_linalg import mtm, mtv, mv, spd_solve
+from quad.control.small_linalg import cholesky, cholesky_solve_into
 from quad.control.wbic.qp import active_set_qp, friction_rows
 from quad.control.wbic.stack import MIN_LEG_CONDITIONING, general_stack, square_stack, task_targets
 
@@ -48,50 +48,87 @@ def wbic(o, b, p_com_des_W, wg):
     n_c = 0
     for leg in range(4):
         n_c += contact[leg]
-    J_c = np.zeros((3 * n_c, nv))
-    f_mpc = np.zeros(3 * n_c)
+    n_f = 3 * n_c
+    J_c = np.empty((n_f, nv))                   # the stance feet's rows, in leg order
+    f_mpc = np.empty(n_f)
     row = 0
     for leg in range(4):
         if contact[leg]:
-            J_c[row:row + 3] = J_foot[leg]
-            f_mpc[row:row + 3] = forces_W[leg]
+            for a in range(3):
+                for j in range(nv):
+                    J_c[row + a, j] = J_foot[leg, a, j]
+                f_mpc[row + a] = forces_W[leg, a]
             row += 3
-    residual = mv(M, qdd) + h
     d_f = np.zeros(6)
     f_r = f_mpc.copy()
     ok, iters = True, 0
     if n_c > 0:
-        M_ff = np.ascontiguousarray(M[base:base + 6, base:base + 6])
-        rhs_ff = np.empty((6, 3 * n_c + 1))     # [J_cf^T | residual_f]
-        rhs_ff[:, :3 * n_c] = J_c[:, base:base + 6].T
-        rhs_ff[:, 3 * n_c] = residual[base:base + 6]
-        sol_ff = spd_solve(M_ff, rhs_ff)
-        A = np.ascontiguousarray(sol_ff[:, :3 * n_c])
-        b_ff = sol_ff[:, 3 * n_c].copy()
-        bias = mv(A, f_mpc) - b_ff
-        WA = A.copy()
+        # The base rows: M_ff [A | b_ff] = [J_cf^T | (M qdd + h)_f], so the base acceleration that
+        # the forces f leave over is d_f = A f - b_ff.
+        sol_ff = np.empty((6, n_f + 1))
         for i in range(6):
-            WA[i] *= wg.weight_floating_base[i]
-        H = mtm(A, WA)                            # A^T W A
-        for i in range(3 * n_c):
+            acc = 0.0
+            for p in range(nv):
+                acc += M[base + i, p] * qdd[p]
+            sol_ff[i, n_f] = acc + h[base + i]
+            for c in range(n_f):
+                sol_ff[i, c] = J_c[c, base + i]
+        M_ff = M[base:base + 6, base:base + 6]
+        L_ff, pd = cholesky(M_ff)
+        if pd:
+            cholesky_solve_into(L_ff, sol_ff)
+        else:
+            sol_ff = np.linalg.solve(np.ascontiguousarray(M_ff), sol_ff)
+        bias = np.empty(6)                        # A f_mpc - b_ff
+        WA = np.empty((6, n_f))                   # W A
+        for i in range(6):
+            acc = 0.0
+            for c in range(n_f):
+                acc += sol_ff[i, c] * f_mpc[c]
+                WA[i, c] = sol_ff[i, c] * wg.weight_floating_base[i]
+            bias[i] = acc - sol_ff[i, n_f]
+        H = np.empty((n_f, n_f))                  # A^T W A + w_r I
+        g = np.empty(n_f)                         # (W A)^T bias
+        for i in range(n_f):
+            for j in range(n_f):
+                acc = 0.0
+                for p in range(6):
+                    acc += sol_ff[p, i] * WA[p, j]
+                H[i, j] = acc
             H[i, i] += wg.weight_reaction_force
-        g = mtv(WA, bias)                         # (W A)^T bias
+            acc = 0.0
+            for p in range(6):
+                acc += WA[p, i] * bias[p]
+            g[i] = acc
         C, rhs = friction_rows(n_c, mu, f_mpc, fz_min, fz_max)
-        d_r, iters, ok = active_set_qp(H, g, C, np.maximum(rhs, 0.0), wg.max_qp_iterations)
-        if not ok:
-            d_r = np.zeros(3 * n_c)
-        f_r = f_mpc + d_r
+        for i in range(rhs.size):                 # np.maximum(rhs, 0.0), a NaN kept
+            v = rhs[i]
+            rhs[i] = v if (v >= 0.0 or v != v) else 0.0
+        d_r, iters, ok = active_set_qp(H, g, C, rhs, wg.max_qp_iterations)
+        for c in range(n_f):
+            f_r[c] = f_mpc[c] + (d_r[c] if ok else 0.0)
         # Remove the active-set solver's rounding from the cone (exact), then the base equation is exact too.
         for f in range(n_c):
             project_force(f_r, 3 * f, True, mu, fz_min, fz_max)
-        d_f = mv(A, f_r) - b_ff
+        for i in range(6):
+            acc = 0.0
+            for c in range(n_f):
+                acc += sol_ff[i, c] * f_r[c]
+            d_f[i] = acc - sol_ff[i, n_f]
     qdd_final = qdd.copy()
-    qdd_final[base:base + 6] += d_f
-    tau_full = mv(M, qdd_final) + h - mtv(J_c, f_r)
+    for i in range(6):
+        qdd_final[base + i] += d_f[i]
     damping, torque_limit = wg.joint_damping_Nms_per_rad, wg.torque_limit_Nm
     for j in range(12):
         kp, kd, dof = wg.kp_joint_Nm_per_rad[j % 3], wg.kd_joint_Nms_per_rad[j % 3], leg_dof[j]
-        t = tau_full[dof] + damping * b.qd_plan[j] + kp * dq[dof] + kd * (qd_cmd[dof] - qd[dof])
+        acc = 0.0                                 # tau_full[dof] = (M qdd_final + h - J_c^T f_r)[dof]
+        for p in range(nv):
+            acc += M[dof, p] * qdd_final[p]
+        reaction = 0.0
+        for c in range(n_f):
+            reaction += J_c[c, dof] * f_r[c]
+        tau_full = (acc + h[dof]) - reaction
+        t = tau_full + damping * b.qd_plan[j] + kp * dq[dof] + kd * (qd_cmd[dof] - qd[dof])
         b.tau_Nm[j] = min(max(t, -torque_limit[j]), torque_limit[j])
     row = 0
     for leg in range(4):

@@ -170,6 +170,33 @@ def general_stack(M, J_foot, R_WB, com_W, contact, xdd, err, xd, pinv_damping, f
 
 
 @njit(cache=True)
+def _base_solution(R_WB, com_W, t, free_dof, b):
+    """The free joint's part of b (nv,) from the body tasks' rows of t (6, 3): w_B = R^T t_ori and
+    v_base = t_pos + [c]x R w_B = t_pos + c x t_ori."""
+    for i in range(3):
+        b[free_dof + 3 + i] = R_WB[0, i] * t[0, 0] + R_WB[1, i] * t[0, 1] + R_WB[2, i] * t[0, 2]
+    c, o = com_W, t[0]
+    b[free_dof] = t[1, 0] + (c[1] * o[2] - c[2] * o[1])
+    b[free_dof + 1] = t[1, 1] + (c[2] * o[0] - c[0] * o[2])
+    b[free_dof + 2] = t[1, 2] + (c[0] * o[1] - c[1] * o[0])
+
+
+@njit(cache=True)
+def _leg_solution(J_foot, leg, leg_dof, free_dof, inv, t, b):
+    """Leg ``leg``'s joints of b (nv,) from its foot row J_base b + J_leg b_leg = t[2 + leg], the
+    base part of b already set; inv (3, 3) = J_leg^-1."""
+    r0, r1, r2 = t[2 + leg, 0], t[2 + leg, 1], t[2 + leg, 2]
+    for j in range(free_dof, free_dof + 6):
+        r0 -= J_foot[leg, 0, j] * b[j]
+    for j in range(free_dof, free_dof + 6):
+        r1 -= J_foot[leg, 1, j] * b[j]
+    for j in range(free_dof, free_dof + 6):
+        r2 -= J_foot[leg, 2, j] * b[j]
+    for i in range(3):
+        b[leg_dof[3 * leg + i]] = inv[i, 0] * r0 + inv[i, 1] * r1 + inv[i, 2] * r2
+
+
+@njit(cache=True)
 def square_stack(J_foot, R_WB, com_W, xdd, err, xd, free_dof, leg_dof, min_leg_conditioning):
     """The task stack solved in closed form. Returns (qdd, dq, qd_cmd (nv,), ok).
 
@@ -185,19 +212,11 @@ def square_stack(J_foot, R_WB, com_W, xdd, err, xd, free_dof, leg_dof, min_leg_c
     ``leg_dof[3 leg:3 leg + 3]`` (both from the model, quad.robot.model.Robot).
     """
     nv = J_foot.shape[2]
-    out = np.zeros((3, nv))
-    targets = (xdd, err, xd)
-    for lvl in range(3):
-        t = targets[lvl]
-        b = out[lvl]
-        for i in range(3):   # w_B = R^T t_ori
-            b[free_dof + 3 + i] = R_WB[0, i] * t[0, 0] + R_WB[1, i] * t[0, 1] + R_WB[2, i] * t[0, 2]
-        c, o = com_W, t[0]    # v_base = t_pos + [c]x R w_B = t_pos + c x t_ori
-        b[free_dof] = t[1, 0] + (c[1] * o[2] - c[2] * o[1])
-        b[free_dof + 1] = t[1, 1] + (c[2] * o[0] - c[0] * o[2])
-        b[free_dof + 2] = t[1, 2] + (c[0] * o[1] - c[1] * o[0])
+    qdd, dq, qd_cmd = np.zeros(nv), np.zeros(nv), np.zeros(nv)
+    _base_solution(R_WB, com_W, xdd, free_dof, qdd)
+    _base_solution(R_WB, com_W, err, free_dof, dq)
+    _base_solution(R_WB, com_W, xd, free_dof, qd_cmd)
     J_leg = np.empty((3, 3))
-    rhs = np.empty(3)
     for leg in range(4):
         for i in range(3):
             for j in range(3):
@@ -210,15 +229,9 @@ def square_stack(J_foot, R_WB, com_W, xdd, err, xd, free_dof, leg_dof, min_leg_c
                - J_leg[0, 1] * (J_leg[1, 0] * J_leg[2, 2] - J_leg[1, 2] * J_leg[2, 0])
                + J_leg[0, 2] * (J_leg[1, 0] * J_leg[2, 1] - J_leg[1, 1] * J_leg[2, 0]))
         if not abs(det) >= min_leg_conditioning * scale ** 1.5:
-            return out[0], out[1], out[2], False
+            return qdd, dq, qd_cmd, False
         inv = inv3(J_leg)
-        for lvl in range(3):
-            b = out[lvl]
-            for a in range(3):
-                acc = targets[lvl][2 + leg, a]
-                for j in range(free_dof, free_dof + 6):
-                    acc -= J_foot[leg, a, j] * b[j]
-                rhs[a] = acc
-            for i in range(3):
-                b[leg_dof[3 * leg + i]] = inv[i, 0] * rhs[0] + inv[i, 1] * rhs[1] + inv[i, 2] * rhs[2]
-    return out[0], out[1], out[2], True
+        _leg_solution(J_foot, leg, leg_dof, free_dof, inv, xdd, qdd)
+        _leg_solution(J_foot, leg, leg_dof, free_dof, inv, err, dq)
+        _leg_solution(J_foot, leg, leg_dof, free_dof, inv, xd, qd_cmd)
+    return qdd, dq, qd_cmd, True
