@@ -980,10 +980,60 @@ stages:
     outs:
       - data/robust_baselines
 
+  robust_offset:
+    cmd: python stages/robust_offset.py params.yaml data/robust_q.parquet data/robust_offset_q.parquet
+      reports/robust_offset.json
+    deps:
+      - data/params_checked.txt
+      - stages/robust_offset.py
+      - quad/config
+      - quad/control
+      - quad/robot
+      - quad/sim
+      - quad/recording/mcap_log.py
+      - quad/recording/robot_meta.py
+      - quad/recording/schema.py
+      - quad/__init__.py
+      - quad/columns.py
+      - quad/compare/paired_runs.py
+      - quad/compare/stats.py
+      - quad/methods/robust_conditions.py
+      - quad/metrics.py
+      - quad/parallel.py
+      - quad/sampling.py
+      - quad/store/rollout_jobs.py
+      - quad/float_paths.py
+      - quad/sources.py
+      - quad/stage.py
+      - quad/store/io.py
+      - quad/store/load_q_table.py
+      - quad/store/q_table.py
+      - quad/study/journal.py
+      - quad/study/robust_offset.py
+      - data/robust_q.parquet
+    params:
+      - robot
+      - sim
+      - control
+      - gait
+      - swing
+      - stance
+      - mpc
+      - robust.disturbances
+      - robust.tune.penalty_weight
+      - robust.tune.height_margin
+      - robust.validate
+      - robust.offset
+    outs:
+      - data/robust_offset_q.parquet
+    metrics:
+      - reports/robust_offset.json:
+          cache: false
+
   robust_validate:
     cmd: >-
       python stages/robust_validate.py params.yaml data/robust_q.parquet data/robust_refined_q.parquet
-      data/optimised_q.parquet
+      data/robust_offset_q.parquet data/optimised_q.parquet
       data/refined_q.parquet - data/robust_baselines/tuned_q.parquet
       data/robust_validate reports/robust_validate.md reports/robust_validate.json
     deps:
@@ -1017,11 +1067,13 @@ stages:
       - quad/store/shards.py
       - quad/study/dataset.py
       - quad/study/validate.py
+      - quad/methods/robust_conditions.py
       - quad/methods/robust_validate.py
       - quad/methods/robustness.py
       - quad/methods/schedules.py
       - data/robust_q.parquet
       - data/robust_refined_q.parquet
+      - data/robust_offset_q.parquet
       - data/optimised_q.parquet
       - data/refined_q.parquet
       - data/robust_baselines/tuned_q.parquet
@@ -1072,6 +1124,7 @@ stages:
       - quad/sampling.py
       - quad/store/rollout_jobs.py
       - quad/study/adaptive_offsets.py
+      - quad/study/journal.py
       - quad/float_paths.py
       - quad/sources.py
       - quad/stage.py

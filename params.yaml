@@ -312,6 +312,16 @@ robust:                             # the robust study (docs/robust.md): rollout
     initial_joint_noise_rad: 0.02
     node_seeds: 16                  # and at each of the 25 tuned nodes: 16 paired draws from the distribution
     workers: 0
+  offset:                           # stage `robust_offset`: robust schedule x exp(one log-Q offset), CMA-ES in simulation
+    commands_vx_mps: [0.4, -0.4, 0.0, 0.55]   # tuned here, under every robust.validate condition, away from its commands
+    commands_vy_mps: [0.0, 0.1, -0.3, -0.15]
+    objective: worst                # the worst condition's mean composite ratio against manual (docs/robust.md)
+    generations: 20
+    population: 10
+    sigma: 0.3
+    seeds: 2                        # per command and condition: 4 x 12 x 2 = 96 rollouts a candidate
+    seed: 9001
+    workers: 0
 
 adaptive:                           # the load-adaptation study (docs/adaptive.md)
   tune:                             # stage `adaptive_tune`: Q at each load level (docs/adaptive.md)

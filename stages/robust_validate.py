@@ -1,10 +1,10 @@
 """DVC stage `robust_validate`: every Q method under fixed disturbance conditions, paired seeds.
 
-    python stages/robust_validate.py PARAMS ROBUST_Q_PARQUET ROBUST_REFINED_Q_PARQUET OPTIMISED_Q_PARQUET
-        REFINED_Q_PARQUET TUNED_Q_PARQUET ROBUST_TUNED_Q_PARQUET OUT_DIR REPORT_MD METRICS_JSON
+    python stages/robust_validate.py PARAMS ROBUST_Q_PARQUET ROBUST_REFINED_Q_PARQUET ROBUST_OFFSET_Q_PARQUET
+        OPTIMISED_Q_PARQUET REFINED_Q_PARQUET TUNED_Q_PARQUET ROBUST_TUNED_Q_PARQUET OUT_DIR REPORT_MD METRICS_JSON
 
 quad.methods.robust_validate: the robust schedules (``robust``: robust_tune's; ``robust_refined``:
-robust_refine's, ``-``: none), the nominal study's optimised
+robust_refine's; ``robust_offset``: robust_offset's; ``-``: none), the nominal study's optimised
 schedule and those of robust.validate.schedules (REFINED_Q_PARQUET: refined; TUNED_Q_PARQUET: the
 baselines' tuners; ``-``: none), and the constant baselines, under each condition; then at the tuned
 nodes the robust schedule against the robust tuners (ROBUST_TUNED_Q_PARQUET: robust_baselines'
@@ -18,11 +18,12 @@ from pathlib import Path
 from quad.stage import run_stage
 
 
-def main(params_path: str, robust_q: str, robust_refined_q: str, optimised_q: str, refined_q: str, tuned_q: str,
-         robust_tuned_q: str, out_dir: str, report_md: str, metrics_json: str) -> None:
+def main(params_path: str, robust_q: str, robust_refined_q: str, robust_offset_q: str, optimised_q: str,
+         refined_q: str, tuned_q: str, robust_tuned_q: str, out_dir: str, report_md: str, metrics_json: str) -> None:
     from quad.config import load_params
     from quad.methods.robust_validate import (
         ROBUST,
+        ROBUST_OFFSET,
         ROBUST_REFINED,
         comparison,
         node_report,
@@ -45,6 +46,8 @@ def main(params_path: str, robust_q: str, robust_refined_q: str, optimised_q: st
         schedules = {ROBUST: QSchedule(robust_table, robust_q)}
         if robust_refined_q != "-":
             schedules[ROBUST_REFINED] = QSchedule.load(robust_refined_q)
+        if robust_offset_q != "-":
+            schedules[ROBUST_OFFSET] = QSchedule.load(robust_offset_q)
         schedules.update(load_schedules(params, "robust.validate.schedules", v.schedules, optimised_q, refined_q,
                                         tuned_q))
         runs = run_robust_validate(params, schedules, read_tuned(robust_tuned_q),

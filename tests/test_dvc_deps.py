@@ -29,7 +29,8 @@ ROLLOUT_SECTIONS = ("robot", "sim", "control", "gait", "swing", "stance", "mpc")
 NOT_ROLLOUT = {"mpc.q_sets"}
 COLLECTION_LOG_PARAMS = {"recording.collection_every_ticks", "recording.foxglove_in_collections"}
 SIMULATING = ("controller_report", "collect", "baselines", "refine", "validate", "profiles", "robustness",
-              "robust_collect", "robust_refine", "robust_baselines", "robust_validate", "adaptive_validate")
+              "robust_collect", "robust_refine", "robust_baselines", "robust_offset", "robust_validate",
+              "adaptive_validate")
 """The stages that run closed-loop rollouts (quad.sim.rollout)."""
 CONFIG_VALIDATION = {REPO / "quad" / "config" / name
                      for name in ("__init__.py", "study.py", "tree.py", "robust.py", "adaptive.py")}

@@ -24,7 +24,7 @@ from quad.surrogate.robust_model import RobustSurrogate
 
 STAGES = ["check_params", "controller_report", "collect", "dataset", "train", "grid", "optimise", "baselines", "refine",
           "validate", "profiles", "robustness", "robust_collect", "robust_dataset", "robust_train", "robust_tune",
-          "robust_refine", "robust_baselines", "robust_validate", "adaptive_tune", "adaptive_validate"]
+          "robust_refine", "robust_baselines", "robust_offset", "robust_validate", "adaptive_tune", "adaptive_validate"]
 
 
 _dvc = run_dvc
@@ -103,10 +103,16 @@ def test_dvc_repro_end_to_end(repo: Path):
     robust_tuned = pl.read_parquet(repo / "data/robust_baselines/tuned_q.parquet")
     assert set(robust_tuned["tuner"]) == {"random", "cmaes", "bo"} and (robust_tuned["rollouts_used"] == 4).all()
     fixed = robust_runs.filter(pl.col("condition") != "tuned nodes")
-    assert {"robust", "robust_refined", "optimised", "refined", "manual", "reference"} == set(fixed["method"])
-    assert fixed.height == 6 * 6 * 2                 # 6 conditions (tiny), 6 methods, 2 seeds, 1 command
+    assert {"robust", "robust_refined", "robust_offset", "optimised", "refined", "manual", "reference"} == set(
+        fixed["method"])
+    assert fixed.height == 6 * 7 * 2                 # 6 conditions (tiny), 7 methods, 2 seeds, 1 command
     at_nodes = robust_runs.filter(pl.col("condition") == "tuned nodes")
-    assert at_nodes.height == (3 * 2 + robust_tuned.height) * 2     # robust, robust_refined, manual, tuners; 2 seeds
+    assert at_nodes.height == (4 * 2 + robust_tuned.height) * 2     # the 3 robust schedules, manual, tuners; 2 seeds
+    offset = json.loads((repo / "reports/robust_offset.json").read_text())
+    assert len(offset["q_factor"]) == 12 and offset["rollouts"] == 6 * 1 * 1 * (1 + 4 * 2)
+    robust_offset_q = pl.read_parquet(repo / "data/robust_offset_q.parquet")
+    assert robust_offset_q.select(robust_q.columns[:4]).equals(robust_q.select(robust_q.columns[:4]))
+    assert not (repo / "data/.robust_offset-work").exists()
     refined_robust = json.loads((repo / "reports/robust_refine.json").read_text())
     assert refined_robust["rollouts_refinement"] == 9 * 2 and pl.read_parquet(repo / "data/robust_refined_q.parquet")\
         .height == 9
@@ -128,7 +134,8 @@ def test_dvc_repro_end_to_end(repo: Path):
     (repo / "params.yaml").write_text(yaml.safe_dump(raw, sort_keys=False))
     third = _dvc(repo, "repro")
     assert _ran(third.stdout) == ["check_params", "robust_train", "robust_tune", "robust_refine", "robust_baselines",
-                                  "robust_validate", "adaptive_tune", "adaptive_validate"], third.stdout
+                                  "robust_offset", "robust_validate", "adaptive_tune",
+                                  "adaptive_validate"], third.stdout
 
 
 BENCHES = {

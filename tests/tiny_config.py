@@ -41,6 +41,8 @@ def tiny_raw(**collect) -> dict:
     raw["robust"]["validate"].update(commands_vx_mps=[0.6], commands_vy_mps=[0.0], payload_kg=[5.0],
                                      friction_coefficient=[0.45], push_impulse_Ns=[10.0], push_time_s=0.1,
                                      duration_s=0.5, seeds=2, node_seeds=2, workers=1)
+    raw["robust"]["offset"].update(commands_vx_mps=[0.3], commands_vy_mps=[0.0], generations=2, population=4, seeds=1,
+                                   workers=1)
     raw["adaptive"]["tune"].update(loads_kg=[0.0, 5.0], commands_vx_mps=[0.3], commands_vy_mps=[0.0], generations=2,
                                    population=4, seeds=1, workers=1)
     raw["adaptive"]["validate"].update(commands_vx_mps=[0.6], commands_vy_mps=[0.0], payload_kg=[0.0, 5.0],

@@ -147,6 +147,25 @@ class RobustValidateConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class RobustOffsetConfig:
+    """Stage `robust_offset`: the robust schedule times one log-Q offset, tuned by CMA-ES in simulation
+    under every condition of robust.validate (quad.study.robust_offset)."""
+
+    commands_vx_mps: tuple[float, ...] = param("m/s", -2.0, 2.0, "the commands tuned at (vx), away from "
+                                               "robust.validate's")
+    commands_vy_mps: tuple[float, ...] = param("m/s", -2.0, 2.0, "vy, in the order of commands_vx_mps")
+    objective: Literal["worst", "mean"] = param("-", doc="worst: the worst condition's mean composite ratio against "
+                                                "the manual Q; mean: the mean ratio over every condition")
+    generations: int = param("generations", 1, 10_000, "CMA-ES generations")
+    population: int = param("candidates", 4, 1000, "CMA-ES candidates per generation (from 4: fewer leave CMA-ES "
+                            "no rank-mu update)")
+    sigma: float = param("ln Q", 1e-3, 5.0, "CMA-ES's initial step on the offset")
+    seeds: int = param("seeds", 1, 1000, "rollouts per command and condition (common to all candidates)")
+    seed: int = param("-", 0, 2**31 - 1, "seeds CMA-ES, the rollouts and their payload offsets")
+    workers: int = param("processes", 0, 4096, "0: one per core")
+
+
+@dataclasses.dataclass(frozen=True)
 class RobustConfig:
     """The robust study: Q tuned under a distribution of disturbances (docs/robust.md)."""
 
@@ -157,6 +176,7 @@ class RobustConfig:
     refine: RobustRefineConfig
     baselines: RobustBaselinesConfig
     validate: RobustValidateConfig
+    offset: RobustOffsetConfig
 
 
 KIND_RANGES = {"payload": ("mass_kg",), "friction": ("coefficient",), "push": ("impulse_Ns", "time_s")}

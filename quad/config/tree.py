@@ -357,6 +357,10 @@ def check_robust(p: Params) -> None:
     if len(v.commands_vx_mps) != len(v.commands_vy_mps):
         raise ConfigError(f"robust.validate.commands_vy_mps: {len(v.commands_vy_mps)} values for "
                           f"{len(v.commands_vx_mps)} in robust.validate.commands_vx_mps")
+    o = p.robust.offset
+    if len(o.commands_vx_mps) != len(o.commands_vy_mps) or not o.commands_vx_mps:
+        raise ConfigError(f"robust.offset.commands_vy_mps: {len(o.commands_vy_mps)} values for "
+                          f"{len(o.commands_vx_mps)} in robust.offset.commands_vx_mps (need the same, at least one)")
     if d.push.probability > 0 and d.push.time_s[1] >= p.robust.collect.duration_s:
         raise ConfigError(f"robust.disturbances.push.time_s: {d.push.time_s[1]!r} s is not within a collected rollout "
                           f"(robust.collect.duration_s = {p.robust.collect.duration_s!r} s)")

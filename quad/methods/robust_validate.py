@@ -1,6 +1,6 @@
 """Stage `robust_validate`: every Q method under fixed disturbance conditions, on paired seeds.
 
-Conditions (:func:`conditions`): ``nominal`` (nothing), each level of robust.validate.payload_kg,
+Conditions (quad.methods.robust_conditions.conditions): ``nominal`` (nothing), each level of robust.validate.payload_kg,
 friction_coefficient and push_impulse_Ns alone, and two combined ones: the combined payload on the
 combined low friction, and the combined payload with the combined push. A payload sits at an offset
 drawn per seed, uniformly in robust.disturbances.payload's box; a push starts at push_time_s over
@@ -8,7 +8,8 @@ robust.disturbances.push.duration_s, its direction drawn per seed (U[0, 360) deg
 same draw for every method (paired), so differences are taken per seed.
 
 Methods: ``robust`` (the robust_tune stage's schedule), ``robust_refined`` (robust_refine's),
-``optimised`` and robust.validate.schedules
+``robust_offset`` (robust_offset's: robust_tune's times one offset tuned in simulation), ``optimised``
+and robust.validate.schedules
 (the nominal study's: refined, a tuner's), and the constant baselines (manual, reference), each at
 each command of robust.validate.commands_*. Then, at each of the baselines' tuned nodes, the
 robust schedules against the robust tuners (stage robust_baselines) and the manual Q on
@@ -30,6 +31,7 @@ from quad.compare.paired_runs import Run, compare_all, reductions_by_command, ru
 from quad.config import Params, q_from_set
 from quad.methods.baselines import nodes_for
 from quad.methods.robust_baselines import robust_loss, yardstick
+from quad.methods.robust_conditions import conditions
 from quad.methods.robustness import wilson
 from quad.parallel import executor_spec
 from quad.sampling import derive_seed
@@ -39,8 +41,10 @@ from quad.store.q_table import QSchedule
 
 ROBUST = "robust"
 ROBUST_REFINED = "robust_refined"
-ROBUST_SCHEDULES = (ROBUST, ROBUST_REFINED)
-"""The robust study's own schedules (robust_tune's, robust_refine's), compared with the robust tuners."""
+ROBUST_OFFSET = "robust_offset"
+ROBUST_SCHEDULES = (ROBUST, ROBUST_REFINED, ROBUST_OFFSET)
+"""The robust study's own schedules (robust_tune's, robust_refine's, robust_offset's), compared with the
+robust tuners."""
 MANUAL = "manual"
 NODES = "tuned nodes"
 """The condition label of the runs at the tuned nodes, each under its own draw from the distribution."""
@@ -49,22 +53,6 @@ OFFSET_STREAM = 13
 """SeedSequence stream of a validation seed's payload offset."""
 NODE_STREAM = 17
 """Key of the tuned nodes' draws, after robust.validate.seed."""
-
-
-def conditions(params: Params) -> list[tuple[str, dict]]:
-    """(name, sim.disturbance fields but the offset) of every condition, in report order."""
-    v = params.robust.validate
-    push = {"push_time_s": v.push_time_s, "push_duration_s": params.robust.disturbances.push.duration_s,
-            "push_random_direction": True}
-    out: list[tuple[str, dict]] = [("nominal", {})]
-    out += [(f"payload {kg:g} kg", {"payload_kg": kg}) for kg in v.payload_kg]
-    out += [(f"friction {mu:g}", {"friction_coefficient": mu}) for mu in v.friction_coefficient]
-    out += [(f"push {ns:g} N s", {"push_impulse_Ns": ns, **push}) for ns in v.push_impulse_Ns]
-    out.append((f"payload {v.combined_payload_kg:g} kg + friction {v.combined_friction_coefficient:g}",
-                {"payload_kg": v.combined_payload_kg, "friction_coefficient": v.combined_friction_coefficient}))
-    out.append((f"payload {v.combined_payload_kg:g} kg + push {v.combined_push_impulse_Ns:g} N s",
-                {"payload_kg": v.combined_payload_kg, "push_impulse_Ns": v.combined_push_impulse_Ns, **push}))
-    return out
 
 
 def payload_offset_B_m(params: Params, seed_index: int) -> tuple[float, float, float]:

@@ -33,7 +33,6 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
-import json
 import math
 from collections.abc import Callable
 from pathlib import Path
@@ -52,6 +51,7 @@ from quad.store.io import DATA_MAX_BYTES, input_sha256
 from quad.store.load_q_table import LOAD_COLUMN, LoadQSchedule
 from quad.store.q_table import QSchedule
 from quad.store.rollout_jobs import rollout_fingerprint
+from quad.study.journal import append_journal, read_journal
 
 OFFSET_STREAM = 23
 """SeedSequence stream of a tuning seed's payload offset, after adaptive.tune.seed."""
@@ -108,25 +108,6 @@ def fingerprint(params: Params, robust_q: str | Path) -> str:
     return h.hexdigest()
 
 
-def _read_journal(path: Path | None) -> dict[tuple[float, int], list[float]]:
-    """{(load_kg, generation): values} of a journal; a last line cut off by an interrupt (no newline)
-    is dropped from the file, so that the rerun appends after whole lines only."""
-    if path is None or not path.exists():
-        return {}
-    text = path.read_text()
-    if text and not text.endswith("\n"):
-        text = text[:text.rfind("\n") + 1]
-        path.write_text(text)
-    out = {}
-    for n, line in enumerate(text.splitlines(), 1):
-        try:
-            row = json.loads(line)
-            out[(float(row["load_kg"]), int(row["generation"]))] = [float(v) for v in row["values"]]
-        except (ValueError, KeyError, TypeError) as exc:
-            raise ValueError(f"{path}: line {n} is not a journal entry ({exc}); delete the file to start over") from exc
-    return out
-
-
 def tune_offsets(params: Params, robust_table: pl.DataFrame, *, journal: Path | None = None,
                  log: Callable[[str], None] = print) -> tuple[dict[float, np.ndarray], dict]:
     """({load_kg: delta (12,)} for every level, 0 included; metrics per level). robust_table: the fixed
@@ -145,7 +126,7 @@ def tune_offsets(params: Params, robust_table: pl.DataFrame, *, journal: Path | 
     levels = [float(load) for load in t.loads_kg if load > 0]
     manual_q = q_from_set(params, MANUAL)
     spec = executor_spec(params.collect, t.workers)
-    done = _read_journal(journal)
+    done = read_journal(journal, (("load_kg", float), ("generation", int)))
     quiet = lambda line: None  # noqa: E731
     best: dict[float, tuple[float, np.ndarray]] = {}
 
@@ -171,9 +152,7 @@ def tune_offsets(params: Params, robust_table: pl.DataFrame, *, journal: Path | 
                     robust_rows, manual_rows = (b.filter(pl.col("method") == m) for m in (ROBUST, MANUAL))
                     values = [offset_value(at.filter(pl.col("method") == str(i)), robust_rows, manual_rows, params)
                               for i in range(len(asked[load]))]
-                    if journal is not None:
-                        with journal.open("a") as f:
-                            f.write(json.dumps({"load_kg": load, "generation": g, "values": values}) + "\n")
+                    append_journal(journal, {"load_kg": load, "generation": g, "values": values})
                 cma[load].tell(list(zip(asked[load], values, strict=True)))
                 i = int(np.argmin(values))
                 if values[i] < best[load][0]:

@@ -1,0 +1,36 @@
+"""The journal of a CMA-ES search run in simulation (stages adaptive_tune and robust_offset): one JSON
+line per generation (and level) with the values told, appended as each generation ends, so that a
+rerun replays what was told (CMA-ES asks the same candidates given its seed and the values) and
+simulates only what is missing."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+
+def read_journal(path: Path | None, key: tuple[tuple[str, type], ...]) -> dict[tuple, list[float]]:
+    """{key values: values} of a journal, each line's key the fields ``key`` names, converted by their
+    types (say (("load_kg", float), ("generation", int))). A last line cut off by an interrupt (no
+    newline) is dropped from the file, so that the rerun appends after whole lines only."""
+    if path is None or not path.exists():
+        return {}
+    text = path.read_text()
+    if text and not text.endswith("\n"):
+        text = text[:text.rfind("\n") + 1]
+        path.write_text(text)
+    out = {}
+    for n, line in enumerate(text.splitlines(), 1):
+        try:
+            row = json.loads(line)
+            out[tuple(kind(row[name]) for name, kind in key)] = [float(v) for v in row["values"]]
+        except (ValueError, KeyError, TypeError) as exc:
+            raise ValueError(f"{path}: line {n} is not a journal entry ({exc}); delete the file to start over") from exc
+    return out
+
+
+def append_journal(path: Path | None, entry: dict) -> None:
+    """Append one generation's line (nothing without a journal)."""
+    if path is not None:
+        with path.open("a") as f:
+            f.write(json.dumps(entry) + "\n")
