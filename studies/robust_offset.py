@@ -15,7 +15,9 @@ the robust schedule, the offset one and the manual Q run on robust_validate's fi
 its two commands under every condition, and the script prints per command and condition each one's
 reduction against manual [95 % CI] with falls, and the offset schedule's against the robust one.
 Writes nothing. This asks whether the surrogate's miss of "better than manual in every condition"
-(docs/robust.md, "What one Q can reach") can be closed by a few numbers tuned in simulation.
+(docs/robust.md, "What one Q can reach") can be closed by a few numbers tuned in simulation. The
+answer made it a stage: `robust_offset` (quad.study.robust_offset, params robust.offset) runs the same
+search in the pipeline on its own seeds, and robust_validate validates its schedule.
 """
 
 from __future__ import annotations
