@@ -319,7 +319,7 @@ robust:                             # the robust study (docs/robust.md): rollout
     generations: 20
     population: 10
     sigma: 0.3
-    seeds: 2                        # per command and condition: 4 x 12 x 2 = 96 rollouts a candidate
+    seeds: 3                        # per command and condition: 4 x 12 x 3 = 144 rollouts a candidate
     seed: 9001
     workers: 0
 

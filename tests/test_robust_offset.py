@@ -57,6 +57,9 @@ def test_the_objective_is_the_worst_condition_or_the_mean_plus_falls_plus_the_he
         1.0 + t.penalty_weight * 0.2 ** 2)
     with pytest.raises(ValueError, match="not paired"):
         offset_value(mine.head(3), manual, params)
+    two = pl.concat([_rows(["push"], [3.0], [0.1]), _rows(["push"], [1.0], [0.1], vx=0.6)])   # 1 condition, 2 commands
+    both = pl.concat([_rows(["push"], [2.0], [0.1]), _rows(["push"], [2.0], [0.1], vx=0.6)])
+    assert offset_value(two, both, params) == pytest.approx(1.0)          # pooled over the commands, not the worse one
 
 
 def test_the_tuning_rollouts_cover_every_condition_paired_across_candidates_apart_from_the_validation():

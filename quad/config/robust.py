@@ -154,8 +154,9 @@ class RobustOffsetConfig:
     commands_vx_mps: tuple[float, ...] = param("m/s", -2.0, 2.0, "the commands tuned at (vx), away from "
                                                "robust.validate's")
     commands_vy_mps: tuple[float, ...] = param("m/s", -2.0, 2.0, "vy, in the order of commands_vx_mps")
-    objective: Literal["worst", "mean"] = param("-", doc="worst: the worst condition's mean composite ratio against "
-                                                "the manual Q; mean: the mean ratio over every condition")
+    objective: Literal["worst", "mean"] = param("-", doc="worst: the largest over the conditions of the mean "
+                                                "composite ratio against the manual Q (over commands and seeds); "
+                                                "mean: the mean ratio over every rollout")
     generations: int = param("generations", 1, 10_000, "CMA-ES generations")
     population: int = param("candidates", 4, 1000, "CMA-ES candidates per generation (from 4: fewer leave CMA-ES "
                             "no rank-mu update)")

@@ -14,8 +14,9 @@ generation, robust.offset.generations generations, seeded by robust.offset.seed)
     objective(delta) + fall rate
         + robust.tune.penalty_weight relu(mean e_pz / mean e_pz,manual - 1 - robust.tune.height_margin)^2
 
-where ``objective`` ``worst`` is the largest over (condition, command) of the mean composite ratio
-C(Q_robust(c) exp(delta)) / C(manual) over the seeds (``mean``: the mean ratio over every row), on
+where ``objective`` ``worst`` is the largest over the conditions of the mean composite ratio
+C(Q_robust(c) exp(delta)) / C(manual) over commands c and seeds (``mean``: the mean ratio over every
+row), on
 robust.offset.seeds rollouts per command of robust.offset.commands_* (kept away from robust.validate's)
 and condition (quad.methods.robust_validate.conditions: nominal, each payload, friction and push level
 alone, and the two combined ones), of robust.validate.duration_s with its initial joint noise; the
@@ -63,8 +64,7 @@ OFFSET_STREAM = 29
 SEED_TAG = 0x0FF5
 """The last key of a tuning rollout's simulator seed (apart from every validation's)."""
 MANUAL = "manual"
-GROUPS = ["condition", "vx", "vy"]
-KEY = [*GROUPS, "seed_index"]
+KEY = ["condition", "vx", "vy", "seed_index"]
 
 
 def tuning_commands(params: Params) -> list[tuple[float, float]]:
@@ -99,10 +99,10 @@ def offset_value(rows: pl.DataFrame, manual: pl.DataFrame, params: Params) -> fl
     mine, base = rows.sort(KEY), manual.sort(KEY)
     if mine.select(KEY).rows() != base.select(KEY).rows():
         raise ValueError("robust_offset: a candidate's rollouts are not paired with the manual Q's")
-    ratio = mine.select("condition", "vx", "vy").with_columns(
+    ratio = mine.select("condition").with_columns(
         pl.Series("ratio", mine["e_composite"].to_numpy() / base["e_composite"].to_numpy()))
     if params.robust.offset.objective == "worst":
-        core = float(ratio.group_by(GROUPS).agg(pl.col("ratio").mean())["ratio"].max())
+        core = float(ratio.group_by("condition").agg(pl.col("ratio").mean())["ratio"].max())
     else:
         core = float(ratio["ratio"].mean())
     t = params.robust.tune
