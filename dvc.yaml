@@ -1103,7 +1103,7 @@ stages:
           cache: false
 
   adaptive_tune:
-    cmd: python stages/adaptive_tune.py params.yaml data/robust_q.parquet data/robust_model.npz
+    cmd: python stages/adaptive_tune.py params.yaml data/robust_offset_q.parquet data/robust_model.npz
       data/adaptive_q.parquet reports/adaptive_tune.json
     deps:
       - data/params_checked.txt
@@ -1140,7 +1140,7 @@ stages:
       - quad/surrogate/network.py
       - quad/surrogate/robust_model.py
       - data/robust_model.npz
-      - data/robust_q.parquet
+      - data/robust_offset_q.parquet
     params:
       - robot
       - sim
@@ -1165,7 +1165,7 @@ stages:
 
   adaptive_validate:
     cmd: >-
-      python stages/adaptive_validate.py params.yaml data/robust_q.parquet data/robust_refined_q.parquet
+      python stages/adaptive_validate.py params.yaml data/robust_offset_q.parquet data/robust_refined_q.parquet
       data/adaptive_q.parquet data/adaptive_validate reports/adaptive_validate.md reports/adaptive_validate.json
     deps:
       - data/params_checked.txt
@@ -1192,7 +1192,7 @@ stages:
       - quad/store/load_q_table.py
       - quad/store/lock.py
       - quad/store/q_table.py
-      - data/robust_q.parquet
+      - data/robust_offset_q.parquet
       - data/robust_refined_q.parquet
       - data/adaptive_q.parquet
     params:

@@ -3,7 +3,8 @@
     python stages/adaptive_tune.py PARAMS ROBUST_Q_PARQUET MODEL_NPZ ADAPTIVE_Q_PARQUET METRICS_JSON
 
 adaptive.tune.method ``simulation`` (quad.study.adaptive_offsets): the fixed robust schedule
-(ROBUST_Q_PARQUET) times one log-Q offset per level of adaptive.tune.loads_kg, tuned by CMA-ES in
+(ROBUST_Q_PARQUET; in the pipeline robust_offset's, the one to deploy) times one log-Q offset per
+level of adaptive.tune.loads_kg, tuned by CMA-ES in
 simulation; its journal (data/.adaptive_tune-work/, one file per fingerprint of the params, the code
 and the robust schedule) lets an interrupted run resume, and is removed when the stage ends.
 ``surrogate`` (quad.study.adaptive_tune): robust_tune's problem at each level through the robust

@@ -4,7 +4,8 @@
         OUT_DIR REPORT_MD METRICS_JSON
 
 quad.methods.adaptive_validate: the estimate after a step in load; the fixed robust schedules
-(robust_tune's, robust_refine's) with and without the MPC's mass following the estimate, against
+(``robust``: ROBUST_Q_PARQUET, in the pipeline robust_offset's; ``robust_refined``: robust_refine's)
+with and without the MPC's mass following the estimate, against
 the adaptive schedule (adaptive_tune's) with and without it, at each payload level; the payload
 step and removal while walking a command profile. OUT_DIR gets step.parquet and runs.parquet.
 """
