@@ -22,7 +22,6 @@ WORK_DIR = "data/.adaptive_tune-work"
 def main(params_path: str, robust_q: str, model_npz: str, adaptive_q: str, metrics_json: str) -> None:
     import json
     import shutil
-    from pathlib import Path
 
     from quad.config import load_params
     from quad.store.io import write_parquet_atomic, write_text_atomic
@@ -32,19 +31,14 @@ def main(params_path: str, robust_q: str, model_npz: str, adaptive_q: str, metri
     if params.adaptive.tune.method == "simulation":
         from quad.store.q_table import read_q_table
         from quad.study.adaptive_offsets import fingerprint, offset_table, tune_offsets
+        from quad.study.journal import journal_in
 
-        work = Path(WORK_DIR)
-        journal = work / f"journal-{fingerprint(params, robust_q)[:16]}.jsonl"
-        work.mkdir(parents=True, exist_ok=True)
-        for stale in work.glob("journal-*.jsonl"):
-            if stale != journal:
-                stale.unlink()
-        if journal.exists():
-            log(f"adaptive_tune: resuming from {journal}")
+        journal = journal_in(WORK_DIR, fingerprint(params, robust_q), log, "adaptive_tune")
         robust_table = read_q_table(robust_q)
         deltas, metrics = tune_offsets(params, robust_table, journal=journal, log=log)
         table = offset_table(robust_table, deltas)
         metrics = {"method": "simulation", "levels": metrics}
+        work = journal.parent
     else:
         from quad.study.adaptive_tune import adaptive_tune
         from quad.surrogate.robust_model import RobustSurrogate, nominal_foot_friction

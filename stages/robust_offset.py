@@ -21,28 +21,21 @@ WORK_DIR = "data/.robust_offset-work"
 def main(params_path: str, robust_q: str, robust_offset_q: str, metrics_json: str) -> None:
     import json
     import shutil
-    from pathlib import Path
 
     from quad.config import load_params
     from quad.store.io import write_parquet_atomic, write_text_atomic
     from quad.store.q_table import read_q_table
+    from quad.study.journal import journal_in
     from quad.study.robust_offset import fingerprint, offset_table, tune_offset
 
     params = load_params(params_path)
     log = lambda line: print(line, file=sys.stderr, flush=True)  # noqa: E731
-    work = Path(WORK_DIR)
-    journal = work / f"journal-{fingerprint(params, robust_q)[:16]}.jsonl"
-    work.mkdir(parents=True, exist_ok=True)
-    for stale in work.glob("journal-*.jsonl"):
-        if stale != journal:
-            stale.unlink()
-    if journal.exists():
-        log(f"robust_offset: resuming from {journal}")
+    journal = journal_in(WORK_DIR, fingerprint(params, robust_q), log, "robust_offset")
     robust_table = read_q_table(robust_q)
     delta, metrics = tune_offset(params, robust_table, journal=journal, log=log)
     write_parquet_atomic(offset_table(robust_table, delta), robust_offset_q)
     write_text_atomic(metrics_json, json.dumps(metrics, indent=2) + "\n")
-    shutil.rmtree(work, ignore_errors=True)
+    shutil.rmtree(journal.parent, ignore_errors=True)
 
 
 if __name__ == "__main__":

@@ -33,6 +33,16 @@ def _input(params, robot, data, contact, forces, **over):
     return WbicInput(**base), obs
 
 
+def _captured_input(c: dict, p_com_des: np.ndarray) -> WbicInput:
+    """The WBIC's input of one tick that tick_capture.capture_end_tick recorded (COM target given)."""
+    return WbicInput(M=c["M"], h=c["h"], J_foot=c["J_foot_W"], qd=c["qvel"], R_WB=c["R_WB"], p_com_W=c["x"][3:6],
+                     v_com_W=c["x"][9:12], com_W=c["com_W"], w_W=c["w_W"], contact=c["contact"],
+                     forces_W=c["out_forces_mpc_W"], rpy_des=c["ref"][0:3], p_com_des_W=p_com_des,
+                     v_com_des_W=c["ref"][9:12], p_foot_W=c["p_foot_W"], v_foot_W=c["v_foot_W"],
+                     p_foot_des_W=c["out_p_des_W"], v_foot_des_W=c["out_v_des_W"], q_leg=c["q"],
+                     qd_plan=c["out_qd_plan"])
+
+
 def _equilibrium_forces(obs, contact):
     """Min-norm stance forces that balance the floating base at rest: J_cf^T f = h_f."""
     stance = np.flatnonzero(contact)
@@ -127,12 +137,7 @@ def test_compiled_wbic_matches_reference_on_closed_loop_inputs(params):
     wbic = _wbic(wbic_params, standing_robot(wbic_params)[0])
     for c in calls:
         p_com_des = clamped_com_target(c, params.mpc.position_error_clamp_m)
-        x = WbicInput(M=c["M"], h=c["h"], J_foot=c["J_foot_W"], qd=c["qvel"], R_WB=c["R_WB"], p_com_W=c["x"][3:6],
-                      v_com_W=c["x"][9:12], com_W=c["com_W"], w_W=c["w_W"], contact=c["contact"],
-                      forces_W=c["out_forces_mpc_W"], rpy_des=c["ref"][0:3], p_com_des_W=p_com_des,
-                      v_com_des_W=c["ref"][9:12], p_foot_W=c["p_foot_W"], v_foot_W=c["v_foot_W"],
-                      p_foot_des_W=c["out_p_des_W"], v_foot_des_W=c["out_v_des_W"], q_leg=c["q"],
-                      qd_plan=c["out_qd_plan"])
+        x = _captured_input(c, p_com_des)
         fast, ref = wbic.solve(x), wbic.solve_reference(x)
         np.testing.assert_array_equal(fast.tau_Nm, c["out_tau"])
         np.testing.assert_array_equal(fast.forces_W, c["out_forces_W"])
@@ -202,12 +207,7 @@ def test_compiled_wbic_gives_the_bytes_of_its_plain_matrix_form(params):
             for c in calls[::4]]                       # all feet down, forces outside the cone: the QP's rows bind
     for c in calls + four:
         p_com_des = clamped_com_target(c, params.mpc.position_error_clamp_m)
-        x = WbicInput(M=c["M"], h=c["h"], J_foot=c["J_foot_W"], qd=c["qvel"], R_WB=c["R_WB"], p_com_W=c["x"][3:6],
-                      v_com_W=c["x"][9:12], com_W=c["com_W"], w_W=c["w_W"], contact=c["contact"],
-                      forces_W=c["out_forces_mpc_W"], rpy_des=c["ref"][0:3], p_com_des_W=p_com_des,
-                      v_com_des_W=c["ref"][9:12], p_foot_W=c["p_foot_W"], v_foot_W=c["v_foot_W"],
-                      p_foot_des_W=c["out_p_des_W"], v_foot_des_W=c["out_v_des_W"], q_leg=c["q"],
-                      qd_plan=c["out_qd_plan"])
+        x = _captured_input(c, p_com_des)
         xdd, err, xd = ws.task_targets(x.R_WB, x.p_com_W, x.v_com_W, x.w_W, x.contact, x.rpy_des, p_com_des,
                                        x.v_com_des_W, x.p_foot_W, x.v_foot_W, x.p_foot_des_W, x.v_foot_des_W, record)
         *stack, regular = ws.square_stack(x.J_foot, x.R_WB, x.com_W, xdd, err, xd, g.free_dof, g.leg_dof,

@@ -6,6 +6,7 @@ simulates only what is missing."""
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from pathlib import Path
 
 
@@ -34,3 +35,18 @@ def append_journal(path: Path | None, entry: dict) -> None:
     if path is not None:
         with path.open("a") as f:
             f.write(json.dumps(entry) + "\n")
+
+
+def journal_in(work_dir: str | Path, fingerprint: str, log: Callable[[str], None], stage: str) -> Path:
+    """The journal of this run in ``work_dir`` (made if need be): named by the first 16 hex of
+    ``fingerprint`` (of the params, the code and the inputs), so a journal of other inputs is never
+    replayed; those of other fingerprints are removed. Logs when one is resumed."""
+    work = Path(work_dir)
+    journal = work / f"journal-{fingerprint[:16]}.jsonl"
+    work.mkdir(parents=True, exist_ok=True)
+    for stale in work.glob("journal-*.jsonl"):
+        if stale != journal:
+            stale.unlink()
+    if journal.exists():
+        log(f"{stage}: resuming from {journal}")
+    return journal
