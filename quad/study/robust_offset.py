@@ -16,10 +16,10 @@ generation, robust.offset.generations generations, seeded by robust.offset.seed)
 
 where ``objective`` ``worst`` is the largest over the conditions of the mean composite ratio
 C(Q_robust(c) exp(delta)) / C(manual) over commands c and seeds (``mean``: the mean ratio over every
-row), on
-robust.offset.seeds rollouts per command of robust.offset.commands_* (kept away from robust.validate's)
-and condition (quad.methods.robust_validate.conditions: nominal, each payload, friction and push level
-alone, and the two combined ones), of robust.validate.duration_s with its initial joint noise; the
+row), on robust.offset.seeds rollouts per command of robust.offset.commands_* (kept away from
+robust.validate's) and condition (quad.methods.robust_conditions: nominal, each payload, friction and
+push level alone, and the two combined ones), of robust.validate.duration_s with its initial joint
+noise; the
 same seeds (apart from every validation's) and payload offsets for every candidate and for the
 manual Q (common random numbers). C is the study's composite (a fall's: its held error). The answer
 is the best candidate told. The height guard is robust_tune's margin over every rollout (as in the
