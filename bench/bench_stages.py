@@ -11,8 +11,10 @@ the 195-node grid and optimise's Adam steps). The second prints the same table f
 (`make repro` writes data/.stage-times.jsonl), without a projection. Scaled by F, rounded and kept
 at a working minimum: collect.rollouts (collect, dataset and train grow with it), baselines.budget,
 refine.per_node (its retrainings grow with the collection too), the seeds of validate, profiles
-and robustness, and controller_report.duration_s. The projection is a line through zero: start-up
-costs (numba compilation, the workers' spawn, ~10-20 s a stage) make it an upper bound at small F.
+and robustness, controller_report.duration_s, and the CMA-ES generations of robust_offset and
+adaptive_tune (their baseline rollouts, a generation's worth, add to the upper bound). The
+projection is a line through zero: start-up costs (numba compilation, the workers' spawn, ~10-20 s a
+stage) make it an upper bound at small F.
 """
 
 from __future__ import annotations
@@ -45,9 +47,11 @@ SCALED = {
     "robust_dataset": "robust.collect.rollouts",
     "robust_train": "robust.collect.rollouts",
     "robust_validate": "robust.validate.seeds",
+    "robust_offset": "robust.offset.generations",
+    "adaptive_tune": "adaptive.tune.generations",
 }
 # The least each count is scaled to (budget: above BO's 20 startup trials).
-MINIMUM = {"duration_s": 1.0, "rollouts": 500, "budget": 24, "per_node": 2, "seeds": 2}
+MINIMUM = {"duration_s": 1.0, "rollouts": 500, "budget": 24, "per_node": 2, "seeds": 2, "generations": 2}
 LATER = ("robust_", "adaptive_")
 """Stages of the later issues (the robust study and the load adaptation): counted apart from the
 nominal study's."""

@@ -60,5 +60,6 @@ def test_the_reduced_study_scales_each_count_and_keeps_a_working_minimum():
     assert reduced["validate"]["seeds"] == max(2, round(full["validate"]["seeds"] * 0.1))
     assert reduced["baselines"]["budget"] == max(24, round(full["baselines"]["budget"] * 0.1))
     assert reduced["controller_report"]["duration_s"] == 1.0
+    assert reduced["robust"]["offset"]["generations"] == 2 and reduced["adaptive"]["tune"]["generations"] == 2
     assert bench.scaled_params(full, 1.0) == full
     assert full["collect"]["rollouts"] == 45000                                    # the input is not edited
