@@ -187,10 +187,7 @@ def check_adaptation(p: Params) -> None:
     if f.payload_kg > 0 and f.payload_at_s >= f.duration_s:
         raise ConfigError(f"profiles.payload_at_s: {f.payload_at_s!r} s is not within the profiles' runs "
                           f"(profiles.duration_s = {f.duration_s!r} s)")
-    r = p.robustness
-    if len(r.commands_vx_mps) != len(r.commands_vy_mps) or not r.commands_vx_mps:
-        raise ConfigError(f"robustness.commands_vy_mps: {len(r.commands_vy_mps)} values for "
-                          f"{len(r.commands_vx_mps)} in robustness.commands_vx_mps (need the same, at least one)")
+    check_paired_commands("robustness", p.robustness)
 
 
 SCHEDULES = ("refined",)
@@ -302,6 +299,15 @@ def check_report_gaits(p: Params) -> None:
         raise ConfigError(f"controller_report.gait_q_sets: no Q set named {missing[0]!r} in mpc.q_sets")
 
 
+def check_paired_commands(key: str, section, *, at_least_one: bool = True) -> None:
+    """A section's commands_vx_mps and commands_vy_mps pair up: as many of each (and, if
+    ``at_least_one``, not none); ConfigError naming ``key``.commands_vy_mps otherwise."""
+    vx, vy = section.commands_vx_mps, section.commands_vy_mps
+    if len(vx) != len(vy) or (at_least_one and not vx):
+        raise ConfigError(f"{key}.commands_vy_mps: {len(vy)} values for {len(vx)} in {key}.commands_vx_mps"
+                          + (" (need the same, at least one)" if at_least_one else ""))
+
+
 def check_adaptive(p: Params) -> None:
     """adaptive: load levels increasing, within the robust collection's payload range; commands paired
     (tune's and validate's);
@@ -313,15 +319,9 @@ def check_adaptive(p: Params) -> None:
     if loads[-1] > hi or any(0 < load < lo for load in loads):
         raise ConfigError(f"adaptive.tune.loads_kg: {short(list(loads))} reaches outside 0 and "
                           f"robust.disturbances.payload.mass_kg [{lo:g}, {hi:g}] (the surrogate saw no such load)")
-    t = p.adaptive.tune
-    if len(t.commands_vx_mps) != len(t.commands_vy_mps) or not t.commands_vx_mps:
-        raise ConfigError(f"adaptive.tune.commands_vy_mps: {len(t.commands_vy_mps)} values for "
-                          f"{len(t.commands_vx_mps)} in adaptive.tune.commands_vx_mps (need the same, at least one)")
+    check_paired_commands("adaptive.tune", p.adaptive.tune)
     v = p.adaptive.validate
-    if len(v.commands_vx_mps) != len(v.commands_vy_mps) or not v.commands_vx_mps:
-        raise ConfigError(f"adaptive.validate.commands_vy_mps: {len(v.commands_vy_mps)} values for "
-                          f"{len(v.commands_vx_mps)} in adaptive.validate.commands_vx_mps (need the same, at least "
-                          "one)")
+    check_paired_commands("adaptive.validate", v)
     for key, at, length in (("step_at_s", v.step_at_s, v.step_duration_s),
                             ("profile_at_s", v.profile_at_s, v.profile_duration_s)):
         if at >= length:
@@ -354,13 +354,8 @@ def check_robust(p: Params) -> None:
     for name in v.baselines:
         if name not in p.mpc.q_sets:
             raise ConfigError(f"robust.validate.baselines: {short(name)} is not in mpc.q_sets")
-    if len(v.commands_vx_mps) != len(v.commands_vy_mps):
-        raise ConfigError(f"robust.validate.commands_vy_mps: {len(v.commands_vy_mps)} values for "
-                          f"{len(v.commands_vx_mps)} in robust.validate.commands_vx_mps")
-    o = p.robust.offset
-    if len(o.commands_vx_mps) != len(o.commands_vy_mps) or not o.commands_vx_mps:
-        raise ConfigError(f"robust.offset.commands_vy_mps: {len(o.commands_vy_mps)} values for "
-                          f"{len(o.commands_vx_mps)} in robust.offset.commands_vx_mps (need the same, at least one)")
+    check_paired_commands("robust.validate", v, at_least_one=False)
+    check_paired_commands("robust.offset", p.robust.offset)
     if d.push.probability > 0 and d.push.time_s[1] >= p.robust.collect.duration_s:
         raise ConfigError(f"robust.disturbances.push.time_s: {d.push.time_s[1]!r} s is not within a collected rollout "
                           f"(robust.collect.duration_s = {p.robust.collect.duration_s!r} s)")

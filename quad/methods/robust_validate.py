@@ -31,11 +31,10 @@ from quad.compare.paired_runs import Run, compare_all, reductions_by_command, ru
 from quad.config import Params, q_from_set
 from quad.methods.baselines import nodes_for
 from quad.methods.robust_baselines import robust_loss, yardstick
-from quad.methods.robust_conditions import conditions
+from quad.methods.robust_conditions import condition_runs, conditions
 from quad.methods.robustness import wilson
 from quad.parallel import executor_spec
 from quad.sampling import derive_seed
-from quad.sim.disturbance import with_disturbance
 from quad.sim.disturbance_draw import draw_disturbance, payload_offset_in_box_B_m
 from quad.store.q_table import QSchedule
 
@@ -69,20 +68,10 @@ def commands(params: Params) -> list[tuple[float, float]]:
 def runs_for(params: Params, schedules: dict[str, QSchedule]) -> list[Run]:
     """Every (condition, command, seed, method) run; schedules: {method: schedule} (robust first)."""
     v = params.robust.validate
-    base = with_noise(params, v.initial_joint_noise_rad)
-    methods = [(m, None, s) for m, s in schedules.items()]
-    methods += [(b, tuple(q_from_set(params, b)), None) for b in v.baselines]
-    runs = []
-    for name, fields in conditions(params):
-        for command in commands(params):
-            labels = (("condition", name), ("vx", command[0]), ("vy", command[1]))
-            for j in range(v.seeds):
-                offset = payload_offset_B_m(params, j) if fields.get("payload_kg", 0) > 0 else (0.0, 0.0, 0.0)
-                disturbed = with_disturbance(base, **fields, payload_offset_B_m=offset)
-                for method, q, schedule in methods:
-                    runs.append(Run(params=disturbed, method=method, seed_index=j, seed=seed_of(v.seed, j),
-                                    duration_s=v.duration_s, labels=labels, command=command, q=q, schedule=schedule))
-    return runs
+    methods = [(m, {"schedule": s}) for m, s in schedules.items()]
+    methods += [(b, {"q": tuple(q_from_set(params, b))}) for b in v.baselines]
+    return condition_runs(params, commands(params), v.seeds, lambda j: seed_of(v.seed, j),
+                          lambda j: payload_offset_B_m(params, j), lambda command: methods)
 
 
 def node_runs(params: Params, robust: dict[str, QSchedule], tuned: pl.DataFrame | None) -> list[Run]:

@@ -47,12 +47,11 @@ import numpy as np
 import polars as pl
 
 from quad.columns import Q_COLUMNS
-from quad.compare.paired_runs import Run, run_all, table, with_noise
+from quad.compare.paired_runs import Run, run_all, table
 from quad.config import Params, q_from_set
-from quad.methods.robust_conditions import conditions
+from quad.methods.robust_conditions import condition_runs, conditions
 from quad.parallel import executor_spec, ray_session
 from quad.sampling import derive_seed
-from quad.sim.disturbance import with_disturbance
 from quad.sim.disturbance_draw import payload_offset_in_box_B_m
 from quad.store.io import DATA_MAX_BYTES, input_sha256
 from quad.store.q_table import NODE_COLUMNS, QSchedule
@@ -73,24 +72,14 @@ def tuning_commands(params: Params) -> list[tuple[float, float]]:
 
 
 def tuning_runs(params: Params, qs: Callable[[tuple[float, float]], dict[str, np.ndarray]]) -> list[Run]:
-    """Every (condition, command, seed, candidate) rollout; qs(command) -> {name: Q (12,)}. Seed j
-    carries the same payload offset (uniform in robust.disturbances.payload's box) and push direction
-    under every condition and for every candidate."""
-    o, v = params.robust.offset, params.robust.validate
-    base = with_noise(params, v.initial_joint_noise_rad)
-    runs = []
-    for name, fields in conditions(params):
-        for command in tuning_commands(params):
-            labels = (("condition", name), ("vx", command[0]), ("vy", command[1]))
-            for j in range(o.seeds):
-                offset = (payload_offset_in_box_B_m(params.robust.disturbances.payload, [o.seed, j, OFFSET_STREAM])
-                          if fields.get("payload_kg", 0) > 0 else (0.0, 0.0, 0.0))
-                disturbed = with_disturbance(base, **fields, payload_offset_B_m=offset)
-                for method, q in qs(command).items():
-                    runs.append(Run(params=disturbed, method=method, seed_index=j,
-                                    seed=derive_seed(o.seed, j, SEED_TAG), duration_s=v.duration_s, labels=labels,
-                                    command=command, q=tuple(float(x) for x in q)))
-    return runs
+    """Every (condition, command, seed, candidate) rollout (robust_conditions.condition_runs); qs(command)
+    -> {name: Q (12,)}. Seed j carries the same payload offset (uniform in robust.disturbances.payload's
+    box) and push direction under every condition and for every candidate."""
+    o = params.robust.offset
+    return condition_runs(
+        params, tuning_commands(params), o.seeds, lambda j: derive_seed(o.seed, j, SEED_TAG),
+        lambda j: payload_offset_in_box_B_m(params.robust.disturbances.payload, [o.seed, j, OFFSET_STREAM]),
+        lambda command: [(name, {"q": tuple(float(x) for x in q)}) for name, q in qs(command).items()])
 
 
 def offset_value(rows: pl.DataFrame, manual: pl.DataFrame, params: Params) -> float:

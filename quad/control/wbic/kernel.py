@@ -115,15 +115,14 @@ def wbic(o, b, p_com_des_W, wg):
             for c in range(n_f):
                 acc += sol_ff[i, c] * f_r[c]
             d_f[i] = acc - sol_ff[i, n_f]
-    qdd_final = qdd.copy()
-    for i in range(6):
-        qdd_final[base + i] += d_f[i]
+    for i in range(6):                            # the base corrected in place (qdd is this call's own array)
+        qdd[base + i] += d_f[i]
     damping, torque_limit = wg.joint_damping_Nms_per_rad, wg.torque_limit_Nm
     for j in range(12):
         kp, kd, dof = wg.kp_joint_Nm_per_rad[j % 3], wg.kd_joint_Nms_per_rad[j % 3], leg_dof[j]
-        acc = 0.0                                 # tau_full[dof] = (M qdd_final + h - J_c^T f_r)[dof]
+        acc = 0.0                                 # tau_full[dof] = (M qdd + h - J_c^T f_r)[dof]
         for p in range(nv):
-            acc += M[dof, p] * qdd_final[p]
+            acc += M[dof, p] * qdd[p]
         reaction = 0.0
         for c in range(n_f):
             reaction += J_c[c, dof] * f_r[c]
@@ -137,7 +136,7 @@ def wbic(o, b, p_com_des_W, wg):
         if contact[leg]:
             b.forces_W[leg] = f_r[row:row + 3]
             row += 3
-    b.qdd[:] = qdd_final
+    b.qdd[:] = qdd
     return ok, iters
 
 
