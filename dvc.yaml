@@ -35,6 +35,7 @@ stages:
       - quad/control/srbd.py
       - quad/float_paths.py
       - quad/robot/mjcf.py
+      - ${robot.files_dir}         # the robot's MJCF and all it reads (params.yaml)
       - quad/robot/srbd.py
       - quad/sources.py
       - quad/stage.py
@@ -50,6 +51,7 @@ stages:
       - quad/config
       - quad/control
       - quad/robot
+      - ${robot.files_dir}         # the robot's MJCF and all it reads (params.yaml)
       - quad/sim
       - quad/__init__.py
       - quad/float_paths.py
@@ -92,6 +94,7 @@ stages:
       - quad/config/load.py
       - quad/config/yaml_strict.py
       - quad/robot
+      - ${robot.files_dir}         # the robot's MJCF and all it reads (params.yaml)
       - quad/control
       - quad/sim
       - quad/recording/mcap_log.py
@@ -155,6 +158,7 @@ stages:
       - quad/config
       - quad/control
       - quad/robot
+      - ${robot.files_dir}         # the robot's MJCF and all it reads (params.yaml)
       - quad/sim
       - quad/__init__.py
       - quad/columns.py
@@ -196,6 +200,7 @@ stages:
       - quad/control/srbd.py
       - quad/float_paths.py
       - quad/robot/mjcf.py
+      - ${robot.files_dir}         # the robot's MJCF and all it reads (params.yaml)
       - quad/robot/srbd.py
       - quad/sources.py
       - quad/stage.py
@@ -240,6 +245,7 @@ stages:
       - quad/control/srbd.py
       - quad/float_paths.py
       - quad/robot/mjcf.py
+      - ${robot.files_dir}         # the robot's MJCF and all it reads (params.yaml)
       - quad/robot/srbd.py
       - quad/sources.py
       - quad/stage.py
@@ -267,6 +273,7 @@ stages:
       - quad/control/srbd.py
       - quad/float_paths.py
       - quad/robot/mjcf.py
+      - ${robot.files_dir}         # the robot's MJCF and all it reads (params.yaml)
       - quad/robot/srbd.py
       - quad/sources.py
       - quad/stage.py
@@ -301,6 +308,7 @@ stages:
       - quad/config
       - quad/control
       - quad/robot
+      - ${robot.files_dir}         # the robot's MJCF and all it reads (params.yaml)
       - quad/sim
       - quad/__init__.py
       - quad/columns.py
@@ -374,6 +382,7 @@ stages:
       - quad/config
       - quad/control
       - quad/robot
+      - ${robot.files_dir}         # the robot's MJCF and all it reads (params.yaml)
       - quad/sim
       - quad/__init__.py
       - quad/columns.py
@@ -476,6 +485,7 @@ stages:
       - quad/control
       - quad/recording
       - quad/robot
+      - ${robot.files_dir}         # the robot's MJCF and all it reads (params.yaml)
       - quad/sim
       - quad/__init__.py
       - quad/columns.py
@@ -550,6 +560,7 @@ stages:
       - quad/config
       - quad/control
       - quad/robot
+      - ${robot.files_dir}         # the robot's MJCF and all it reads (params.yaml)
       - quad/sim
       - quad/__init__.py
       - quad/columns.py
@@ -613,6 +624,7 @@ stages:
       - quad/config
       - quad/control
       - quad/robot
+      - ${robot.files_dir}         # the robot's MJCF and all it reads (params.yaml)
       - quad/sim
       - quad/__init__.py
       - quad/columns.py
@@ -680,6 +692,7 @@ stages:
       - quad/config/load.py
       - quad/config/yaml_strict.py
       - quad/robot
+      - ${robot.files_dir}         # the robot's MJCF and all it reads (params.yaml)
       - quad/control
       - quad/sim
       - quad/recording/mcap_log.py
@@ -742,6 +755,7 @@ stages:
       - quad/config
       - quad/control
       - quad/robot
+      - ${robot.files_dir}         # the robot's MJCF and all it reads (params.yaml)
       - quad/sim
       - quad/__init__.py
       - quad/columns.py
@@ -785,6 +799,7 @@ stages:
       - quad/control/srbd.py
       - quad/float_paths.py
       - quad/robot
+      - ${robot.files_dir}         # the robot's MJCF and all it reads (params.yaml)
       - quad/sim/disturbance.py
       - quad/sim/disturbance_draw.py
       - quad/sources.py
@@ -832,6 +847,7 @@ stages:
       - quad/control/srbd.py
       - quad/float_paths.py
       - quad/robot
+      - ${robot.files_dir}         # the robot's MJCF and all it reads (params.yaml)
       - quad/sim/disturbance.py
       - quad/sim/disturbance_draw.py
       - quad/sources.py
@@ -870,6 +886,7 @@ stages:
       - quad/config
       - quad/control
       - quad/robot
+      - ${robot.files_dir}         # the robot's MJCF and all it reads (params.yaml)
       - quad/sim
       - quad/recording/mcap_log.py
       - quad/recording/robot_meta.py
@@ -936,6 +953,7 @@ stages:
       - quad/config
       - quad/control
       - quad/robot
+      - ${robot.files_dir}         # the robot's MJCF and all it reads (params.yaml)
       - quad/sim
       - quad/recording/mcap_log.py
       - quad/recording/robot_meta.py
@@ -989,6 +1007,7 @@ stages:
       - quad/config
       - quad/control
       - quad/robot
+      - ${robot.files_dir}         # the robot's MJCF and all it reads (params.yaml)
       - quad/sim
       - quad/recording/mcap_log.py
       - quad/recording/robot_meta.py
@@ -1042,6 +1061,7 @@ stages:
       - quad/config
       - quad/control
       - quad/robot
+      - ${robot.files_dir}         # the robot's MJCF and all it reads (params.yaml)
       - quad/sim
       - quad/recording/mcap_log.py
       - quad/recording/robot_meta.py
@@ -1111,6 +1131,7 @@ stages:
       - quad/config
       - quad/control
       - quad/robot
+      - ${robot.files_dir}         # the robot's MJCF and all it reads (params.yaml)
       - quad/sim
       - quad/recording/mcap_log.py
       - quad/recording/robot_meta.py
@@ -1173,6 +1194,7 @@ stages:
       - quad/config
       - quad/control
       - quad/robot
+      - ${robot.files_dir}         # the robot's MJCF and all it reads (params.yaml)
       - quad/sim
       - quad/recording/mcap_log.py
       - quad/recording/schema.py

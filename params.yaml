@@ -3,6 +3,7 @@
 
 robot:                              # the robot and the MPC's model of it (docs/robots.md)
   model: go2                        # go2 | a1 (packaged) | the path of an MJCF file
+  files_dir: quad/robot             # the folder of the MJCF and all it includes (DVC's dependency; docs/robots.md)
   names:                            # how the MJCF names what the controller needs (Unitree's, Menagerie's)
     legs: [FL, FR, RL, RR]          # the file's names of front-left, front-right, rear-left, rear-right
     parts: [hip, thigh, calf]       # the file's names of the abduction, hip and knee joints

@@ -30,10 +30,22 @@ ROLLOUT_SOURCES = ("config/fields.py", "config/controller.py", "config/load.py",
 # not change a rollout of a given job; they decide which jobs there are and how they are stored.
 COLLECT_DRIVER_SOURCES = ("__init__.py", "sources.py", "sampling.py", "parallel.py", "store/io.py",
                           "store/lock.py", "store/shards.py", "study/collect.py", "stage.py")
+ROBOT_FILES_DEP = "${robot.files_dir}"
+"""dvc.yaml's dependency on the robot's files (quad.robot.files), after quad/robot in every stage that
+lists it: the folder params.yaml names, which check_params has seen holds the MJCF and all it reads."""
+
+
+def _with_robot_files(deps: tuple[str, ...]) -> tuple[str, ...]:
+    at = deps.index("quad/robot") + 1
+    return (*deps[:at], ROBOT_FILES_DEP, *deps[at:])
+
+
 # dvc.yaml's collect deps, exactly (tests/test_store.py checks it): the stage script and both lists.
-COLLECT_DEPS = ("stages/collect.py", *(f"quad/{p}" for p in (*ROLLOUT_SOURCES, *COLLECT_DRIVER_SOURCES)))
+COLLECT_DEPS = _with_robot_files(("stages/collect.py",
+                                  *(f"quad/{p}" for p in (*ROLLOUT_SOURCES, *COLLECT_DRIVER_SOURCES))))
 # dvc.yaml's robust_collect deps, exactly: collect's, its own script, and the distribution's section.
-ROBUST_COLLECT_DEPS = ("stages/robust_collect.py",
-                       *(f"quad/{p}" for p in (*ROLLOUT_SOURCES, *COLLECT_DRIVER_SOURCES, "config/robust.py")))
+ROBUST_COLLECT_DEPS = _with_robot_files(("stages/robust_collect.py",
+                                         *(f"quad/{p}" for p in (*ROLLOUT_SOURCES, *COLLECT_DRIVER_SOURCES,
+                                                                 "config/robust.py"))))
 PARAMS_STAMP = "data/params_checked.txt"
 """The check_params stage's output: the first dependency of every other stage in dvc.yaml."""

@@ -133,20 +133,21 @@ def test_shard_of_other_params_is_refused_not_overwritten(tmp_path):
         collect(_params(seed=7), out, log=lambda line: None)
     raw = tiny_raw()
     raw["swing"]["apex_height_m"] *= 1.1
-    with pytest.raises(CollectionError, match=r"shard-00000.mcap: simulated under other parameters or code"):
+    with pytest.raises(CollectionError, match=r"shard-00000.mcap: simulated under other parameters or robot files"):
         collect(params_from_dict(raw), out, log=lambda line: None)
     assert (out / shard_name(0)).read_bytes() == before
 
 
 def test_shard_of_other_code_is_refused(tmp_path, monkeypatch):
     """Same params, different simulation code (here: another code fingerprint): not reused."""
-    from quad.store import rollout_jobs
+    from quad.store import shards
 
     out = tmp_path / "rollouts"
     collect(_params(), out, log=lambda line: None)
     before = (out / shard_name(0)).read_bytes()
-    monkeypatch.setattr(rollout_jobs, "code_fingerprint", lambda: "edited-controller")
-    with pytest.raises(CollectionError, match=r"shard-00000.mcap: simulated under other parameters or code"):
+    monkeypatch.setattr(shards, "code_fingerprint", lambda: "edited-controller")
+    with pytest.raises(CollectionError, match=r"rollouts: shards simulated by other code \(code fingerprint \w+ "
+                                              r"!= edited-controller\)"):
         collect(_params(), out, log=lambda line: None)
     assert (out / shard_name(0)).read_bytes() == before
 

@@ -21,17 +21,15 @@ import pytest
 import yaml
 
 from quad.config.tree import Params
-from quad.sources import PARAMS_STAMP
+from quad.sources import PARAMS_STAMP, ROBOT_FILES_DEP
 
 REPO = Path(__file__).resolve().parents[1]
 PIPELINE = yaml.safe_load((REPO / "dvc.yaml").read_text())["stages"]
+ROBOT_FILES_DIR = yaml.safe_load((REPO / "params.yaml").read_text())["robot"]["files_dir"]
 ROLLOUT_SECTIONS = ("robot", "sim", "control", "gait", "swing", "stance", "mpc")
 NOT_ROLLOUT = {"mpc.q_sets"}
 COLLECTION_LOG_PARAMS = {"recording.collection_every_ticks", "recording.foxglove_in_collections"}
-SIMULATING = ("controller_report", "collect", "baselines", "refine", "validate", "profiles", "robustness",
-              "robust_collect", "robust_refine", "robust_baselines", "robust_offset", "robust_validate",
-              "adaptive_validate")
-"""The stages that run closed-loop rollouts (quad.sim.rollout)."""
+ROLLOUT_MODULE = REPO / "quad/sim/rollout.py"
 CONFIG_VALIDATION = {REPO / "quad" / "config" / name
                      for name in ("__init__.py", "study.py", "tree.py", "robust.py", "adaptive.py")}
 STAMP = PARAMS_STAMP
@@ -117,6 +115,21 @@ def _script(stage: dict) -> Path:
     return REPO / next(w for w in stage["cmd"].split() if w.startswith("stages/"))
 
 
+def deps_of(stage: dict) -> list[str]:
+    """The stage's deps with dvc.yaml's one template (the robot's files) resolved as DVC does."""
+    return [ROBOT_FILES_DIR if d == ROBOT_FILES_DEP else d for d in stage["deps"]]
+
+
+LOADING_ROBOT = tuple(sorted(name for name, stage in PIPELINE.items()
+                            if ROLLOUT_MODULE in code_closure(_script(stage))))
+"""The stages whose code loads the robot (they import quad.sim.rollout): found from their imports."""
+READING_ROLLOUTS = ("dataset", "robust_dataset")
+"""Of those, the ones that only read a collection (checking its fingerprint, which hashes the robot's
+files): a changed param reaches them through the collection they depend on."""
+SIMULATING = tuple(name for name in LOADING_ROBOT if name not in READING_ROLLOUTS)
+"""The stages that run closed-loop rollouts."""
+
+
 def test_the_controller_sections_are_the_rollout_sections():
     names = [f.name for f in dataclasses.fields(Params)]
     assert set(ROLLOUT_SECTIONS) <= set(names)
@@ -126,13 +139,18 @@ def test_the_controller_sections_are_the_rollout_sections():
 def test_every_stage_depends_on_the_code_it_imports(name):
     stage = PIPELINE[name]
     missing = sorted(str(p.relative_to(REPO)) for p in code_closure(_script(stage)) - CONFIG_VALIDATION
-                     if p.stat().st_size and not covered(p, stage["deps"]))
+                     if p.stat().st_size and not covered(p, deps_of(stage)))
     assert not missing, f"{name}: imports {missing} but dvc.yaml does not list them"
 
 
-def test_the_simulating_stages_are_the_ones_that_import_the_rollout():
-    for name in SIMULATING:
-        assert REPO / "quad/sim/rollout.py" in code_closure(_script(PIPELINE[name])), name
+def test_the_simulating_stages_are_found():
+    assert {"collect", "robust_collect", "validate", "adaptive_tune", "controller_report"} <= set(SIMULATING)
+
+
+@pytest.mark.parametrize("name", LOADING_ROBOT)
+def test_every_stage_that_loads_the_robot_depends_on_its_files(name):
+    """An edit of a user's MJCF, or of a file it includes, reruns every stage that simulates it."""
+    assert ROBOT_FILES_DEP in PIPELINE[name]["deps"], name
 
 
 @pytest.mark.parametrize("name", SIMULATING)
@@ -157,7 +175,7 @@ def test_the_params_check_depends_on_the_whole_params_file():
 @pytest.mark.parametrize("name", sorted(PIPELINE))
 def test_every_listed_code_dependency_exists(name):
     """A dep on a moved or deleted source file would make `dvc repro` fail (or, as a folder, hash nothing)."""
-    missing = [d for d in PIPELINE[name]["deps"] if not d.startswith("data/") and not (REPO / d).exists()]
+    missing = [d for d in deps_of(PIPELINE[name]) if not d.startswith("data/") and not (REPO / d).exists()]
     assert not missing, f"{name}: dvc.yaml lists {missing}, which do not exist"
 
 

@@ -26,6 +26,8 @@ class RobotConfig:
     MJCF at the standing pose (quad.robot.srbd), a number overrides it (the Go2's: Table I)."""
 
     model: str = param("-", doc="go2 | a1 (packaged) | the path of an MJCF file")
+    files_dir: str = param("-", doc="the folder holding the MJCF and every file it reads: a DVC dependency "
+                           "of each simulating stage (quad/robot for a packaged robot)")
     names: RobotNamesConfig
     stand_joint_rad: tuple[float, ...] = param("rad", -3.2, 3.2, "hip, thigh, calf angles of the standing pose "
                                                "the feet are placed from (and the derived figures' stance)", length=3)

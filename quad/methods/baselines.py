@@ -41,7 +41,7 @@ from quad.parallel import ExecutorSpec, executor_spec, ray_session
 from quad.sampling import derive_seed
 from quad.sim.disturbance_draw import DisturbanceDraw
 from quad.store.io import read_stamp, write_text_atomic
-from quad.store.rollout_jobs import RolloutJob, code_fingerprint, rollout_fingerprint
+from quad.store.rollout_jobs import RolloutJob, rollout_fingerprint, work_fingerprint
 from quad.store.shards import simulate_jobs
 from quad.study.dataset import ShardJob, shard_rows
 from quad.study.validate import paper_node_commands, validation_params
@@ -108,10 +108,10 @@ def tuners_for(params: Params, n_nodes: int, budget: int | None = None) -> dict[
 
 
 def fingerprint(params: Params) -> str:
-    """Hash of the params (but worker counts) and of the code that simulates a rollout."""
+    """Hash of the params (but worker counts), the robot's files and the code that simulates a rollout."""
     p = dataclasses.replace(params, baselines=dataclasses.replace(params.baselines, workers=0),
                             validate=dataclasses.replace(params.validate, workers=0))
-    return hashlib.sha256(f"{p!r}|{code_fingerprint()}".encode()).hexdigest()
+    return hashlib.sha256(f"{p!r}|{work_fingerprint(params)}".encode()).hexdigest()
 
 
 def prepare_folder(folder: Path, params: Params) -> None:

@@ -35,7 +35,7 @@ from quad.parallel import executor_spec, ray_session
 from quad.sampling import derive_seed
 from quad.sim.rollout import rollout
 from quad.store.io import DATA_MAX_BYTES, input_sha256
-from quad.store.rollout_jobs import RolloutJob, rollout_fingerprint
+from quad.store.rollout_jobs import RolloutJob, rollout_fingerprint, work_fingerprint
 from quad.store.shards import simulate_jobs
 from quad.study.dataset import ShardJob, shard_rows
 from quad.study.optimise import optimise
@@ -75,7 +75,7 @@ class RolloutEvaluator:
 def fingerprint(params: Params, *files: str | Path) -> str:
     """Hash of the params (but worker counts), the rollout fingerprint and the input files' bytes."""
     p = dataclasses.replace(params, refine=dataclasses.replace(params.refine, workers=0))
-    h = hashlib.sha256(f"{p!r}|{rollout_fingerprint(params)}".encode())
+    h = hashlib.sha256(f"{p!r}|{work_fingerprint(params)}".encode())
     for f in files:
         h.update(bytes.fromhex(input_sha256(f, what="input of refine", max_bytes=DATA_MAX_BYTES)))
     return h.hexdigest()

@@ -32,7 +32,7 @@ from quad.parallel import executor_spec, ray_session
 from quad.sampling import derive_seed
 from quad.sim.disturbance_draw import draw_disturbance
 from quad.store.io import DATA_MAX_BYTES, input_sha256, read_stamp, write_text_atomic
-from quad.store.rollout_jobs import RolloutJob, rollout_fingerprint
+from quad.store.rollout_jobs import RolloutJob, rollout_fingerprint, work_fingerprint
 from quad.store.shards import simulate_jobs
 from quad.study.dataset import ShardJob, shard_rows
 from quad.study.robust_train import train_robust
@@ -82,7 +82,7 @@ def fingerprint(params: Params, *files: str | Path) -> str:
     """Hash of the params (but worker counts), the rollout fingerprint and the input files' bytes."""
     p = dataclasses.replace(params, robust=dataclasses.replace(
         params.robust, refine=dataclasses.replace(params.robust.refine, workers=0)))
-    h = hashlib.sha256(f"{p!r}|{rollout_fingerprint(params)}".encode())
+    h = hashlib.sha256(f"{p!r}|{work_fingerprint(params)}".encode())
     for f in files:
         h.update(bytes.fromhex(input_sha256(f, what="input of robust_refine", max_bytes=DATA_MAX_BYTES)))
     return h.hexdigest()

@@ -21,7 +21,7 @@ import rerun.blueprint as rrb
 from quad.config import LEG_NAMES, STATE_NAMES
 from quad.config.controller import RobotNamesConfig
 from quad.recording.mcap_log import LoggedRollout
-from quad.robot.mjcf import MENAGERIE_NAMES
+from quad.robot.mjcf import MENAGERIE_NAMES, load_robot
 from quad.robot.model import JOINTS_PER_LEG, Robot, robot_of
 from quad.store.io import check_replaceable
 
@@ -113,10 +113,13 @@ def write_rrd(log: LoggedRollout, path: str | Path, *, recording_id: str, tick_s
 
 def log_to(rec: rr.RecordingStream, log: LoggedRollout, *, tick_s: float = 0.0018, robot_model: str = "go2",
            names: RobotNamesConfig = MENAGERIE_NAMES) -> None:
-    """Log a rollout of robot_model (robot.model, named by robot.names) into an open recording stream."""
+    """Log a rollout of robot_model (robot.model, named by robot.names) into an open recording stream;
+    the entity ``robot`` names the model drawn and the digest of its files (quad.robot.files)."""
     robot = robot_of(tick_s, robot_model, names)
     model = robot.model
     times = rr.TimeColumn(TIMELINE, duration=log.time_s)
+    rec.log("robot", rr.TextDocument(f"robot.model: {robot_model}\nrobot files sha256: "
+                                     f"{load_robot(robot_model, names).digest}"), static=True)
     rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     # Static geometry, each geom under its body with its local pose.
     floor = robot.floor_geom

@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import hashlib
 from importlib import resources
 from pathlib import Path
 
@@ -39,10 +38,10 @@ import numpy as np
 from quad.config import LEG_NAMES, ConfigError
 from quad.config.controller import RobotNamesConfig
 from quad.config.fields import short
+from quad.robot.files import RobotFiles, robot_files
 
 PACKAGED = ("go2", "a1")
 """The robots shipped with quad (quad/robot/<name>.xml)."""
-_MAX_MJCF_BYTES = 1 << 26
 
 
 class RobotModelError(ConfigError):
@@ -83,13 +82,15 @@ class RobotLayout:
 
 @dataclasses.dataclass(frozen=True)
 class LoadedRobot:
-    """A compiled model (never edited: callers copy it) and its layout; source: the file read;
-    digest: sha256 of its bytes (a path's content enters the rollouts' fingerprint)."""
+    """A compiled model (never edited: callers copy it) and its layout; source: the main file;
+    files: every file it is made of (quad.robot.files); digest: theirs, which enters the rollouts'
+    fingerprint and every log's metadata."""
 
     model: mujoco.MjModel
     layout: RobotLayout
     source: Path
     digest: str
+    files: RobotFiles
 
 
 def mjcf_source(model: str) -> Path:
@@ -107,12 +108,7 @@ def mjcf_source(model: str) -> Path:
 def load_robot(model: str, names: RobotNamesConfig = MENAGERIE_NAMES) -> LoadedRobot:
     """robot.model (a packaged name or an MJCF path) compiled and completed (module docstring)."""
     path = mjcf_source(model)
-    try:
-        data = path.read_bytes()
-    except OSError as exc:
-        raise RobotModelError(f"robot.model: {path}: cannot be read ({exc.strerror or exc})") from None
-    if len(data) > _MAX_MJCF_BYTES:
-        raise RobotModelError(f"robot.model: {path}: {len(data)} bytes, more than an MJCF file of a robot")
+    files = robot_files(path)            # every file MuJoCo will open, checked and bounded before it does
     try:
         spec = mujoco.MjSpec.from_file(str(path))
         compiled = spec.compile()
@@ -123,7 +119,7 @@ def load_robot(model: str, names: RobotNamesConfig = MENAGERIE_NAMES) -> LoadedR
     if notes:
         compiled = spec.compile()
     layout = _find(compiled, names, path, notes=tuple(notes))
-    return LoadedRobot(model=compiled, layout=layout, source=path, digest=hashlib.sha256(data).hexdigest())
+    return LoadedRobot(model=compiled, layout=layout, source=path, digest=files.digest, files=files)
 
 
 def _name(model: mujoco.MjModel, kind: mujoco.mjtObj, i: int) -> str:

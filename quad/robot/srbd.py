@@ -11,7 +11,7 @@ At the standing pose (trunk level at the origin, every leg at robot.stand_joint_
 - standing_height_m: the COM's height with the feet on the floor at that pose;
 - torque_limit_Nm (4, 3): the actuators' ranges (hip, thigh, calf).
 
-:func:`resolved` fills the params left null (robot.mass_kg, com_B_m, inertia_B_kgm2,
+:func:`resolved` checks them (quad.robot.bounds) and fills the params left null (robot.mass_kg, com_B_m, inertia_B_kgm2,
 mpc.desired_height_m) with these figures; a number in params.yaml overrides its figure (the Go2
 study keeps Table I's). :func:`figures_table` prints derived beside used (docs/robots.md).
 """
@@ -24,6 +24,7 @@ import mujoco
 import numpy as np
 
 from quad.config import LEG_NAMES, Params
+from quad.robot.bounds import check_figures
 from quad.robot.mjcf import LoadedRobot, load_robot
 
 
@@ -94,8 +95,11 @@ def robot_figures(params: Params) -> SrbdFigures:
 
 def resolved(params: Params) -> Params:
     """params with robot.mass_kg, com_B_m, inertia_B_kgm2 and mpc.desired_height_m filled from the
-    robot's figures where null (the robot is loaded, and so checked, either way)."""
-    f = robot_figures(params)
+    robot's figures where null (the robot is loaded, and so checked, either way: its figures within
+    the bounds of quad.robot.bounds)."""
+    loaded = load_robot(params.robot.model, params.robot.names)
+    f = figures(loaded, params.robot.stand_joint_rad)
+    check_figures(loaded, f, params.robot.stand_joint_rad)
     r, mpc = params.robot, params.mpc
     robot = dataclasses.replace(
         r, mass_kg=f.mass_kg if r.mass_kg is None else r.mass_kg,

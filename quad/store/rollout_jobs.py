@@ -13,7 +13,8 @@
   ``q_roll`` ... ``q_vz``, the columns of the index (:data:`INDEX_SCHEMA`): spelled once, here.
 - :func:`rollout_fingerprint`: the hash of every parameter that changes what a rollout of a
   given job is (robot, sim, controller, gait, MPC but its Q sets, the logging) and of the
-  source files that simulate and log it (quad.sources.ROLLOUT_SOURCES).
+  robot's files; :func:`work_fingerprint` adds the source files that simulate and log it
+  (quad.sources.ROLLOUT_SOURCES): the key of folders that keep shards between runs.
 - :func:`simulate_shard`: the worker function (quad.parallel): simulates a shard's jobs into an
   MCAP file in a private temporary folder and returns its bytes (no shared filesystem needed),
   with its wall time and host (measurements: they go to the caller's timing table, never into
@@ -39,7 +40,7 @@ from quad.columns import Q_COLUMNS
 from quad.config import Params
 from quad.recording.mcap_log import ShardWriter, from_result
 from quad.recording.robot_meta import robot_record
-from quad.robot.mjcf import PACKAGED, load_robot
+from quad.robot.mjcf import load_robot
 from quad.sim.disturbance_draw import DRAW_COLUMNS, DisturbanceDraw
 from quad.sim.rollout import rollout
 from quad.sources import PACKAGE, ROLLOUT_SOURCES, source_digest
@@ -148,16 +149,29 @@ def code_fingerprint(package: Path = PACKAGE) -> str:
 
 
 def rollout_fingerprint(params: Params) -> str:
-    """Hash (16 hex) of every parameter that changes the rollout of a given job, and of the code."""
+    """Hash (16 hex) of what a rollout of a given job is: every parameter that changes it and the
+    robot's files (their digest, quad.robot.files: the MJCF, its includes and assets). Recorded in
+    every shard and index row.
+
+    Not the code: a change of code that leaves a rollout's bytes alone leaves a collection's bytes
+    alone, so a lock committed after such a change (``dvc commit``) is what a fresh clone's ``dvc
+    repro`` gives. Which code simulated a collection is DVC's dependency of the collecting stages and
+    part of :func:`work_fingerprint`, the key of every work folder that keeps shards across runs."""
     parts = {name: dataclasses.asdict(getattr(params, name))
              for name in ("robot", "sim", "control", "gait", "swing", "stance")}
+    parts["robot"].pop("files_dir", None)       # where DVC looks for the files, not what they are
     parts["mpc"] = {k: v for k, v in dataclasses.asdict(params.mpc).items() if k != "q_sets"}
     parts["recording"] = {"every_ticks": params.recording.collection_every_ticks,
                           "foxglove": params.recording.foxglove_in_collections}
-    parts["code"] = code_fingerprint()
-    if params.robot.model not in PACKAGED:       # a user's MJCF: its bytes (a packaged one's are in the code's)
-        parts["mjcf"] = load_robot(params.robot.model, params.robot.names).digest
+    parts["robot_files"] = load_robot(params.robot.model, params.robot.names).digest
     return hashlib.sha256(json.dumps(parts, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+def work_fingerprint(params: Params) -> str:
+    """Hash (16 hex) of :func:`rollout_fingerprint` and :func:`code_fingerprint`: the key of folders
+    that keep simulated shards between runs (collect's work folder, the tuners' evaluations), so that
+    shards simulated by other code are never reused by this code."""
+    return hashlib.sha256(f"{rollout_fingerprint(params)}|{code_fingerprint()}".encode()).hexdigest()[:16]
 
 
 @dataclasses.dataclass(frozen=True)

@@ -19,7 +19,8 @@ only shards with jobs not simulated yet are (re)simulated. What it does, in orde
    was written (written before the shard got its final name, so a final name without a matching
    hash is never a finished shard): a shard that fails (flipped bytes, truncated, not in the
    manifest) is moved aside as ``NAME.corrupt`` and simulated again, and counted;
-3. checks that each kept shard belongs to this request: fingerprint of the params and code
+3. checks that each kept shard belongs to this request: simulated by this code (the manifest's
+   :func:`~quad.store.rollout_jobs.code_fingerprint`), fingerprint of the params and robot files
    (:func:`~quad.store.rollout_jobs.rollout_fingerprint`) equal, and every rollout in it the
    same job as asked (Q, command, seed, duration). A mismatch stops the run with one line
    naming the shard (:class:`CollectionError`), nothing touched. A shard that holds other ids
@@ -77,6 +78,7 @@ from quad.store.rollout_jobs import (
     RolloutMeta,
     ShardOutput,
     ShardTask,
+    code_fingerprint,
     index_frame,
     rollout_fingerprint,
     simulate_shard,
@@ -137,7 +139,7 @@ def simulate_jobs(params: Params, jobs: Sequence[RolloutJob], out_dir: str | Pat
     groups = _group(jobs, shard_size)
     fp = rollout_fingerprint(params)
     with DirectoryLock(out_dir, stage=stage, log=log):
-        manifest = _read_manifest(out_dir, shard_size)
+        manifest = _read_manifest(out_dir, shard_size, code_fingerprint())
         kept, corrupt, resized = _accept(out_dir, groups, fp, manifest, log, stage)
         _remove_own_partials(out_dir, log, stage)
         todo = sorted(k for k in groups if k not in kept)
@@ -184,10 +186,12 @@ def _group(jobs: Sequence[RolloutJob], shard_size: int) -> dict[int, tuple[Rollo
     return {k: tuple(sorted(g, key=lambda j: j.rollout_id)) for k, g in sorted(groups.items())}
 
 
-def _read_manifest(out_dir: Path, shard_size: int) -> dict:
+def _read_manifest(out_dir: Path, shard_size: int, code: str) -> dict:
+    """The folder's shards.json (a new one when there is none); ``code``: this code's fingerprint,
+    which the folder's shards must have been simulated by (a shard records the params, not the code)."""
     path = out_dir / MANIFEST_NAME
     if not os.path.lexists(path):
-        return {"shard_size": shard_size, "shards": {}}
+        return {"shard_size": shard_size, "code": code, "shards": {}}
     try:
         manifest = json.loads(read_input_bytes(path, what="shard manifest", max_bytes=MANIFEST_MAX_BYTES))
         if not isinstance(manifest.get("shards"), dict):
@@ -196,6 +200,12 @@ def _read_manifest(out_dir: Path, shard_size: int) -> dict:
         raise CollectionError(f"{exc}; move it away") from None
     except (ValueError, TypeError, AttributeError):
         raise CollectionError(f"{path}: not a shard manifest of this project; move it away") from None
+    except RecursionError:
+        raise CollectionError(f"{path}: JSON nested too deep for a shard manifest; move it away") from None
+    if manifest["shards"] and manifest.get("code") != code:
+        raise CollectionError(f"{out_dir}: shards simulated by other code (code fingerprint {manifest.get('code')} "
+                              f"!= {code}); use another directory, or restore that code")
+    manifest["code"] = code
     if manifest.get("shard_size") != shard_size:
         raise CollectionError(f"{out_dir}: shards of {manifest.get('shard_size')} rollouts, asked for {shard_size}; "
                               "use another directory")
@@ -203,7 +213,8 @@ def _read_manifest(out_dir: Path, shard_size: int) -> dict:
 
 
 def _write_manifest(out_dir: Path, manifest: dict) -> None:
-    text = json.dumps({"shard_size": manifest["shard_size"], "shards": dict(sorted(manifest["shards"].items()))},
+    text = json.dumps({"shard_size": manifest["shard_size"], "code": manifest["code"],
+                       "shards": dict(sorted(manifest["shards"].items()))},
                       indent=1, sort_keys=True) + "\n"
     write_bytes_atomic(out_dir / MANIFEST_NAME, text.encode())
 
@@ -247,7 +258,7 @@ def _accept(out_dir: Path, groups: dict[int, tuple[RolloutJob, ...]], fp: str, m
     for k, path, metas in checks:               # conflicts are checked before anything else is changed
         fps = {m.fingerprint for m in metas.values()}
         if fps != {fp}:
-            raise CollectionError(f"{path}: simulated under other parameters or code (fingerprint "
+            raise CollectionError(f"{path}: simulated under other parameters or robot files (fingerprint "
                                   f"{sorted(fps)} != {fp}); use another directory, or restore them")
         asked = {job.rollout_id: job for job in groups.get(k, ())}
         for rid, meta in metas.items():

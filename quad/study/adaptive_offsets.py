@@ -50,7 +50,7 @@ from quad.sim.disturbance_draw import payload_offset_in_box_B_m
 from quad.store.io import DATA_MAX_BYTES, input_sha256
 from quad.store.load_q_table import LOAD_COLUMN, LoadQSchedule
 from quad.store.q_table import QSchedule
-from quad.store.rollout_jobs import rollout_fingerprint
+from quad.store.rollout_jobs import work_fingerprint
 from quad.study.journal import append_journal, read_journal
 
 OFFSET_STREAM = 23
@@ -103,7 +103,7 @@ def fingerprint(params: Params, robust_q: str | Path) -> str:
     robust schedule's bytes: a journal of other inputs is never replayed."""
     p = dataclasses.replace(params, adaptive=dataclasses.replace(
         params.adaptive, tune=dataclasses.replace(params.adaptive.tune, workers=0)))
-    h = hashlib.sha256(f"{p!r}|{rollout_fingerprint(params)}".encode())
+    h = hashlib.sha256(f"{p!r}|{work_fingerprint(params)}".encode())
     h.update(bytes.fromhex(input_sha256(robust_q, what="input of adaptive_tune", max_bytes=DATA_MAX_BYTES)))
     return h.hexdigest()
 

@@ -60,7 +60,7 @@ from quad.sim.rollout import rollout
 from quad.sources import source_digest
 from quad.store.io import DATA_MAX_BYTES, open_input_file, special_kind, write_text_atomic
 from quad.store.lock import DirectoryLock
-from quad.store.rollout_jobs import INDEX_SCHEMA, RolloutJob, rollout_fingerprint
+from quad.store.rollout_jobs import INDEX_SCHEMA, RolloutJob, rollout_fingerprint, work_fingerprint
 from quad.store.shards import (
     INDEX_NAME,
     MANIFEST_NAME,
@@ -118,7 +118,7 @@ def collect_jobs(params: Params, disturbances: DisturbanceDistributionConfig | N
 def work_key(params: Params, disturbances: DisturbanceDistributionConfig | None = None) -> str:
     """Name of the collection's work folder: what its shards are, not how many there are."""
     c = params.collect
-    parts = {"rollout": rollout_fingerprint(params), "sampling": source_digest(("sampling.py",)), "seed": c.seed,
+    parts = {"rollout": work_fingerprint(params), "sampling": source_digest(("sampling.py",)), "seed": c.seed,
              "q_range": c.q_range, "vx_range_mps": c.vx_range_mps, "vy_range_mps": c.vy_range_mps,
              "duration_s": c.duration_s, "shard_size": c.shard_size}
     if disturbances is not None:             # a nominal collection's key stays what it was

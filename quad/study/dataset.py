@@ -258,7 +258,8 @@ def build_dataset(params: Params, rollouts_dir: str | Path, *, workers: int = 0)
         other = index.filter(pl.col(column) != want)
         if other.height:
             raise ValueError(f"{index_path}: {other.height} of {index.height} rollouts have {column} "
-                             f"{other[column][0]}, the current params and code give {want}; rerun the collect stage")
+                             f"{other[column][0]}, the current params and robot files give {want}; "
+                             "rerun the collect stage")
     missing = [column for column in INDEX_SCHEMA if column not in index.columns]
     if missing:
         raise ValueError(f"{index_path}: no {missing[0]} column (written by older code); rerun the collect stage")

@@ -55,7 +55,7 @@ from quad.sampling import derive_seed
 from quad.sim.disturbance_draw import payload_offset_in_box_B_m
 from quad.store.io import DATA_MAX_BYTES, input_sha256
 from quad.store.q_table import NODE_COLUMNS, QSchedule
-from quad.store.rollout_jobs import rollout_fingerprint
+from quad.store.rollout_jobs import work_fingerprint
 from quad.study.journal import append_journal, read_journal
 
 OFFSET_STREAM = 29
@@ -104,7 +104,7 @@ def fingerprint(params: Params, robust_q: str | Path) -> str:
     robust schedule's bytes: a journal of other inputs is never replayed."""
     r = params.robust
     p = dataclasses.replace(params, robust=dataclasses.replace(r, offset=dataclasses.replace(r.offset, workers=0)))
-    h = hashlib.sha256(f"{p!r}|{rollout_fingerprint(params)}".encode())
+    h = hashlib.sha256(f"{p!r}|{work_fingerprint(params)}".encode())
     h.update(bytes.fromhex(input_sha256(robust_q, what="input of robust_offset", max_bytes=DATA_MAX_BYTES)))
     return h.hexdigest()
 
