@@ -78,3 +78,22 @@ def edited(out: Path, edit) -> Path:
     edit(tree.getroot())
     tree.write(out)
     return out
+
+
+def split_with_include(folder: Path) -> tuple[Path, Path]:
+    """The packaged Go2 as two files in ``folder``: ``go2.xml``, whose actuators are an
+    ``<include file="parts/actuators.xml"/>``, and that included file. Returns (main, included)."""
+    tree = go2_tree()
+    root = tree.getroot()
+    actuator = root.find("actuator")
+    at = list(root).index(actuator)
+    root.remove(actuator)
+    root.insert(at, ET.Element("include", file="parts/actuators.xml"))
+    (folder / "parts").mkdir(parents=True, exist_ok=True)
+    included = folder / "parts" / "actuators.xml"
+    wrapper = ET.Element("mujoco")
+    wrapper.append(actuator)
+    ET.ElementTree(wrapper).write(included)
+    main = folder / "go2.xml"
+    tree.write(main)
+    return main, included

@@ -54,7 +54,7 @@ def logged_robot(meta: dict, warn: Callable[[str], None] | None = None) -> tuple
         raise ConfigError(f"the log's robot_names: {short(names)} ({exc})") from None
     logged = meta.get("robot_files_sha256")
     if logged is not None and logged != now:
-        (warn or _stderr)(f"warning: robot {short(model)}: its files differ from those the log was simulated with "
+        (warn or _stderr)(f"warning: robot {short(model, 300)}: its files differ from those the log was simulated with "
                           f"(digest {str(logged)[:12]} logged, {now[:12]} now); the robot drawn is today's")
     return str(model), names
 
