@@ -1026,6 +1026,7 @@ stages:
       - quad/stage.py
       - quad/store/io.py
       - quad/store/load_q_table.py
+      - quad/store/lock.py
       - quad/store/q_table.py
       - quad/study/journal.py
       - quad/study/robust_offset.py
@@ -1143,6 +1144,7 @@ stages:
       - quad/metrics.py
       - quad/parallel.py
       - quad/sampling.py
+      - quad/store/lock.py
       - quad/store/rollout_jobs.py
       - quad/study/adaptive_offsets.py
       - quad/study/journal.py

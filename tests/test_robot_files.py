@@ -7,6 +7,7 @@ from __future__ import annotations
 import dataclasses
 import os
 import struct
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -139,7 +140,7 @@ def test_a_missing_mesh_a_loop_and_bad_xml_are_one_line_each(tmp_path):
 
 
 def test_files_dir_must_hold_every_file_of_a_users_robot(tmp_path):
-    main, included = split_with_include(tmp_path / "robot")
+    main, _ = split_with_include(tmp_path / "robot")
     files = robot_files(main)
     check_files_dir(files, str(tmp_path / "robot"), packaged=False)
     with pytest.raises(RobotFilesError, match=r"^robot.files_dir: '.*/robot/parts' does not hold .*/robot/go2.xml "

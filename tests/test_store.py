@@ -247,20 +247,56 @@ DIRECTORY_OWNERS = {
                  "red.csv", "-", "-"],
     "profiles": ["P", "opt.parquet", "OUT", "r.md", "m.json", "figs", "refined.parquet", "tuned.parquet"],
     "robustness": ["P", "opt.parquet", "OUT", "r.md", "m.json", "fig.png", "refined.parquet", "tuned.parquet"],
+    "robust_refine": ["P", "ds.parquet", "model.npz", "q.parquet", "OUT", "refined.parquet", "refined.npz", "m.json"],
+    "robust_baselines": ["P", "q.parquet", "OUT"],
+    "robust_validate": ["P", "q.parquet", "refined.parquet", "offset.parquet", "opt.parquet", "ref.parquet", "-",
+                        "tuned.parquet", "OUT", "r.md", "m.json"],
+    "adaptive_validate": ["P", "q.parquet", "refined.parquet", "adaptive.parquet", "OUT", "r.md", "m.json"],
 }
+# The journaled stages' work folders (the stage scripts' WORK_DIR, relative to the repo root): the
+# same rule, the folder named by the script.
+WORK_FOLDER_OWNERS = {
+    "robust_offset": ("data/.robust_offset-work", ["P", "q.parquet", "offset.parquet", "m.json"]),
+    "adaptive_tune": ("data/.adaptive_tune-work", ["P", "q.parquet", "model.npz", "adaptive.parquet", "m.json"]),
+}
+
+
+def _refused_while_held(tmp_path: Path, stage: str, out: Path, args: list[str]) -> None:
+    out.mkdir(parents=True)
+    (out / "kept.txt").write_text("earlier output\n")
+    before = sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*"))
+    with DirectoryLock(out, stage=stage):
+        done = subprocess.run([sys.executable, str(REPO / f"stages/{stage}.py"), *args], capture_output=True,
+                              text=True, timeout=120, cwd=tmp_path)
+    assert done.returncode == 2 and "Traceback" not in done.stderr, done.stderr
+    line, = done.stderr.strip().splitlines()
+    assert f"in use by another {stage} run (pid {os.getpid()} on " in line
+    assert sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*")) == before     # nothing written beside
+    assert _files(out) == {"kept.txt": b"earlier output\n"}
 
 
 @pytest.mark.parametrize("stage", sorted(DIRECTORY_OWNERS))
 def test_every_stage_that_writes_a_directory_refuses_one_in_use(tmp_path, stage):
     out = tmp_path / "out"
-    out.mkdir()
-    (out / "kept.txt").write_text("earlier output\n")
     args = [str(out) if a == "OUT" else str(tmp_path / a) for a in DIRECTORY_OWNERS[stage]]
-    with DirectoryLock(out, stage=stage):
-        done = subprocess.run([sys.executable, str(REPO / f"stages/{stage}.py"), *args], capture_output=True,
-                              text=True, timeout=120)
-    assert done.returncode == 2 and "Traceback" not in done.stderr, done.stderr
-    line, = done.stderr.strip().splitlines()
-    assert f"in use by another {stage} run (pid {os.getpid()} on " in line
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]          # no output written beside
-    assert _files(out) == {"kept.txt": b"earlier output\n"}
+    _refused_while_held(tmp_path, stage, out, args)
+
+
+@pytest.mark.parametrize("stage", sorted(WORK_FOLDER_OWNERS))
+def test_every_journaled_stage_refuses_its_work_folder_in_use(tmp_path, stage):
+    import runpy
+
+    work, args = WORK_FOLDER_OWNERS[stage]
+    assert runpy.run_path(str(REPO / f"stages/{stage}.py"))["WORK_DIR"] == work
+    _refused_while_held(tmp_path, stage, tmp_path / work, [str(tmp_path / a) for a in args])
+
+
+def test_every_stage_with_an_output_folder_or_a_work_folder_is_checked():
+    """A stage script that writes a folder (dvc.yaml: a folder among its outs) or keeps a work folder
+    is in one of the two tables above."""
+    stages = yaml.safe_load((REPO / "dvc.yaml").read_text())["stages"]
+    folders = {name for name, st in stages.items()
+               for out in st.get("outs", []) if not Path(out if isinstance(out, str) else next(iter(out))).suffix}
+    journaled = {path.stem for path in (REPO / "stages").glob("*.py") if "WORK_DIR" in path.read_text()}
+    assert folders - {"collect", "robust_collect"} <= set(DIRECTORY_OWNERS)    # collect's: tested above
+    assert journaled == set(WORK_FOLDER_OWNERS)

@@ -5,9 +5,13 @@ simulates only what is missing."""
 
 from __future__ import annotations
 
+import contextlib
 import json
-from collections.abc import Callable
+import shutil
+from collections.abc import Callable, Iterator
 from pathlib import Path
+
+from quad.store.lock import DirectoryLock
 
 
 def read_journal(path: Path | None, key: tuple[tuple[str, type], ...]) -> dict[tuple, list[float]]:
@@ -35,6 +39,18 @@ def append_journal(path: Path | None, entry: dict) -> None:
     if path is not None:
         with path.open("a") as f:
             f.write(json.dumps(entry) + "\n")
+
+
+@contextlib.contextmanager
+def work_folder(work_dir: str | Path, *, stage: str, log: Callable[[str], None]) -> Iterator[Path]:
+    """``work_dir`` owned by this run for the block (quad.store.lock: a second run of the stage on it
+    is refused at once, one line naming the holder; nothing of it is touched) and removed when the
+    block ends well; an interrupted or failed run leaves it for the rerun to resume from."""
+    work = Path(work_dir)
+    with DirectoryLock(work, stage=stage, log=log):
+        work.mkdir(parents=True, exist_ok=True)
+        yield work
+        shutil.rmtree(work, ignore_errors=True)
 
 
 def journal_in(work_dir: str | Path, fingerprint: str, log: Callable[[str], None], stage: str) -> Path:
