@@ -37,6 +37,8 @@ stages:
       - quad/robot/mjcf.py
       - ${robot.files_dir}         # the robot's MJCF and all it reads (params.yaml)
       - quad/robot/srbd.py
+      - quad/sim/profile.py
+      - quad/sim/profile_fields.py
       - quad/sources.py
       - quad/stage.py
       - quad/store/io.py

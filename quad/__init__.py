@@ -6,7 +6,8 @@ BLAS made them 5-10x slower with a long tail (measured on the 2-core machine of 
 
 It pins the floating-point code paths of numpy, numba and torch to AVX2 (quad.float_paths), so
 the study's bytes do not depend on the x86-64 CPU that runs it; that must happen before those
-libraries are imported, so it comes first.
+libraries are imported, so it comes first (an unknown QUAD_FLOAT_PATHS ends the process there: one
+line, exit 2).
 
 It also points numba's on-disk cache of the compiled kernels at a folder named by a
 hash of the sources that hold them (quad/control, quad/sim). numba checks only the
@@ -22,7 +23,11 @@ from pathlib import Path as _Path
 from quad import float_paths as _float_paths
 from quad import sources as _sources
 
-_float_paths.pin_float_paths()
+try:
+    _float_paths.pin_float_paths()
+except ValueError as _exc:       # an unknown QUAD_FLOAT_PATHS: one line, exit 2, before anything runs
+    print(f"quad: {_exc}", file=_sys.stderr)
+    raise SystemExit(2) from None
 
 for _name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     _os.environ.setdefault(_name, "1")

@@ -14,8 +14,9 @@ from pathlib import Path
 import numpy as np
 
 from quad.config import STATE_NAMES, CollectConfig, ConfigError, Params, q_from_set
+from quad.config.commands import check_gait_command
 from quad.config.fields import Q_MAX, short
-from quad.config.tree import check_gait_command, qp_problem, reference_q_set
+from quad.config.tree import qp_problem, reference_q_set
 from quad.store.io import special_kind
 
 _COLLECT = {f.name: f.metadata for f in dataclasses.fields(CollectConfig)}

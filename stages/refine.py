@@ -33,7 +33,7 @@ def main(params_path: str, dataset_parquet: str, grid_parquet: str, ensemble_dir
         params = load_params(params_path)
         grid = read_parquet_input(grid_parquet, what="grid table", max_bytes=TABLE_MAX_BYTES)
         trained = Ensemble.load(ensemble_dir)
-        optimised = read_q_table(optimised_parquet)
+        optimised = read_q_table(optimised_parquet, grid_index=True)
         dataset = read_parquet_input(dataset_parquet, what="dataset", max_bytes=DATA_MAX_BYTES)
         result = run_refine(params, dataset, grid, trained, optimised, out_dir,
                             fingerprint_of=fingerprint(params, dataset_parquet, grid_parquet, optimised_parquet,

@@ -41,7 +41,7 @@ def main(params_path: str, optimised_parquet: str, model_dir: str, tuned_parquet
          refine_curves_parquet: str) -> None:
     with DirectoryLock(out_dir, stage="validate"):    # one owner of out_dir for the run (quad.store.lock)
         params = load_params(params_path)
-        optimised = read_q_table(optimised_parquet)
+        optimised = read_q_table(optimised_parquet, grid_index=True)
         tuned = read_table(tuned_parquet, "the baselines' tuned Q table")
         curves = read_parquet_input(curves_parquet, what="the baselines' curves", max_bytes=TABLE_MAX_BYTES)
         refined = None if refined_parquet == "-" else read_table(refined_parquet, "refined Q schedule")

@@ -39,6 +39,18 @@ def test_the_offset_table_scales_the_robust_schedule_per_level_and_interpolates_
         np.testing.assert_allclose(schedule(command, 14.0), schedule(command, 10.0), rtol=1e-12)  # clamped
 
 
+def test_a_robust_table_without_the_grid_index_gives_the_same_schedule():
+    """ix, iy are kept where the robust table has them (robust_offset's has), not required: a user's
+    Q table of nodes and weights gives the same (command, load) schedule."""
+    rng = np.random.default_rng(2)
+    robust = _robust_table(rng)
+    deltas = {0.0: np.zeros(12), 5.0: rng.normal(0, 0.5, 12)}
+    with_index, without = offset_table(robust, deltas), offset_table(robust.drop("ix", "iy"), deltas)
+    assert without.columns == [c for c in with_index.columns if c not in ("ix", "iy")]
+    for command, load in ((np.array([0.5, -0.3]), 2.5), (np.array([0.2, 0.1]), 5.0)):
+        np.testing.assert_array_equal(LoadQSchedule(without)(command, load), LoadQSchedule(with_index)(command, load))
+
+
 def _rows(composite, e_pz, fell=None):
     n = len(composite)
     return pl.DataFrame({"vx": [0.3] * n, "vy": [0.0] * n, "seed_index": list(range(n)),

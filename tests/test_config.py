@@ -188,7 +188,8 @@ def test_a_run_takes_its_robots_and_gaits_reference_q_set(params):
 def test_bound_refuses_a_lateral_command_beyond_its_range(params):
     import dataclasses
 
-    from quad.config.tree import GAIT_MAX_VY_MPS, check_gait_command
+    from quad.config.commands import check_gait_command
+    from quad.config.tree import GAIT_MAX_VY_MPS
 
     bound = dataclasses.replace(params, gait=dataclasses.replace(params.gait, kind="bound"))
     limit = GAIT_MAX_VY_MPS["bound"]
@@ -203,7 +204,8 @@ def test_a_robots_own_gait_range_refuses_for_that_robot_only(params):
     """The A1 pacing follows |vy| up to 0.3 m/s (ROBOT_GAIT_MAX_VY_MPS); the Go2 pacing any."""
     import dataclasses
 
-    from quad.config.tree import ROBOT_GAIT_MAX_VY_MPS, check_gait_command, gait_max_vy_mps
+    from quad.config.commands import check_gait_command
+    from quad.config.tree import ROBOT_GAIT_MAX_VY_MPS, gait_max_vy_mps
 
     def on(robot, kind):
         return dataclasses.replace(params, gait=dataclasses.replace(params.gait, kind=kind),
@@ -223,7 +225,7 @@ def test_a_robots_own_gait_range_refuses_for_that_robot_only(params):
 def test_stand_refuses_a_moving_command(params):
     import dataclasses
 
-    from quad.config.tree import check_gait_command
+    from quad.config.commands import check_gait_command
 
     stand = dataclasses.replace(params, gait=dataclasses.replace(params.gait, kind="stand"))
     check_gait_command(stand, [(0.0, 0.0)], "--vx/--vy")

@@ -30,8 +30,10 @@ ROLLOUT_SECTIONS = ("robot", "sim", "control", "gait", "swing", "stance", "mpc")
 NOT_ROLLOUT = {"mpc.q_sets"}
 COLLECTION_LOG_PARAMS = {"recording.collection_every_ticks", "recording.foxglove_in_collections"}
 ROLLOUT_MODULE = REPO / "quad/sim/rollout.py"
+# Modules that only accept or refuse params (check_params, which depends on all of quad/config,
+# reruns when they change; no stage's output depends on them).
 CONFIG_VALIDATION = {REPO / "quad" / "config" / name
-                     for name in ("__init__.py", "study.py", "tree.py", "robust.py", "adaptive.py")}
+                     for name in ("__init__.py", "study.py", "tree.py", "robust.py", "adaptive.py", "commands.py")}
 STAMP = PARAMS_STAMP
 
 

@@ -38,6 +38,18 @@ def test_an_unknown_mode_is_refused():
         pin_float_paths({SWITCH: "fast"}, pinnable=True)
 
 
+@pytest.mark.parametrize("argv", [["stages/check_params.py", "params.yaml", "stamp.txt"],
+                                  ["-m", "quad.cli", "sim", "--vx", "0.1", "--vy", "0"]])
+def test_an_unknown_mode_ends_a_stage_or_the_cli_in_one_line_exit_2(tmp_path, argv):
+    argv = [str(REPO / a) if a.startswith("stages/") else a for a in argv]
+    env = {**os.environ, SWITCH: "fast", "PYTHONPATH": str(REPO)}
+    done = subprocess.run([sys.executable, *argv], cwd=REPO if "-m" in argv else tmp_path, env=env,
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2 and done.stdout == "", done.stderr
+    assert done.stderr.splitlines() == ["quad: QUAD_FLOAT_PATHS: 'fast', expected 'pinned' or 'host'"]
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_cpu_flags_and_what_can_be_pinned():
     text = "processor\t: 0\nflags\t\t: fpu sse2 avx avx2 fma bmi2\n"
     assert {"avx2", "fma"} <= cpu_flags(text)

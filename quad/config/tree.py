@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
+import re
 import typing
 
 import numpy as np
@@ -118,6 +119,9 @@ def check_cross_fields(p: Params) -> None:
     if len(p.validate.paper_nodes_vx_mps) != len(p.validate.paper_nodes_vy_mps):
         raise ConfigError(f"validate.paper_nodes_vy_mps: {len(p.validate.paper_nodes_vy_mps)} values for "
                           f"{len(p.validate.paper_nodes_vx_mps)} in validate.paper_nodes_vx_mps")
+    problem = ray_address_problem(p.collect.ray_address)
+    if problem:
+        raise ConfigError(f"collect.ray_address: {short(p.collect.ray_address)} {problem}")
     check_baselines(p)
     check_adaptation(p)
     check_refine(p)
@@ -127,6 +131,23 @@ def check_cross_fields(p: Params) -> None:
     if p.mpc.force_z_min_N >= p.mpc.force_z_max_N:
         raise ConfigError(
             f"mpc.force_z_min_N: {p.mpc.force_z_min_N!r} must be below mpc.force_z_max_N = {p.mpc.force_z_max_N!r}")
+
+
+_HOST = re.compile(r"[A-Za-z0-9]([A-Za-z0-9.-]*[A-Za-z0-9])?|\[[0-9A-Fa-f:.]+\]")
+
+
+def ray_address_problem(address: str) -> str | None:
+    """Why ``address`` is not a Ray address (collect.ray_address: '' for a local Ray, ``auto``, or
+    ``[ray://]HOST:PORT`` with a host name or IP (IPv6 in brackets) and a port 1-65535), or None."""
+    if address in ("", "auto"):
+        return None
+    text = address[len("ray://"):] if address.startswith("ray://") else address
+    host, sep, port = text.rpartition(":")
+    if not sep or not _HOST.fullmatch(host):
+        return "is not '', 'auto' or [ray://]HOST:PORT (a host name or IP address, then the port)"
+    if not port.isdigit() or not 1 <= int(port) <= 65535:
+        return f"has port {short(port)}, not a number from 1 to 65535"
+    return None
 
 
 def check_qp_conditioning(p: Params) -> None:
@@ -257,46 +278,6 @@ def reference_q_set(p: Params) -> str:
     names = ([f"reference_{p.robot.model}_{p.gait.kind}"] if robot and gait else []) + \
         ([f"reference_{p.robot.model}"] if robot else []) + ([f"reference_{p.gait.kind}"] if gait else [])
     return next((n for n in names if n in p.mpc.q_sets), "reference")
-
-
-def check_gait_command(p: Params, commands: list[tuple[float, float]], where: str) -> None:
-    """Refuse, in one line, the first command that gait.kind cannot follow (:func:`gait_refusal`).
-
-    Every place that takes a command from the user (quad sim, the controller_report grid, the
-    ranges of collect and grid) refuses the combination with this one line.
-    """
-    for command in commands:
-        reason = gait_refusal(p.gait.kind, command, p.robot.model)
-        if reason is not None:
-            raise ConfigError(f"{where}: {reason}")
-
-
-def check_study(p: Params) -> None:
-    """The checks of params that stages make before their work, made at once (stage `check_params`):
-    the commands each stage will give (controller_report's grid, collect's and the grid's ranges)
-    against the gait. With load_params' checks, nothing a stage would refuse later is left."""
-    r, c, g = p.controller_report, p.collect, p.grid
-    check_gait_command(p, [(vx, vy) for vx in r.vx_mps for vy in r.vy_mps], "controller_report.vx_mps/vy_mps")
-    check_report_gaits(p)
-    check_gait_command(p, [(vx, vy) for vx in c.vx_range_mps for vy in c.vy_range_mps],
-                       "collect.vx_range_mps/vy_range_mps")
-    check_gait_command(p, [(vx, vy) for vx in g.vx_range_mps for vy in g.vy_range_mps],
-                       "grid.vx_range_mps/vy_range_mps")
-
-
-def check_report_gaits(p: Params) -> None:
-    """controller_report.gaits: walking gaits, one Q set of mpc.q_sets each (gait_q_sets, in order)."""
-    r = p.controller_report
-    walking = [k for k in GAIT_KINDS if k != "stand"]
-    bad = [k for k in r.gaits if k not in walking]
-    if bad:
-        raise ConfigError(f"controller_report.gaits: {bad[0]!r} is not a walking gait (one of {', '.join(walking)})")
-    if len(r.gait_q_sets) != len(r.gaits):
-        raise ConfigError(f"controller_report.gait_q_sets: {len(r.gait_q_sets)} Q sets for the "
-                          f"{len(r.gaits)} gaits of controller_report.gaits (one each, in order)")
-    missing = [q for q in r.gait_q_sets if q not in p.mpc.q_sets]
-    if missing:
-        raise ConfigError(f"controller_report.gait_q_sets: no Q set named {missing[0]!r} in mpc.q_sets")
 
 
 def check_paired_commands(key: str, section, *, at_least_one: bool = True) -> None:

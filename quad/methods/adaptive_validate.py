@@ -35,10 +35,12 @@ import polars as pl
 from quad.compare import stats
 from quad.compare.paired_runs import Run, RunOutcome, reductions_by_command, run_all, seed_of, table, with_noise
 from quad.config import Params, q_from_set
+from quad.config.commands import check_stage_commands
 from quad.methods.robustness import wilson
 from quad.parallel import executor_spec
 from quad.sim.disturbance import with_disturbance
 from quad.sim.disturbance_draw import payload_offset_in_box_B_m
+from quad.sim.profile_fields import check_profiles
 from quad.store.load_q_table import LoadQSchedule
 from quad.store.q_table import QSchedule
 
@@ -91,6 +93,7 @@ def payload_offset_B_m(params: Params, seed_index: int) -> tuple[float, float, f
 
 
 def commands(params: Params) -> list[tuple[float, float]]:
+    check_stage_commands(params, "adaptive.validate.")
     v = params.adaptive.validate
     return [(float(x), float(y)) for x, y in zip(v.commands_vx_mps, v.commands_vy_mps, strict=True)]
 
@@ -128,6 +131,7 @@ def load_runs(params: Params, every: list[Method]) -> list[Run]:
 def profile_runs(params: Params, chosen: list[Method]) -> list[Run]:
     """The payload step and removal under the command profile, each of ``chosen`` on the same seeds."""
     v = params.adaptive.validate
+    check_profiles(params, "adaptive.validate.")
     base = with_noise(params, v.initial_joint_noise_rad)
     timings = {STEP: {"payload_at_s": v.profile_at_s}, REMOVED: {"payload_off_s": v.profile_at_s}}
     runs = []
@@ -165,6 +169,7 @@ def step_table(params: Params, outcomes: list[RunOutcome]) -> pl.DataFrame:
 def run_adaptive_validate(params: Params, fixed: dict[str, QSchedule], adaptive: LoadQSchedule, *, log=print
                           ) -> tuple[pl.DataFrame, pl.DataFrame, dict]:
     """(step table, one row per four-way and profile rollout, the case -> method map)."""
+    check_profiles(params, "adaptive.validate.")           # before the step and load runs, not after
     spec = executor_spec(params.collect, params.adaptive.validate.workers)
     every = methods(params, fixed, adaptive)
     by_name = {m.name: m for m in every}

@@ -36,6 +36,7 @@ import polars as pl
 
 from quad.columns import Q_COLUMNS
 from quad.config import Params
+from quad.config.commands import check_stage_commands
 from quad.methods.tuners import Tuner, make_tuner
 from quad.parallel import ExecutorSpec, executor_spec, ray_session
 from quad.sampling import derive_seed
@@ -53,6 +54,7 @@ ERROR_COMPOSITE = 1e3           # told for a rollout that errored (no steps): wo
 
 def nodes_for(params: Params) -> list[tuple[float, float]]:
     """The tuned commands: the paper's first (those in the set), then the rest in (vx, vy) order."""
+    check_stage_commands(params, "baselines.")
     b = params.baselines
     every = [(round(float(x), 9), round(float(y), 9)) for x in b.nodes_vx_mps for y in b.nodes_vy_mps]
     paper = [c for c in ((round(x, 9), round(y, 9)) for x, y in paper_node_commands(params)) if c in every]

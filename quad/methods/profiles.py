@@ -26,10 +26,10 @@ from pathlib import Path
 import polars as pl
 
 from quad.compare.paired_runs import Run, RunOutcome, compare_all, markdown, run_all, seed_of, table, with_noise
-from quad.config import ConfigError, Params, q_from_set
+from quad.config import Params, q_from_set
 from quad.parallel import executor_spec
 from quad.sim.disturbance import with_disturbance
-from quad.sim.profile import ProfileError, resolve
+from quad.sim.profile_fields import check_profiles
 from quad.store.q_table import QSchedule
 
 STEP, REMOVED = "payload step", "payload removed"
@@ -56,12 +56,7 @@ def profile_cases(params: Params) -> list[ProfileCase]:
     profiles.payload_profile under the payload step and the payload removal (sim.disturbance's payload
     fields set; the initial joint noise not yet applied)."""
     cfg = params.profiles
-    for key, names in (("profiles.names", cfg.names), ("profiles.payload_profile", (cfg.payload_profile,))):
-        for name in names:
-            try:
-                resolve(name, cfg.duration_s)
-            except ProfileError as exc:
-                raise ConfigError(f"{key}: {exc}") from None
+    check_profiles(params, "profiles.")
     cases = [ProfileCase(name, name, "", params) for name in cfg.names]
     if cfg.payload_kg > 0:
         load = dict(payload_kg=cfg.payload_kg, payload_offset_B_m=params.sim.disturbance.payload_offset_B_m)

@@ -29,6 +29,7 @@ from quad.columns import Q_COLUMNS
 from quad.compare import stats
 from quad.compare.paired_runs import Run, compare_all, reductions_by_command, run_all, seed_of, table, with_noise
 from quad.config import Params, q_from_set
+from quad.config.commands import check_stage_commands
 from quad.methods.baselines import nodes_for
 from quad.methods.robust_baselines import robust_loss, yardstick
 from quad.methods.robust_conditions import condition_runs, conditions
@@ -61,6 +62,7 @@ def payload_offset_B_m(params: Params, seed_index: int) -> tuple[float, float, f
 
 
 def commands(params: Params) -> list[tuple[float, float]]:
+    check_stage_commands(params, "robust.validate.")
     v = params.robust.validate
     return [(float(x), float(y)) for x, y in zip(v.commands_vx_mps, v.commands_vy_mps, strict=True)]
 

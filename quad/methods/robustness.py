@@ -31,6 +31,7 @@ from quad.compare.paired_runs import (
     with_noise,
 )
 from quad.config import Params, q_from_set
+from quad.config.commands import check_stage_commands
 from quad.parallel import executor_spec
 from quad.sim.disturbance import with_disturbance
 from quad.store.q_table import QSchedule
@@ -49,6 +50,7 @@ def levels(params: Params) -> list[tuple[str, float]]:
 
 
 def commands(params: Params) -> list[tuple[float, float]]:
+    check_stage_commands(params, "robustness.")
     r = params.robustness
     return [(float(x), float(y)) for x, y in zip(r.commands_vx_mps, r.commands_vy_mps, strict=True)]
 

@@ -44,7 +44,7 @@ from quad.recording.schema import (
     rollout_step_class,
 )
 from quad.recording.schema import file_descriptor_set as _fds
-from quad.store.io import InputFileError, check_replaceable, open_input_file
+from quad.store.io import InputFileError, check_replaceable, open_input_file, parse_json
 
 ARROW_M_PER_N = 0.004
 PARTIAL_SUFFIX = ".partial"
@@ -276,7 +276,7 @@ def list_rollouts(path: str | Path) -> dict[int, dict]:
             out = {}
             for record in reader.iter_metadata():
                 if record.name.startswith("rollout/"):
-                    meta = {k: json.loads(v) for k, v in record.metadata.items()}
+                    meta = {k: parse_json(v) for k, v in record.metadata.items()}
                     out[int(meta["id"])] = meta
             return out
         except (McapError, EOFError, ValueError, OSError) as exc:

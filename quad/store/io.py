@@ -24,11 +24,12 @@ from __future__ import annotations
 import contextlib
 import errno
 import hashlib
+import json
 import os
 import stat
 from collections.abc import Iterator
 from pathlib import Path
-from typing import BinaryIO
+from typing import Any, BinaryIO
 
 # ----------------------------------------------------------------------------- inputs
 
@@ -159,6 +160,15 @@ def read_input_bytes(path: str | Path, *, what: str, max_bytes: int) -> bytes:
     if len(data) > max_bytes:
         raise InputFileError(path, f"too large: {with_article(what)} may hold at most {max_bytes} bytes")
     return data
+
+
+def parse_json(data: bytes | str) -> Any:
+    """json.loads, but JSON nested deeper than Python's recursion limit raises ValueError (as other
+    malformed JSON does) rather than RecursionError: every reader's one-line error names its file."""
+    try:
+        return json.loads(data)
+    except RecursionError:
+        raise ValueError("JSON nested too deep") from None
 
 
 def read_parquet_input(path: str | Path, *, what: str, max_bytes: int):

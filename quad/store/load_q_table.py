@@ -31,7 +31,7 @@ def check_load_q_table(table: pl.DataFrame, where: str) -> None:
     Q grid over the same velocity nodes and the loads are finite and non-negative."""
     if LOAD_COLUMN not in table.columns:
         raise ValueError(f"{where}: a (command, load) Q schedule needs a {LOAD_COLUMN} column")
-    if not table.schema[LOAD_COLUMN].is_numeric() or table.height == 0:
+    if not (table.schema[LOAD_COLUMN].is_float() or table.schema[LOAD_COLUMN].is_integer()) or table.height == 0:
         raise ValueError(f"{where}: column {LOAD_COLUMN} must hold numbers, in at least one row")
     loads = table[LOAD_COLUMN].cast(pl.Float64).to_numpy()
     if not np.all(np.isfinite(loads)) or np.any(loads < 0):

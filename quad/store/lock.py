@@ -121,5 +121,5 @@ def _read(fd: int) -> dict:
     try:
         text = os.pread(fd, 4096, 0).decode(errors="replace").strip()
         return json.loads(text) if text else {}
-    except (OSError, ValueError):
+    except (OSError, ValueError, RecursionError):
         return {"pid": "?", "host": "?", "started": "? (unreadable lock file)"}

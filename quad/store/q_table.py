@@ -1,10 +1,10 @@
 """Q schedule tables (the optimise stage's Parquet): checked before they are used, and the schedule they define.
 
 A Q schedule is one row per velocity node: ``node_vx``, ``node_vy`` (m/s) and the 12 weights
-``q_*``. :func:`check_q_table` refuses, with one line naming the table and the problem: missing or
-non-numeric columns, zero rows, non-finite or missing node coordinates, a node given twice, nodes
-that do not fill a full grid (a hole), and weights that are not finite and positive or above
-quad.config.fields.Q_MAX (the one bound on Q).
+``q_*``. :func:`check_q_table` refuses, with one line naming the table and the problem: missing
+columns or columns of other than float or integer numbers (a Decimal too), zero rows, non-finite or
+missing node coordinates, a node given twice, nodes that do not fill a full grid (a hole), and
+weights that are not finite and positive or above quad.config.fields.Q_MAX (the one bound on Q).
 :func:`read_q_table` reads the file first (:func:`read_table`: a folder, a missing or non-Parquet file: one line).
 :class:`QSchedule` is the Q a table gives at any command (log Q interpolated between its nodes).
 """
@@ -21,6 +21,7 @@ from quad.config.fields import Q_MAX, STATE_NAMES, short
 from quad.store.io import read_parquet_input
 
 NODE_COLUMNS = ("node_vx", "node_vy")
+GRID_INDEX_COLUMNS = ("ix", "iy")
 MAX_BYTES = 1 << 28       # a Q schedule is one row per grid node (a tuned Q table one per node and tuner): kilobytes
 
 
@@ -31,10 +32,20 @@ def read_table(path: str | Path, what: str) -> pl.DataFrame:
     return read_parquet_input(path, what=what, max_bytes=MAX_BYTES)
 
 
-def read_q_table(path: str | Path) -> pl.DataFrame:
-    """The checked Q table of a Parquet file; ValueError names the file and the problem."""
+def read_q_table(path: str | Path, *, grid_index: bool = False) -> pl.DataFrame:
+    """The checked Q table of a Parquet file; ValueError names the file and the problem. With
+    ``grid_index``, it must also carry the integer node indices ix, iy (GRID_INDEX_COLUMNS: the grid
+    stage's, which the optimise stage's table keeps), as the stages that sort by them need."""
     table = read_table(path, "Q schedule")
     check_q_table(table, str(path))
+    if grid_index:
+        missing = [c for c in GRID_INDEX_COLUMNS if c not in table.columns]
+        if missing:
+            raise ValueError(f"{path}: Q schedule table lacks the grid index columns {missing} (the optimise "
+                             "stage's table has them)")
+        bad = [c for c in GRID_INDEX_COLUMNS if not table.schema[c].is_integer()]
+        if bad:
+            raise ValueError(f"{path}: column {bad[0]} holds {table.schema[bad[0]]}, not integers (a grid index)")
     return table
 
 
@@ -44,8 +55,9 @@ def check_q_table(table: pl.DataFrame, where: str) -> None:
     if missing:
         raise ValueError(f"{where}: Q schedule table lacks columns {missing}")
     for c in (*NODE_COLUMNS, *Q_COLUMNS):
-        if not table.schema[c].is_numeric():
-            raise ValueError(f"{where}: column {c} holds {table.schema[c]}, not numbers")
+        dtype = table.schema[c]
+        if not (dtype.is_float() or dtype.is_integer()):     # Decimal is numeric but not a float path
+            raise ValueError(f"{where}: column {c} holds {dtype}, not floating-point or integer numbers")
     if table.height == 0:
         raise ValueError(f"{where}: Q schedule has no rows")
     nodes = table.select(pl.col(c).cast(pl.Float64) for c in NODE_COLUMNS).to_numpy()

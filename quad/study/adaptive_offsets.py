@@ -43,13 +43,14 @@ import polars as pl
 from quad.columns import Q_COLUMNS
 from quad.compare.paired_runs import Run, run_all, table, with_noise
 from quad.config import Params, q_from_set
+from quad.config.commands import check_stage_commands
 from quad.parallel import executor_spec, ray_session
 from quad.sampling import derive_seed
 from quad.sim.disturbance import with_disturbance
 from quad.sim.disturbance_draw import payload_offset_in_box_B_m
 from quad.store.io import DATA_MAX_BYTES, input_sha256
 from quad.store.load_q_table import LOAD_COLUMN, LoadQSchedule
-from quad.store.q_table import QSchedule
+from quad.store.q_table import GRID_INDEX_COLUMNS, NODE_COLUMNS, QSchedule
 from quad.store.rollout_jobs import work_fingerprint
 from quad.study.journal import append_journal, read_journal
 
@@ -61,6 +62,7 @@ ROBUST, MANUAL = "robust", "manual"
 
 
 def tuning_commands(params: Params) -> list[tuple[float, float]]:
+    check_stage_commands(params, "adaptive.tune.")
     t = params.adaptive.tune
     return [(float(x), float(y)) for x, y in zip(t.commands_vx_mps, t.commands_vy_mps, strict=True)]
 
@@ -184,8 +186,9 @@ def _constant(schedule: LoadQSchedule) -> Callable[[tuple[float, float]], LoadQS
 
 def offset_table(robust_table: pl.DataFrame, deltas: dict[float, np.ndarray]) -> pl.DataFrame:
     """The schedule over (command, load): at each level (increasing), the robust table's nodes
-    (node_vx, node_vy, ix, iy) and Q times exp(delta), with load_kg; what LoadQSchedule reads."""
-    nodes = robust_table.select("node_vx", "node_vy", "ix", "iy")
+    (node_vx, node_vy, and ix, iy where it has them) and Q times exp(delta), with load_kg; what
+    LoadQSchedule reads."""
+    nodes = robust_table.select(c for c in (*NODE_COLUMNS, *GRID_INDEX_COLUMNS) if c in robust_table.columns)
     q = robust_table.select(Q_COLUMNS).to_numpy()
     levels = []
     for load in sorted(deltas):

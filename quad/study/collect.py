@@ -52,7 +52,7 @@ from typing import TYPE_CHECKING
 
 from quad.columns import Q_COLUMNS
 from quad.config import Params
-from quad.config.tree import check_gait_command
+from quad.config.commands import check_stage_commands
 from quad.parallel import ExecutorSpec
 from quad.sampling import derive_seed, draw_q_and_command
 from quad.sim.disturbance_draw import draw_disturbance
@@ -161,8 +161,7 @@ def collect(params: Params, out_dir: str | Path, *, work_root: str | Path | None
     """
     log = log or (lambda line: print(line, file=sys.stderr, flush=True))
     c = params.collect
-    check_gait_command(params, [(vx, vy) for vx in c.vx_range_mps for vy in c.vy_range_mps],
-                        "collect.vx_range_mps/vy_range_mps")
+    check_stage_commands(params, "collect.")
     out_dir = Path(out_dir)
     work_dir = out_dir if work_root is None else Path(work_root) / work_key(params, disturbances)
     spec = ExecutorSpec(kind=c.executor, workers=c.workers, ray_address=c.ray_address,

@@ -15,7 +15,8 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 
 from quad.config import Params, load_params, q_from_set
-from quad.config.tree import check_gait_command, gait_max_vy_mps, gait_refusal
+from quad.config.commands import check_stage_commands
+from quad.config.tree import gait_max_vy_mps, gait_refusal
 from quad.sim.rollout import rollout
 from quad.sim.summary import summarize, walks
 
@@ -75,7 +76,7 @@ def report(params_path: str) -> tuple[str, dict]:
     params = load_params(params_path)
     cfg = params.controller_report
     commands = [(vx, vy) for vx in cfg.vx_mps for vy in cfg.vy_mps]
-    check_gait_command(params, commands, "controller_report.vx_mps/vy_mps")
+    check_stage_commands(params, "controller_report.")
     jobs = [(q, s, c, None) for q in cfg.q_sets for s in cfg.stance_kinds for c in commands]
     jobs += [(q, "wbic", c, g) for g, q in zip(cfg.gaits, cfg.gait_q_sets, strict=True)
              for c in _followed(g, commands, params.robot.model)]

@@ -32,7 +32,6 @@ shard has its row. Any mismatch raises one line naming the file, or the index ro
 from __future__ import annotations
 
 import dataclasses
-import json
 import os
 from pathlib import Path
 
@@ -49,6 +48,7 @@ from quad.store.io import (
     DATA_MAX_BYTES,
     InputFileError,
     input_sha256,
+    parse_json,
     read_input_bytes,
     read_parquet_input,
     special_kind,
@@ -79,7 +79,7 @@ def read_output_manifest(rollouts_dir: Path) -> dict[str, dict]:
         raise RolloutsFolderError(f"{path}: no manifest (not written by a finished collect, or by older code); "
                                   "rerun the collect stage") from None
     try:
-        manifest = json.loads(data.decode("utf-8"))
+        manifest = parse_json(data.decode("utf-8"))
     except (ValueError, UnicodeDecodeError) as exc:
         raise RolloutsFolderError(f"{path}: not a rollouts manifest (not JSON: {exc})") from None
     if not isinstance(manifest, dict) or manifest.get("format") != OUTPUT_MANIFEST_FORMAT:

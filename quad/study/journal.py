@@ -11,6 +11,7 @@ import shutil
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
+from quad.store.io import parse_json
 from quad.store.lock import DirectoryLock
 
 
@@ -27,7 +28,7 @@ def read_journal(path: Path | None, key: tuple[tuple[str, type], ...]) -> dict[t
     out = {}
     for n, line in enumerate(text.splitlines(), 1):
         try:
-            row = json.loads(line)
+            row = parse_json(line)
             out[tuple(kind(row[name]) for name, kind in key)] = [float(v) for v in row["values"]]
         except (ValueError, KeyError, TypeError) as exc:
             raise ValueError(f"{path}: line {n} is not a journal entry ({exc}); delete the file to start over") from exc

@@ -49,12 +49,13 @@ import polars as pl
 from quad.columns import Q_COLUMNS
 from quad.compare.paired_runs import Run, run_all, table
 from quad.config import Params, q_from_set
+from quad.config.commands import check_stage_commands
 from quad.methods.robust_conditions import condition_runs, conditions
 from quad.parallel import executor_spec, ray_session
 from quad.sampling import derive_seed
 from quad.sim.disturbance_draw import payload_offset_in_box_B_m
 from quad.store.io import DATA_MAX_BYTES, input_sha256
-from quad.store.q_table import NODE_COLUMNS, QSchedule
+from quad.store.q_table import GRID_INDEX_COLUMNS, NODE_COLUMNS, QSchedule
 from quad.store.rollout_jobs import work_fingerprint
 from quad.study.journal import append_journal, read_journal
 
@@ -67,6 +68,7 @@ KEY = ["condition", "vx", "vy", "seed_index"]
 
 
 def tuning_commands(params: Params) -> list[tuple[float, float]]:
+    check_stage_commands(params, "robust.offset.")
     o = params.robust.offset
     return [(float(x), float(y)) for x, y in zip(o.commands_vx_mps, o.commands_vy_mps, strict=True)]
 
@@ -113,7 +115,7 @@ def offset_table(robust_table: pl.DataFrame, delta: np.ndarray) -> pl.DataFrame:
     """The robust table's nodes (node_vx, node_vy, ix, iy) with every node's Q times exp(delta), q_*
     (robust_tune's predictions of its own Q are left out: they are not this Q's)."""
     scaled = robust_table.select(Q_COLUMNS).to_numpy() * np.exp(np.asarray(delta, dtype=float))[None, :]
-    nodes = [c for c in (*NODE_COLUMNS, "ix", "iy") if c in robust_table.columns]
+    nodes = [c for c in (*NODE_COLUMNS, *GRID_INDEX_COLUMNS) if c in robust_table.columns]
     return robust_table.select(nodes).with_columns(
         *(pl.Series(c, scaled[:, k]) for k, c in enumerate(Q_COLUMNS)))
 

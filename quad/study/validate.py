@@ -40,6 +40,7 @@ from quad.columns import NORM_COLUMNS, Q_COLUMNS, desired_state
 from quad.compare import stats
 from quad.compare.paired_runs import Run, RunOutcome, rows_frame, run_all
 from quad.config import Params, q_from_set
+from quad.config.commands import check_stage_commands
 from quad.parallel import executor_spec
 from quad.sampling import derive_seed
 from quad.store.q_table import QSchedule
@@ -101,6 +102,7 @@ def validation_run(params: Params, method: str, q: tuple[float, ...], command: t
 
 
 def paper_node_commands(params: Params) -> list[tuple[float, float]]:
+    check_stage_commands(params, "validate.paper_nodes")
     v = params.validate
     return [(float(x), float(y)) for x, y in zip(v.paper_nodes_vx_mps, v.paper_nodes_vy_mps, strict=True)]
 

@@ -30,7 +30,14 @@ import torch
 from torch import nn
 
 from quad.config.fields import short
-from quad.store.io import InputFileError, open_input_file, read_input_bytes, write_bytes_atomic, write_text_atomic
+from quad.store.io import (
+    InputFileError,
+    open_input_file,
+    parse_json,
+    read_input_bytes,
+    write_bytes_atomic,
+    write_text_atomic,
+)
 from quad.surrogate.network import N_LOG_INPUTS, Normalisation, NormalisedModel, Surrogate, transform_inputs
 
 FORMAT = "quad-ensemble-1"
@@ -142,7 +149,7 @@ class Ensemble(NormalisedModel):
                 raise
             raise ValueError(f"{folder}: not an ensemble folder ({exc.reason})") from None
         try:
-            header = json.loads(data)
+            header = parse_json(data)
         except ValueError as exc:
             raise ValueError(f"{path}: not JSON ({short(exc, 100, quote=False)})") from None
         if not isinstance(header, dict):

@@ -15,7 +15,6 @@ Every problem raises :class:`ModelFileError` with one line naming the file and t
 from __future__ import annotations
 
 import dataclasses
-import json
 import os
 import zipfile
 from pathlib import Path
@@ -25,7 +24,7 @@ from numpy.lib import format as npy_format
 
 from quad.config import TrainConfig
 from quad.config.fields import short
-from quad.store.io import InputFileError, open_input_file
+from quad.store.io import InputFileError, open_input_file, parse_json
 
 FORMAT = "quad-surrogate-1"
 MAX_MEMBERS = 4096
@@ -135,7 +134,7 @@ def check_member(arrays: dict[str, np.ndarray], where: str, *, inputs: list[str]
     if raw.dtype != np.uint8 or raw.ndim != 1 or raw.size > MAX_HEADER_BYTES:
         raise ModelFileError(f"{where}: {prefix}header is not a JSON text of at most {MAX_HEADER_BYTES} bytes")
     try:
-        header = json.loads(raw.tobytes().decode("utf-8"))
+        header = parse_json(raw.tobytes().decode("utf-8"))
     except (UnicodeDecodeError, ValueError) as exc:
         raise ModelFileError(f"{where}: {prefix}header is not JSON ({short(str(exc), 80, quote=False)})") from None
     if not isinstance(header, dict):
