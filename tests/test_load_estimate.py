@@ -44,6 +44,39 @@ def test_the_estimate_settles_within_a_second_of_a_step_to_within_half_a_kilogra
     assert np.abs(est[before]).max() < 0.5                                      # nothing seen before the step
 
 
+def _reference(force, accel, *, window: int, tau_s: float) -> np.ndarray:
+    """The module docstring's estimate written plainly: 0 until the first full window, then the
+    window's mean force over (g + its mean acceleration) less the robot's mass, low-passed with
+    the exact discrete first-order filter of time constant tau_s."""
+    alpha = 1.0 - np.exp(-TICK_S / tau_s)
+    out, estimate = np.zeros(len(force)), 0.0
+    for k in range(window - 1, len(force)):
+        raw = force[k - window + 1:k + 1].mean() / (G_MPS2 + accel[k - window + 1:k + 1].mean()) - M_KG
+        estimate += alpha * (raw - estimate)
+        out[k] = estimate
+    return out
+
+
+@pytest.mark.parametrize(("window", "tau_s"), [(CYCLE_TICKS, 0.1), (CYCLE_TICKS, 0.5), (13, 0.02)])
+def test_the_estimator_is_the_windowed_mean_then_a_low_pass_of_time_constant_tau(window, tau_s):
+    t, force, accel, _ = _trace([(0.5, 5.0), (1.5, 2.5)], 2.5, seed=4)
+    est = estimate_trace(force, accel, robot_mass_kg=M_KG, window_ticks=window, tau_s=tau_s, tick_s=TICK_S)
+    np.testing.assert_allclose(est, _reference(force, accel, window=window, tau_s=tau_s), rtol=1e-9, atol=1e-9)
+
+
+def test_after_the_window_the_step_rises_by_1_minus_1_over_e_in_one_time_constant():
+    """A clean step (no ripple, no noise) of 10 kg: the raw estimate is 10 kg one window later; tau
+    later the low-pass stands at 1 - 1/e of it (so a filter made faster or slower fails here)."""
+    n, window, tau_s = 2000, CYCLE_TICKS, 0.1
+    payload = np.where(np.arange(n) >= 200, 10.0, 0.0)
+    est = estimate_trace((M_KG + payload) * G_MPS2, np.zeros(n), robot_mass_kg=M_KG, window_ticks=window,
+                         tau_s=tau_s, tick_s=TICK_S)
+    full = 200 + window - 1                                      # the first tick whose window is all loaded
+    at_tau = full + round(tau_s / TICK_S)
+    rise_before = est[full]                                       # what leaked in during the window's ramp
+    assert abs((est[at_tau] - rise_before) / (10.0 - rise_before) - (1 - np.exp(-1))) < 0.01
+
+
 def test_removal_and_a_second_step_are_followed_too():
     t, force, accel, _ = _trace([(1.0, 7.5), (3.0, 0.0)], 5.0)
     est = _estimate(force, accel)

@@ -112,3 +112,23 @@ def test_tuning_resumes_from_its_journal_without_simulating_again(tmp_path, monk
     journal.write_text(whole + "{not json\n")
     with pytest.raises(ValueError, match=f"{journal}: line 3"):
         tune_offset(params, robust, journal=journal, log=lambda line: None)
+
+
+def test_the_robust_conditions_are_the_twelve_of_the_report_in_order():
+    """Written out, not derived: the conditions robust_validate, robust_offset and the README's
+    "all twelve conditions" mean (params.yaml's robust.validate), nominal first."""
+    from tiny_config import REPO
+
+    from quad.config import load_params
+
+    push = {"push_time_s": 1.0, "push_duration_s": 0.05, "push_random_direction": True}
+    assert conditions(load_params(REPO / "params.yaml")) == [
+        ("nominal", {}),
+        ("payload 2.5 kg", {"payload_kg": 2.5}), ("payload 5 kg", {"payload_kg": 5.0}),
+        ("payload 7.5 kg", {"payload_kg": 7.5}), ("payload 10 kg", {"payload_kg": 10.0}),
+        ("friction 0.3", {"friction_coefficient": 0.3}), ("friction 0.45", {"friction_coefficient": 0.45}),
+        ("push 10 N s", {"push_impulse_Ns": 10.0, **push}), ("push 20 N s", {"push_impulse_Ns": 20.0, **push}),
+        ("push 30 N s", {"push_impulse_Ns": 30.0, **push}),
+        ("payload 7.5 kg + friction 0.3", {"payload_kg": 7.5, "friction_coefficient": 0.3}),
+        ("payload 7.5 kg + push 20 N s", {"payload_kg": 7.5, "push_impulse_Ns": 20.0, **push}),
+    ]

@@ -8,14 +8,16 @@ import pytest
 from quad.compare.stats import Interval, ci_counts, grid_ci, node_ci, reduction_pct
 
 
-@pytest.mark.parametrize("n_seeds", [10, 30])
+@pytest.mark.parametrize("n_seeds", [3, 4, 5, 7, 10, 30])
 def test_node_ci_covers_a_known_mean_at_close_to_95_percent(n_seeds):
-    # 1000 independent "nodes", each with n paired seeds of a normal difference of mean 0.3.
+    """2000 independent "nodes", each with n paired seeds of a normal difference of mean 0.3: the
+    stages pair 3 to 10 seeds, where the small-sample widening decides the coverage (without it, or
+    with its sqrt(n / (n - 1)) inverted, 3 seeds cover 90 % and 10 seeds 93 %)."""
     rng = np.random.default_rng(1)
-    diff = 0.3 + rng.normal(0.0, 1.0, size=(1000, n_seeds))
+    diff = 0.3 + rng.normal(0.0, 1.0, size=(2000, n_seeds))
     ci = node_ci(diff)
     coverage = np.mean((ci.lo <= 0.3) & (ci.hi >= 0.3))
-    assert 0.92 <= coverage <= 0.97, coverage
+    assert 0.935 <= coverage <= 0.97, coverage
     assert np.all(ci.lo <= ci.mean) and np.all(ci.mean <= ci.hi)
 
 

@@ -8,7 +8,7 @@ computed on the same seeds before any averaging:
   percentile bootstrap is too narrow (10 seeds of a normal difference: 90 % coverage for a nominal
   95 %), so it is the *expanded* percentile bootstrap (Hesterberg 2015): the bootstrap means'
   deviations from the mean are widened by sqrt(n / (n - 1)) t_{n-1} / z, which restores the
-  nominal coverage at small n (tested: 10 and 30 seeds) and tends to the plain one as n grows;
+  nominal coverage at small n (tested: 3 to 10 seeds, as the stages pair, and 30) and tends to the plain one as n grows;
 - :func:`grid_ci` takes the same array and gives the CI of the grid mean, resampling nodes and,
   within each drawn node, its seeds (two-stage bootstrap);
 - :func:`ci_counts` counts nodes whose CI lies wholly above 0, wholly below 0, or straddles 0.
