@@ -59,7 +59,7 @@ def _reference(force, accel, *, window: int, tau_s: float) -> np.ndarray:
 
 @pytest.mark.parametrize(("window", "tau_s"), [(CYCLE_TICKS, 0.1), (CYCLE_TICKS, 0.5), (13, 0.02)])
 def test_the_estimator_is_the_windowed_mean_then_a_low_pass_of_time_constant_tau(window, tau_s):
-    t, force, accel, _ = _trace([(0.5, 5.0), (1.5, 2.5)], 2.5, seed=4)
+    _, force, accel, _ = _trace([(0.5, 5.0), (1.5, 2.5)], 2.5, seed=4)
     est = estimate_trace(force, accel, robot_mass_kg=M_KG, window_ticks=window, tau_s=tau_s, tick_s=TICK_S)
     np.testing.assert_allclose(est, _reference(force, accel, window=window, tau_s=tau_s), rtol=1e-9, atol=1e-9)
 
