@@ -84,3 +84,11 @@ def test_a_deep_log_metadata_is_named(tmp_path):
         writer.finish()
     with pytest.raises(RecordingError, match=f"{Path(path).name}: corrupt metadata"):
         list_rollouts(path)
+
+
+def test_a_deep_shards_manifest_is_named(tmp_path):
+    from quad.store.shards import MANIFEST_NAME, CollectionError, _read_manifest
+
+    (tmp_path / MANIFEST_NAME).write_text(DEEP)
+    with pytest.raises(CollectionError, match=f"{MANIFEST_NAME}: JSON nested too deep for a shard manifest"):
+        _read_manifest(tmp_path, 4, "code")
