@@ -20,6 +20,12 @@ class RobotNamesConfig:
     foot_site: str = param("-", doc="a foot site's name, from {leg} (added at the foot sphere when absent)")
 
 
+PACKAGED_ROBOTS: tuple[str, ...] = ("go2", "a1")
+"""The robots shipped with quad (quad/robot/<name>.xml), by their robot.model name: the one list."""
+STUDY_ROBOT = "go2"
+"""The packaged robot the study walks by default, for which the ``reference`` Q set was tuned."""
+
+
 @dataclasses.dataclass(frozen=True)
 class RobotConfig:
     """The robot (its MJCF) and the controller's model of it; a figure left null is derived from the

@@ -11,6 +11,8 @@ import numpy as np
 
 from quad.config.adaptive import AdaptiveConfig
 from quad.config.controller import (
+    PACKAGED_ROBOTS,
+    STUDY_ROBOT,
     ControlConfig,
     GaitConfig,
     MpcConfig,
@@ -273,7 +275,7 @@ def reference_q_set(p: Params) -> str:
     packaged robot other than the Go2, for which ``reference`` was tuned; gait: other than trot).
     Each was tuned for its robot or gait (studies/tune_reference_q.py; docs/controller.md, "Gaits",
     and docs/robots.md)."""
-    robot = p.robot.model in ("a1",)                  # the packaged robots but the Go2
+    robot = p.robot.model in PACKAGED_ROBOTS and p.robot.model != STUDY_ROBOT
     gait = p.gait.kind != "trot"
     names = ([f"reference_{p.robot.model}_{p.gait.kind}"] if robot and gait else []) + \
         ([f"reference_{p.robot.model}"] if robot else []) + ([f"reference_{p.gait.kind}"] if gait else [])

@@ -18,10 +18,10 @@ import sys
 from collections.abc import Callable
 
 from quad.config import ConfigError
-from quad.config.controller import RobotConfig, RobotNamesConfig
+from quad.config.controller import STUDY_ROBOT, RobotConfig, RobotNamesConfig
 from quad.config.fields import short
 
-DEFAULT_ROBOT = "go2"
+DEFAULT_ROBOT = STUDY_ROBOT
 """The robot of a log that names none (every collection before robots were recorded)."""
 
 

@@ -36,12 +36,12 @@ import mujoco
 import numpy as np
 
 from quad.config import LEG_NAMES, ConfigError
-from quad.config.controller import RobotNamesConfig
+from quad.config.controller import PACKAGED_ROBOTS, RobotNamesConfig
 from quad.config.fields import short
 from quad.robot.files import RobotFiles, robot_files
 
-PACKAGED = ("go2", "a1")
-"""The robots shipped with quad (quad/robot/<name>.xml)."""
+PACKAGED = PACKAGED_ROBOTS
+"""The robots shipped with quad (quad/robot/<name>.xml): quad.config.controller.PACKAGED_ROBOTS."""
 
 
 class RobotModelError(ConfigError):
