@@ -37,14 +37,6 @@ def composite_norm(norms: np.ndarray) -> float:
     return float(np.linalg.norm(norms[idx]))
 
 
-def composite_from_table(table_norms: np.ndarray) -> float:
-    """Composite of 10 norms already in the Tables III/V order (height, v, rpy, w)."""
-    table_norms = np.asarray(table_norms, dtype=float)
-    if table_norms.shape != (len(COMPOSITE_ELEMENTS),):
-        raise ValueError(f"expected the 10 norms of Tables III/V, got shape {table_norms.shape}")
-    return float(np.linalg.norm(table_norms))
-
-
 def held_norms(state: np.ndarray, reference: np.ndarray, planned_steps: int) -> np.ndarray:
     """Error norms (12,) over planned_steps samples; state, reference (K, 12) with K <= planned_steps,
     the last sample held for the missing ones (a rollout that fell)."""

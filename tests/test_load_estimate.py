@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from reference_impls import estimate_trace
 
-from quad.sim.load_estimate import G_MPS2, LoadEstimator, estimate_trace
+from quad.sim.load_estimate import G_MPS2, LoadEstimator
 
 TICK_S = 0.0018
 CYCLE_TICKS = 130                       # one Go2 trot cycle: 10 MPC steps of 13 ticks (0.234 s)

@@ -37,35 +37,6 @@ def mv(a, x):
 
 
 @njit(cache=True)
-def mtv(a, x):
-    """a.T @ x for a (k, n), x (k,), summed over k in order: mv(a.T, x) without the transposed copy."""
-    k, n = a.shape
-    out = np.zeros(n)
-    for i in range(n):
-        acc = 0.0
-        for p in range(k):
-            acc += a[p, i] * x[p]
-        out[i] = acc
-    return out
-
-
-@njit(cache=True)
-def mtm(a, b):
-    """a.T @ b for a (k, n), b (k, m), summed over k in order: mm_nt(a.T, b.T) without the two
-    transposed copies."""
-    k, n = a.shape
-    m = b.shape[1]
-    out = np.empty((n, m))
-    for i in range(n):
-        for j in range(m):
-            acc = 0.0
-            for p in range(k):
-                acc += a[p, i] * b[p, j]
-            out[i, j] = acc
-    return out
-
-
-@njit(cache=True)
 def mm_nt(a, b):
     """a @ b.T for a (n, k), b (m, k): inner products of rows (contiguous, vectorisable)."""
     n, k = a.shape

@@ -75,16 +75,3 @@ def discretise(a_c: np.ndarray, b_c: np.ndarray, dt: float) -> tuple[np.ndarray,
     a_d = np.eye(N_STATE) + a_c * dt + a2 * (dt * dt / 2.0)
     b_d = b_c * dt + (a_c @ b_c) * (dt * dt / 2.0)
     return a_d, b_d
-
-
-def free_response(a_c: np.ndarray, dt: float, x0: np.ndarray, n_steps: int) -> np.ndarray:
-    """x(k) = A_d^k x0 for k = 1..n_steps: (n_steps, 13), exact by nilpotency."""
-    t = dt * np.arange(1, n_steps + 1)[:, None]
-    a_x0 = a_c @ x0
-    return x0 + t * a_x0 + (t * t / 2.0) * (a_c @ a_x0)
-
-
-def a_power(a_c: np.ndarray, dt: float, n: np.ndarray) -> np.ndarray:
-    """A_d^n = exp(A_c n dt) for integer powers n (k,) -> (k, 13, 13), exact by nilpotency."""
-    t = np.asarray(n, dtype=float)[:, None, None] * dt
-    return np.eye(N_STATE) + a_c * t + (a_c @ a_c) * (t * t / 2.0)

@@ -56,9 +56,3 @@ class LoadEstimator:
         raw = (self._sum_force / n) / max(self.g + self._sum_accel / n, 0.1 * self.g) - self.robot_mass_kg
         self.estimate_kg += self.alpha * (raw - self.estimate_kg)
         return self.estimate_kg
-
-
-def estimate_trace(force_z_N: np.ndarray, accel_z_mps2: np.ndarray, **kwargs) -> np.ndarray:
-    """The estimate (T,) after each tick of a recorded trace (T,) (kwargs: LoadEstimator's)."""
-    est = LoadEstimator(**kwargs)
-    return np.array([est.update(float(f), float(a)) for f, a in zip(force_z_N, accel_z_mps2, strict=True)])

@@ -60,36 +60,14 @@ def observation_args(robot: Robot, views: tuple[np.ndarray, ...], obs: Observati
 
 def observe(robot: Robot, data: mujoco.MjData, tick: int, *, whole_body: bool = False) -> Observation:
     """Copy what the controller needs out of MjData (call after mj_forward / mj_step), compiled
-    (quad.sim.observe_kernel); :func:`observe_reference` is the same with MuJoCo's functions.
+    (quad.sim.observe_kernel); tests/reference_impls.observe_reference is the same with MuJoCo's
+    functions, the reference it is tested against.
 
     ``whole_body`` keeps the mass matrix, bias forces and full foot Jacobians (for WBIC).
     """
     obs = empty_observation(robot.model.nv, tick)
     observe_kernel.observe_into(*observation_args(robot, mj_views(data), obs))
     return obs if whole_body else dataclasses.replace(obs, M=None, h=None, J_foot_W=None, qvel=None, packed=None)
-
-
-def observe_reference(robot: Robot, data: mujoco.MjData, tick: int, *, whole_body: bool = False) -> Observation:
-    """:func:`observe` written with mj_jacSite, mj_fullM and numpy: the reference it is tested against."""
-    qp, dv = robot.free_qpos, robot.free_dof
-    qpos, qvel = data.qpos.copy(), data.qvel.copy()      # fields below are views of these private copies
-    R_WB = data.xmat[robot.base_body].reshape(3, 3).copy()
-    jac = robot.foot_jacobians(data)
-    dof = robot.dof_idx
-    return Observation(
-        tick=tick, rpy=rpy_from_matrix(R_WB), R_WB=R_WB, p_base_W=qpos[qp:qp + 3], v_base_W=qvel[dv:dv + 3],
-        w_W=R_WB @ qvel[dv + 3:dv + 6], q=qpos[robot.qpos_idx.ravel()], qd=qvel[dof.ravel()],
-        p_foot_W=robot.foot_positions(data), v_foot_W=jac @ qvel,
-        J_leg_W=np.ascontiguousarray(jac[robot.leg_rows, :, dof].transpose(0, 2, 1)),
-        J_base_W=jac[:, :, dv:dv + 6].copy(),
-        qvel_base=qvel[dv:dv + 6], p_hip_W=robot.hip_positions(data), tau_bias=data.qfrc_bias[dof.ravel()],
-        **(_whole_body(robot, data, jac, qvel) if whole_body else {}))
-
-
-def _whole_body(robot: Robot, data: mujoco.MjData, jac: np.ndarray, qvel: np.ndarray) -> dict:
-    M = np.empty((robot.model.nv, robot.model.nv))
-    mujoco.mj_fullM(robot.model, data, M)
-    return {"M": M, "h": data.qfrc_bias.copy(), "J_foot_W": jac, "qvel": qvel}
 
 
 def rpy_from_matrix(R: np.ndarray) -> np.ndarray:
