@@ -210,6 +210,7 @@ stages:
       - quad/store/lock.py
       - quad/study/train.py
       - quad/surrogate/ensemble.py
+      - quad/surrogate/fitting.py
       - quad/surrogate/model_file.py
       - quad/surrogate/network.py
       - data/dataset.parquet
@@ -810,6 +811,7 @@ stages:
       - quad/study/robust_train.py
       - quad/study/train.py
       - quad/surrogate/ensemble.py
+      - quad/surrogate/fitting.py
       - quad/surrogate/model_file.py
       - quad/surrogate/network.py
       - quad/surrogate/robust_model.py
@@ -913,6 +915,7 @@ stages:
       - quad/study/robust_tune.py
       - quad/study/train.py
       - quad/surrogate/ensemble.py
+      - quad/surrogate/fitting.py
       - quad/surrogate/model_file.py
       - quad/surrogate/network.py
       - quad/surrogate/robust_model.py

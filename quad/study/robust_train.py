@@ -15,7 +15,6 @@ rate, and the ROC AUC (None when the split holds no fall or only falls).
 from __future__ import annotations
 
 import copy
-import time
 from collections.abc import Callable
 
 import numpy as np
@@ -26,6 +25,7 @@ from quad.columns import NORM_COLUMNS
 from quad.config import TrainConfig
 from quad.sim.disturbance_draw import DRAW_COLUMNS
 from quad.study.train import r2_scores
+from quad.surrogate.fitting import fit_early_stopping
 from quad.surrogate.network import Normalisation, build_network, transform_inputs
 from quad.surrogate.robust_model import LOG_FLOOR, ROBUST_INPUTS, ROBUST_OUTPUTS, RobustSurrogate, robust_inputs
 
@@ -121,34 +121,11 @@ def train_robust(frame: pl.DataFrame, cfg: TrainConfig, *, fall_weight: float, n
         with torch.no_grad():
             return float(loss_of(*t))
 
-    history: list[dict] = []
-    best = (float("inf"), -1, copy.deepcopy(network.state_dict()))
-    start = time.perf_counter()
     xt, yt, ft = train_t
-    for epoch in range(1, cfg.max_epochs + 1):
-        network.train()
-        order = torch.randperm(len(xt), generator=generator)
-        total = 0.0
-        for i in range(0, len(xt), cfg.batch_size):
-            batch = order[i:i + cfg.batch_size]
-            optimiser.zero_grad()
-            loss = loss_of(xt[batch], yt[batch], ft[batch])
-            loss.backward()
-            optimiser.step()
-            total += float(loss.detach()) * len(batch)
-        train_loss, val_loss = total / len(xt), evaluate(val_t)
-        history.append({"epoch": epoch, "train_loss": train_loss, "val_loss": val_loss})
-        if val_loss < best[0]:
-            best = (val_loss, epoch, copy.deepcopy(network.state_dict()))
-        if epoch % 10 == 0 or epoch == 1:
-            log(f"robust_train: epoch {epoch}: train {train_loss:.5f}, val {val_loss:.5f} (best {best[0]:.5f} at "
-                f"{best[1]}), {time.perf_counter() - start:.0f} s")
-        if epoch - best[1] >= cfg.patience:
-            log(f"robust_train: early stop at epoch {epoch} (no better validation loss for {cfg.patience} epochs)")
-            break
-    network.load_state_dict(best[2])
-    network.eval()
-    metrics: dict = {"val_loss": evaluate(val_t), "test_loss": evaluate(test_t), "best_epoch": best[1],
+    history, best_epoch = fit_early_stopping(
+        network, optimiser, n_train=len(xt), batch_loss=lambda batch: loss_of(xt[batch], yt[batch], ft[batch]),
+        val_loss=lambda: evaluate(val_t), cfg=cfg, generator=generator, log=log, name="robust_train")
+    metrics: dict = {"val_loss": evaluate(val_t), "test_loss": evaluate(test_t), "best_epoch": best_epoch,
                      "epochs": len(history), "train_rollouts": len(xt), "train_falls": int(f_train.sum()),
                      "val_rollouts": len(x_val), "test_rollouts": len(x_test), "test_falls": int(f_test.sum())}
     if len(x_test):

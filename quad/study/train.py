@@ -12,11 +12,9 @@ Metrics (DVC): validation and test MSE (scaled outputs), R^2 per output on the t
 from __future__ import annotations
 
 import contextlib
-import copy
 import dataclasses
 import multiprocessing
 import queue
-import time
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 
@@ -27,6 +25,7 @@ import torch
 from quad.columns import INPUT_COLUMNS, NORM_COLUMNS
 from quad.config import TrainConfig
 from quad.surrogate.ensemble import Ensemble
+from quad.surrogate.fitting import fit_early_stopping
 from quad.surrogate.network import Normalisation, Surrogate, build_network, transform_inputs
 
 
@@ -84,34 +83,13 @@ def train(frame: pl.DataFrame, cfg: TrainConfig, *, log: Callable[[str], None] =
         with torch.no_grad():
             return float(loss_fn(network(x), y))
 
-    history: list[dict] = []
-    best = (float("inf"), -1, copy.deepcopy(network.state_dict()))
-    start = time.perf_counter()
-    for epoch in range(1, cfg.max_epochs + 1):
-        network.train()
-        order = torch.randperm(len(xt), generator=generator)
-        total = 0.0
-        for i in range(0, len(xt), cfg.batch_size):
-            batch = order[i:i + cfg.batch_size]
-            xb, yb = xt[batch], yt[batch]
-            optimiser.zero_grad()
-            loss = loss_fn(network(xb), yb)
-            loss.backward()
-            optimiser.step()
-            total += float(loss.detach()) * len(batch)
-        train_loss, val_loss = total / len(xt), evaluate(xv, yv)
-        history.append({"epoch": epoch, "train_loss": train_loss, "val_loss": val_loss})
-        if val_loss < best[0]:
-            best = (val_loss, epoch, copy.deepcopy(network.state_dict()))
-        if epoch % 10 == 0 or epoch == 1:
-            log(f"train: epoch {epoch}: train {train_loss:.5f}, val {val_loss:.5f} (best {best[0]:.5f} at {best[1]}), "
-                f"{time.perf_counter() - start:.0f} s")
-        if epoch - best[1] >= cfg.patience:
-            log(f"train: early stop at epoch {epoch} (no better validation loss for {cfg.patience} epochs)")
-            break
-    network.load_state_dict(best[2])
-    network.eval()
-    metrics = {"val_mse": evaluate(xv, yv), "test_mse": evaluate(xs, ys), "best_epoch": best[1],
+    def batch_loss(batch: torch.Tensor) -> torch.Tensor:
+        return loss_fn(network(xt[batch]), yt[batch])
+
+    history, best_epoch = fit_early_stopping(network, optimiser, n_train=len(xt), batch_loss=batch_loss,
+                                             val_loss=lambda: evaluate(xv, yv), cfg=cfg, generator=generator,
+                                             log=log, name="train")
+    metrics = {"val_mse": evaluate(xv, yv), "test_mse": evaluate(xs, ys), "best_epoch": best_epoch,
                "epochs": len(history), "train_rollouts": len(xt), "val_rollouts": len(xv), "test_rollouts": len(xs)}
     if len(x_test):
         r2 = r2_scores(model.predict(x_test), y_test)
