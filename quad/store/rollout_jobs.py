@@ -8,7 +8,7 @@
   Callers derive the seed from their own keys with :func:`derive_seed` (collect: (seed, id);
   a tuner: (seed, node, evaluation index)), so a rollout never depends on sharding or order.
 - :class:`RolloutMeta`: the one record of a finished rollout: the job, the fingerprint of
-  the params and code that simulated it, and the outcome. Its fields are the MCAP metadata
+  the params and robot files that simulated it, and the outcome. Its fields are the MCAP metadata
   keys of ``rollout/ID`` (:meth:`RolloutMeta.to_record`) and, with Q spread into
   ``q_roll`` ... ``q_vz``, the columns of the index (:data:`INDEX_SCHEMA`): spelled once, here.
 - :func:`rollout_fingerprint`: the hash of every parameter that changes what a rollout of a

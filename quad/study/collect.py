@@ -10,7 +10,7 @@ Two ways to run it:
 
 - ``collect(params, out_dir)``: simulate straight into out_dir (resumable there);
 - ``collect(params, out_dir, work_root=W)`` (the DVC stage): simulate into the untracked work
-  folder ``W/<key>`` (:func:`work_key`: the rollout fingerprint of params and code, and the
+  folder ``W/<key>`` (:func:`work_key`: the fingerprint of params, robot files and code, and the
   sampling: seed, ranges, duration, shard size; *not* the number of rollouts), then assemble
   out_dir from it with hard links (copies across filesystems). out_dir is then an ordinary DVC
   output (no ``persist``): DVC caches it, ``dvc checkout`` / ``dvc exp apply`` restore it, and
