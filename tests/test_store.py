@@ -60,7 +60,8 @@ def test_collect_sources_agree_with_dvc_yaml_and_the_imports():
             "print('\\n'.join(m.__file__ for n, m in sys.modules.items() if n.startswith('quad') and m.__file__))")
     loaded = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
     listed = [PACKAGE / rel for rel in (*ROLLOUT_SOURCES, *COLLECT_DRIVER_SOURCES)]
-    exempt = {PACKAGE / "config" / name for name in ("__init__.py", "study.py", "tree.py", "robust.py", "adaptive.py")}
+    exempt = {PACKAGE / "config" / name for name in ("__init__.py", "study.py", "tree.py", "robust.py", "adaptive.py",
+                                                      "commands.py")}   # checks only: check_params runs them
     for file in map(Path, loaded):
         if file in exempt or file.stat().st_size == 0:          # empty package markers
             continue
@@ -223,6 +224,7 @@ def test_second_collect_on_a_directory_fails_at_once_naming_the_holder(tmp_path)
         while not (lock_path(out).exists() and lock_path(out).read_text().strip()):
             assert first.poll() is None and time.monotonic() < deadline, first.communicate()
             time.sleep(0.05)
+        os.killpg(first.pid, signal.SIGSTOP)          # held, lock and all: it cannot finish while we look
         for other in (params_path, write_tiny(tmp_path / "other.yaml", rollouts=200, shard_size=2, seed=3)):
             start = time.monotonic()
             done = subprocess.run([sys.executable, str(REPO / "stages/collect.py"), str(other), *args],
@@ -234,7 +236,7 @@ def test_second_collect_on_a_directory_fails_at_once_naming_the_holder(tmp_path)
     finally:
         os.killpg(first.pid, signal.SIGKILL)
         first.wait()
-    assert not (tmp_path / "c.json").exists() or first.returncode == 0
+    assert not (tmp_path / "c.json").exists()                   # the refused runs wrote nothing
 
 
 # (stage script, its arguments with OUT for the directory it owns): the inputs need not exist, the

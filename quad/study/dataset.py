@@ -166,8 +166,8 @@ def check_shard_metadata(path: Path, metas: dict[int, dict], rows: tuple[dict, .
 def check_fingerprint(path: Path, rollout_id: int, meta: dict, fingerprint: str) -> None:
     """The shard's record of a rollout carries the current fingerprint of params and robot files."""
     if meta.get("fingerprint") != fingerprint:
-        raise ValueError(f"{path}: rollout {rollout_id} was simulated under other parameters or robot files (fingerprint "
-                         f"{meta.get('fingerprint')} != {fingerprint}); rerun the collect stage")
+        raise ValueError(f"{path}: rollout {rollout_id} was simulated under other parameters or robot files "
+                         f"(fingerprint {meta.get('fingerprint')} != {fingerprint}); rerun the collect stage")
 
 
 def _same(a: object, b: object) -> bool:
