@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from reference_impls import estimate_trace
 
+from quad.reference.plain import estimate_trace
 from quad.sim.load_estimate import G_MPS2, LoadEstimator
 
 TICK_S = 0.0018

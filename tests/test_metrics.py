@@ -1,9 +1,9 @@
 import numpy as np
 import pytest
-from reference_impls import composite_from_table
 
 from quad.config import STATE_NAMES
 from quad.metrics import COMPOSITE_ELEMENTS, composite_norm, error_norms
+from quad.reference.plain import composite_from_table
 
 # Tables III and V of the paper: e_1..e_10 = height, v (x, y, z), rpy, w (x, y, z); and the composite.
 # The printed norms are rounded to 0.01, so the recomputed composite agrees to about 0.01.

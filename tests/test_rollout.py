@@ -229,7 +229,7 @@ def test_compiled_tick_matches_the_numpy_reference(params):
 def test_compiled_observation_matches_mujoco_functions(params):
     """observe (one compiled call on MjData's arrays) equals observe_reference (mj_jacSite,
     mj_fullM, numpy) on random states, right after mj_forward and after an mj_step."""
-    from reference_impls import observe_reference
+    from quad.reference.plain import observe_reference
 
     robot, data = standing_robot(params)
     rng = np.random.default_rng(3)

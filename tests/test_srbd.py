@@ -1,9 +1,9 @@
 import numpy as np
 import pytest
-from reference_impls import a_power, free_response
 from scipy.linalg import expm
 
 from quad.control import srbd
+from quad.reference.plain import a_power, free_response
 
 
 def test_continuous_a_blocks_follow_eq6():

@@ -149,11 +149,10 @@ def test_compiled_wbic_matches_reference_on_closed_loop_inputs(params):
 def _wbic_after_stack_plain(x, g, qdd, dq, qd_cmd, n_forces):
     """The WBIC after its task stack, written with small_linalg's matrix products and numpy (the
     kernel's form before its loops were fused): (tau_Nm (12,), forces_W (4, 3), qdd (nv,))."""
-    from reference_impls import mtm, mtv
-
     from quad.control.pyramid import project_force
     from quad.control.small_linalg import mv, spd_solve
     from quad.control.wbic.qp import active_set_qp, friction_rows
+    from quad.reference.plain import mtm, mtv
 
     base, nv = int(g.free_dof), x.M.shape[0]
     stance = np.flatnonzero(x.contact)

@@ -1,4 +1,4 @@
-"""Plain reference implementations that the package's fast paths are tested against (tests only).
+"""Plain references of fast paths in control, sim and metrics (tests only, like the rest of quad.reference).
 
 Each is the straightforward way to compute what a compiled or fused function of quad computes;
 the tests assert the two agree.

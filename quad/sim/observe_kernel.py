@@ -1,4 +1,4 @@
-"""Compiled observation: what tests/reference_impls.observe_reference copies out of MjData,
+"""Compiled observation: what quad.reference.plain.observe_reference copies out of MjData,
 computed in one call from MjData's arrays.
 
 MuJoCo's own functions are the reference: the foot Jacobians are those of ``mj_jacSite``

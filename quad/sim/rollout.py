@@ -60,7 +60,7 @@ def observation_args(robot: Robot, views: tuple[np.ndarray, ...], obs: Observati
 
 def observe(robot: Robot, data: mujoco.MjData, tick: int, *, whole_body: bool = False) -> Observation:
     """Copy what the controller needs out of MjData (call after mj_forward / mj_step), compiled
-    (quad.sim.observe_kernel); tests/reference_impls.observe_reference is the same with MuJoCo's
+    (quad.sim.observe_kernel); quad.reference.plain.observe_reference is the same with MuJoCo's
     functions, the reference it is tested against.
 
     ``whole_body`` keeps the mass matrix, bias forces and full foot Jacobians (for WBIC).
