@@ -55,6 +55,7 @@ stages:
       - quad/robot
       - ${robot.files_dir}         # the robot's MJCF and all it reads (params.yaml)
       - quad/sim
+      - quad/estimation
       - quad/__init__.py
       - quad/float_paths.py
       - quad/metrics.py
@@ -65,6 +66,9 @@ stages:
     params:
       - robot
       - sim
+      - estimation
+      - sensors
+      - latency
       - control
       - gait
       - swing
@@ -93,12 +97,14 @@ stages:
       - stages/collect.py
       - quad/config/fields.py
       - quad/config/controller.py
+      - quad/config/sensing.py
       - quad/config/load.py
       - quad/config/yaml_strict.py
       - quad/robot
       - ${robot.files_dir}         # the robot's MJCF and all it reads (params.yaml)
       - quad/control
       - quad/sim
+      - quad/estimation
       - quad/recording/mcap_log.py
       - quad/recording/robot_meta.py
       - quad/recording/schema.py
@@ -117,6 +123,9 @@ stages:
     params:
       - robot
       - sim
+      - estimation
+      - sensors
+      - latency
       - control
       - gait
       - swing
@@ -162,6 +171,7 @@ stages:
       - quad/robot
       - ${robot.files_dir}         # the robot's MJCF and all it reads (params.yaml)
       - quad/sim
+      - quad/estimation
       - quad/__init__.py
       - quad/columns.py
       - quad/float_paths.py
@@ -313,6 +323,7 @@ stages:
       - quad/robot
       - ${robot.files_dir}         # the robot's MJCF and all it reads (params.yaml)
       - quad/sim
+      - quad/estimation
       - quad/__init__.py
       - quad/columns.py
       - quad/compare/paired_runs.py
@@ -340,6 +351,9 @@ stages:
     params:
       - robot
       - sim
+      - estimation
+      - sensors
+      - latency
       - control
       - gait
       - swing
@@ -387,6 +401,7 @@ stages:
       - quad/robot
       - ${robot.files_dir}         # the robot's MJCF and all it reads (params.yaml)
       - quad/sim
+      - quad/estimation
       - quad/__init__.py
       - quad/columns.py
       - quad/compare/paired_runs.py
@@ -425,6 +440,9 @@ stages:
     params:
       - robot
       - sim
+      - estimation
+      - sensors
+      - latency
       - control
       - gait
       - swing
@@ -490,6 +508,7 @@ stages:
       - quad/robot
       - ${robot.files_dir}         # the robot's MJCF and all it reads (params.yaml)
       - quad/sim
+      - quad/estimation
       - quad/__init__.py
       - quad/columns.py
       - quad/compare/paired_runs.py
@@ -524,6 +543,9 @@ stages:
     params:
       - robot
       - sim
+      - estimation
+      - sensors
+      - latency
       - control
       - gait
       - swing
@@ -565,6 +587,7 @@ stages:
       - quad/robot
       - ${robot.files_dir}         # the robot's MJCF and all it reads (params.yaml)
       - quad/sim
+      - quad/estimation
       - quad/__init__.py
       - quad/columns.py
       - quad/compare/paired_runs.py
@@ -587,6 +610,9 @@ stages:
     params:
       - robot
       - sim
+      - estimation
+      - sensors
+      - latency
       - control
       - gait
       - swing
@@ -629,6 +655,7 @@ stages:
       - quad/robot
       - ${robot.files_dir}         # the robot's MJCF and all it reads (params.yaml)
       - quad/sim
+      - quad/estimation
       - quad/__init__.py
       - quad/columns.py
       - quad/compare/paired_runs.py
@@ -651,6 +678,9 @@ stages:
     params:
       - robot
       - sim
+      - estimation
+      - sensors
+      - latency
       - control
       - gait
       - swing
@@ -692,12 +722,14 @@ stages:
       - stages/robust_collect.py
       - quad/config/fields.py
       - quad/config/controller.py
+      - quad/config/sensing.py
       - quad/config/load.py
       - quad/config/yaml_strict.py
       - quad/robot
       - ${robot.files_dir}         # the robot's MJCF and all it reads (params.yaml)
       - quad/control
       - quad/sim
+      - quad/estimation
       - quad/recording/mcap_log.py
       - quad/recording/robot_meta.py
       - quad/recording/schema.py
@@ -717,6 +749,9 @@ stages:
     params:
       - robot
       - sim
+      - estimation
+      - sensors
+      - latency
       - control
       - gait
       - swing
@@ -760,6 +795,7 @@ stages:
       - quad/robot
       - ${robot.files_dir}         # the robot's MJCF and all it reads (params.yaml)
       - quad/sim
+      - quad/estimation
       - quad/__init__.py
       - quad/columns.py
       - quad/float_paths.py
@@ -892,6 +928,7 @@ stages:
       - quad/robot
       - ${robot.files_dir}         # the robot's MJCF and all it reads (params.yaml)
       - quad/sim
+      - quad/estimation
       - quad/recording/mcap_log.py
       - quad/recording/robot_meta.py
       - quad/recording/schema.py
@@ -925,6 +962,9 @@ stages:
     params:
       - robot
       - sim
+      - estimation
+      - sensors
+      - latency
       - control
       - gait
       - swing
@@ -960,6 +1000,7 @@ stages:
       - quad/robot
       - ${robot.files_dir}         # the robot's MJCF and all it reads (params.yaml)
       - quad/sim
+      - quad/estimation
       - quad/recording/mcap_log.py
       - quad/recording/robot_meta.py
       - quad/recording/schema.py
@@ -988,6 +1029,9 @@ stages:
     params:
       - robot
       - sim
+      - estimation
+      - sensors
+      - latency
       - control
       - gait
       - swing
@@ -1014,6 +1058,7 @@ stages:
       - quad/robot
       - ${robot.files_dir}         # the robot's MJCF and all it reads (params.yaml)
       - quad/sim
+      - quad/estimation
       - quad/recording/mcap_log.py
       - quad/recording/robot_meta.py
       - quad/recording/schema.py
@@ -1039,6 +1084,9 @@ stages:
     params:
       - robot
       - sim
+      - estimation
+      - sensors
+      - latency
       - control
       - gait
       - swing
@@ -1069,6 +1117,7 @@ stages:
       - quad/robot
       - ${robot.files_dir}         # the robot's MJCF and all it reads (params.yaml)
       - quad/sim
+      - quad/estimation
       - quad/recording/mcap_log.py
       - quad/recording/robot_meta.py
       - quad/recording/schema.py
@@ -1106,6 +1155,9 @@ stages:
     params:
       - robot
       - sim
+      - estimation
+      - sensors
+      - latency
       - control
       - gait
       - swing
@@ -1139,6 +1191,7 @@ stages:
       - quad/robot
       - ${robot.files_dir}         # the robot's MJCF and all it reads (params.yaml)
       - quad/sim
+      - quad/estimation
       - quad/recording/mcap_log.py
       - quad/recording/robot_meta.py
       - quad/recording/schema.py
@@ -1172,6 +1225,9 @@ stages:
     params:
       - robot
       - sim
+      - estimation
+      - sensors
+      - latency
       - control
       - gait
       - swing
@@ -1203,6 +1259,7 @@ stages:
       - quad/robot
       - ${robot.files_dir}         # the robot's MJCF and all it reads (params.yaml)
       - quad/sim
+      - quad/estimation
       - quad/recording/mcap_log.py
       - quad/recording/schema.py
       - quad/__init__.py
@@ -1227,6 +1284,9 @@ stages:
     params:
       - robot
       - sim
+      - estimation
+      - sensors
+      - latency
       - control
       - gait
       - swing

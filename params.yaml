@@ -117,6 +117,44 @@ mpc:
       {roll: 50, pitch: 33.34, yaw: 0.8332, px: 15, py: 5, pz: 100, wx: 1.125, wy: 0.375, wz: 1.125, vx: 1.667,
        vy: 0.625, vz: 5}
 
+estimation:                         # what the controller is told of the robot (docs/estimation.md)
+  mode: truth                       # truth: the simulator's state (the study as it was) | estimator: sensors + Kalman filter
+  contact: schedule                 # feet trusted as standing: schedule (the gait's) | schedule_and_force (and pressing)
+  contact_force_N: 20.0             # a foot sensor above this reads as contact (schedule_and_force)
+  contact_ramp: 0.2                 # a foot's trust ramps up over the first and down over the last 20 % of its stance
+  stance_foot_height_m: 0.010       # a standing foot's centre above the ground: the 22 mm sphere sinks 12 mm (measured)
+  accel_noise_mps2: 2.0             # process noise, base acceleration (1 sigma)
+  position_noise_m: 1.0e-4          # process noise per tick, base position
+  stance_foot_noise_m: 1.0e-4       # per tick, a standing foot (slip)
+  swing_foot_noise_m: 0.01          # per tick, a swinging foot
+  kinematic_position_noise_m: 0.002 # a foot's position from leg kinematics
+  kinematic_velocity_noise_mps: 0.05  # a stance foot's zero horizontal velocity
+  kinematic_velocity_z_noise_mps: 0.5 # and vertical: the soft contact lets a loaded foot sink and rise (docs)
+  foot_height_noise_m: 0.002        # a stance foot's height on the ground
+  swing_noise_scale: 100.0          # a swing foot's measurement sigmas, multiplied
+  initial_position_std_m: 0.01
+  initial_velocity_std_mps: 0.1
+
+sensors:                            # simulated sensors, one reading a control tick (docs/estimation.md: figures, sources)
+  gyro_noise_radps_per_sqrthz: 2.4e-4   # 0.014 deg/s/sqrt(Hz): a MEMS IMU of the BMI088 class
+  gyro_bias_std_radps: 0.003        # left after a standstill calibration
+  gyro_bias_walk_radps_per_sqrts: 1.0e-4
+  accel_noise_mps2_per_sqrthz: 1.7e-3   # 175 ug/sqrt(Hz)
+  accel_bias_std_mps2: 0.05
+  accel_bias_walk_mps2_per_sqrts: 1.0e-3
+  imu_tilt_noise_rad: 0.002         # the IMU's own roll and pitch (gravity-referenced: no drift)
+  imu_yaw_drift: true               # its yaw integrates the gyroscope's z bias (no magnetometer)
+  encoder_resolution_rad: 3.0e-5    # a 15-bit rotor encoder through a 6.33:1 reduction
+  joint_velocity_noise_radps: 0.05
+  joint_torque_noise_Nm: 0.2
+  foot_force_noise_N: 2.0
+  foot_force_offset_N: 5.0          # zero offset, drawn per foot in +-this
+  motor_no_load_speed_radps: [30.0, 30.0, 20.0]   # hip, thigh, calf (the calf's extra 1.5:1 reduction)
+
+latency:                            # delays, in whole control ticks (rounded): sensors -> controller -> motors
+  sensor_ms: 1.8
+  motor_ms: 1.8
+
 recording:                          # MCAP logging rate, in control ticks between logged steps
   collection_every_ticks: 13        # one MPC step: 45,000 x 2 s rollouts stay under 2 GB
   single_run_every_ticks: 1         # quad sim --mcap / --rrd

@@ -24,6 +24,7 @@ from quad.config.controller import (
 )
 from quad.config.fields import STATE_NAMES, ConfigError, short
 from quad.config.robust import KIND_RANGES, RobustConfig
+from quad.config.sensing import EstimationConfig, LatencyConfig, SensorsConfig
 from quad.config.study import (
     BaselinesConfig,
     CollectConfig,
@@ -49,6 +50,9 @@ class Params:
     swing: SwingConfig
     stance: StanceConfig
     mpc: MpcConfig
+    estimation: EstimationConfig
+    sensors: SensorsConfig
+    latency: LatencyConfig
     recording: RecordingConfig
     controller_report: ControllerReportConfig
     collect: CollectConfig
@@ -67,6 +71,11 @@ class Params:
     @property
     def ticks_per_mpc(self) -> int:
         return round(self.mpc.step_s / self.sim.control_tick_s)
+
+    def latency_ticks(self) -> tuple[int, int]:
+        """(sensor, motor) delays in whole control ticks: latency.sensor_ms and motor_ms, rounded."""
+        tick_ms = 1e3 * self.sim.control_tick_s
+        return round(self.latency.sensor_ms / tick_ms), round(self.latency.motor_ms / tick_ms)
 
     def with_stance(self, kind: str) -> Params:
         """The same params with another ground-force controller (jtf or wbic)."""
@@ -124,6 +133,7 @@ def check_cross_fields(p: Params) -> None:
     problem = ray_address_problem(p.collect.ray_address)
     if problem:
         raise ConfigError(f"collect.ray_address: {short(p.collect.ray_address)} {problem}")
+    check_latency(p)
     check_baselines(p)
     check_adaptation(p)
     check_refine(p)
@@ -171,6 +181,16 @@ def qp_problem(p: Params, q_hi, q_field: str) -> str | None:
     b_qp = nominal_b(horizon_steps=p.mpc.horizon_steps, step_s=p.mpc.step_s, height_m=p.mpc.desired_height_m,
                      mass_kg=p.robot.mass_kg, inertia_B=np.diag(p.robot.inertia_B_kgm2))
     return check_condition(b_qp, np.asarray(q_hi, dtype=float), p.mpc.r_weight, q_field=q_field)
+
+
+def check_latency(p: Params) -> None:
+    """latency: the two delays together shorter than the MPC's horizon (a plan older than its
+    horizon has nothing left to apply)."""
+    horizon_ms = 1e3 * p.mpc.horizon_steps * p.mpc.step_s
+    total_ms = p.latency.sensor_ms + p.latency.motor_ms
+    if total_ms >= horizon_ms:
+        raise ConfigError(f"latency.sensor_ms + latency.motor_ms: {p.latency.sensor_ms!r} + {p.latency.motor_ms!r} ms "
+                          f"is not shorter than the MPC's horizon ({horizon_ms:.1f} ms: horizon_steps x step_s)")
 
 
 TUNERS = ("dataset_best", "random", "cmaes", "bo")

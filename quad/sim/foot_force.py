@@ -69,3 +69,50 @@ def _decoded_force_z(model: mujoco.MjModel, data: mujoco.MjData, is_foot: np.nda
         frame = contact.frame[i]
         total += sign * (force[0] * frame[2] + force[1] * frame[5] + force[2] * frame[8])
     return total
+
+
+def leg_of_geom(robot: Robot) -> np.ndarray:
+    """(ngeom,) int64: the leg (LEG_NAMES order) whose lower-leg body carries each geom that can
+    collide (as :func:`foot_mask`), -1 elsewhere: what each foot force sensor reads."""
+    m = robot.model
+    out = np.full(m.ngeom, -1, dtype=np.int64)
+    mask = foot_mask(robot)
+    for leg, geom in enumerate(robot.foot_geom):
+        out[(m.geom_bodyid == m.geom_bodyid[geom]) & mask] = leg
+    return out
+
+
+@numba.njit(cache=True)
+def _elliptic_leg_forces_z(geom, frame, efc_address, efc_force, leg_of, out):
+    out[:] = 0.0
+    for i in range(geom.shape[0]):
+        leg, sign = leg_of[geom[i, 1]], 1.0
+        if leg < 0:
+            leg, sign = leg_of[geom[i, 0]], -1.0
+        a = efc_address[i]
+        if leg < 0 or a < 0:
+            continue
+        f = efc_force[a] * frame[i, 2] + efc_force[a + 1] * frame[i, 5] + efc_force[a + 2] * frame[i, 8]
+        out[leg] += sign * f
+
+
+def leg_forces_z_N(model: mujoco.MjModel, data: mujoco.MjData, leg_of: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """Into ``out`` (4,): each leg's world-z ground force, N, upward positive (leg_of: :func:`leg_of_geom`);
+    the per-leg split of :func:`vertical_foot_force_N`."""
+    out[:] = 0.0
+    if data.ncon == 0:
+        return out
+    contact = data.contact
+    if model.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC:
+        _elliptic_leg_forces_z(contact.geom, contact.frame, contact.efc_address, data.efc_force, leg_of, out)
+        return out
+    force = np.zeros(6)
+    for i in range(data.ncon):
+        g1, g2 = contact.geom[i]
+        leg, sign = (leg_of[g2], 1.0) if leg_of[g2] >= 0 else (leg_of[g1], -1.0)
+        if leg < 0 or contact.efc_address[i] < 0:
+            continue
+        mujoco.mj_contactForce(model, data, i, force)
+        frame = contact.frame[i]
+        out[leg] += sign * (force[0] * frame[2] + force[1] * frame[5] + force[2] * frame[8])
+    return out

@@ -30,6 +30,9 @@ class RolloutResult:
     payload_kg (T,) the payload carried at each tick (sim.disturbance); load_estimate_kg (T,) the
     online estimate of it (quad.sim.load_estimate), 0 where load_estimated is False; mpc_mass_kg (M,)
     the SRBD mass of each solve (robot.mass_kg unless mpc.adapt_mass).
+    Under estimation.mode = estimator (quad.sim.sensed_rollout), else None: estimated_state (T, 12)
+    the controller's body state from its estimate (``state`` stays the truth); base_vel_W (T, 3) the
+    true base velocity; estimate_base_pos_W, estimate_base_vel_W (T, 3) the filter's.
     """
 
     time_s: np.ndarray
@@ -64,6 +67,10 @@ class RolloutResult:
     load_estimate_kg: np.ndarray
     load_estimated: bool
     mpc_mass_kg: np.ndarray
+    estimated_state: np.ndarray | None = None
+    base_vel_W: np.ndarray | None = None
+    estimate_base_pos_W: np.ndarray | None = None
+    estimate_base_vel_W: np.ndarray | None = None
 
 
 class RolloutLog:

@@ -151,7 +151,8 @@ def code_fingerprint(package: Path = PACKAGE) -> str:
 def rollout_fingerprint(params: Params) -> str:
     """Hash (16 hex) of what a rollout of a given job is: every parameter that changes it and the
     robot's files (their digest, quad.robot.files: the MJCF, its includes and assets). Recorded in
-    every shard and index row.
+    every shard and index row. The sensor sections (estimation, sensors, latency) count only when
+    estimation.mode is not truth.
 
     Not the code: a change of code that leaves a rollout's bytes alone leaves a collection's bytes
     alone, so a lock committed after such a change (``dvc commit``) is what a fresh clone's ``dvc
@@ -164,6 +165,8 @@ def rollout_fingerprint(params: Params) -> str:
     parts["recording"] = {"every_ticks": params.recording.collection_every_ticks,
                           "foxglove": params.recording.foxglove_in_collections}
     parts["robot_files"] = load_robot(params.robot.model, params.robot.names).digest
+    if params.estimation.mode != "truth":       # under truth the sensor sections change nothing
+        parts.update({name: dataclasses.asdict(getattr(params, name)) for name in ("estimation", "sensors", "latency")})
     return hashlib.sha256(json.dumps(parts, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
