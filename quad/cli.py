@@ -24,14 +24,21 @@ from pathlib import Path
 import numpy as np
 
 from quad import cli_checks
-from quad.cli_checks import check_outputs, check_sim_args, with_disturbance_options, with_robot_option
+from quad.cli_checks import (
+    check_outputs,
+    check_sim_args,
+    with_disturbance_options,
+    with_estimation_options,
+    with_robot_option,
+)
 from quad.config import ConfigError, Params, load_params
 from quad.config.fields import short
 from quad.store.io import InputFileError, atomic_path, read_input_bytes, special_kind
 
 
 def _sim(args: argparse.Namespace) -> int:
-    params = with_disturbance_options(with_robot_option(load_params(args.params), args), args)
+    params = with_estimation_options(with_disturbance_options(with_robot_option(load_params(args.params), args), args),
+                                     args)
     q, schedule, profile, command = check_sim_args(args, params)
     from quad.robot.mjcf import load_robot
 
@@ -46,7 +53,7 @@ def _sim(args: argparse.Namespace) -> int:
         q = schedule(np.array(command), 0.0) if by_load else schedule(np.array(command))
     result = rollout(params=params, q_diag=q, command_xy=command, duration_s=args.duration, seed=args.seed,
                      q_schedule=None if by_load else schedule, load_schedule=schedule if by_load else None,
-                     profile=profile, estimate_load=True)
+                     profile=profile, estimate_load=params.estimation.mode == "truth")
     summary = summarize(result, params)
     if profile is not None:
         summary["profile"] = profile.name
@@ -188,6 +195,12 @@ def build_parser() -> argparse.ArgumentParser:
     sub = ap.add_subparsers(dest="command", required=True)
     vb, (dlo, dhi) = cli_checks.VELOCITY_BOUND_MPS, cli_checks.DURATION_BOUNDS_S
     sim = sub.add_parser("sim", help="simulate one closed-loop rollout and print its summary")
+    sim.add_argument("--estimator", action="store_true",
+                     help="the controller on sensor records and the state estimator (estimation.mode: estimator; "
+                          "docs/estimation.md)")
+    sim.add_argument("--latency-ms", type=float, default=None, metavar="MS",
+                     help="with --estimator: the delay each way, sensors to controller and controller to motors "
+                          "(latency.sensor_ms, motor_ms; served in whole control ticks)")
     sim.add_argument("--robot", default=None, metavar="NAME|PATH",
                      help="robot.model for this run: go2, a1 or an MJCF file (its SRBD figures derived from it)")
     sim.add_argument("--vx", type=float, default=None, help=f"commanded COM velocity x, m/s (world), |vx| <= {vb:g}")

@@ -211,6 +211,31 @@ def with_disturbance_options(params: Params, args: argparse.Namespace) -> Params
     return with_disturbance(params, **changes) if changes else params
 
 
+def with_estimation_options(params: Params, args: argparse.Namespace) -> Params:
+    """params with estimation.mode set to estimator by --estimator, and latency.sensor_ms and
+    motor_ms both set by --latency-ms (each way; only with the estimator, which is what they delay;
+    checked against the fields' bounds and the MPC's horizon, one line naming the option)."""
+    from quad.config.sensing import LatencyConfig
+    from quad.config.tree import check_latency
+
+    estimator = getattr(args, "estimator", False) or params.estimation.mode == "estimator"
+    latency_ms = getattr(args, "latency_ms", None)
+    if latency_ms is not None and not estimator:
+        raise ConfigError("--latency-ms: delays act on sensor records only: give --estimator too")
+    if estimator:
+        params = dataclasses.replace(params, estimation=dataclasses.replace(params.estimation, mode="estimator"))
+    if latency_ms is not None:
+        meta = LatencyConfig.__dataclass_fields__["sensor_ms"].metadata
+        if not (math.isfinite(latency_ms) and meta["lo"] <= latency_ms <= meta["hi"]):
+            raise ConfigError(f"--latency-ms: {latency_ms!r} is outside [{meta['lo']}, {meta['hi']}] ms")
+        params = dataclasses.replace(params, latency=LatencyConfig(sensor_ms=latency_ms, motor_ms=latency_ms))
+        try:
+            check_latency(params)
+        except ConfigError as exc:
+            raise ConfigError(f"--latency-ms: {exc}") from None
+    return params
+
+
 def check_payload_timing(params: Params, duration_s: float) -> None:
     """--payload-at / --payload-off (sim.disturbance.payload_at_s, payload_off_s) within the run, after
     each other, and only with a payload. Raises ConfigError (one line)."""

@@ -44,7 +44,22 @@ def summarize(result: RolloutResult, params: Params) -> dict:
         "load_estimate_kg": float(result.load_estimate_kg[-1]) if result.load_estimated and result.time_s.size
         else None,
         "adapt_mass": bool(params.mpc.adapt_mass),
+        **(estimate_errors(result, params) if result.estimated_state is not None else {}),
     }
+
+
+def estimate_errors(result: RolloutResult, params: Params) -> dict:
+    """A rollout under the estimator: the base velocity's and height's RMS estimate errors, m/s and m,
+    after the first gait cycle (the trot's start from a standstill slips the feet: docs/estimation.md),
+    and the latency each way in ticks. Under truth: no such keys (summaries keep their bytes)."""
+    after = slice(params.gait.cycle_segments * params.ticks_per_mpc, None)
+    v_err = result.estimate_base_vel_W[after] - result.base_vel_W[after]
+    z_err = result.estimate_base_pos_W[after, 2] - result.base_pos_W[after, 2]
+    sensor_ticks, motor_ticks = params.latency_ticks()
+    return {"estimation": params.estimation.mode,
+            "estimate_velocity_rms_mps": float(np.sqrt(np.mean(np.sum(v_err ** 2, axis=1)))) if v_err.size else None,
+            "estimate_height_rms_m": float(np.sqrt(np.mean(z_err ** 2))) if z_err.size else None,
+            "latency_ticks": [sensor_ticks, motor_ticks]}
 
 
 def walks(summary: dict, command_xy: tuple[float, float], criteria: WalkCriteria = WalkCriteria()) -> list[str]:
