@@ -216,7 +216,7 @@ def with_estimation_options(params: Params, args: argparse.Namespace) -> Params:
     motor_ms both set by --latency-ms (each way; only with the estimator, which is what they delay;
     checked against the fields' bounds and the MPC's horizon, one line naming the option)."""
     from quad.config.sensing import LatencyConfig
-    from quad.config.tree import check_latency
+    from quad.config.tree import check_estimation, check_latency
 
     estimator = getattr(args, "estimator", False) or params.estimation.mode == "estimator"
     latency_ms = getattr(args, "latency_ms", None)
@@ -224,6 +224,10 @@ def with_estimation_options(params: Params, args: argparse.Namespace) -> Params:
         raise ConfigError("--latency-ms: delays act on sensor records only: give --estimator too")
     if estimator:
         params = dataclasses.replace(params, estimation=dataclasses.replace(params.estimation, mode="estimator"))
+        try:
+            check_estimation(params)
+        except ConfigError as exc:
+            raise ConfigError(f"--estimator: {exc}") from None
     if latency_ms is not None:
         meta = LatencyConfig.__dataclass_fields__["sensor_ms"].metadata
         if not (math.isfinite(latency_ms) and meta["lo"] <= latency_ms <= meta["hi"]):

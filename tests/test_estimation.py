@@ -238,10 +238,12 @@ def test_a_motor_gives_less_torque_the_faster_it_drives(tau, omega):
     ("estimation", "kinematic_position_noise_m", 0.0, "estimation.kinematic_position_noise_m"),
     ("latency", "sensor_ms", 350.0, "latency.sensor_ms + latency.motor_ms"),
     ("latency", "motor_ms", -1.0, "latency.motor_ms"),
+    ("sim", "settle_s", 0.5, "estimator does not yet settle"),
 ])
 def test_bad_sensing_params_name_the_field(params_path, section, field, value, needle):
     raw = yaml.safe_load(params_path.read_text())
     raw[section][field] = value
+    raw["estimation"]["mode"] = "estimator" if field != "mode" else value
     with pytest.raises(ConfigError, match=needle.replace("+", r"\+")):
         params_from_dict(raw)
 
@@ -275,3 +277,34 @@ def test_the_robot_walks_on_its_estimate(params, command):
     again = rollout(params=p, q_diag=np.array(q_from_set(p, "reference")), command_xy=command, duration_s=0.3, seed=1)
     n = len(again.state)
     assert again.state.tobytes() == r.state[:n].tobytes()
+
+
+# --- quad sim ---------------------------------------------------------------------------------------
+
+def _quad_sim(*argv):
+    import subprocess
+    import sys
+
+    return subprocess.run([sys.executable, "-m", "quad.cli", "sim", *argv], capture_output=True, text=True)
+
+
+@pytest.mark.parametrize(("argv", "needle"), [
+    (["--latency-ms", "2"], "--latency-ms: delays act on sensor records only"),
+    (["--estimator", "--latency-ms", "200"], "--latency-ms: latency.sensor_ms + latency.motor_ms"),
+    (["--estimator", "--latency-ms", "nan"], "--latency-ms: nan is outside"),
+    (["--estimator", "--payload", "5", "--adapt-mass"], "--estimator: estimation.mode: estimator does not"),
+])
+def test_quad_sim_refuses_bad_estimator_options_in_one_line(argv, needle):
+    done = _quad_sim("--vx", "0.3", "--vy", "0", "--duration", "0.3", *argv)
+    assert done.returncode == 2 and needle in done.stderr and "Traceback" not in done.stderr, done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1
+
+
+def test_quad_sim_with_the_estimator_reports_the_estimates_errors():
+    import json
+
+    done = _quad_sim("--estimator", "--latency-ms", "3.6", "--vx", "0.3", "--vy", "0", "--duration", "1", "--json")
+    assert done.returncode == 0, done.stderr
+    summary = json.loads(done.stdout)
+    assert summary["estimation"] == "estimator" and summary["latency_ticks"] == [2, 2] and not summary["fell"]
+    assert 0 < summary["estimate_velocity_rms_mps"] < 0.1 and 0 < summary["estimate_height_rms_m"] < 0.02

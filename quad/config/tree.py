@@ -134,6 +134,7 @@ def check_cross_fields(p: Params) -> None:
     if problem:
         raise ConfigError(f"collect.ray_address: {short(p.collect.ray_address)} {problem}")
     check_latency(p)
+    check_estimation(p)
     check_baselines(p)
     check_adaptation(p)
     check_refine(p)
@@ -181,6 +182,17 @@ def qp_problem(p: Params, q_hi, q_field: str) -> str | None:
     b_qp = nominal_b(horizon_steps=p.mpc.horizon_steps, step_s=p.mpc.step_s, height_m=p.mpc.desired_height_m,
                      mass_kg=p.robot.mass_kg, inertia_B=np.diag(p.robot.inertia_B_kgm2))
     return check_condition(b_qp, np.asarray(q_hi, dtype=float), p.mpc.r_weight, q_field=q_field)
+
+
+def check_estimation(p: Params) -> None:
+    """estimation.mode estimator: not (yet) with what it does not run, load adaptation and settling."""
+    if p.estimation.mode != "estimator":
+        return
+    if p.mpc.adapt_mass:
+        raise ConfigError("estimation.mode: estimator does not yet run load adaptation: set mpc.adapt_mass to false")
+    if p.sim.settle_s > 0:
+        raise ConfigError(f"estimation.mode: estimator does not yet settle before t = 0: set sim.settle_s "
+                          f"({p.sim.settle_s!r}) to 0")
 
 
 def check_latency(p: Params) -> None:
