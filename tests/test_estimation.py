@@ -308,3 +308,20 @@ def test_quad_sim_with_the_estimator_reports_the_estimates_errors():
     summary = json.loads(done.stdout)
     assert summary["estimation"] == "estimator" and summary["latency_ticks"] == [2, 2] and not summary["fell"]
     assert 0 < summary["estimate_velocity_rms_mps"] < 0.1 and 0 < summary["estimate_height_rms_m"] < 0.02
+
+
+def test_the_estimate_is_in_the_mcap_log_and_the_recording(tmp_path):
+    from quad.recording.mcap_log import read_rollout
+
+    log, rrd = tmp_path / "sensed.mcap", tmp_path / "sensed.rrd"
+    done = _quad_sim("--estimator", "--vx", "0.3", "--vy", "0", "--duration", "0.5", "--mcap", str(log),
+                     "--rrd", str(rrd))
+    assert done.returncode == 0, done.stderr
+    read = read_rollout(log, 0)
+    assert read.meta["estimated"] is True and read.estimate["estimated_state"].shape == read.state.shape
+    assert np.abs(read.estimate["estimate_base_vel_W"] - read.estimate["base_vel_W"]).max() < 0.5
+    assert rrd.stat().st_size > 0
+    truth_log = tmp_path / "truth.mcap"
+    assert _quad_sim("--vx", "0.3", "--vy", "0", "--duration", "0.5", "--mcap", str(truth_log)).returncode == 0
+    truth = read_rollout(truth_log, 0)
+    assert truth.estimate is None and "estimated" not in truth.meta and b"EstimateStep" not in truth_log.read_bytes()

@@ -217,7 +217,8 @@ def _write_log(path: Path) -> None:
               "p_foot_W": (k, 4, 3), "foothold_W": (k, 4, 3), "command": (k, 2), "mpc_solve_s": (k,),
               "mpc_status": (k,), "base_pos_W": (k, 3), "base_quat_WB": (k, 4), "payload_kg": (k,),
               "load_estimate_kg": (k,)}
-    arrays = {f.name: np.zeros(shapes[f.name]) for f in dataclasses.fields(LoggedRollout) if f.name != "meta"}
+    arrays = {f.name: np.zeros(shapes[f.name]) for f in dataclasses.fields(LoggedRollout)
+              if f.name not in ("meta", "estimate")}
     arrays["time_s"] = np.arange(k) * 0.01
     arrays["contact"] = np.ones((k, 4), bool)
     arrays["mpc_status"] = np.array(["solved"] * k)

@@ -207,7 +207,7 @@ def test_per_step_fields_are_declared_once():
     from quad.recording.mcap_log import LoggedRollout
     from quad.recording.schema import FIELD_NAMES, FIELDS, STEP_SHAPES
 
-    assert [f.name for f in dataclasses.fields(LoggedRollout)] == [*FIELD_NAMES, "meta"]
+    assert [f.name for f in dataclasses.fields(LoggedRollout)] == [*FIELD_NAMES, "meta", "estimate"]
     assert [f.name for f in rollout_step_class().DESCRIPTOR.fields] == list(FIELD_NAMES)
     assert len(FIELDS) == len(STEP_SHAPES)
 

@@ -36,11 +36,14 @@ from mcap.writer import CompressionType, Writer
 
 from quad.config import LEG_NAMES
 from quad.recording.schema import (
+    ESTIMATE_NAMES,
+    ESTIMATE_SHAPES,
     FIELD_DTYPES,
     FIELD_NAMES,
     SCALAR_FIELDS,
     STEP_SHAPES,
     VECTOR_FIELDS,
+    estimate_step_class,
     rollout_step_class,
 )
 from quad.recording.schema import file_descriptor_set as _fds
@@ -55,10 +58,12 @@ class RecordingError(RuntimeError):
 
 
 LoggedRollout = dataclasses.make_dataclass(
-    "LoggedRollout", [*((name, np.ndarray) for name in FIELD_NAMES), ("meta", dict)], frozen=True)
+    "LoggedRollout", [*((name, np.ndarray) for name in FIELD_NAMES), ("meta", dict),
+                      ("estimate", dict | None, dataclasses.field(default=None))], frozen=True)
 LoggedRollout.__doc__ = """One rollout at its logging rate: K steps, one array per field of
 quad.recording.schema.FIELDS, shaped (K, *shape); meta: the metadata record (strings decoded
-from JSON)."""
+from JSON); estimate: under the estimator, {name: (K, *shape)} of quad.recording.schema.ESTIMATE_FIELDS
+but time_s, else None."""
 LoggedRollout.__module__ = __name__
 ARRAY_FIELDS = FIELD_NAMES
 # RolloutResult attributes whose name differs from the logged field's (the rest share the name)
@@ -85,7 +90,11 @@ def from_result(result, *, every_ticks: int, meta: dict, timings: bool = True) -
     arrays["command"] = np.tile(result.command, (idx.size, 1))
     if not timings:
         arrays["mpc_solve_s"] = np.zeros_like(arrays["mpc_solve_s"])
-    return LoggedRollout(**arrays, meta=meta)
+    estimate = None
+    if result.estimated_state is not None:   # absent otherwise: the metadata and channels stay what they were
+        meta["estimated"] = True
+        estimate = {name: getattr(result, name)[idx] for name in ESTIMATE_NAMES if name != "time_s"}
+    return LoggedRollout(**arrays, meta=meta, estimate=estimate)
 
 
 class ShardWriter:
@@ -143,9 +152,23 @@ class ShardWriter:
                                      data=_transforms(log, k, frame, t_ns).SerializeToString())
             self._writer.add_message(channels["forces"], log_time=t_ns, publish_time=t_ns,
                                      data=_arrows(log, k, frame, t_ns).SerializeToString())
+        if log.estimate is not None:
+            self._add_estimate(rollout_id, log, times_ns)
         meta = {key: json.dumps(value) for key, value in log.meta.items()}
         meta["id"] = json.dumps(int(rollout_id))
         self._writer.add_metadata(name=f"rollout/{rollout_id}", data=meta)
+
+    def _add_estimate(self, rollout_id: int, log: LoggedRollout, times_ns: list[int]) -> None:
+        """The estimate channel of a rollout under the estimator (quad.EstimateStep at each logged step)."""
+        cls = estimate_step_class()
+        channel = self._writer.register_channel(topic=f"/rollout/{rollout_id}/estimate", message_encoding="protobuf",
+                                                schema_id=self._schema(cls))
+        vectors = {name: log.estimate[name].reshape(len(times_ns), -1).tolist() for name in ESTIMATE_NAMES
+                   if name != "time_s"}
+        times_s = log.time_s.tolist()
+        for k, t_ns in enumerate(times_ns):
+            step = cls(time_s=times_s[k], **{name: v[k] for name, v in vectors.items()})
+            self._writer.add_message(channel, log_time=t_ns, publish_time=t_ns, data=step.SerializeToString())
 
     def add_failed(self, rollout_id: int, meta: dict) -> None:
         """Record a rollout that produced no usable steps (status ``error``): its metadata only."""
@@ -289,13 +312,19 @@ def read_rollout(path: str | Path, rollout_id: int) -> LoggedRollout:
     metas = list_rollouts(path)
     if rollout_id not in metas:
         raise RecordingError(f"{path}: no rollout {rollout_id} (has {sorted(metas)[:10]}...)")
-    step_cls = rollout_step_class()
+    step_cls, estimate_cls = rollout_step_class(), estimate_step_class()
     rows: dict[str, list] = {name: [] for name in ARRAY_FIELDS}
+    estimate_rows: dict[str, list] = {name: [] for name in ESTIMATE_NAMES if name != "time_s"}
+    topics = [f"/rollout/{rollout_id}/step", f"/rollout/{rollout_id}/estimate"]
     f, reader = _open(path)
     with f:
         try:
-            for _schema, _channel, message in reader.iter_messages(topics=[f"/rollout/{rollout_id}/step"],
-                                                                   log_time_order=False):
+            for _schema, channel, message in reader.iter_messages(topics=topics, log_time_order=False):
+                if channel.topic == topics[1]:
+                    step = estimate_cls.FromString(message.data)
+                    for name in estimate_rows:
+                        estimate_rows[name].append(list(getattr(step, name)))
+                    continue
                 step = step_cls.FromString(message.data)
                 for name in ARRAY_FIELDS:
                     rows[name].append(getattr(step, name))
@@ -312,7 +341,14 @@ def read_rollout(path: str | Path, rollout_id: int) -> LoggedRollout:
         dtype, shape = FIELD_DTYPES[name], STEP_SHAPES[name]
         values = [list(v) for v in rows[name]] if shape else rows[name]
         arrays[name] = np.array(values, dtype=dtype).reshape((k, *shape))
-    return LoggedRollout(**arrays, meta=metas[rollout_id])
+    estimate = None
+    if metas[rollout_id].get("estimated", False):
+        if any(len(v) != k for v in estimate_rows.values()):
+            raise RecordingError(f"{path}: rollout {rollout_id}'s estimate channel has "
+                                 f"{len(next(iter(estimate_rows.values())))} steps, its steps {k}")
+        estimate = {name: np.array(v, dtype=float).reshape((k, *ESTIMATE_SHAPES[name])) for name, v in
+                    estimate_rows.items()}
+    return LoggedRollout(**arrays, meta=metas[rollout_id], estimate=estimate)
 
 
 

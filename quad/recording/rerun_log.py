@@ -174,3 +174,16 @@ def log_to(rec: rr.RecordingStream, log: LoggedRollout, *, tick_s: float = 0.001
     if log.meta.get("load_estimated", False):
         rec.send_columns("plots/load/estimate_kg", indexes=[times],
                          columns=rr.Scalars.columns(scalars=log.load_estimate_kg))
+    if log.estimate is not None:          # under the estimator: the estimate beside the truth
+        for j, name in enumerate(STATE_NAMES):
+            rec.send_columns(f"plots/state/{name}/estimated", indexes=[times], columns=rr.Scalars.columns(
+                scalars=log.estimate["estimated_state"][:, j]))
+        for a, axis in enumerate("xyz"):
+            rec.send_columns(f"plots/estimate/base_v{axis}/true", indexes=[times],
+                             columns=rr.Scalars.columns(scalars=log.estimate["base_vel_W"][:, a]))
+            rec.send_columns(f"plots/estimate/base_v{axis}/estimated", indexes=[times],
+                             columns=rr.Scalars.columns(scalars=log.estimate["estimate_base_vel_W"][:, a]))
+            rec.send_columns(f"plots/estimate/base_p{axis}/true", indexes=[times],
+                             columns=rr.Scalars.columns(scalars=log.base_pos_W[:, a]))
+            rec.send_columns(f"plots/estimate/base_p{axis}/estimated", indexes=[times],
+                             columns=rr.Scalars.columns(scalars=log.estimate["estimate_base_pos_W"][:, a]))

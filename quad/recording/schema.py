@@ -28,6 +28,18 @@ which halves a 45,000-rollout collection:
                                        estimate did not run (metadata ``load_estimated``)
 
 A log written before fields 17 and 18 existed reads them as 0 (protobuf's default).
+
+A rollout under ``estimation.mode: estimator`` also has a channel of ``quad.EstimateStep`` (file
+``quad/estimate_step.proto``; metadata ``estimated: true``) at the same times: the controller's body
+state from its estimate beside the true one, and the filter's base position and velocity beside the
+true ones. A rollout under truth has neither that channel nor its schema, so its bytes are what they
+were:
+
+    double time_s = 1;
+    repeated double estimated_state = 2;      (12,) the controller's body state (eq. 6 order)
+    repeated float base_vel_W = 3;            (3,) the true base velocity, m/s
+    repeated float estimate_base_pos_W = 4;   (3,) the filter's base position, m
+    repeated float estimate_base_vel_W = 5;   (3,) the filter's base velocity, m/s
 """
 
 from __future__ import annotations
@@ -68,19 +80,40 @@ FIELD_DTYPES = {name: (bool if kind == _B else str if kind == _S else float) for
 SINGLE_PRECISION = tuple(name for name, kind, _ in FIELDS if kind == _F)
 MESSAGE_NAME = "quad.RolloutStep"
 
+ESTIMATE_FIELDS: tuple[tuple[str, int, tuple[int, ...]], ...] = (
+    ("time_s", _D, ()),
+    ("estimated_state", _D, (12,)),
+    ("base_vel_W", _F, (3,)),
+    ("estimate_base_pos_W", _F, (3,)),
+    ("estimate_base_vel_W", _F, (3,)),
+)
+ESTIMATE_NAMES = tuple(name for name, _, _ in ESTIMATE_FIELDS)
+ESTIMATE_SHAPES = {name: shape for name, _, shape in ESTIMATE_FIELDS}
 
-@functools.lru_cache(maxsize=1)
-def rollout_step_class() -> type:
-    """The generated message class for quad.RolloutStep."""
-    file = descriptor_pb2.FileDescriptorProto(name="quad/rollout_step.proto", package="quad", syntax="proto3")
-    msg = file.message_type.add(name="RolloutStep")
-    for number, (name, kind, shape) in enumerate(FIELDS, start=1):
+
+def _message_class(file_name: str, message: str, fields) -> type:
+    """A protobuf message class of package ``quad`` with ``fields`` ((name, type, shape) each), built in code."""
+    file = descriptor_pb2.FileDescriptorProto(name=file_name, package="quad", syntax="proto3")
+    msg = file.message_type.add(name=message)
+    for number, (name, kind, shape) in enumerate(fields, start=1):
         label = (descriptor_pb2.FieldDescriptorProto.LABEL_REPEATED if shape
                  else descriptor_pb2.FieldDescriptorProto.LABEL_OPTIONAL)
         msg.field.add(name=name, number=number, type=kind, label=label)
     pool = descriptor_pool.DescriptorPool()
     pool.Add(file)
-    return message_factory.GetMessageClass(pool.FindMessageTypeByName(MESSAGE_NAME))
+    return message_factory.GetMessageClass(pool.FindMessageTypeByName(f"quad.{message}"))
+
+
+@functools.lru_cache(maxsize=1)
+def rollout_step_class() -> type:
+    """The generated message class for quad.RolloutStep."""
+    return _message_class("quad/rollout_step.proto", "RolloutStep", FIELDS)
+
+
+@functools.lru_cache(maxsize=1)
+def estimate_step_class() -> type:
+    """The generated message class for quad.EstimateStep (rollouts under the estimator only)."""
+    return _message_class("quad/estimate_step.proto", "EstimateStep", ESTIMATE_FIELDS)
 
 
 def file_descriptor_set(message_class: type) -> bytes:
