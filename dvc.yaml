@@ -2,6 +2,10 @@ plots:
   - reports/train_loss.csv:
       x: epoch
       y: [train_loss, val_loss]
+  - reports/sensed_latency.csv:
+      x: latency_ms
+      y: [falls, composite]
+      title: Each Q under the estimator against the latency each way (falls of its rollouts, mean composite)
   - reports/robust_train_loss.csv:
       x: epoch
       y: [train_loss, val_loss]
@@ -1300,4 +1304,74 @@ stages:
           cache: false
     metrics:
       - reports/adaptive_validate.json:
+          cache: false
+
+  sensed_validate:
+    cmd: >-
+      python stages/sensed_validate.py params.yaml data/robust_offset_q.parquet data/sensed_validate
+      reports/sensed_validate.md reports/sensed_validate.json reports/sensed_latency.csv
+    deps:
+      - data/params_checked.txt
+      - stages/sensed_validate.py
+      - quad/config
+      - quad/control
+      - quad/robot
+      - ${robot.files_dir}         # the robot's MJCF and all it reads (params.yaml)
+      - quad/sim
+      - quad/estimation
+      - quad/recording/mcap_log.py
+      - quad/recording/robot_meta.py
+      - quad/recording/schema.py
+      - quad/__init__.py
+      - quad/columns.py
+      - quad/compare/paired_runs.py
+      - quad/compare/stats.py
+      - quad/float_paths.py
+      - quad/methods/baselines.py
+      - quad/methods/robust_baselines.py
+      - quad/methods/tuners.py
+      - quad/metrics.py
+      - quad/parallel.py
+      - quad/sampling.py
+      - quad/sources.py
+      - quad/stage.py
+      - quad/store/io.py
+      - quad/store/lock.py
+      - quad/store/load_q_table.py
+      - quad/store/q_table.py
+      - quad/store/rollout_jobs.py
+      - quad/store/shards.py
+      - quad/study/dataset.py
+      - quad/study/validate.py
+      - quad/methods/robust_conditions.py
+      - quad/methods/robust_validate.py
+      - quad/methods/robustness.py
+      - quad/methods/schedules.py
+      - quad/methods/sensed_validate.py
+      - data/robust_offset_q.parquet
+    params:
+      - robot
+      - sim
+      - estimation
+      - sensors
+      - latency
+      - control
+      - gait
+      - swing
+      - stance
+      - mpc
+      - baselines.nodes_vx_mps
+      - baselines.nodes_vy_mps
+      - robust.disturbances
+      - robust.validate
+      - sensed.validate
+    outs:
+      - data/sensed_validate
+      - reports/sensed_validate.md:
+          cache: false
+    metrics:
+      - reports/sensed_validate.json:
+          cache: false
+    plots:
+      - reports/sensed_latency.csv:
           cache: false

@@ -393,3 +393,13 @@ adaptive:                           # the load-adaptation study (docs/adaptive.m
     seed: 0
     initial_joint_noise_rad: 0.02
     workers: 0
+
+sensed:                             # the study behind the sensor boundary (docs/estimation.md)
+  validate:                         # stage `sensed_validate`: robust_offset and the baselines, truth and estimator
+    baselines: [manual, reference]  # robust.validate's commands, conditions, duration and joint noise
+    seeds: 48
+    seed: 0
+    node_seeds: 8                   # at each of the 25 tuned nodes, nominal
+    latency_ms: [0.0, 2.0, 5.0, 10.0]   # each way; served in whole ticks (0, 1, 3, 6 ticks of 1.8 ms)
+    latency_seeds: 16
+    workers: 0

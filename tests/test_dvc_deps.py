@@ -33,7 +33,8 @@ ROLLOUT_MODULE = REPO / "quad/sim/rollout.py"
 # Modules that only accept or refuse params (check_params, which depends on all of quad/config,
 # reruns when they change; no stage's output depends on them).
 CONFIG_VALIDATION = {REPO / "quad" / "config" / name
-                     for name in ("__init__.py", "study.py", "tree.py", "robust.py", "adaptive.py", "commands.py")}
+                     for name in ("__init__.py", "study.py", "tree.py", "robust.py", "adaptive.py", "commands.py",
+                                  "sensed.py")}
 STAMP = PARAMS_STAMP
 
 

@@ -48,6 +48,7 @@ def tiny_raw(**collect) -> dict:
     raw["adaptive"]["validate"].update(commands_vx_mps=[0.6], commands_vy_mps=[0.0], payload_kg=[0.0, 5.0],
                                        duration_s=0.5, seeds=2, step_at_s=0.3, step_duration_s=0.8, step_seeds=1,
                                        profile_at_s=5.0, profile_duration_s=10.0, profile_seeds=1, workers=1)
+    raw["sensed"]["validate"].update(seeds=2, node_seeds=1, latency_ms=[0.0, 5.0], latency_seeds=1, workers=1)
     return raw
 
 

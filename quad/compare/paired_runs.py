@@ -27,6 +27,7 @@ from quad.parallel import ExecutorSpec, ray_session, run_tasks
 from quad.sampling import derive_seed
 from quad.sim.profile import resolve
 from quad.sim.rollout import RolloutResult, rollout
+from quad.sim.summary import estimate_errors
 from quad.store.load_q_table import LoadQSchedule
 from quad.store.q_table import QSchedule
 
@@ -86,6 +87,7 @@ class RunOutcome:
     wall_s: float
     trace: dict | None
     result: RolloutResult | None = None
+    estimate_errors: dict | None = None
 
 
 def simulate(run: Run) -> RunOutcome:
@@ -108,8 +110,12 @@ def simulate(run: Run) -> RunOutcome:
     if run.keep_load:
         trace = {**(trace or {}), "tick_time_s": result.time_s.copy(), "payload_kg": result.payload_kg.copy(),
                  "load_estimate_kg": result.load_estimate_kg.copy()}
+    errors = None
+    if result.estimated_state is not None:     # under estimation.mode estimator: the estimate's own errors
+        e = estimate_errors(result, run.params)
+        errors = {"est_v_rms": e["estimate_velocity_rms_mps"], "est_h_rms": e["estimate_height_rms_m"]}
     return RunOutcome(run, bool(result.fell), result.fall_time_s, norms, composite_norm(norms), result.wall_s, trace,
-                      result if run.keep_result else None)
+                      result if run.keep_result else None, errors)
 
 
 def run_all(runs: list[Run], spec: ExecutorSpec, *, log: Callable[[str], None] = print, name: str = "runs"
@@ -129,7 +135,8 @@ def run_all(runs: list[Run], spec: ExecutorSpec, *, log: Callable[[str], None] =
 
 
 def table(outcomes: list[RunOutcome]) -> pl.DataFrame:
-    """One row per run: its labels, method, seed, fall, norms (e_*) and composite. No wall time: the
+    """One row per run: its labels, method, seed, fall, norms (e_*) and composite (and, for a run under
+    the estimator, est_v_rms and est_h_rms: quad.sim.summary.estimate_errors). No wall time: the
     table is a cached DVC output, the same bytes on every run (the outcomes keep wall_s for benches)."""
     rows = []
     for o in outcomes:
@@ -137,6 +144,8 @@ def table(outcomes: list[RunOutcome]) -> pl.DataFrame:
         row.update(method=o.run.method, seed_index=o.run.seed_index, fell=o.fell, fall_time_s=o.fall_time_s)
         row.update({f"e_{n}": float(v) for n, v in zip(STATE_NAMES, o.norms, strict=True)})
         row.update(e_composite=o.composite)
+        if o.estimate_errors is not None:       # absent under truth: the tables keep their columns
+            row.update(o.estimate_errors)
         rows.append(row)
     return rows_frame(rows)
 

@@ -24,6 +24,7 @@ from quad.config.controller import (
 )
 from quad.config.fields import STATE_NAMES, ConfigError, short
 from quad.config.robust import KIND_RANGES, RobustConfig
+from quad.config.sensed import SensedConfig
 from quad.config.sensing import EstimationConfig, LatencyConfig, SensorsConfig
 from quad.config.study import (
     BaselinesConfig,
@@ -67,6 +68,7 @@ class Params:
     refine: RefineConfig
     robust: RobustConfig
     adaptive: AdaptiveConfig
+    sensed: SensedConfig
 
     @property
     def ticks_per_mpc(self) -> int:
@@ -135,6 +137,7 @@ def check_cross_fields(p: Params) -> None:
         raise ConfigError(f"collect.ray_address: {short(p.collect.ray_address)} {problem}")
     check_latency(p)
     check_estimation(p)
+    check_sensed(p)
     check_baselines(p)
     check_adaptation(p)
     check_refine(p)
@@ -193,6 +196,22 @@ def check_estimation(p: Params) -> None:
     if p.sim.settle_s > 0:
         raise ConfigError(f"estimation.mode: estimator does not yet settle before t = 0: set sim.settle_s "
                           f"({p.sim.settle_s!r}) to 0")
+
+
+def check_sensed(p: Params) -> None:
+    """sensed.validate: known, distinct baselines; a latency sweep every point of which leaves the MPC a plan."""
+    v = p.sensed.validate
+    for name in v.baselines:
+        if name not in p.mpc.q_sets:
+            raise ConfigError(f"sensed.validate.baselines: {short(name)} is not in mpc.q_sets "
+                              f"({short(sorted(p.mpc.q_sets), 120)})")
+    if len(set(v.baselines)) != len(v.baselines):
+        raise ConfigError(f"sensed.validate.baselines: {list(v.baselines)} names a Q set twice")
+    horizon_ms = 1e3 * p.mpc.horizon_steps * p.mpc.step_s
+    for ms in v.latency_ms:
+        if 2 * ms >= horizon_ms:
+            raise ConfigError(f"sensed.validate.latency_ms: {ms!r} ms each way is not shorter than half the MPC's "
+                              f"horizon ({horizon_ms:.1f} ms)")
 
 
 def check_latency(p: Params) -> None:
