@@ -35,6 +35,7 @@ STAGE_COMMANDS = {
     "robust_offset": robust_offset.tuning_commands,
     "adaptive_tune": adaptive_offsets.tuning_commands,
     "adaptive_validate": adaptive_validate.commands,
+    "sensed_validate": lambda params: robust_validate.commands(params) + baselines.nodes_for(params),
 }
 # Each stage's own check of the command profiles it walks.
 STAGE_PROFILES = {

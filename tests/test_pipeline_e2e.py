@@ -24,7 +24,8 @@ from quad.surrogate.robust_model import RobustSurrogate
 
 STAGES = ["check_params", "controller_report", "collect", "dataset", "train", "grid", "optimise", "baselines", "refine",
           "validate", "profiles", "robustness", "robust_collect", "robust_dataset", "robust_train", "robust_tune",
-          "robust_refine", "robust_baselines", "robust_offset", "robust_validate", "adaptive_tune", "adaptive_validate"]
+          "robust_refine", "robust_baselines", "robust_offset", "robust_validate", "adaptive_tune", "adaptive_validate",
+          "sensed_validate"]
 
 
 _dvc = run_dvc
@@ -125,6 +126,11 @@ def test_dvc_repro_end_to_end(repo: Path):
     assert adaptive_runs.filter(pl.col("part") == "load").height == 2 * 2 * 10           # levels, seeds, methods
     assert adaptive_runs.filter(pl.col("part") != "load").height == 2 * 5                # step and removal, 5 methods
     assert "## Four ways" in (repo / "reports/adaptive_validate.md").read_text()
+    sensed = pl.read_parquet(repo / "data/sensed_validate/runs.parquet")
+    assert set(sensed["estimation"]) == {"truth", "estimator"} and set(sensed["method"]) == {"robust_offset", "manual",
+                                                                                           "reference"}
+    assert "## Verdict" in (repo / "reports/sensed_validate.md").read_text()
+    assert pl.read_csv(repo / "reports/sensed_latency.csv").height == 2 * 3                 # 2 latencies, 3 Q
 
     second = _dvc(repo, "repro")
     assert _ran(second.stdout) == [], second.stdout
@@ -135,7 +141,7 @@ def test_dvc_repro_end_to_end(repo: Path):
     third = _dvc(repo, "repro")
     assert _ran(third.stdout) == ["check_params", "robust_train", "robust_tune", "robust_refine", "robust_baselines",
                                   "robust_offset", "robust_validate", "adaptive_tune",
-                                  "adaptive_validate"], third.stdout
+                                  "adaptive_validate", "sensed_validate"], third.stdout
 
 
 BENCHES = {
