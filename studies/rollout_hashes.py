@@ -39,14 +39,22 @@ before them (they are a record of the rollout, not a change of it: the payload w
 COMMANDS = ((0.5, 0.3), (0.7, 0.0), (0.0, -0.6), (-0.35, 0.3), (0.0, 0.0))
 
 
+OPTIONAL_FIELDS = ("estimated_state", "base_vel_W", "estimate_base_pos_W", "estimate_base_vel_W")
+"""RolloutResult fields set only under estimation.mode: estimator."""
+
+
 def result_digest(results) -> str:
-    """sha256 of every field of each RolloutResult but its wall times, in order."""
+    """sha256 of every field of each RolloutResult but its wall times, in order; fields that are None
+    (the estimator's, under truth) are left out, so that a digest compares with one made before they
+    existed."""
     h = hashlib.sha256()
     for r in results:
         for f in dataclasses.fields(r):
             if f.name in TIMING_FIELDS or f.name in LOAD_FIELDS:
                 continue
             value = getattr(r, f.name)
+            if value is None and f.name in OPTIONAL_FIELDS:
+                continue
             h.update(f.name.encode())
             h.update(np.ascontiguousarray(value).tobytes() if isinstance(value, np.ndarray) else repr(value).encode())
     return h.hexdigest()

@@ -154,6 +154,21 @@ def _standing_pose(model: str, names, stand_joint_rad: tuple[float, ...], timest
     return robot, qpos
 
 
+def started_robot(params: Params, seed: int, command_xy) -> tuple[Robot, mujoco.MjData,
+                                                                 disturbance.PayloadSwitch | None, np.ndarray]:
+    """A rollout's robot as it starts (:func:`_simulated_robot`, with the seeded initial joint noise of
+    sim.initial_joint_noise_rad) and its command (2,), checked: two finite numbers (ValueError else)."""
+    robot, data, payload = _simulated_robot(params)
+    if params.sim.initial_joint_noise_rad > 0:
+        rng = np.random.default_rng(seed)
+        data.qpos[robot.qpos_idx.ravel()] += rng.normal(0.0, params.sim.initial_joint_noise_rad, 12)
+        mujoco.mj_forward(robot.model, data)
+    command = np.asarray(command_xy, dtype=float)
+    if command.shape != (2,) or not np.all(np.isfinite(command)):
+        raise ValueError(f"command_xy: expected two finite numbers (vx, vy), got {command_xy!r}")
+    return robot, data, payload, command
+
+
 def rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[float, float], duration_s: float,
             seed: int = 0, q_schedule: Callable[[np.ndarray], np.ndarray] | None = None,
             profile: CommandProfile | None = None, fused: bool = True, interval: bool = True,
@@ -189,16 +204,9 @@ def rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[float, floa
                        estimate_load=estimate_load, oracle_load=oracle_load)
     start = time.perf_counter()
     sim = params.sim
-    robot, data, payload = _simulated_robot(params)
+    robot, data, payload, command = started_robot(params, seed, command_xy)
     model = robot.model
-    if sim.initial_joint_noise_rad > 0:
-        rng = np.random.default_rng(seed)
-        data.qpos[robot.qpos_idx.ravel()] += rng.normal(0.0, sim.initial_joint_noise_rad, 12)
-        mujoco.mj_forward(model, data)
     actuators = robot.actuator_idx.ravel()
-    command = np.asarray(command_xy, dtype=float)
-    if command.shape != (2,) or not np.all(np.isfinite(command)):
-        raise ValueError(f"command_xy: expected two finite numbers (vx, vy), got {command_xy!r}")
 
     if sim.settle_s > 0:
         _settle(params, robot, data, q_diag, actuators)

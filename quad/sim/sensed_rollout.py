@@ -28,7 +28,7 @@ from quad.control.locomotion import body_state
 from quad.estimation.sensed import SensedController
 from quad.sim import disturbance, loop_kernels, observe_kernel
 from quad.sim.profile import CommandProfile
-from quad.sim.rollout import _simulated_robot, empty_observation, mj_views, observation_args, rollout_ticks
+from quad.sim.rollout import empty_observation, mj_views, observation_args, rollout_ticks, started_robot
 from quad.sim.rollout_log import RolloutLog, RolloutResult
 from quad.sim.sensors import DelayLine, Sensors, torque_speed_limited
 
@@ -41,15 +41,8 @@ def sensed_rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[floa
     sim = params.sim
     if sim.settle_s > 0:
         raise ValueError("sim.settle_s: settling is not yet run under estimation.mode = estimator (set it to 0)")
-    robot, data, payload = _simulated_robot(params)
+    robot, data, payload, command = started_robot(params, seed, command_xy)
     model = robot.model
-    if sim.initial_joint_noise_rad > 0:
-        rng = np.random.default_rng(seed)
-        data.qpos[robot.qpos_idx.ravel()] += rng.normal(0.0, sim.initial_joint_noise_rad, 12)
-        mujoco.mj_forward(model, data)
-    command = np.asarray(command_xy, dtype=float)
-    if command.shape != (2,) or not np.all(np.isfinite(command)):
-        raise ValueError(f"command_xy: expected two finite numbers (vx, vy), got {command_xy!r}")
     actuators = robot.actuator_idx.ravel()
     sensor_ticks, motor_ticks = params.latency_ticks()
     sensors = Sensors(params, robot, data, seed=seed)
