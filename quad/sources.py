@@ -22,10 +22,12 @@ def source_digest(rel_paths: tuple[str, ...], *, package: Path = PACKAGE, suffix
 
 # What a collected rollout's content depends on (paths relative to the quad package; a folder
 # means every .py/.xml file in it): the config of what a rollout is, the robot, the controller,
-# the simulation and the MCAP format. Its hash is in every rollout's fingerprint.
-ROLLOUT_SOURCES = ("config/fields.py", "config/controller.py", "config/load.py", "config/yaml_strict.py", "robot",
-                   "control", "sim", "recording/mcap_log.py", "recording/robot_meta.py", "recording/schema.py",
-                   "store/rollout_jobs.py", "columns.py", "float_paths.py")
+# the simulation, the controller's side of the sensor boundary and the MCAP format. Its hash keys the
+# folders that keep simulated shards (quad.store.rollout_jobs.work_fingerprint).
+ROLLOUT_SOURCES = ("config/fields.py", "config/controller.py", "config/sensing.py", "config/load.py",
+                   "config/yaml_strict.py", "robot", "control", "sim", "estimation", "recording/mcap_log.py",
+                   "recording/robot_meta.py", "recording/schema.py", "store/rollout_jobs.py", "columns.py",
+                   "float_paths.py")
 # What the collect stage runs besides: the sampling, the executors and the shard driver. These do
 # not change a rollout of a given job; they decide which jobs there are and how they are stored.
 COLLECT_DRIVER_SOURCES = ("__init__.py", "sources.py", "sampling.py", "parallel.py", "store/io.py",

@@ -61,7 +61,7 @@ def test_collect_sources_agree_with_dvc_yaml_and_the_imports():
     loaded = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
     listed = [PACKAGE / rel for rel in (*ROLLOUT_SOURCES, *COLLECT_DRIVER_SOURCES)]
     exempt = {PACKAGE / "config" / name for name in ("__init__.py", "study.py", "tree.py", "robust.py", "adaptive.py",
-                                                      "commands.py")}   # checks only: check_params runs them
+                                                      "commands.py", "sensed.py")}  # checks: check_params runs them
     for file in map(Path, loaded):
         if file in exempt or file.stat().st_size == 0:          # empty package markers
             continue
