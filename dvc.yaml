@@ -1308,8 +1308,8 @@ stages:
 
   sensed_validate:
     cmd: >-
-      python stages/sensed_validate.py params.yaml data/robust_offset_q.parquet data/sensed_validate
-      reports/sensed_validate.md reports/sensed_validate.json reports/sensed_latency.csv
+      python stages/sensed_validate.py params.yaml data/robust_offset_q.parquet data/adaptive_q.parquet
+      data/sensed_validate reports/sensed_validate.md reports/sensed_validate.json reports/sensed_latency.csv
     deps:
       - data/params_checked.txt
       - stages/sensed_validate.py
@@ -1349,6 +1349,7 @@ stages:
       - quad/methods/schedules.py
       - quad/methods/sensed_validate.py
       - data/robust_offset_q.parquet
+      - data/adaptive_q.parquet
     params:
       - robot
       - sim

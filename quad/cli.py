@@ -49,14 +49,11 @@ def _sim(args: argparse.Namespace) -> int:
     from quad.store.load_q_table import LoadQSchedule
 
     by_load = isinstance(schedule, LoadQSchedule)
-    if by_load and params.estimation.mode == "estimator":
-        raise ConfigError("--q-schedule: a Q table over load needs the load estimate, which the estimator does not "
-                          "yet run (drop --estimator, or give a table over (vx, vy))")
     if schedule is not None:     # settling Q; the schedule then sets Q at every MPC step
         q = schedule(np.array(command), 0.0) if by_load else schedule(np.array(command))
     result = rollout(params=params, q_diag=q, command_xy=command, duration_s=args.duration, seed=args.seed,
                      q_schedule=None if by_load else schedule, load_schedule=schedule if by_load else None,
-                     profile=profile, estimate_load=params.estimation.mode == "truth")
+                     profile=profile, estimate_load=True)
     summary = summarize(result, params)
     if profile is not None:
         summary["profile"] = profile.name

@@ -292,7 +292,6 @@ def _quad_sim(*argv):
     (["--latency-ms", "2"], "--latency-ms: delays act on sensor records only"),
     (["--estimator", "--latency-ms", "200"], "--latency-ms: latency.sensor_ms + latency.motor_ms"),
     (["--estimator", "--latency-ms", "nan"], "--latency-ms: nan is outside"),
-    (["--estimator", "--payload", "5", "--adapt-mass"], "--estimator: estimation.mode: estimator does not"),
 ])
 def test_quad_sim_refuses_bad_estimator_options_in_one_line(argv, needle):
     done = _quad_sim("--vx", "0.3", "--vy", "0", "--duration", "0.3", *argv)
@@ -325,3 +324,18 @@ def test_the_estimate_is_in_the_mcap_log_and_the_recording(tmp_path):
     assert _quad_sim("--vx", "0.3", "--vy", "0", "--duration", "0.5", "--mcap", str(truth_log)).returncode == 0
     truth = read_rollout(truth_log, 0)
     assert truth.estimate is None and "estimated" not in truth.meta and b"EstimateStep" not in truth_log.read_bytes()
+
+
+def test_the_load_estimate_behind_the_boundary_follows_a_payload(params):
+    """With quiet sensors the controller's own estimate (foot sensors, IMU) finds a 5 kg payload put on
+    at 1 s within 0.5 kg from 2.5 s on, and 0 before it; the noisy sensors' zero offsets bias it."""
+    from quad.sim.disturbance import with_disturbance
+
+    q = np.array(q_from_set(params, "reference"))
+    for sensors, tolerance in ((QUIET_SENSORS, 0.5), ({}, 1.5)):
+        p = with_disturbance(_estimating(params, sensors=sensors), payload_kg=5.0, payload_at_s=1.0)
+        r = rollout(params=p, q_diag=q, command_xy=(0.4, 0.0), duration_s=3.0, seed=0, estimate_load=True)
+        later = r.time_s >= 2.5
+        assert not r.fell and r.load_estimated and r.payload_kg[-1] == 5.0
+        assert np.all(np.abs(r.load_estimate_kg[later] - 5.0) < tolerance)
+        assert np.all(np.abs(r.load_estimate_kg[(r.time_s > 0.5) & (r.time_s < 1.0)]) < tolerance)

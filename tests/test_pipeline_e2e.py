@@ -127,10 +127,10 @@ def test_dvc_repro_end_to_end(repo: Path):
     assert adaptive_runs.filter(pl.col("part") != "load").height == 2 * 5                # step and removal, 5 methods
     assert "## Four ways" in (repo / "reports/adaptive_validate.md").read_text()
     sensed = pl.read_parquet(repo / "data/sensed_validate/runs.parquet")
-    assert set(sensed["estimation"]) == {"truth", "estimator"} and set(sensed["method"]) == {"robust_offset", "manual",
-                                                                                           "reference"}
+    assert set(sensed["estimation"]) == {"truth", "estimator"}
+    assert set(sensed["method"]) == {"robust_offset", "adaptive", "manual", "reference"}
     assert "## Verdict" in (repo / "reports/sensed_validate.md").read_text()
-    assert pl.read_csv(repo / "reports/sensed_latency.csv").height == 2 * 3                 # 2 latencies, 3 Q
+    assert pl.read_csv(repo / "reports/sensed_latency.csv").height == 2 * 4                 # 2 latencies, 4 methods
 
     second = _dvc(repo, "repro")
     assert _ran(second.stdout) == [], second.stdout

@@ -9,15 +9,25 @@ from tiny_config import tiny_raw
 from quad.columns import Q_COLUMNS
 from quad.config import ConfigError, params_from_dict, q_from_set
 from quad.methods import sensed_validate as sv
+from quad.store.load_q_table import LoadQSchedule
 from quad.store.q_table import NODE_COLUMNS, QSchedule
+
+
+def _rows(params, scale: float = 1.0) -> list[dict]:
+    q = np.array(q_from_set(params, "reference")) * scale
+    return [{NODE_COLUMNS[0]: vx, NODE_COLUMNS[1]: vy, **dict(zip(Q_COLUMNS, q * (1.0 + 0.1 * i), strict=True))}
+            for i, (vx, vy) in enumerate((x, y) for x in (-0.6, 0.0, 0.6) for y in (-0.6, 0.0, 0.6))]
 
 
 def _schedule(params) -> QSchedule:
     """A schedule of the reference Q scaled per node (a stand-in for robust_offset's table)."""
-    q = np.array(q_from_set(params, "reference"))
-    rows = [{NODE_COLUMNS[0]: vx, NODE_COLUMNS[1]: vy, **dict(zip(Q_COLUMNS, q * (1.0 + 0.1 * i), strict=True))}
-            for i, (vx, vy) in enumerate((x, y) for x in (-0.6, 0.0, 0.6) for y in (-0.6, 0.0, 0.6))]
-    return QSchedule(pl.DataFrame(rows))
+    return QSchedule(pl.DataFrame(_rows(params)))
+
+
+def _load_schedule(params) -> LoadQSchedule:
+    """The same over load: 0 and 5 kg (a stand-in for adaptive_tune's table)."""
+    rows = [{**r, "load_kg": kg} for kg, scale in ((0.0, 1.0), (5.0, 1.5)) for r in _rows(params, scale)]
+    return LoadQSchedule(pl.DataFrame(rows))
 
 
 @pytest.fixture(scope="module")
@@ -27,7 +37,7 @@ def tiny():
 
 @pytest.fixture(scope="module")
 def runs(tiny):
-    return sv.run_sensed_validate(tiny, _schedule(tiny), log=lambda line: None)
+    return sv.run_sensed_validate(tiny, _schedule(tiny), _load_schedule(tiny), log=lambda line: None)
 
 
 def test_every_rollout_is_paired_across_truth_and_the_estimator(tiny, runs):
@@ -48,7 +58,7 @@ def test_the_truth_half_is_the_study_as_it_was(tiny, runs):
     from quad.compare.paired_runs import run_all, table
     from quad.parallel import executor_spec
 
-    every = sv.runs_for(tiny, _schedule(tiny))
+    every = sv.runs_for(tiny, _schedule(tiny), _load_schedule(tiny))
     first = next(r for r in every if dict(r.labels)["estimation"] == sv.TRUTH)
     assert first.params.estimation.mode == "truth"
     again = table(run_all([first], executor_spec(tiny.collect, 1), log=lambda line: None))
@@ -61,7 +71,7 @@ def test_the_report_and_metrics_say_the_verdict_and_the_sweep(tiny, runs):
     overall = sv.verdict(tiny, m)
     text = sv.report(tiny, m, overall)
     assert "## Verdict" in text and "## Latency sweep" in text and "nominal" in text
-    assert set(overall["first_fall_latency_ms"]) == {sv.ROBUST_OFFSET, *tiny.sensed.validate.baselines}
+    assert set(overall["first_fall_latency_ms"]) == {sv.ROBUST_OFFSET, sv.ADAPTIVE, *tiny.sensed.validate.baselines}
     nominal = m["conditions"]["nominal"]
     assert nominal["runs"][sv.ROBUST_OFFSET] == tiny.sensed.validate.seeds * len(tiny.robust.validate.commands_vx_mps)
     cost = nominal["estimation_cost_pct"]["manual"]
@@ -77,6 +87,7 @@ def test_the_report_and_metrics_say_the_verdict_and_the_sweep(tiny, runs):
     (lambda v: v.update(seeds=0), "sensed.validate.seeds"),
 ])
 def test_bad_sensed_params_name_the_field(edit, needle):
+    """(And the load schedule's runs read the controller's load estimate: tests/test_estimation.py.)"""
     raw = tiny_raw()
     edit(raw["sensed"]["validate"])
     with pytest.raises(ConfigError, match=needle):

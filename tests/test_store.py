@@ -254,7 +254,7 @@ DIRECTORY_OWNERS = {
     "robust_validate": ["P", "q.parquet", "refined.parquet", "offset.parquet", "opt.parquet", "ref.parquet", "-",
                         "tuned.parquet", "OUT", "r.md", "m.json"],
     "adaptive_validate": ["P", "q.parquet", "refined.parquet", "adaptive.parquet", "OUT", "r.md", "m.json"],
-    "sensed_validate": ["P", "offset.parquet", "OUT", "r.md", "m.json", "latency.csv"],
+    "sensed_validate": ["P", "offset.parquet", "adaptive.parquet", "OUT", "r.md", "m.json", "latency.csv"],
 }
 # The journaled stages' work folders (the stage scripts' WORK_DIR, relative to the repo root): the
 # same rule, the folder named by the script.

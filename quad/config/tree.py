@@ -188,11 +188,9 @@ def qp_problem(p: Params, q_hi, q_field: str) -> str | None:
 
 
 def check_estimation(p: Params) -> None:
-    """estimation.mode estimator: not (yet) with what it does not run, load adaptation and settling."""
+    """estimation.mode estimator: not (yet) with what it does not run, settling before t = 0."""
     if p.estimation.mode != "estimator":
         return
-    if p.mpc.adapt_mass:
-        raise ConfigError("estimation.mode: estimator does not yet run load adaptation: set mpc.adapt_mass to false")
     if p.sim.settle_s > 0:
         raise ConfigError(f"estimation.mode: estimator does not yet settle before t = 0: set sim.settle_s "
                           f"({p.sim.settle_s!r}) to 0")

@@ -29,12 +29,15 @@ from quad.control.types import Observation
 from quad.estimation import kalman
 from quad.estimation.controller_model import ControllerModel
 from quad.estimation.low_state import quat_to_matrix
+from quad.sim.load_estimate import LoadEstimator
 
 
 class SensedController:
     """The locomotion controller fed by the state estimator. ``start(record)`` once (the robot at
     rest on its feet), then ``tick(record, tick)`` every control tick; ``estimate`` is the filter's
-    (1,) FILTER record (x: base position, velocity, feet)."""
+    (1,) FILTER record (x: base position, velocity, feet). ``measure_load`` keeps the payload
+    estimate of load adaptation from the same records (the robot's own mass from the controller's
+    model)."""
 
     def __init__(self, params: Params, *, q_diag: np.ndarray):
         self.params = params
@@ -50,6 +53,19 @@ class SensedController:
         self.estimate: np.ndarray | None = None
         self.bound: BoundTick | None = None
         self.trust = np.ones(4)
+        cfg = params.control.load_estimator
+        self.own_mass_kg = float(self.model.model.body_subtreemass[0])    # the whole robot (its own file)
+        self.load = LoadEstimator(robot_mass_kg=self.own_mass_kg,
+                                  window_ticks=cfg.window_cycles * self.gait.cycle_ticks, tau_s=cfg.tau_s,
+                                  tick_s=self.tick_s)
+
+    def measure_load(self, record: np.ndarray) -> float:
+        """Update the payload estimate (quad.sim.load_estimate, control.load_estimator) from a record:
+        the foot sensors' sum and the trunk's vertical acceleration from the IMU (R_WB a_B + g, z).
+        Returns the estimate, kg."""
+        r = record[0]
+        a_W = quat_to_matrix(r["imu_quaternion"]) @ r["imu_accelerometer_mps2"] + self.model.gravity_W
+        return self.load.update(float(np.sum(r["foot_force_N"])), float(a_W[2]))
 
     def start(self, record: np.ndarray) -> Observation:
         """Start the filter from a record of the robot at rest on all four feet: the base above its

@@ -35,9 +35,12 @@ from quad.methods.robust_conditions import condition_runs, conditions
 from quad.methods.robust_validate import ROBUST_OFFSET, commands, payload_offset_B_m
 from quad.methods.robustness import wilson
 from quad.parallel import executor_spec
+from quad.store.load_q_table import LoadQSchedule
 from quad.store.q_table import QSchedule
 
 TRUTH, ESTIMATOR = "truth", "estimator"
+ADAPTIVE = "adaptive"
+"""The load schedule's method (adaptive_tune's Q over (command, load), on the online load estimate)."""
 NODES = "tuned nodes"
 LATENCY = "latency"
 
@@ -55,17 +58,19 @@ def _labelled(runs: list[Run], **labels) -> list[Run]:
     return [dataclasses.replace(r, labels=(*r.labels, *labels.items())) for r in runs]
 
 
-def methods_of(params: Params, schedule: QSchedule):
-    """methods(command) for condition_runs: the schedule to deploy, then the baselines."""
+def methods_of(params: Params, schedule: QSchedule, load_schedule: LoadQSchedule | None = None):
+    """methods(command) for condition_runs: the schedule to deploy, the load schedule (if given),
+    then the baselines."""
     fixed = [(b, {"q": tuple(q_from_set(params, b))}) for b in params.sensed.validate.baselines]
-    return lambda command: [(ROBUST_OFFSET, {"schedule": schedule}), *fixed]
+    by_load = [] if load_schedule is None else [(ADAPTIVE, {"load_schedule": load_schedule})]
+    return lambda command: [(ROBUST_OFFSET, {"schedule": schedule}), *by_load, *fixed]
 
 
-def runs_for(params: Params, schedule: QSchedule) -> list[Run]:
+def runs_for(params: Params, schedule: QSchedule, load_schedule: LoadQSchedule | None = None) -> list[Run]:
     """Every rollout of the stage, in a fixed order: conditions (truth, then estimator), tuned nodes
     (the same), then the latency sweep."""
     v, rv = params.sensed.validate, params.robust.validate
-    methods = methods_of(params, schedule)
+    methods = methods_of(params, schedule, load_schedule)
     runs: list[Run] = []
     for mode in (TRUTH, ESTIMATOR):
         p = in_mode(params, mode)
@@ -98,15 +103,18 @@ def _each_way_ms(params: Params) -> float:
     return 0.5 * (params.latency.sensor_ms + params.latency.motor_ms)
 
 
-def run_sensed_validate(params: Params, schedule: QSchedule, *, log=print) -> pl.DataFrame:
+def run_sensed_validate(params: Params, schedule: QSchedule, load_schedule: LoadQSchedule | None = None, *,
+                        log=print) -> pl.DataFrame:
     """One row per rollout: condition, vx, vy, estimation, latency_ms, method, seed_index, fell, norms,
     composite, and under the estimator est_v_rms and est_h_rms."""
     spec = executor_spec(params.collect, params.sensed.validate.workers)
-    return table(run_all(runs_for(params, schedule), spec, log=log, name="sensed_validate"))
+    return table(run_all(runs_for(params, schedule, load_schedule), spec, log=log, name="sensed_validate"))
 
 
-def _methods(params: Params) -> list[str]:
-    return [ROBUST_OFFSET, *params.sensed.validate.baselines]
+def _methods(params: Params, runs: pl.DataFrame) -> list[str]:
+    """The methods of the runs, in report order: the schedule to deploy, the load schedule if it ran, the baselines."""
+    ran = set(runs["method"].unique().to_list())
+    return [m for m in (ROBUST_OFFSET, ADAPTIVE, *params.sensed.validate.baselines) if m in ran]
 
 
 def summary(params: Params, runs: pl.DataFrame) -> dict:
@@ -116,13 +124,14 @@ def summary(params: Params, runs: pl.DataFrame) -> dict:
     latency with a fall."""
     v = params.sensed.validate
     names = [name for name, _ in conditions(params)] + [NODES]
-    out: dict = {"conditions": {}, "latency": {}}
+    methods = _methods(params, runs)
+    out: dict = {"methods": methods, "conditions": {}, "latency": {}}
     for name in names:
         at = runs.filter(pl.col("condition") == name)
         est = at.filter(pl.col("estimation") == ESTIMATOR)
         entry: dict = {"falls": {}, "falls_truth": {}, "runs": {}, "fall_rate_ci": {}, "reduction_pct": {},
                        "estimation_cost_pct": {}}
-        for m in _methods(params):
+        for m in methods:
             mine = est.filter(pl.col("method") == m)
             fell = mine["fell"].to_numpy()
             entry["falls"][m], entry["runs"][m] = int(fell.sum()), int(fell.size)
@@ -140,7 +149,7 @@ def summary(params: Params, runs: pl.DataFrame) -> dict:
         entry["est_v_rms_mean"] = float(est["est_v_rms"].mean())
         entry["est_h_rms_mean"] = float(est["est_h_rms"].mean())
         out["conditions"][name] = entry
-    for m in _methods(params):
+    for m in methods:
         per: dict = {}
         first = None
         for ms in v.latency_ms:
@@ -180,7 +189,7 @@ def verdict(params: Params, m: dict) -> dict:
 def report(params: Params, m: dict, overall: dict) -> str:
     """The stage's Markdown: the verdict, then per condition falls, reductions, costs and errors, then the sweep."""
     v, rv = params.sensed.validate, params.robust.validate
-    every = _methods(params)
+    every = m["methods"]
     sensor_ticks, motor_ticks = params.latency_ticks()
     lines = ["# The study behind the sensor boundary", "",
              f"Each Q under truth and under the estimator (sensors and latency of params.yaml: "

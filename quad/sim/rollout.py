@@ -195,13 +195,15 @@ def rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[float, floa
     q_schedule); mpc.adapt_mass gives the MPC's SRBD the estimated mass. oracle_load: both follow
     the true payload instead of the estimate (what a perfect estimator would give).
 
-    estimation.mode = estimator: the controller on sensor records, quad.sim.sensed_rollout (without
-    load adaptation).
+    estimation.mode = estimator: the controller on sensor records, quad.sim.sensed_rollout (the load
+    estimate made there from the records).
     """
     if params.estimation.mode == "estimator":
-        return _sensed(params=params, q_diag=q_diag, command_xy=command_xy, duration_s=duration_s, seed=seed,
-                       q_schedule=q_schedule, profile=profile, load_schedule=load_schedule,
-                       estimate_load=estimate_load, oracle_load=oracle_load)
+        from quad.sim.sensed_rollout import sensed_rollout  # it builds on this module
+
+        return sensed_rollout(params=params, q_diag=q_diag, command_xy=command_xy, duration_s=duration_s, seed=seed,
+                              q_schedule=q_schedule, profile=profile, load_schedule=load_schedule,
+                              estimate_load=estimate_load, oracle_load=oracle_load)
     start = time.perf_counter()
     sim = params.sim
     robot, data, payload, command = started_robot(params, seed, command_xy)
@@ -269,16 +271,6 @@ def rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[float, floa
             mujoco.mj_step(model, data)
     return log.result(params, controller, ticks_run, fell_at, n_ticks * sim.control_tick_s,
                       time.perf_counter() - start, command, load)
-
-
-def _sensed(*, load_schedule, estimate_load, oracle_load, **kwargs) -> RolloutResult:
-    """rollout under estimation.mode = estimator (quad.sim.sensed_rollout)."""
-    from quad.sim.sensed_rollout import sensed_rollout  # it builds on this module
-
-    if load_schedule is not None or estimate_load or oracle_load or kwargs["params"].mpc.adapt_mass:
-        raise ValueError("estimation.mode: estimator does not yet run load adaptation (a load schedule, "
-                         "mpc.adapt_mass, the load estimate); use truth")
-    return sensed_rollout(**kwargs)
 
 
 def _solve_mpc(tick: int, v_cmd_W: np.ndarray, controller: LocomotionController, bound: BoundTick, log: RolloutLog,

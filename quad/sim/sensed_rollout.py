@@ -10,7 +10,7 @@ reference the controller's; ``estimated_state`` beside it is the controller's vi
 ``base_pos_W`` / ``base_vel_W``. A fall is judged on the true state.
 
 One tick at a time in Python (the fused interval loop of quad.sim.rollout serves the truth path).
-Not yet here: load adaptation and sim.settle_s (a clear error names them).
+Not yet here: sim.settle_s (check_params refuses it under the estimator).
 """
 
 from __future__ import annotations
@@ -35,8 +35,12 @@ from quad.sim.sensors import DelayLine, Sensors, torque_speed_limited
 
 def sensed_rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[float, float], duration_s: float,
                    seed: int = 0, q_schedule: Callable[[np.ndarray], np.ndarray] | None = None,
-                   profile: CommandProfile | None = None) -> RolloutResult:
-    """quad.sim.rollout.rollout's arguments and result (see there) with the controller on sensor records."""
+                   profile: CommandProfile | None = None,
+                   load_schedule: Callable[[np.ndarray, float], np.ndarray] | None = None,
+                   estimate_load: bool | None = None, oracle_load: bool = False) -> RolloutResult:
+    """quad.sim.rollout.rollout's arguments and result (see there) with the controller on sensor
+    records. Load adaptation as there (quad.sim.load_tracking), the estimate made on the controller's
+    side from the records (SensedController.measure_load: the foot sensors, the IMU)."""
     start = time.perf_counter()
     sim = params.sim
     if sim.settle_s > 0:
@@ -65,6 +69,8 @@ def sensed_rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[floa
     tau_max = np.asarray(robot.torque_limit_Nm, dtype=float)
     no_load = np.tile(np.asarray(params.sensors.motor_no_load_speed_radps, dtype=float), 4)
     commands = None if profile is None else profile.sample(np.arange(n_ticks) * sim.control_tick_s)
+    load = _SensedLoad(params, n_ticks, payload, sensed, schedule=load_schedule, estimate=estimate_load,
+                       oracle=oracle_load)
     push = disturbance.plan_push(sim.disturbance, seed=seed, tick_s=sim.control_tick_s, n_ticks=n_ticks)
     fell_at, ticks_run = None, n_ticks
     for tick in range(n_ticks):
@@ -75,7 +81,11 @@ def sensed_rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[floa
         solve = tick % params.ticks_per_mpc == 0
         if solve and q_schedule is not None:
             controller.set_q(q_schedule(np.asarray(v_cmd[:2], dtype=float)))
+        if solve and load.adapts:
+            load.adapt(tick, np.asarray(v_cmd[:2], dtype=float))
         tau = sensed.tick(received, tick, v_cmd)
+        if load.estimates and tick > 0:        # as quad.sim.load_tracking: tick 0 has no solved contact yet
+            load.estimate_kg[tick] = sensed.measure_load(received)
         if solve:
             log.solved(tick, controller)
         applied = torque_speed_limited(motor_line.push(tau), data.qvel[robot.dof_idx.ravel()], tau_max, no_load)
@@ -99,7 +109,7 @@ def sensed_rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[floa
         for _ in range(sim.physics_steps_per_tick):
             mujoco.mj_step(model, data)
     result = log.result(params, controller, ticks_run, fell_at, n_ticks * sim.control_tick_s,
-                        time.perf_counter() - start, command, _NoLoad(n_ticks, payload))
+                        time.perf_counter() - start, command, load)
     return dataclasses.replace(result, **{name: value[:ticks_run] for name, value in extra.items()})
 
 
@@ -109,10 +119,27 @@ def _fell(x: np.ndarray, height_m: float, fall_height_m: float, fall_tilt_rad: f
             or not math.isfinite(float(x[0] + x[1] + x[2] + height_m)))
 
 
-class _NoLoad:
-    """What RolloutLog.result reads of a rollout's load tracking, for a rollout without it."""
+class _SensedLoad:
+    """Load adaptation behind the sensor boundary, read by RolloutLog.result as quad.sim.load_tracking's
+    LoadTracking is: the true payload per tick (payload_kg), the controller's estimate (estimate_kg,
+    0 where it does not run), and at each solve the load schedule's Q and, with mpc.adapt_mass, the
+    SRBD mass from the estimate after the tick before (or the true payload: oracle)."""
 
-    def __init__(self, n_ticks: int, payload: disturbance.PayloadSwitch | None):
+    def __init__(self, params: Params, n_ticks: int, payload: disturbance.PayloadSwitch | None,
+                 sensed: SensedController, *, schedule, estimate: bool | None, oracle: bool):
         self.payload_kg = np.zeros(n_ticks) if payload is None else payload.payload_at(n_ticks)
+        self.schedule, self.oracle, self.sensed = schedule, oracle, sensed
+        self.adapt_mass, self.adapt_inertia = params.mpc.adapt_mass, params.mpc.adapt_inertia
+        self.adapts = schedule is not None or self.adapt_mass
+        self.estimates = bool(estimate) or (self.adapts and not oracle)
         self.estimate_kg = np.zeros(n_ticks)
-        self.estimates = False
+        self.model_mass_kg = float(sensed.controller.mpc.mass_kg)
+
+    def adapt(self, tick: int, command_xy: np.ndarray) -> None:
+        load_kg = (float(self.payload_kg[tick]) if self.oracle
+                   else max(0.0, float(self.estimate_kg[tick - 1])) if tick > 0 else 0.0)
+        controller = self.sensed.controller
+        if self.schedule is not None:
+            controller.set_q(self.schedule(command_xy, load_kg))
+        if self.adapt_mass:
+            controller.mpc.set_mass(self.model_mass_kg + load_kg, scale_inertia=self.adapt_inertia)
