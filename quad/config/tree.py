@@ -189,9 +189,7 @@ def qp_problem(p: Params, q_hi, q_field: str) -> str | None:
 
 def check_estimation(p: Params) -> None:
     """estimation.mode estimator: not (yet) with what it does not run, settling before t = 0."""
-    if p.estimation.mode != "estimator":
-        return
-    if p.sim.settle_s > 0:
+    if p.estimation.mode == "estimator" and p.sim.settle_s > 0:
         raise ConfigError(f"estimation.mode: estimator does not yet settle before t = 0: set sim.settle_s "
                           f"({p.sim.settle_s!r}) to 0")
 
