@@ -1,13 +1,13 @@
 """The state estimator's cost, and a rollout's behind the sensor boundary, measured in one run.
 
-    .venv/bin/python bench/bench_estimator.py [--params params.yaml] [--repeats 5]
+    .venv/bin/python bench/bench_estimator.py [--params params.yaml] [--repeats 5] [--duration 2]
 
 Prints, from one process:
   * the Kalman filter's step (quad.estimation.kalman.filter_step: predict, 28 scalar corrections),
     median us over 2000 calls (target <= 10 us);
   * the controller's side of a tick beside it (quad.estimation.sensed: the filter, two passes of the
     controller's MuJoCo model, the locomotion tick) and the simulator's sensor read, us a tick;
-  * a 2 s rollout with estimation.mode: estimator, and with truth (the fused path of the study),
+  * a 2 s rollout (``--duration``) with estimation.mode: estimator, and with truth (the fused path of the study),
     median wall s over the repeats, each over the open-loop replay of its own torques through
     MuJoCo (the physics alone): the ratios (target <= 1.8 with the estimator; truth's beside it).
 """
@@ -64,12 +64,12 @@ def tick_parts_us(params, ticks: int = 300) -> tuple[float, float]:
     return read_s / ticks * 1e6, tick_s / ticks * 1e6
 
 
-def rollout_ratio(params, repeats: int) -> tuple[float, float]:
-    """(median rollout wall s, median rollout / replay ratio) of a 2 s rollout at COMMAND."""
+def rollout_ratio(params, repeats: int, duration_s: float) -> tuple[float, float]:
+    """(median rollout wall s, median rollout / replay ratio) of a rollout of duration_s at COMMAND."""
     q = np.array(q_from_set(params, "reference"))
     walls, ratios = [], []
     for _ in range(repeats):
-        result = rollout(params=params, q_diag=q, command_xy=COMMAND, duration_s=2.0, seed=0)
+        result = rollout(params=params, q_diag=q, command_xy=COMMAND, duration_s=duration_s, seed=0)
         replay_s, _ = replay(params, result.tau_Nm)
         walls.append(result.wall_s)
         ratios.append(result.wall_s / replay_s)
@@ -80,19 +80,21 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--params", default="params.yaml")
     ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--duration", type=float, default=2.0, help="rollout length, s (the target is for 2 s)")
     args = ap.parse_args()
     truth = load_params(args.params)
     sensed = dataclasses.replace(truth, estimation=dataclasses.replace(truth.estimation, mode="estimator"))
-    rollout_ratio(sensed, 1)                    # compile and warm both paths before timing
-    rollout_ratio(truth, 1)
+    rollout_ratio(sensed, 1, args.duration)     # compile and warm both paths before timing
+    rollout_ratio(truth, 1, args.duration)
     print(f"Kalman filter step: {filter_step_us(sensed):.1f} us (target <= 10 us)")
     read_us, tick_us = tick_parts_us(sensed)
     print(f"sensor read (simulator side): {read_us:.1f} us a tick; controller tick behind the boundary "
           f"(filter, controller model, locomotion): {tick_us:.1f} us")
-    wall_e, ratio_e = rollout_ratio(sensed, args.repeats)
-    wall_t, ratio_t = rollout_ratio(truth, args.repeats)
-    print(f"2 s rollout, estimator: {wall_e:.3f} s, {ratio_e:.2f} physics replays (target <= 1.8)")
-    print(f"2 s rollout, truth:     {wall_t:.3f} s, {ratio_t:.2f} physics replays")
+    wall_e, ratio_e = rollout_ratio(sensed, args.repeats, args.duration)
+    wall_t, ratio_t = rollout_ratio(truth, args.repeats, args.duration)
+    d = args.duration
+    print(f"{d:g} s rollout, estimator: {wall_e:.3f} s, {ratio_e:.2f} physics replays (target <= 1.8 at 2 s)")
+    print(f"{d:g} s rollout, truth:     {wall_t:.3f} s, {ratio_t:.2f} physics replays")
 
 
 if __name__ == "__main__":

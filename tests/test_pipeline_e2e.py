@@ -147,7 +147,7 @@ def test_dvc_repro_end_to_end(repo: Path):
 BENCHES = {
     "bench_collect.py": ["--rollouts", "4", "--shard-size", "2"],
     "bench_controller.py": ["--repeats", "1"],
-    "bench_estimator.py": ["--repeats", "1"],
+    "bench_estimator.py": ["--repeats", "1", "--duration", "0.3"],
     "bench_logging.py": ["--n", "1"],
     "bench_physics.py": ["--repeats", "1"],
     "bench_profile.py": ["--duration", "10", "--repeats", "1"],   # the built-in profiles span 10 s
