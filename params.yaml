@@ -149,7 +149,7 @@ sensors:                            # simulated sensors, one reading a control t
   joint_torque_noise_Nm: 0.2
   foot_force_noise_N: 2.0
   foot_force_offset_N: 5.0          # zero offset, drawn per foot in +-this
-  motor_no_load_speed_radps: [30.0, 30.0, 20.0]   # hip, thigh, calf (the calf's extra 1.5:1 reduction)
+  motor_no_load_speed_radps: [30.0, 30.0, 15.6]   # hip, thigh, calf (the same motor through 1.92x the reduction)
 
 latency:                            # delays, in whole control ticks (rounded): sensors -> controller -> motors
   sensor_ms: 1.8

@@ -71,10 +71,12 @@ def main() -> None:
     with multiprocessing.get_context("spawn").Pool(args.workers) as pool:
         for i, row in enumerate(pool.imap(walk, tasks), 1):
             rows.append(row)
-            print(f"{i}/{len(tasks)} {row['profile'] or ''} ({row['vx']:+.2f}, {row['vy']:+.2f}) fell={row['fell']} "
-                  f"v_rms={row['velocity_rms_mps']:.3f} h_rms={row['height_rms_m']:.4f} "
-                  f"[{time.perf_counter() - start:.0f} s]", flush=True)
-    at_tuned = [r for r in rows if r["profile"] is None and (round(r["vx"], 6), round(r["vy"], 6)) in tuned]
+            errors = ("" if row["velocity_rms_mps"] is None       # a fall within the first gait cycle
+                      else f" v_rms={row['velocity_rms_mps']:.3f} h_rms={row['height_rms_m']:.4f}")
+            print(f"{i}/{len(tasks)} {row['profile'] or ''} ({row['vx']:+.2f}, {row['vy']:+.2f}) fell={row['fell']}"
+                  f"{errors} [{time.perf_counter() - start:.0f} s]", flush=True)
+    at_tuned = [r for r in rows if r["profile"] is None and (round(r["vx"], 6), round(r["vy"], 6)) in tuned
+                and r["velocity_rms_mps"] is not None]
     falls = [(r["vx"], r["vy"], r["fall_time_s"]) for r in rows if r["fell"]]
     walked = [r for r in rows if not r["fell"]]
     print(f"Q {args.q}, {args.duration:g} s: {len(rows) - len(falls)} of {len(rows)} nodes walk; falls: {falls}")

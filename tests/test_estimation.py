@@ -339,3 +339,45 @@ def test_the_load_estimate_behind_the_boundary_follows_a_payload(params):
         assert not r.fell and r.load_estimated and r.payload_kg[-1] == 5.0
         assert np.all(np.abs(r.load_estimate_kg[later] - 5.0) < tolerance)
         assert np.all(np.abs(r.load_estimate_kg[(r.time_s > 0.5) & (r.time_s < 1.0)]) < tolerance)
+
+
+def test_a_foots_trust_ramps_at_the_ends_of_its_stance_and_needs_its_sensor(params):
+    from quad.estimation.low_state import new_low_state
+
+    sensed = SensedController(_estimating(params), q_diag=np.array(q_from_set(params, "reference")))
+    gait = sensed.gait
+    record = new_low_state()
+    r = record[0]
+    r["foot_force_N"] = 100.0
+    trust = []
+    for tick in range(gait.cycle_ticks):
+        r["tick"] = tick
+        trust.append(sensed.trusted_feet(r))
+    trust = np.array(trust)                                  # (cycle ticks, 4)
+    stance = gait.contact(np.arange(gait.cycle_ticks))
+    assert np.all(trust[~stance] == 0.0) and np.all(trust[stance] > 0.0) and trust.max() == 1.0
+    ramp = params.estimation.contact_ramp * gait.stance_ticks
+    for leg in range(4):                                     # symmetric: up over the first, down over the last
+        on = trust[stance[:, leg], leg]
+        since = gait.ticks_since_touchdown(np.arange(gait.cycle_ticks))[stance[:, leg], leg]
+        ordered = on[np.argsort(since)]
+        np.testing.assert_allclose(ordered, ordered[::-1])
+        assert np.sum(ordered < 1.0) == 2 * int(np.ceil(ramp - 0.5))
+    forced = SensedController(_estimating(params, estimation={"contact": "schedule_and_force"}),
+                              q_diag=np.array(q_from_set(params, "reference")))
+    r["tick"] = int(np.argmax(trust.min(axis=1) == 0.0))    # a tick with some foot in stance
+    full = forced.trusted_feet(r)
+    r["foot_force_N"] = [100.0, 5.0, 100.0, 5.0]            # FR and RR read no contact
+    assert np.array_equal(forced.trusted_feet(r), full * np.array([1.0, 0.0, 1.0, 0.0]))
+
+
+def test_the_imus_yaw_drifts_with_the_gyros_bias_and_its_tilt_does_not(params):
+    p = _estimating(params, sensors={**QUIET_SENSORS, "gyro_bias_std_radps": 0.01})
+    robot, data = standing_robot(p)
+    sensors = Sensors(p, robot, data, seed=4)
+    for tick in range(1000):
+        rec = sensors.read(tick)
+    R_imu, R_true = quat_to_matrix(rec[0]["imu_quaternion"]), quat_to_matrix(data.qpos[3:7])
+    yaw_error = np.arctan2((R_true.T @ R_imu)[1, 0], (R_true.T @ R_imu)[0, 0])
+    assert yaw_error == pytest.approx(sensors.gyro_bias[2] * 1000 * TICK_S, rel=1e-6)
+    assert abs((R_true.T @ R_imu)[2, 0]) < 1e-9 and abs((R_true.T @ R_imu)[2, 1]) < 1e-9

@@ -74,8 +74,10 @@ def test_the_report_and_metrics_say_the_verdict_and_the_sweep(tiny, runs):
     assert set(overall["first_fall_latency_ms"]) == {sv.ROBUST_OFFSET, sv.ADAPTIVE, *tiny.sensed.validate.baselines}
     nominal = m["conditions"]["nominal"]
     assert nominal["runs"][sv.ROBUST_OFFSET] == tiny.sensed.validate.seeds * len(tiny.robust.validate.commands_vx_mps)
-    cost = nominal["estimation_cost_pct"]["manual"]
-    assert cost[1] <= cost[0] <= cost[2]
+    at = runs.filter((pl.col("condition") == "nominal") & (pl.col("method") == "manual")).sort("seed_index")
+    truth = at.filter(pl.col("estimation") == sv.TRUTH)["e_composite"].to_numpy()
+    est = at.filter(pl.col("estimation") == sv.ESTIMATOR)["e_composite"].to_numpy()
+    assert nominal["estimation_cost_pct"]["manual"][0] == pytest.approx(np.mean(100 * (est - truth) / truth))
     plot = sv.latency_plot(m)
     assert plot.columns == ["latency_ms", "method", "falls", "rollouts", "composite"]
 
@@ -83,12 +85,19 @@ def test_the_report_and_metrics_say_the_verdict_and_the_sweep(tiny, runs):
 @pytest.mark.parametrize(("edit", "needle"), [
     (lambda v: v.update(baselines=["nosuch"]), "sensed.validate.baselines"),
     (lambda v: v.update(baselines=["manual", "manual"]), "names a Q set twice"),
-    (lambda v: v.update(latency_ms=[0.0, 176.0]), "sensed.validate.latency_ms"),
+    (lambda v: v.update(latency_ms=[0.0, 171.0]), "sensed.validate.latency_ms"),      # the field's bound
     (lambda v: v.update(seeds=0), "sensed.validate.seeds"),
 ])
 def test_bad_sensed_params_name_the_field(edit, needle):
-    """(And the load schedule's runs read the controller's load estimate: tests/test_estimation.py.)"""
     raw = tiny_raw()
     edit(raw["sensed"]["validate"])
     with pytest.raises(ConfigError, match=needle):
+        params_from_dict(raw)
+
+
+def test_a_sweep_latency_must_leave_the_mpc_a_plan():
+    raw = tiny_raw()
+    raw["mpc"]["horizon_steps"] = 5                         # a 117 ms horizon: 60 ms each way is too long
+    raw["sensed"]["validate"]["latency_ms"] = [0.0, 60.0]
+    with pytest.raises(ConfigError, match=r"sensed\.validate\.latency_ms: 60\.0 ms each way is not shorter than half"):
         params_from_dict(raw)

@@ -6,9 +6,11 @@ It is a MuJoCo model that the controller owns: loaded from robot.model's file (q
 its own MjModel and MjData), updated with MuJoCo's position and velocity stages only (kinematics,
 COM frames, the mass matrix, the bias forces: no collision, no contact, no integration). Chosen
 over Pinocchio because it runs the very algorithms the simulator runs on the same file: given the
-true state it gives the simulator's observation bit for bit (tests/test_estimation.py), so any
-difference in a rollout under the estimator is the estimate's, not a second model's; and it adds no
-dependency. A robot's own description reaches it the same way (an MJCF path in robot.model).
+state of an MjData after mj_forward it gives that MjData's observation bit for bit
+(tests/test_estimation.py), so the model adds no error of its own; and it adds no dependency. (A
+rollout's truth observation, read after mj_step, has kinematics one physics step older than its
+qpos: this model computes them from the current state.) A robot's own description reaches it the
+same way (an MJCF path in robot.model).
 """
 
 from __future__ import annotations

@@ -51,6 +51,7 @@ class SensedController:
         self.buf = TickBuffers.empty(self.model.model.nv)
         self.v_cmd_W = np.zeros(3)
         self.estimate: np.ndarray | None = None
+        self.last_record_tick = -1
         self.bound: BoundTick | None = None
         self.trust = np.ones(4)
         cfg = params.control.load_estimator
@@ -76,6 +77,7 @@ class SensedController:
         p_base = np.array([0.0, 0.0, z])
         feet = rel.p_foot_W + p_base
         self.estimate = kalman.initial_filter(p_base, np.zeros(3), feet, self.cfg)
+        self.last_record_tick = int(r["tick"])
         obs = self._observe(r)
         self.controller.reset(obs)
         self.bound = self.controller.bind(obs, self.buf, self.v_cmd_W)
@@ -92,21 +94,29 @@ class SensedController:
         if gait.swing_ticks == 0 or ramp == 0:
             trust = stance.astype(float)
         else:
-            edge = np.minimum(since + 0.5, gait.stance_ticks - since - 0.5)
+            edge = np.minimum(since + 0.5, gait.stance_ticks - since - 0.5)   # tick centres: symmetric ramps
             trust = np.where(stance, np.clip(edge / ramp, 0.0, 1.0), 0.0)
         if self.cfg.contact == "schedule_and_force":
             trust *= r["foot_force_N"] > self.cfg.contact_force_N
         return trust
 
+    def is_new(self, record: np.ndarray) -> bool:
+        """Whether ``record`` is later than the last one the filter took (a delayed stream repeats its
+        first record until the first delayed one arrives; a record is fused once)."""
+        return int(record[0]["tick"]) > self.last_record_tick
+
     def estimate_state(self, record: np.ndarray) -> Observation:
-        """Run the filter on ``record`` and refill the controller's observation from the new estimate."""
+        """Run the filter on ``record`` (if it is new: :meth:`is_new`) and refill the controller's
+        observation from the estimate."""
         r = record[0]
+        if not self.is_new(record):
+            return self._observe(r)
+        self.last_record_tick = int(r["tick"])
         rel = self._relative_feet(r)
         self.trust = self.trusted_feet(r)
         kalman.filter_step(self.estimate, quat_to_matrix(r["imu_quaternion"]), r["imu_accelerometer_mps2"],
                            self.model.gravity_W, rel.p_foot_W.copy(), self.model.contact_point_velocity(), self.trust,
-                           self.tick_s,
-                           self.foot_height_m, self.noise)
+                           self.tick_s, self.foot_height_m, self.noise)
         return self._observe(r)
 
     def tick(self, record: np.ndarray, tick: int, v_cmd_xy: np.ndarray) -> np.ndarray:

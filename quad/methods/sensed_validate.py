@@ -5,9 +5,9 @@ sensed.validate.baselines, each run twice on the same paired seeds: under ``trut
 was) and under the ``estimator`` (estimation.mode: estimator with params.yaml's sensors and latency;
 docs/estimation.md). Three sets of rollouts:
 
-- ``conditions``: robust.validate's commands and its thirteen conditions (nominal and the twelve
-  disturbed ones, quad.methods.robust_conditions), sensed.validate.seeds seeds, robust.validate's
-  duration and initial joint noise;
+- ``conditions``: robust.validate's commands and its conditions (nominal and the disturbed ones of
+  quad.methods.robust_conditions: twelve in all on the default params), sensed.validate.seeds seeds,
+  robust.validate's duration and initial joint noise;
 - ``tuned nodes``: each of the baselines' tuned nodes (quad.methods.baselines.nodes_for), nominal,
   sensed.validate.node_seeds seeds;
 - ``latency``: under the estimator only, each latency of sensed.validate.latency_ms (each way),
@@ -144,10 +144,10 @@ def summary(params: Params, runs: pl.DataFrame) -> dict:
                     entry["reduction_pct"].setdefault(m, {})[f"vs_{b}"] = [float(ci.mean), float(ci.lo), float(ci.hi)]
             ci = stats.grid_ci(_estimation_cost(at, m))
             entry["estimation_cost_pct"][m] = [float(ci.mean), float(ci.lo), float(ci.hi)]
-        entry["est_v_rms_max"] = float(est["est_v_rms"].max())
-        entry["est_h_rms_max"] = float(est["est_h_rms"].max())
-        entry["est_v_rms_mean"] = float(est["est_v_rms"].mean())
-        entry["est_h_rms_mean"] = float(est["est_h_rms"].mean())
+        for column in ("est_v_rms", "est_h_rms"):      # null where a rollout fell within its first cycle
+            values = est[column].drop_nulls()
+            entry[f"{column}_max"] = float(values.max()) if values.len() else None
+            entry[f"{column}_mean"] = float(values.mean()) if values.len() else None
         out["conditions"][name] = entry
     for m in methods:
         per: dict = {}
@@ -176,8 +176,8 @@ def _estimation_cost(at: pl.DataFrame, method: str) -> np.ndarray:
 
 def verdict(params: Params, m: dict) -> dict:
     """Whether the schedule to deploy beats the first baseline under the estimator with its CI above 0
-    at nominal and in every disturbed condition, falls nowhere up to the heaviest payload, and the
-    conditions where it does not."""
+    in every condition (nominal included), the conditions where it does not, its falls per condition,
+    and each method's first latency of the sweep with a fall."""
     base = params.sensed.validate.baselines[0]
     names = [name for name, _ in conditions(params)]
     below = [n for n in names if m["conditions"][n]["reduction_pct"][ROBUST_OFFSET][f"vs_{base}"][1] <= 0]
@@ -200,8 +200,9 @@ def report(params: Params, m: dict, overall: dict) -> str:
              "method) / baseline composite under the estimator, mean [95 % CI] over commands and seeds. Cost of "
              "estimation: per-seed (estimator - truth) / truth composite of the same Q, % (positive: worse).", "",
              "## Verdict", "",
-             f"- `{ROBUST_OFFSET}` against `{overall['baseline']}` under the estimator, CI above 0 at nominal and in "
-             f"all twelve conditions: **{'yes' if overall['ci_above_zero_everywhere'] else 'no'}**"
+             f"- `{ROBUST_OFFSET}` against `{overall['baseline']}` under the estimator, CI above 0 in all "
+             f"{len(conditions(params))} conditions (nominal included): "
+             f"**{'yes' if overall['ci_above_zero_everywhere'] else 'no'}**"
              + ("" if overall["ci_above_zero_everywhere"] else
                 f" (not in: {', '.join(overall['conditions_not_above_zero'])})"),
              f"- falls of `{ROBUST_OFFSET}` under the estimator: "
@@ -219,8 +220,8 @@ def report(params: Params, m: dict, overall: dict) -> str:
         cells = [f"{e['falls'][k]}/{e['runs'][k]} ({e['falls_truth'][k]})" for k in every]
         cells += [_ci(e["reduction_pct"][k][f"vs_{b}"]) for k in every for b in v.baselines if k != b]
         cells += [_ci(e["estimation_cost_pct"][k]) for k in every]
-        cells += [f"{e['est_v_rms_mean']:.3f} / {e['est_v_rms_max']:.3f}",
-                  f"{1e3 * e['est_h_rms_mean']:.1f} / {1e3 * e['est_h_rms_max']:.1f}"]
+        cells += [_pair(e["est_v_rms_mean"], e["est_v_rms_max"], 1.0, 3),
+                  _pair(e["est_h_rms_mean"], e["est_h_rms_max"], 1e3, 1)]
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     lines += ["", "## Latency sweep (each way; nominal, under the estimator)", "",
               "| latency ms | " + " | ".join(f"{k}: falls, composite" for k in every) + " |",
@@ -232,6 +233,11 @@ def report(params: Params, m: dict, overall: dict) -> str:
             cells.append(f"{e['falls']}/{e['runs']}, {e['composite']:.3f}")
         lines.append(f"| {ms:g} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
+
+
+def _pair(mean: float | None, worst: float | None, scale: float, digits: int) -> str:
+    """'mean / worst' scaled, or '-' where no rollout gave one."""
+    return "-" if mean is None else f"{scale * mean:.{digits}f} / {scale * worst:.{digits}f}"
 
 
 def _first_fall(ms: float | None, highest_ms: float) -> str:

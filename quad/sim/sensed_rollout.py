@@ -83,9 +83,11 @@ def sensed_rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[floa
             controller.set_q(q_schedule(np.asarray(v_cmd[:2], dtype=float)))
         if solve and load.adapts:
             load.adapt(tick, np.asarray(v_cmd[:2], dtype=float))
+        new_record = sensed.is_new(received)   # each record is fused and measured once
         tau = sensed.tick(received, tick, v_cmd)
-        if load.estimates and tick > 0:        # as quad.sim.load_tracking: tick 0 has no solved contact yet
-            load.estimate_kg[tick] = sensed.measure_load(received)
+        if load.estimates:                     # tick 0's record started the filter: not measured (as load_tracking)
+            previous = load.estimate_kg[tick - 1] if tick > 0 else 0.0
+            load.estimate_kg[tick] = sensed.measure_load(received) if new_record else previous
         if solve:
             log.solved(tick, controller)
         applied = torque_speed_limited(motor_line.push(tau), data.qvel[robot.dof_idx.ravel()], tau_max, no_load)
@@ -131,7 +133,9 @@ class _SensedLoad:
         self.schedule, self.oracle, self.sensed = schedule, oracle, sensed
         self.adapt_mass, self.adapt_inertia = params.mpc.adapt_mass, params.mpc.adapt_inertia
         self.adapts = schedule is not None or self.adapt_mass
-        self.estimates = bool(estimate) or (self.adapts and not oracle)
+        if estimate is None:                   # quad.sim.rollout's default: when something adapts to it
+            estimate = self.adapts
+        self.estimates = estimate or (self.adapts and not oracle)
         self.estimate_kg = np.zeros(n_ticks)
         self.model_mass_kg = float(sensed.controller.mpc.mass_kg)
 
