@@ -231,7 +231,7 @@ class BoundTick:
         self.controller, self.obs, self.buf, self.v_cmd_W = controller, obs, buf, v_cmd_W
         self._state = st = controller.state
         # The observation the kernels read: obs itself, or a packed copy refilled every call.
-        self._copy = None if _packed_observation(obs, nv) else _empty_observation(nv)
+        self._copy = None if _packed_observation(obs, nv) else empty_observation(nv)
         packed_obs = obs if self._copy is None else self._copy
         self.copies_observation = self._copy is not None
         self._packed_obs = packed_obs
@@ -268,10 +268,11 @@ class BoundTick:
         self.controller._solve_mpc(*self._mpc_inputs)
 
 
-def _empty_observation(nv: int) -> Observation:
-    """An Observation of zeros, every field a view of one OBSERVATION record (``packed``)."""
+def empty_observation(nv: int, tick: int = 0) -> Observation:
+    """An Observation of zeros with every field allocated (whole-body ones included), all of them
+    views of one record (``packed``, quad.control.layout.OBSERVATION)."""
     packed = layout.new_record(layout.OBSERVATION, nv)
-    return Observation(tick=0, **layout.views(packed), packed=packed)
+    return Observation(tick=tick, **layout.views(packed), packed=packed)
 
 
 def _packed_observation(obs: Observation, nv: int) -> bool:

@@ -19,7 +19,7 @@ import mujoco
 import numpy as np
 
 from quad.config import Params
-from quad.control import layout
+from quad.control.locomotion import empty_observation
 from quad.control.types import Observation
 from quad.robot.model import Robot, robot_of
 from quad.sim import observe_kernel
@@ -35,7 +35,7 @@ class ControllerModel:
                                      params.robot.names)
         self.model = self.robot.model
         self.data = mujoco.MjData(self.model)
-        self.obs = _empty_observation(self.model.nv)
+        self.obs = empty_observation(self.model.nv)
         self.gravity_W = np.array(self.model.opt.gravity, dtype=float)
         r = self.robot
         self._qpos_joints, self._dof_joints = r.qpos_idx.ravel(), r.dof_idx.ravel()
@@ -87,8 +87,3 @@ class ControllerModel:
         mujoco.mj_rne(m, d, 0, d.qfrc_bias)
         observe_kernel.observe_into(*self._args)
         return self.obs
-
-
-def _empty_observation(nv: int) -> Observation:
-    packed = layout.new_record(layout.OBSERVATION, nv)
-    return Observation(tick=0, **layout.views(packed), packed=packed)

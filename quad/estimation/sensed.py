@@ -54,6 +54,7 @@ class SensedController:
         self.last_record_tick = -1
         self.bound: BoundTick | None = None
         self.trust = np.ones(4)
+        self.R_WB = np.eye(3)                  # the orientation of the record the filter took last
         cfg = params.control.load_estimator
         self.own_mass_kg = float(self.model.model.body_subtreemass[0])    # the whole robot (its own file)
         self.load = LoadEstimator(robot_mass_kg=self.own_mass_kg,
@@ -61,11 +62,11 @@ class SensedController:
                                   tick_s=self.tick_s)
 
     def measure_load(self, record: np.ndarray) -> float:
-        """Update the payload estimate (quad.sim.load_estimate, control.load_estimator) from a record:
-        the foot sensors' sum and the trunk's vertical acceleration from the IMU (R_WB a_B + g, z).
-        Returns the estimate, kg."""
+        """Update the payload estimate (quad.sim.load_estimate, control.load_estimator) from the record
+        the filter took last (:meth:`estimate_state`): the foot sensors' sum and the trunk's vertical
+        acceleration from the IMU (R_WB a_B + g, z). Returns the estimate, kg."""
         r = record[0]
-        a_W = quat_to_matrix(r["imu_quaternion"]) @ r["imu_accelerometer_mps2"] + self.model.gravity_W
+        a_W = self.R_WB @ r["imu_accelerometer_mps2"] + self.model.gravity_W
         return self.load.update(float(np.sum(r["foot_force_N"])), float(a_W[2]))
 
     def start(self, record: np.ndarray) -> Observation:
@@ -114,7 +115,8 @@ class SensedController:
         self.last_record_tick = int(r["tick"])
         rel = self._relative_feet(r)
         self.trust = self.trusted_feet(r)
-        kalman.filter_step(self.estimate, quat_to_matrix(r["imu_quaternion"]), r["imu_accelerometer_mps2"],
+        self.R_WB = quat_to_matrix(r["imu_quaternion"])
+        kalman.filter_step(self.estimate, self.R_WB, r["imu_accelerometer_mps2"],
                            self.model.gravity_W, rel.p_foot_W.copy(), self.model.contact_point_velocity(), self.trust,
                            self.tick_s, self.foot_height_m, self.noise)
         return self._observe(r)

@@ -48,16 +48,20 @@ def estimator_of(params: Params, robot_mass_kg: float) -> LoadEstimator:
 class LoadTracking:
     """Per rollout: true payload and estimate per tick (payload_kg, estimate_kg: (n_ticks,)), and the
     adaptation at each solve. ``estimates``: the estimate runs; ``adapts``: something follows it;
-    ``switches``: the payload changes during the rollout."""
+    ``switches``: the payload changes during the rollout. estimate None: when something adapts.
+    A loop whose measurement is not the simulator's (quad.sim.sensed_rollout: the controller's own
+    estimate) writes estimate_kg itself and calls :meth:`adapt` as this one does."""
 
     def __init__(self, params: Params, robot: Robot, data: mujoco.MjData, controller: LocomotionController,
-                 payload: PayloadSwitch | None, n_ticks: int, *, estimate: bool,
+                 payload: PayloadSwitch | None, n_ticks: int, *, estimate: bool | None,
                  schedule: Callable[[np.ndarray, float], np.ndarray] | None, oracle: bool):
         self.model, self.data, self.controller, self.schedule = robot.model, data, controller, schedule
         self.payload_kg = np.zeros(n_ticks) if payload is None else payload.payload_at(n_ticks)
         self.switches = payload is not None and bool(payload.event_ticks)
         self.adapt_mass, self.adapt_inertia = params.mpc.adapt_mass, params.mpc.adapt_inertia
         self.adapts = schedule is not None or self.adapt_mass
+        if estimate is None:                   # by default: when something adapts to the load
+            estimate = schedule is not None or self.adapt_mass
         self.oracle = oracle
         self.estimates = estimate or (self.adapts and not oracle)
         self.estimate_kg = np.zeros(n_ticks)

@@ -95,6 +95,12 @@ def record_row(i, state, reference, forces, contact, tau, forces_mpc, foothold, 
     foothold[i], base_pos[i], base_quat[i], q[i], qd[i], p_foot[i] = b.foothold_W, p, quat, o.q, o.qd, o.p_foot_W
     for leg in range(4):
         contact[i, leg] = b.contact[leg] != 0
-    roll, pitch, yaw, height = x[0], x[1], x[2], p[2]
+    return has_fallen(x[0], x[1], x[2], p[2], fall_height_m, fall_tilt_rad)
+
+
+@njit(cache=True)
+def has_fallen(roll, pitch, yaw, height, fall_height_m, fall_tilt_rad):
+    """The fall test: trunk origin below ``fall_height_m``, |roll| or |pitch| above ``fall_tilt_rad``,
+    or a non-finite value (of the state a rollout judges: quad.sim.sensed_rollout's true one too)."""
     return (height < fall_height_m or abs(roll) > fall_tilt_rad or abs(pitch) > fall_tilt_rad
             or not math.isfinite(roll + pitch + yaw + height))

@@ -20,9 +20,9 @@ import mujoco
 import numpy as np
 
 from quad.config import Params
-from quad.control import layout, tick_kernel
+from quad.control import tick_kernel
 from quad.control.compiled import bind_kernel
-from quad.control.locomotion import BoundTick, LocomotionController, TickBuffers
+from quad.control.locomotion import BoundTick, LocomotionController, TickBuffers, empty_observation
 from quad.control.types import Observation
 from quad.robot.model import Robot, robot_of
 from quad.sim import disturbance, loop_kernels, native_step, observe_kernel
@@ -43,13 +43,6 @@ def mj_views(data: mujoco.MjData) -> tuple[np.ndarray, ...]:
     qpos, qvel, xmat, xpos, site_xpos, cdof, subtree_com, M (CSR), qfrc_bias."""
     return (data.qpos, data.qvel, data.xmat, data.xpos, data.site_xpos, data.cdof, data.subtree_com, data.M,
             data.qfrc_bias)
-
-
-def empty_observation(nv: int, tick: int = 0) -> Observation:
-    """An Observation of zeros with every field allocated (whole-body ones included), all of them
-    views of one record (``packed``, quad.control.layout.OBSERVATION)."""
-    packed = layout.new_record(layout.OBSERVATION, nv)
-    return Observation(tick=tick, **layout.views(packed), packed=packed)
 
 
 def observation_args(robot: Robot, views: tuple[np.ndarray, ...], obs: Observation) -> tuple:
@@ -233,8 +226,6 @@ def rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[float, floa
     # The profile's command at every tick, as Python floats (two scalar stores a tick).
     commands = None if profile is None else profile.sample(np.arange(n_ticks) * sim.control_tick_s).tolist()
     push = disturbance.plan_push(sim.disturbance, seed=seed, tick_s=sim.control_tick_s, n_ticks=n_ticks)
-    if estimate_load is None:
-        estimate_load = load_schedule is not None or params.mpc.adapt_mass
     load = LoadTracking(params, robot, data, controller, payload, n_ticks, estimate=estimate_load,
                         schedule=load_schedule, oracle=oracle_load)
 

@@ -16,7 +16,6 @@ Not yet here: sim.settle_s (check_params refuses it under the estimator).
 from __future__ import annotations
 
 import dataclasses
-import math
 import time
 from collections.abc import Callable
 
@@ -24,11 +23,12 @@ import mujoco
 import numpy as np
 
 from quad.config import Params
-from quad.control.locomotion import body_state
+from quad.control.locomotion import body_state, empty_observation
 from quad.estimation.sensed import SensedController
 from quad.sim import disturbance, loop_kernels, observe_kernel
+from quad.sim.load_tracking import LoadTracking
 from quad.sim.profile import CommandProfile
-from quad.sim.rollout import empty_observation, mj_views, observation_args, rollout_ticks, started_robot
+from quad.sim.rollout import mj_views, observation_args, rollout_ticks, started_robot
 from quad.sim.rollout_log import RolloutLog, RolloutResult
 from quad.sim.sensors import DelayLine, Sensors, torque_speed_limited
 
@@ -69,8 +69,8 @@ def sensed_rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[floa
     tau_max = np.asarray(robot.torque_limit_Nm, dtype=float)
     no_load = np.tile(np.asarray(params.sensors.motor_no_load_speed_radps, dtype=float), 4)
     commands = None if profile is None else profile.sample(np.arange(n_ticks) * sim.control_tick_s)
-    load = _SensedLoad(params, n_ticks, payload, sensed, schedule=load_schedule, estimate=estimate_load,
-                       oracle=oracle_load)
+    load = LoadTracking(params, robot, data, controller, payload, n_ticks, estimate=estimate_load,
+                        schedule=load_schedule, oracle=oracle_load)    # its estimate_kg written here
     push = disturbance.plan_push(sim.disturbance, seed=seed, tick_s=sim.control_tick_s, n_ticks=n_ticks)
     fell_at, ticks_run = None, n_ticks
     for tick in range(n_ticks):
@@ -101,7 +101,8 @@ def sensed_rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[floa
         est = sensed.estimate[0]["x"]
         extra["estimate_base_pos_W"][tick], extra["estimate_base_vel_W"][tick] = est[0:3], est[3:6]
         extra["base_vel_W"][tick] = truth.v_base_W
-        if _fell(x_true, truth.p_base_W[2], sim.fall_height_m, sim.fall_tilt_rad):
+        if loop_kernels.has_fallen(x_true[0], x_true[1], x_true[2], truth.p_base_W[2], sim.fall_height_m,
+                                   sim.fall_tilt_rad):
             ticks_run, fell_at = tick + 1, tick * sim.control_tick_s
             break
         if push is not None:
@@ -113,37 +114,3 @@ def sensed_rollout(*, params: Params, q_diag: np.ndarray, command_xy: tuple[floa
     result = log.result(params, controller, ticks_run, fell_at, n_ticks * sim.control_tick_s,
                         time.perf_counter() - start, command, load)
     return dataclasses.replace(result, **{name: value[:ticks_run] for name, value in extra.items()})
-
-
-def _fell(x: np.ndarray, height_m: float, fall_height_m: float, fall_tilt_rad: float) -> bool:
-    """The fall test of quad.sim.loop_kernels.record_row on the true state."""
-    return (height_m < fall_height_m or abs(x[0]) > fall_tilt_rad or abs(x[1]) > fall_tilt_rad
-            or not math.isfinite(float(x[0] + x[1] + x[2] + height_m)))
-
-
-class _SensedLoad:
-    """Load adaptation behind the sensor boundary, read by RolloutLog.result as quad.sim.load_tracking's
-    LoadTracking is: the true payload per tick (payload_kg), the controller's estimate (estimate_kg,
-    0 where it does not run), and at each solve the load schedule's Q and, with mpc.adapt_mass, the
-    SRBD mass from the estimate after the tick before (or the true payload: oracle)."""
-
-    def __init__(self, params: Params, n_ticks: int, payload: disturbance.PayloadSwitch | None,
-                 sensed: SensedController, *, schedule, estimate: bool | None, oracle: bool):
-        self.payload_kg = np.zeros(n_ticks) if payload is None else payload.payload_at(n_ticks)
-        self.schedule, self.oracle, self.sensed = schedule, oracle, sensed
-        self.adapt_mass, self.adapt_inertia = params.mpc.adapt_mass, params.mpc.adapt_inertia
-        self.adapts = schedule is not None or self.adapt_mass
-        if estimate is None:                   # quad.sim.rollout's default: when something adapts to it
-            estimate = self.adapts
-        self.estimates = estimate or (self.adapts and not oracle)
-        self.estimate_kg = np.zeros(n_ticks)
-        self.model_mass_kg = float(sensed.controller.mpc.mass_kg)
-
-    def adapt(self, tick: int, command_xy: np.ndarray) -> None:
-        load_kg = (float(self.payload_kg[tick]) if self.oracle
-                   else max(0.0, float(self.estimate_kg[tick - 1])) if tick > 0 else 0.0)
-        controller = self.sensed.controller
-        if self.schedule is not None:
-            controller.set_q(self.schedule(command_xy, load_kg))
-        if self.adapt_mass:
-            controller.mpc.set_mass(self.model_mass_kg + load_kg, scale_inertia=self.adapt_inertia)
