@@ -189,6 +189,15 @@ DISTURBANCE_OPTIONS = {"payload": "payload_kg", "friction": "friction_coefficien
 """quad sim's disturbance options and the sim.disturbance fields they set."""
 
 
+def option_in_bounds(flag: str, value: float, section: type, field: str) -> float:
+    """``value`` of a command-line option that sets ``section``'s ``field``, within that field's
+    declared bounds (quad.config.fields.param), else ConfigError naming the option (one line)."""
+    meta = section.__dataclass_fields__[field].metadata
+    if not (math.isfinite(value) and meta["lo"] <= value <= meta["hi"]):
+        raise ConfigError(f"{flag}: {value!r} is outside [{meta['lo']}, {meta['hi']}] {meta['unit']}")
+    return value
+
+
 def with_disturbance_options(params: Params, args: argparse.Namespace) -> Params:
     """params with sim.disturbance fields overridden by --payload, --friction, --push, --payload-at,
     --payload-off (checked against the fields' bounds, one line naming the option), and mpc.adapt_mass
@@ -201,11 +210,7 @@ def with_disturbance_options(params: Params, args: argparse.Namespace) -> Params
         value = getattr(args, option)
         if value is None:
             continue
-        meta = DisturbanceConfig.__dataclass_fields__[name].metadata
-        if not (math.isfinite(value) and meta["lo"] <= value <= meta["hi"]):
-            flag = option.replace("_", "-")
-            raise ConfigError(f"--{flag}: {value!r} is outside [{meta['lo']}, {meta['hi']}] {meta['unit']}")
-        changes[name] = value
+        changes[name] = option_in_bounds(f"--{option.replace('_', '-')}", value, DisturbanceConfig, name)
     if getattr(args, "adapt_mass", False):
         params = dataclasses.replace(params, mpc=dataclasses.replace(params.mpc, adapt_mass=True))
     return with_disturbance(params, **changes) if changes else params
@@ -229,9 +234,7 @@ def with_estimation_options(params: Params, args: argparse.Namespace) -> Params:
         except ConfigError as exc:
             raise ConfigError(f"--estimator: {exc}") from None
     if latency_ms is not None:
-        meta = LatencyConfig.__dataclass_fields__["sensor_ms"].metadata
-        if not (math.isfinite(latency_ms) and meta["lo"] <= latency_ms <= meta["hi"]):
-            raise ConfigError(f"--latency-ms: {latency_ms!r} is outside [{meta['lo']}, {meta['hi']}] ms")
+        option_in_bounds("--latency-ms", latency_ms, LatencyConfig, "sensor_ms")
         params = dataclasses.replace(params, latency=LatencyConfig(sensor_ms=latency_ms, motor_ms=latency_ms))
         try:
             check_latency(params)
