@@ -69,7 +69,7 @@ def methods_of(params: Params, schedule: QSchedule, load_schedule: LoadQSchedule
 def runs_for(params: Params, schedule: QSchedule, load_schedule: LoadQSchedule | None = None) -> list[Run]:
     """Every rollout of the stage, in a fixed order: conditions (truth, then estimator), tuned nodes
     (the same), then the latency sweep."""
-    v, rv = params.sensed.validate, params.robust.validate
+    v = params.sensed.validate
     methods = methods_of(params, schedule, load_schedule)
     runs: list[Run] = []
     for mode in (TRUTH, ESTIMATOR):
@@ -78,23 +78,28 @@ def runs_for(params: Params, schedule: QSchedule, load_schedule: LoadQSchedule |
                                          lambda j: payload_offset_B_m(params, j), methods),
                           estimation=mode, latency_ms=None if mode == TRUTH else _each_way_ms(params))
     for mode in (TRUTH, ESTIMATOR):
-        base = with_noise(in_mode(params, mode), rv.initial_joint_noise_rad)
-        for vx, vy in nodes_for(params):
-            labels = (("condition", NODES), ("vx", vx), ("vy", vy), ("estimation", mode),
-                      ("latency_ms", None if mode == TRUTH else _each_way_ms(params)))
-            for j in range(v.node_seeds):
-                for method, how in methods((vx, vy)):
-                    runs.append(Run(params=base, method=method, seed_index=j, seed=seed_of(v.seed, j),
-                                    duration_s=rv.duration_s, labels=labels, command=(vx, vy), **how))
+        latency = None if mode == TRUTH else _each_way_ms(params)
+        runs += _nominal_runs(in_mode(params, mode), nodes_for(params), v.node_seeds, methods,
+                              condition=NODES, estimation=mode, latency_ms=latency)
     for ms in v.latency_ms:
-        base = with_noise(in_mode(params, ESTIMATOR, ms), rv.initial_joint_noise_rad)
-        for command in commands(params):
-            labels = (("condition", f"{LATENCY} {ms:g} ms"), ("vx", command[0]), ("vy", command[1]),
-                      ("estimation", ESTIMATOR), ("latency_ms", float(ms)))
-            for j in range(v.latency_seeds):
-                for method, how in methods(command):
-                    runs.append(Run(params=base, method=method, seed_index=j, seed=seed_of(v.seed, j),
-                                    duration_s=rv.duration_s, labels=labels, command=command, **how))
+        runs += _nominal_runs(in_mode(params, ESTIMATOR, ms), commands(params), v.latency_seeds, methods,
+                              condition=f"{LATENCY} {ms:g} ms", estimation=ESTIMATOR, latency_ms=float(ms))
+    return runs
+
+
+def _nominal_runs(params: Params, commands_xy: list[tuple[float, float]], seeds: int, methods, *, condition: str,
+                  **labels) -> list[Run]:
+    """Every (command, seed, method) rollout without a disturbance, robust.validate's duration and
+    joint noise, paired seeds of sensed.validate.seed; labels: condition, vx, vy, then ``labels``."""
+    v, rv = params.sensed.validate, params.robust.validate
+    base = with_noise(params, rv.initial_joint_noise_rad)
+    runs = []
+    for command in commands_xy:
+        tags = (("condition", condition), ("vx", command[0]), ("vy", command[1]), *labels.items())
+        for j in range(seeds):
+            for method, how in methods(command):
+                runs.append(Run(params=base, method=method, seed_index=j, seed=seed_of(v.seed, j),
+                                duration_s=rv.duration_s, labels=tags, command=command, **how))
     return runs
 
 
